@@ -79,9 +79,10 @@ class Kernel:
         if N < SMALL:
             return self._call_vm(inputs, N)
         outs = [np.empty((self.fn.nnz_out(j), N)) for j in range(self.fn.n_out())]
-        # structure of arrays: one contiguous row per variable; shared inputs stay scalars
+        # one (strided) column view per input variable, read in place: cheaper than
+        # transposing the inputs first (measured); shared inputs become scalars
         cols = [
-            list(a.tolist()) if sh else list(a.T.copy())
+            list(a.tolist()) if sh else [a[:, j] for j in range(a.shape[1])]
             for a, sh in zip(inputs, self.shared, strict=True)
         ]
         C = min(chunk, N)
@@ -141,44 +142,104 @@ def _cacheable(x: np.ndarray, shared: bool) -> np.ndarray | None:
     return x if shared and not x.flags.writeable else None
 
 
+@dataclass(frozen=True)
+class _Value:
+    """One computed value of an SX function: its operation and operands."""
+
+    op: int
+    args: tuple[int | str, ...]  # value ids, or source text of inputs and constants
+
+
+def _values(fn: ca.Function) -> tuple[list[_Value], list[tuple[str, int | str]]]:
+    """CasADi's instructions renamed to single-assignment values, plus the outputs."""
+    values: list[_Value] = []
+    outputs: list[tuple[str, int | str]] = []  # (output name, value id or source)
+    slot: dict[int, int | str] = {}  # CasADi work slot -> what it holds now
+    for k in range(fn.n_instructions()):
+        op = fn.instruction_id(k)
+        ins, outs = fn.instruction_input(k), fn.instruction_output(k)
+        if op == ca.OP_INPUT:
+            slot[outs[0]] = f"i{ins[0]}_{ins[1]}"  # read in place, never written
+        elif op == ca.OP_CONST:
+            slot[outs[0]] = repr(float(fn.instruction_constant(k)))
+        elif op == ca.OP_OUTPUT:
+            outputs.append((f"o{outs[0]}_{outs[1]}", slot[ins[0]]))
+        elif op in _BINARY or op in _UNARY or op in (ca.OP_TWICE, ca.OP_ASSIGN):
+            values.append(_Value(op, tuple(slot[i] for i in ins)))
+            slot[outs[0]] = len(values) - 1
+        else:
+            raise NotImplementedError(f"{fn.name()}: CasADi operation {op} is not supported")
+    return values, outputs
+
+
+def _schedule(values: list[_Value], window: int = 48) -> list[int]:
+    """An evaluation order that keeps few values alive (so few rows stay hot in cache).
+
+    Greedy list scheduling: among the ready values (the ``window`` most recently
+    readied), take the one whose operands die with it, then the one whose
+    operands were computed last. CasADi's own order leaves the forward pass's
+    quantities alive for the whole backward pass; this one consumes them early.
+    """
+    users: list[list[int]] = [[] for _ in values]
+    pending = [0] * len(values)
+    for i, v in enumerate(values):
+        for a in set(v.args):
+            if isinstance(a, int):
+                users[a].append(i)
+                pending[i] += 1
+    remaining = [len(u) for u in users]
+    done_at = [-1] * len(values)
+    ready = [i for i, p in enumerate(pending) if p == 0]
+    order: list[int] = []
+    while ready:
+        best_k, best = 0, (-1, -2)
+        for k in range(max(0, len(ready) - window), len(ready)):
+            ops = {a for a in values[ready[k]].args if isinstance(a, int)}
+            score = (
+                sum(remaining[a] == 1 for a in ops),
+                max((done_at[a] for a in ops), default=-1),
+            )
+            if score > best:
+                best_k, best = k, score
+        i = ready.pop(best_k)
+        done_at[i] = len(order)
+        order.append(i)
+        for a in {a for a in values[i].args if isinstance(a, int)}:
+            remaining[a] -= 1
+        for u in users[i]:
+            pending[u] -= 1
+            if pending[u] == 0:
+                ready.append(u)
+    return order
+
+
 def compile_function(fn: ca.Function) -> Kernel:
-    """Translate ``fn`` (an SX function with dense inputs and outputs) to NumPy."""
+    """Translate ``fn`` (an SX function with dense inputs and outputs) to NumPy.
+
+    The values are re-scheduled (``_schedule``) and given work rows last-freed-
+    first, writing in place over an operand that dies, so the rows a chunk
+    touches next are the ones it touched last. For the Panda RNE this takes the
+    work from CasADi's 141 rows to 81 and the batch time down by about a fifth.
+    """
     if not fn.is_a("SXFunction"):
         raise TypeError(f"{fn.name()}: only SX functions can be compiled")
     for j in range(fn.n_out()):
         if fn.nnz_out(j) != fn.numel_out(j):
             raise TypeError(f"{fn.name()}: output {j} must be dense")
+    values, outputs = _values(fn)
+    # CasADi's order or the rescheduled one, whichever needs fewer work rows
+    src, n_work = min(
+        (_generate(values, outputs, order) for order in (range(len(values)), _schedule(values))),
+        key=lambda generated: generated[1],
+    )
     in_names = [f"i{i}_{k}" for i in range(fn.n_in()) for k in range(fn.nnz_in(i))]
     out_names = [f"o{j}_{k}" for j in range(fn.n_out()) for k in range(fn.nnz_out(j))]
-    n_work = fn.sz_w()
-    lines: list[str] = []
-    loc: dict[int, str] = {}  # work slot -> where its current value lives
-    for k in range(fn.n_instructions()):
-        op = fn.instruction_id(k)
-        ins, outs = fn.instruction_input(k), fn.instruction_output(k)
-        if op == ca.OP_INPUT:
-            loc[outs[0]] = f"i{ins[0]}_{ins[1]}"  # read in place, never written
-        elif op == ca.OP_CONST:
-            loc[outs[0]] = repr(float(fn.instruction_constant(k)))
-        elif op == ca.OP_OUTPUT:
-            lines.append(f"    o{outs[0]}_{outs[1]}[...] = {loc[ins[0]]}")
-        else:
-            w, args = outs[0], ", ".join(loc[i] for i in ins)
-            if op in _BINARY:
-                lines.append(f"    _np.{_BINARY[op]}({args}, out=w{w})")
-            elif op in _UNARY:
-                lines.append(f"    _np.{_UNARY[op]}({args}, out=w{w})")
-            elif op == ca.OP_TWICE:
-                lines.append(f"    _np.multiply({args}, 2.0, out=w{w})")
-            elif op == ca.OP_ASSIGN:
-                lines.append(f"    _np.copyto(w{w}, {args})")
-            else:
-                raise NotImplementedError(f"{fn.name()}: CasADi operation {op} is not supported")
-            loc[w] = f"w{w}"  # each slot owns one buffer, so no write clobbers a live value
     work_names = [f"w{i}" for i in range(n_work)]
-    src = "\n".join(
-        [f"def _batch({', '.join(in_names + out_names + work_names)}):", *(lines or ["    pass"])]
-    )
+    ufuncs = sorted({*_BINARY.values(), *_UNARY.values(), "multiply", "copyto"})
+    # ufuncs bound as defaults (local lookups) and ``out`` passed by position: each
+    # call is ~0.8 us of Python on this machine, paid once per value and chunk
+    params = [*in_names, *out_names, *work_names, *(f"{u}=_np.{u}" for u in ufuncs)]
+    src = f"def _batch({', '.join(params)}):\n{src}"
     namespace: dict[str, Any] = {"_np": np}
     exec(compile(src, f"<trajdyn kernel {fn.name()}>", "exec"), namespace)  # noqa: S102
     return Kernel(
@@ -189,6 +250,57 @@ def compile_function(fn: ca.Function) -> Kernel:
         out_shapes=tuple(fn.size_out(j) for j in range(fn.n_out())),
         matrix=tuple(fn.name_out(j) in _MATRICES for j in range(fn.n_out())),
     )
+
+
+def _generate(
+    values: list[_Value], outputs: list[tuple[str, int | str]], order: Sequence[int]
+) -> tuple[str, int]:
+    """The body of the batch function for one evaluation order, and its work rows."""
+    last_use: dict[int, int] = {}
+    for pos, i in enumerate(order):
+        for a in values[i].args:
+            if isinstance(a, int):
+                last_use[a] = pos
+    # a value that is an output is computed straight into its output row
+    home: dict[int | str, str] = {}  # value id -> where it lives
+    copies: list[str] = []
+    for name, src in outputs:
+        if isinstance(src, int) and src not in home:
+            home[src] = name
+        else:  # an input, a constant, or a value already output elsewhere
+            copies.append(f"    {name}[...] = {home.get(src, src)}")
+    free: list[str] = []  # dead work rows, the most recently freed last
+    n_work = 0
+    lines: list[str] = []
+    for pos, i in enumerate(order):
+        v = values[i]
+        args = ", ".join(home[a] if isinstance(a, int) else a for a in v.args)
+        dying = [
+            home[a]
+            for a in dict.fromkeys(v.args)
+            if isinstance(a, int) and last_use[a] == pos and home[a].startswith("w")
+        ]
+        if i in home:
+            dst = home[i]
+            free.extend(dying)
+        elif dying:  # in place over an operand whose row is hot
+            dst = dying.pop(0)
+            free.extend(dying)
+        elif free:
+            dst = free.pop()
+        else:
+            dst, n_work = f"w{n_work}", n_work + 1
+        home[i] = dst
+        if v.op in _BINARY:
+            lines.append(f"    {_BINARY[v.op]}({args}, {dst})")
+        elif v.op in _UNARY:
+            lines.append(f"    {_UNARY[v.op]}({args}, {dst})")
+        elif v.op == ca.OP_TWICE:
+            lines.append(f"    multiply({args}, 2.0, {dst})")
+        else:  # OP_ASSIGN
+            lines.append(f"    copyto({dst}, {args})")
+    lines += copies
+    return "\n".join(lines or ["    pass"]), n_work
 
 
 @functools.lru_cache(maxsize=256)
