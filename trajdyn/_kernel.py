@@ -76,6 +76,8 @@ class Kernel:
     def __call__(self, inputs: Sequence[np.ndarray], chunk: int = CHUNK) -> list[np.ndarray]:
         """Evaluate on C-contiguous float arrays, (N, rows) per state or (rows,) shared."""
         N = inputs[0].shape[0]  # the first input is per state (q)
+        if N == 0:  # an empty batch: CasADi cannot map over zero states
+            return [np.empty((0, self.fn.nnz_out(j))) for j in range(self.fn.n_out())]
         if N < SMALL:
             return self._call_vm(inputs, N)
         outs = [np.empty((self.fn.nnz_out(j), N)) for j in range(self.fn.n_out())]
