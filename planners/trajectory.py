@@ -114,7 +114,10 @@ class Trajectory:
         times with its own coefficients, so one-sided values at breakpoints
         (where accelerations of a time-optimal profile jump) are both seen.
         Returns times (P * per_piece,) and a ``Sample`` of (P * per_piece, n);
-        with ``orders`` < 4 the higher derivatives are left as zeros.
+        with ``orders`` < 4 the higher derivatives are left as zeros. A velocity
+        that vanishes at a piece's end (a joint coming to rest or starting) keeps
+        the sign of the motion inside the piece, so sign-based Coulomb friction
+        sees the one-sided limit, not the sign of a round-off residue.
         """
         per_piece = max(2, int(per_piece))
         x = np.asarray(self.pp.x)
@@ -123,10 +126,10 @@ class Trajectory:
         tau = h[:, None] * theta[None, :]  # (P, k)
         c = np.asarray(self.pp.c)  # (deg+1, P, n), highest power first
         zero = np.zeros((tau.size, self.n))
-        out = [
-            _poly_eval(c, tau, order).reshape(-1, self.n) if order < orders else zero
-            for order in range(4)
-        ]
+        vals = _poly_eval_orders(c, tau, min(orders, 4))
+        if orders > 1 and per_piece > 2:
+            _one_sided_rest(vals[1])
+        out = [vals[order].reshape(-1, self.n) if order < orders else zero for order in range(4)]
         t = (x[:-1, None] + tau).reshape(-1)
         return t, Sample(*out)
 
@@ -234,12 +237,26 @@ class Trajectory:
         return np.asarray(self.pp.x, dtype=float)
 
 
-def _poly_eval(c: np.ndarray, tau: np.ndarray, order: int) -> np.ndarray:
-    """The ``order``-th derivative of PPoly pieces ``c`` (deg+1, P, n) at local times
-    ``tau`` (P, k): (P, k, n)."""
-    deg = c.shape[0] - 1
-    acc = np.zeros((*tau.shape, c.shape[2]))
-    for i in range(deg - order + 1):
-        power = deg - i
-        acc = acc * tau[..., None] + math.perm(power, order) * c[i][:, None, :]
-    return acc
+def _one_sided_rest(qd: np.ndarray) -> None:
+    """In place on (P, k, n) piece samples: end values below 1e-9 of the piece's peak
+    speed take the sign of their interior neighbour (0 where that is 0)."""
+    scale = 1e-9 * np.max(np.abs(qd), axis=1)  # (P, n)
+    for end, inner in ((0, 1), (-1, -2)):
+        v = qd[:, end, :]
+        tiny = np.abs(v) <= scale
+        v[tiny] = np.abs(v[tiny]) * np.sign(qd[:, inner, :][tiny])
+
+
+def _poly_eval_orders(c: np.ndarray, tau: np.ndarray, orders: int) -> list[np.ndarray]:
+    """Derivatives 0 .. ``orders`` - 1 of PPoly pieces ``c`` (deg+1, P, n) at local times
+    ``tau`` (P, k), each (P, k, n): one batched matrix product over the powers of tau."""
+    deg, (P, k), n = c.shape[0] - 1, tau.shape, c.shape[2]
+    powers = tau[..., None] ** np.arange(deg + 1)  # (P, k, deg+1)
+    a = c[::-1].transpose(1, 0, 2)  # (P, deg+1, n), coefficient of tau^m in row m
+    coef = np.zeros((P, deg + 1, orders, n))
+    for r in range(min(orders, deg + 1)):
+        m = np.arange(r, deg + 1)
+        perm = np.array([math.perm(int(j), r) for j in m], dtype=float)
+        coef[:, : deg + 1 - r, r, :] = a[:, m, :] * perm[None, :, None]
+    out = np.matmul(powers, coef.reshape(P, deg + 1, orders * n)).reshape(P, k, orders, n)
+    return [out[:, :, r, :] for r in range(orders)]
