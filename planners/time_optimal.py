@@ -50,6 +50,7 @@ from scipy.interpolate import PPoly
 from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
 import trajdyn
+from planners import reachability
 from planners.check import default_samples
 from planners.limits import InfeasibleError, Limits
 from planners.path import JointPath, as_ppoly, hermite_resample
@@ -177,7 +178,7 @@ def time_optimal(
     path_kind: str = "cubic",
     discretization: str = "interpolation",
     viscous_passes: int = 1,
-    solver: str = "seidel",
+    solver: str = "trajdyn",
     verify: bool = True,
 ) -> Trajectory:
     """The fastest motion along a path under joint velocity, acceleration and torque limits.
@@ -193,8 +194,12 @@ def time_optimal(
     ``path.path_interval``. ``sd_start``, ``sd_end``: path velocities ds/dt at
     the ends (joint velocity = p'(s) sd). ``discretization``: toppra's
     ``"interpolation"`` (default, both ends of each interval) or
-    ``"collocation"``. ``verify``: re-sample densely and slow the result down
-    just enough to hold every limit (see the module docstring).
+    ``"collocation"``. ``solver``: ``"trajdyn"`` (default: ``planners.reachability``,
+    both passes vectorised) or one of toppra's solver wrappers (``"seidel"``,
+    ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same constraints;
+    they agree to round-off (tests/test_planners_reach.py). ``verify``: re-sample
+    densely and slow the result down just enough to hold every limit (see the
+    module docstring).
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
     gridpoints, the path velocities, the toppra duration before verification,
@@ -207,6 +212,8 @@ def time_optimal(
         raise ValueError(f"limits: expected planners.Limits, got {type(limits).__name__}")
     if robot is None and limits.torque is not None:
         raise ValueError("robot: needed for torque limits")
+    if not isinstance(solver, str):
+        raise ValueError(f"solver: expected a name, got {solver!r}")
     if discretization not in _DISCRETIZATION:
         raise ValueError(f"discretization: expected one of {tuple(_DISCRETIZATION)}")
     for name, v in (("sd_start", sd_start), ("sd_end", sd_end)):
@@ -296,6 +303,10 @@ def _solve(
     solver: str,
 ) -> tuple[np.ndarray, list[float]]:
     """Path velocities at the gridpoints, (N + 1,), and the duration of each pass."""
+    if solver == "trajdyn":
+        return _solve_own(
+            path, gp, limits, coef, viscous, sd_start, sd_end, discretization, viscous_passes
+        )
     n = path.dof
     constraints: list = []
     vb = limits.bounds("velocity", n)
@@ -331,6 +342,74 @@ def _solve(
                 passes.append(_duration(gp, sd))
                 x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
                 sd = solve(_split_torque(gp, coef, lo, hi, x0, xmax, discretization))
+    passes.append(_duration(gp, sd))
+    return sd, passes
+
+
+def _solve_own(
+    path: Any,
+    gp: np.ndarray,
+    limits: Limits,
+    coef: dict | None,
+    viscous: bool,
+    sd_start: float,
+    sd_end: float,
+    discretization: str,
+    viscous_passes: int,
+) -> tuple[np.ndarray, list[float]]:
+    """``_solve`` with ``planners.reachability`` in place of toppra's per-stage LPs."""
+    n = path.dof
+    ps = coef["ps"] if coef is not None else path(gp, 1)
+    pss = coef["pss"] if coef is not None else path(gp, 2)
+    rows_a, rows_b, rows_lo, rows_hi = [], [], [], []
+    ab = limits.bounds("acceleration", n)
+    if ab is not None:  # qdd = p' u + p'' x
+        rows_a.append(ps)
+        rows_b.append(pss)
+        rows_lo.append(np.broadcast_to(ab[0], ps.shape))
+        rows_hi.append(np.broadcast_to(ab[1], ps.shape))
+    xmax = _xmax(ps, limits.bounds("velocity", n))
+    if xmax is None:
+        xmax = np.full(gp.size, np.inf)
+    tb = limits.bounds("torque", n)
+    interpolation = discretization == "interpolation"
+
+    def solve(x0: np.ndarray | None) -> np.ndarray:
+        a, b, lo, hi = list(rows_a), list(rows_b), list(rows_lo), list(rows_hi)
+        if coef is not None and tb is not None and x0 is None:  # one two-sided row per joint
+            a.append(coef["a"])
+            b.append(coef["b"])
+            lo.append(tb[0] - coef["c"])
+            hi.append(tb[1] - coef["c"])
+        elif coef is not None and tb is not None:  # viscous: upper and lower rows differ
+            tq = _split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization)
+            m = n
+            inf = np.full((gp.size, m), np.inf)
+            a += [tq.a[:, :m], tq.a[:, m:]]
+            b += [tq.b[:, :m], tq.b[:, m:]]
+            lo += [-inf, tb[0] - tq.c[:, m:]]
+            hi += [tb[1] - tq.c[:, :m], inf]
+        empty = [np.zeros((gp.size, 0))]
+        x, _ = reachability.solve(
+            gp,
+            np.concatenate(a or empty, axis=1),
+            np.concatenate(b or empty, axis=1),
+            np.concatenate(lo or empty, axis=1),
+            np.concatenate(hi or empty, axis=1),
+            xmax,
+            sd_start**2,
+            sd_end**2,
+            interpolation=interpolation,
+        )
+        return np.sqrt(np.maximum(x, 0.0))
+
+    passes = []
+    sd = solve(None)
+    if viscous and coef is not None and tb is not None:
+        for _ in range(max(1, int(viscous_passes))):
+            passes.append(_duration(gp, sd))
+            x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
+            sd = solve(x0)
     passes.append(_duration(gp, sd))
     return sd, passes
 
@@ -544,32 +623,41 @@ def measure(
         if b is None:
             continue
         v = smp.qd if kind == "velocity" else smp.qdd
-        r = float(np.max(np.maximum(v / b[1], v / b[0])))
+        r = _peak(v, b)
         peaks[kind] = r
         k = max(k, (r / target) ** (1.0 / power))
     tb = limits.bounds("torque", n)
     if tb is not None:
         tau = trajdyn.rne(robot, smp.q, smp.qd, smp.qdd)
-        static = trajdyn.gravload(robot, smp.q) + trajdyn.friction(robot, smp.qd)
-        dyn = tau - static
+        peaks["torque"] = _peak(tau, tb)
         lo, hi = tb[0] * target, tb[1] * target
+        # only samples beyond the target can need k > 1: split those into static + dynamic
+        if peaks["torque"] > target:
+            rows = np.flatnonzero(np.any((tau > hi) | (tau < lo), axis=1))
+        else:
+            rows = np.zeros(0, dtype=int)
+        t_over, tau = t[rows], tau[rows]
+        q, qd = smp.q[rows], smp.qd[rows]
+        static = trajdyn.gravload(robot, q) + trajdyn.friction(robot, qd)
+        dyn = tau - static
         bad = (static >= hi) | (static <= lo)
         if np.any(bad):
             i, j = np.argwhere(bad)[0]
             raise InfeasibleError(
                 f"torque: joint {j} needs {static[i, j]:.6g} N m against gravity and friction "
-                f"at t = {t[i]:.6g} s on the path; its limit is {tb[1][j]:.6g} N m",
+                f"at t = {t_over[i]:.6g} s on the path; its limit is {tb[1][j]:.6g} N m",
                 limit="torque",
                 joint=int(j),
-                where=float(t[i]),
+                where=float(t_over[i]),
             )
         need = np.where(dyn > 0, dyn / (hi - static), np.where(dyn < 0, dyn / (lo - static), 0.0))
-        peaks["torque"] = float(np.max(np.maximum(tau / tb[1], tau / tb[0])))
-        k = max(k, float(np.sqrt(np.max(need))))
+        k = max(k, float(np.sqrt(np.max(need, initial=0.0))))
     if robot is not None:
         ql = np.asarray(robot.qlim, dtype=float)
-        out = (smp.q < ql[:, 0] - 1e-9) | (smp.q > ql[:, 1] + 1e-9)
-        if np.any(out):
+        if np.any(smp.q.min(axis=0) < ql[:, 0] - 1e-9) or np.any(
+            smp.q.max(axis=0) > ql[:, 1] + 1e-9
+        ):
+            out = (smp.q < ql[:, 0] - 1e-9) | (smp.q > ql[:, 1] + 1e-9)
             i, j = np.argwhere(out)[0]
             raise InfeasibleError(
                 f"position: joint {j} reaches {smp.q[i, j]:.6g} at t = {t[i]:.6g} s, outside "
@@ -579,3 +667,9 @@ def measure(
                 where=float(t[i]),
             )
     return k, peaks
+
+
+def _peak(v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> float:
+    """max over samples and joints of v / upper and v / lower (utilisation), (T, n) in."""
+    lo, hi = bounds
+    return float(max((v * (1.0 / hi)).max(), (v * (1.0 / lo)).max()))

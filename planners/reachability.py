@@ -1,0 +1,322 @@
+"""TOPP-RA's two passes (Pham & Pham 2018) over all gridpoints at once, in NumPy.
+
+The problem in the path variables x = sd^2 (squared path velocity) and u = sdd
+(path acceleration, constant over each grid interval): at each gridpoint i
+linear rows ``lo <= a u + b x <= hi`` (joint torque and acceleration; the
+caller folds constant terms into lo and hi) and ``0 <= x <= xmax`` (joint
+velocity), with x_{i+1} = x_i + 2 ds_i u_i.
+
+Stage i constrains (u_i, x_i). Each row gives a bound on u linear in x, so
+the stage's feasible set is a polygon; eliminating u (Fourier-Motzkin)
+turns it into an interval of x. Two kinds of pairs arise:
+
+- stage row against stage row: independent of the neighbours, computed for
+  every stage at once as one (N, m, m) array operation;
+- stage row against the next controllable set [L, H] (x_i + 2 ds u in it):
+  bounds on x_i that are linear in L or H, evaluated stage by stage in the
+  backward pass, ~2m scalar lines per stage.
+
+The backward pass gives the controllable sets K_i (from the end state), the
+forward pass takes the largest u at each stage that stays in K_{i+1}: the
+time-optimal profile for this discretization, as toppra's ``TOPPRA``
+computes it with an LP per stage and pass (``tests/test_planners_reach.py``
+compares the two). With ``interpolation`` the rows at gridpoint i+1 join
+stage i, evaluated at x_{i+1} = x + 2 ds u (toppra's interpolation
+discretization); otherwise only gridpoint i's rows (collocation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planners.limits import InfeasibleError
+
+_TOL = 1e-9  # relative slack accepted when a set's bounds cross by round-off
+
+
+def solve(
+    gridpoints: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    xmax: np.ndarray,
+    x_start: float,
+    x_end: float,
+    *,
+    interpolation: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The greedy (time-optimal) x = sd^2 at every gridpoint, (N + 1,), and the
+    controllable sets K (N + 1, 2).
+
+    ``gridpoints``: (N + 1,) increasing path positions. ``a``, ``b``, ``lo``,
+    ``hi``: (N + 1, m) rows ``lo <= a u + b x <= hi`` at each gridpoint (infinite
+    bounds allowed). ``xmax``: (N + 1,) upper bound of x (``inf`` for none).
+    ``x_start``, ``x_end``: the squared path velocities at the ends. Raises
+    ``InfeasibleError`` naming the gridpoint where no path velocity works.
+    """
+    gp = np.asarray(gridpoints, dtype=float)
+    N = gp.size - 1
+    if a.shape[1] == 0:  # velocity limits only: one row that never binds keeps shapes simple
+        a, b = np.ones((N + 1, 1)), np.zeros((N + 1, 1))
+        lo, hi = np.full((N + 1, 1), -np.inf), np.full((N + 1, 1), np.inf)
+    d = 2.0 * np.diff(gp)[:, None]  # (N, 1): x_{i+1} = x_i + d u_i
+    if interpolation:
+        A = np.concatenate([a[:-1], a[1:] + d * b[1:]], axis=1)
+        B = np.concatenate([b[:-1], b[1:]], axis=1)
+        LO = np.concatenate([lo[:-1], lo[1:]], axis=1)
+        HI = np.concatenate([hi[:-1], hi[1:]], axis=1)
+    else:
+        A, B, LO, HI = a[:-1], b[:-1], lo[:-1], hi[:-1]
+    P, Q, R, S = _u_lines(A, B, LO, HI)
+    xlo, xhi = _stage_intervals(A, B, LO, HI, (P, Q, R, S), xmax[:-1])
+    # Against K_{i+1} = [L, H]: lower u-line k needs alpha_k x <= H - d R_k and
+    # upper u-line j needs gamma_j x >= L - d P_j (alpha = 1 + d S, gamma = 1 + d Q),
+    # i.e. x-bounds linear in H or L. alpha, gamma > 0 is the usual case; lines
+    # steeper than 1 / d flip the inequality.
+    alpha, gamma = 1.0 + d * S, 1.0 + d * Q
+    act_r, act_p = np.isfinite(R), np.isfinite(P)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ia, ig = 1.0 / alpha, 1.0 / gamma
+        ca, cg = -d * R * ia, -d * P * ig  # x <=> H ia + ca, x <=> L ig + cg
+    # x <= H ia + ca (alpha > 0): pruned to the lines that can bind for H in [0, xhi_{i+1}]
+    reach = np.append(xhi[1:], x_end)
+    h_up = _Envelope(
+        np.where(act_r & (alpha > 0), ia, 0.0),
+        np.where(act_r & (alpha > 0), ca, np.inf),
+        np.zeros(N),
+        reach,
+    )
+    # x >= L ig + cg (gamma > 0): L = 0 almost everywhere when the motion ends at rest
+    l_mask = act_p & (gamma > 0)
+    l_dn: _Lines | None = None  # built when first needed (L > 0)
+    l_dn0 = np.max(np.where(l_mask, cg, -np.inf), axis=1, initial=-np.inf).tolist()
+    h_dn = _Lines(ia, ca, act_r & (alpha < 0))  # x >= H ia + ca
+    l_up = _Lines(ig, cg, act_p & (gamma < 0))  # x <= L ig + cg
+    # alpha = 0 or gamma = 0 exactly: no x in the stage unless H >= d R or L <= d P
+    need_h = _Lines(np.zeros_like(R), d * R, act_r & (alpha == 0))
+    need_l = _Lines(np.zeros_like(P), d * P, act_p & (gamma == 0))
+    xlo_l, xhi_l = xlo.tolist(), xhi.tolist()
+
+    if not (x_end <= xmax[-1] * (1 + _TOL) + _TOL):
+        raise InfeasibleError(
+            f"sd_end: path velocity {np.sqrt(x_end):.6g} exceeds the velocity limit at the end "
+            f"(at most {np.sqrt(xmax[-1]):.6g})",
+            limit="velocity",
+            where=float(gp[-1]),
+        )
+    rare = set(
+        np.flatnonzero(
+            (act_r & (alpha <= 0)).any(axis=1) | (act_p & (gamma <= 0)).any(axis=1)
+        ).tolist()
+    )
+    hs, hc, ho = h_up.s, h_up.c, h_up.offsets
+    L = H = float(x_end)
+    K = [[L, H] for _ in range(N + 1)]
+    for i in range(N - 1, -1, -1):
+        hi_i = xhi_l[i]
+        for k in range(ho[i], ho[i + 1]):  # h_up.min_at, inlined: the hot loop
+            v = H * hs[k] + hc[k]
+            if v < hi_i:
+                hi_i = v
+        lo_i = xlo_l[i]
+        if L == 0.0:
+            v = l_dn0[i]
+        else:
+            l_dn = l_dn or _Lines(ig, cg, l_mask)
+            v = l_dn.max_at(i, L)
+        if v > lo_i:
+            lo_i = v
+        if i in rare:
+            lo_i = max(lo_i, h_dn.max_at(i, H))
+            hi_i = min(hi_i, l_up.min_at(i, L))
+            if need_h.max_at(i, 0.0) > H or need_l.min_at(i, 0.0) < L:
+                hi_i = -np.inf
+        if lo_i > hi_i:
+            if lo_i - hi_i > _TOL * max(1.0, abs(hi_i)):
+                raise _empty(gp, i, N, x_end)
+            lo_i = hi_i
+        L, H = max(lo_i, 0.0), hi_i
+        K[i] = [L, H]
+    x0 = float(x_start)
+    if not (K[0][0] * (1 - _TOL) - _TOL <= x0 <= K[0][1] * (1 + _TOL) + _TOL):
+        raise InfeasibleError(
+            f"sd_start: path velocity {np.sqrt(x0):.6g} at s = {gp[0]:.6g} cannot be brought "
+            f"to the end within the limits (at most {np.sqrt(max(K[0][1], 0.0)):.6g})",
+            limit="sd_start",
+            where=float(gp[0]),
+        )
+    # forward: the largest u the stage allows that keeps x_{i+1} in K_{i+1}
+    Ka = np.asarray(K)
+    u_up = _Envelope(Q, P, Ka[:-1, 0], Ka[:-1, 1])  # u <= min over x Q + P
+    dl = d[:, 0].tolist()
+    x = [0.0] * (N + 1)
+    xi = min(max(x0, K[0][0]), K[0][1])
+    x[0] = xi
+    us, uc, uo = u_up.s, u_up.c, u_up.offsets
+    for i in range(N):
+        lo_n, hi_n = K[i + 1]
+        u = (hi_n - xi) / dl[i]
+        for k in range(uo[i], uo[i + 1]):  # u_up.min_at, inlined
+            v = xi * us[k] + uc[k]
+            if v < u:
+                u = v
+        xn = xi + dl[i] * u
+        xi = lo_n if xn < lo_n else (hi_n if xn > hi_n else xn)
+        x[i + 1] = xi
+    return np.asarray(x), Ka
+
+
+class _Lines:
+    """Per row i of (N, m) arrays, the lines y = s h + c where ``mask``, flattened."""
+
+    def __init__(self, s: np.ndarray, c: np.ndarray, mask: np.ndarray) -> None:
+        self.s = s[mask].tolist()
+        self.c = c[mask].tolist()
+        self.offsets = np.concatenate([[0], np.cumsum(mask.sum(axis=1))]).tolist()
+
+    def min_at(self, i: int, h: float) -> float:
+        """min over row i's lines at h (inf if it has none)."""
+        best = np.inf
+        s, c = self.s, self.c
+        for k in range(self.offsets[i], self.offsets[i + 1]):
+            v = h * s[k] + c[k]
+            if v < best:
+                best = v
+        return best
+
+    def max_at(self, i: int, h: float) -> float:
+        """max over row i's lines at h (-inf if it has none)."""
+        best = -np.inf
+        s, c = self.s, self.c
+        for k in range(self.offsets[i], self.offsets[i + 1]):
+            v = h * s[k] + c[k]
+            if v > best:
+                best = v
+        return best
+
+
+class _Envelope(_Lines):
+    """The lines y = s h + c of each row (N, m) that can be the minimum for some h in
+    [h0, h1] (per row), flattened as in ``_Lines``. Inactive lines: c = inf, s finite.
+
+    Exact pruning in O(N m): the minimum is at most min(line j0, line j1), the
+    minimisers at h0 and h1, so only lines below that somewhere on the interval
+    can be the minimum; line k minus min(j0, j1) is convex, so it is lowest at
+    h0, h1 or where j0 and j1 cross, and three evaluations decide. Usually 1 to
+    3 of ~2m lines remain, which keeps the per-stage Python loops short.
+    """
+
+    def __init__(self, s: np.ndarray, c: np.ndarray, h0: np.ndarray, h1: np.ndarray) -> None:
+        h0 = np.asarray(h0, dtype=float)
+        h1 = np.maximum(np.asarray(h1, dtype=float), h0)
+        bounded = np.isfinite(h0) & np.isfinite(h1)
+        h0, h1 = np.where(bounded, h0, 0.0), np.where(bounded, h1, 0.0)
+        rows = np.arange(s.shape[0])
+        v0 = c + s * h0[:, None]
+        v1 = c + s * h1[:, None]
+        j0, j1 = np.argmin(v0, axis=1), np.argmin(v1, axis=1)
+        s0, c0, s1, c1 = s[rows, j0], c[rows, j0], s[rows, j1], c[rows, j1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross = np.where(s0 != s1, (c1 - c0) / (s0 - s1), h0)
+        cross = np.clip(np.nan_to_num(cross, nan=0.0), h0, h1)
+        keep = np.zeros(s.shape, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            for h, m in ((h0, v0[rows, j0]), (h1, v1[rows, j1]), (cross, c0 + s0 * cross)):
+                keep |= c + s * h[:, None] <= (m + 1e-12 * (np.abs(m) + 1.0))[:, None]
+        keep[~bounded] = True
+        super().__init__(s, c, keep & np.isfinite(c))
+
+
+def _u_lines(
+    A: np.ndarray, B: np.ndarray, LO: np.ndarray, HI: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each row as u <= P + Q x (upper) and u >= R + S x (lower); inactive: P = inf, R = -inf.
+
+    Rows with a = 0 bound x alone (``_stage_intervals``) and give no u-line.
+    """
+    pos, neg = A > 0, A < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(pos | neg, 1.0 / np.where(pos | neg, A, 1.0), 0.0)
+        slope = -B * inv
+        P = np.where(pos, HI * inv, np.where(neg, LO * inv, np.inf))
+        R = np.where(pos, LO * inv, np.where(neg, HI * inv, -np.inf))
+    P = np.where(np.isnan(P), np.inf, P)
+    R = np.where(np.isnan(R), -np.inf, R)
+    Q = np.where(np.isfinite(P), slope, 0.0)
+    S = np.where(np.isfinite(R), slope, 0.0)
+    return P, Q, R, S
+
+
+def _stage_intervals(
+    A: np.ndarray,
+    B: np.ndarray,
+    LO: np.ndarray,
+    HI: np.ndarray,
+    lines: tuple[np.ndarray, ...],
+    xmax: np.ndarray,
+    x_cap: float = 1e12,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The x interval of each stage's polygon (u eliminated), (N,) each; lo > hi if empty.
+
+    g(x) = min_j (P_j + Q_j x) - max_k (R_k + S_k x) is concave and piecewise
+    linear, and the interval is where g >= 0. Newton's method from the right end
+    (the velocity limit, or ``x_cap`` where there is none) and from x = 0 on
+    all stages at once: each step intersects the two active lines, which bound
+    g from above, so the iterates move monotonically onto the interval's ends
+    and stop after at most one step per line.
+    """
+    P, Q, R, S = lines
+    xlo = np.zeros(A.shape[0])
+    xhi = np.minimum(np.asarray(xmax, dtype=float), x_cap)
+    only_x = A == 0  # rows that bound x alone: lo <= b x <= hi
+    if np.any(only_x):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            up = np.where(B > 0, HI / B, np.where(B < 0, LO / B, np.inf))
+            dn = np.where(B > 0, LO / B, np.where(B < 0, HI / B, -np.inf))
+        empty = only_x & (B == 0) & ((LO > 0) | (HI < 0))
+        xhi = np.minimum(xhi, np.min(np.where(only_x & ~empty, up, np.inf), axis=1))
+        xhi = np.where(empty.any(axis=1), -np.inf, xhi)
+        xlo = np.maximum(xlo, np.max(np.where(only_x & ~empty, dn, -np.inf), axis=1))
+    return _newton_end(P, Q, R, S, xlo, 1.0), _newton_end(P, Q, R, S, xhi, -1.0)
+
+
+def _newton_end(
+    P: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray, x: np.ndarray, side: float
+) -> np.ndarray:
+    """Move each x (N,) towards ``side`` (+1 up, -1 down) onto the nearest root of g.
+
+    A stage whose g stays negative all the way comes back as -inf (upper end) or
+    +inf (lower end): empty.
+    """
+    x = x.copy()
+    rows = np.arange(x.size)
+    todo = np.isfinite(x)
+    for _ in range(P.shape[1] + R.shape[1] + 2):
+        idx = rows[todo]
+        if idx.size == 0:
+            break
+        xi = x[idx]
+        up = P[idx] + Q[idx] * xi[:, None]
+        dn = R[idx] + S[idx] * xi[:, None]
+        j, k = np.argmin(up, axis=1), np.argmax(dn, axis=1)
+        g = up[np.arange(idx.size), j] - dn[np.arange(idx.size), k]
+        scale = np.maximum(1.0, np.abs(up[np.arange(idx.size), j]))
+        ok = g >= -_TOL * scale
+        slope = Q[idx, j] - S[idx, k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = -g / slope
+        # the root lies in the direction of travel only if the tangent slopes that way
+        moving = ~ok & (slope * side > 0) & np.isfinite(step)
+        x[idx[~ok & ~moving]] = np.inf * side
+        x[idx[moving]] = xi[moving] + step[moving]
+        todo[idx[~moving]] = False
+    return x
+
+
+def _empty(gp: np.ndarray, i: int, N: int, x_end: float) -> InfeasibleError:
+    return InfeasibleError(
+        f"no path velocity satisfies the limits at s = {gp[i]:.6g} (gridpoint {i}) "
+        f"that can reach the end with sd_end = {np.sqrt(x_end):.6g}",
+        where=float(gp[i]),
+    )

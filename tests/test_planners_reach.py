@@ -1,0 +1,137 @@
+"""planners.reachability (our TOPP-RA passes) against toppra's TOPPRA and brute force."""
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from planners import InfeasibleError, JointPath, Limits, reachability, time_optimal
+from planners.reachability import _Envelope, _stage_intervals, _u_lines
+from trajdyn import models
+
+W_PUMA = np.array(
+    [
+        [0.0, 0.3, -0.5, 0.0, 0.2, 0.0],
+        [0.8, 0.9, -1.2, 0.5, -0.4, 1.0],
+        [1.5, 0.2, -0.3, -0.6, 0.6, 2.0],
+    ]
+)
+TAU = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])
+
+
+def _both(robot, path, lim, **kw):
+    """(ours, toppra's) sd at the gridpoints and the durations before verification."""
+    out = []
+    for solver in ("trajdyn", "seidel"):
+        tr = time_optimal(robot, path, lim, solver=solver, verify=False, **kw)
+        out.append((np.array(tr.info["sd"]), tr.info["toppra_duration"]))
+    return out
+
+
+@pytest.mark.parametrize(
+    "name, kw",
+    [
+        ("puma_frictionless", dict(discretization="interpolation")),
+        ("puma_frictionless", dict(discretization="collocation")),
+        ("puma_friction", dict(discretization="interpolation")),  # viscous: two passes
+        ("panda", dict(discretization="interpolation")),
+        ("puma_frictionless", dict(sd_start=0.4, sd_end=0.3)),
+    ],
+)
+def test_same_profile_as_toppra(name, kw):
+    robot = {
+        "puma_frictionless": models.puma560().without_friction(),
+        "puma_friction": models.puma560(),
+        "panda": models.panda(),
+    }[name]
+    if name == "panda":
+        W = np.array(
+            [[0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.5], [0.6, 0.2, -0.4, -1.5, 0.5, 2.0, -0.5]]
+        )
+        lim = Limits.from_robot(robot, acceleration=np.full(7, 40.0))
+    else:
+        W = W_PUMA
+        lim = Limits(velocity=np.full(6, 4.0), acceleration=np.full(6, 60.0), torque=TAU)
+    (sd, T), (sd_ref, T_ref) = _both(robot, JointPath(W), lim, gridpoints=120, **kw)
+    # toppra's seidel LP works to ~1e-7 in sd; the durations agree to 1e-6 relative
+    assert abs(T / T_ref - 1) < 1e-6
+    np.testing.assert_allclose(sd, sd_ref, rtol=0, atol=1e-5 * sd_ref.max())
+
+
+def test_velocity_limit_only_and_no_torque_robot():
+    lim = Limits(velocity=np.full(6, 2.0))
+    (sd, T), (sd_ref, T_ref) = _both(None, JointPath(W_PUMA), lim, gridpoints=60)
+    assert abs(T / T_ref - 1) < 1e-6
+    np.testing.assert_allclose(sd, sd_ref, atol=1e-6)
+
+
+def test_infeasible_start_velocity_names_it():
+    lim = Limits(velocity=np.full(6, 4.0), acceleration=np.full(6, 60.0), torque=TAU)
+    r = models.puma560().without_friction()
+    with pytest.raises(InfeasibleError) as e:
+        time_optimal(r, W_PUMA, lim, gridpoints=60, sd_start=50.0)
+    assert e.value.limit == "sd_start" and "sd_start" in str(e.value)
+    with pytest.raises(InfeasibleError, match="sd_end"):
+        time_optimal(r, W_PUMA, lim, gridpoints=60, sd_end=50.0)
+
+
+def test_a_stage_no_velocity_can_cross_is_reported_with_its_gridpoint():
+    # |u| <= 1 everywhere; at gridpoint 4 a row on x alone: 0.5 <= x <= 2
+    N = 10
+    gp = np.linspace(0, 1, N + 1)
+    a, b = np.ones((N + 1, 1)), np.zeros((N + 1, 1))
+    lo, hi = np.full((N + 1, 1), -1.0), np.full((N + 1, 1), 1.0)
+    a[4], b[4], lo[4], hi[4] = 0.0, 1.0, 0.5, 2.0
+    x, _ = reachability.solve(gp, a, b, lo, hi, np.full(N + 1, 10.0), 0.0, 0.0)
+    assert x[4] >= 0.5 - 1e-12 and np.all(np.abs(np.diff(x) / (2 * np.diff(gp))) <= 1 + 1e-9)
+    with pytest.raises(InfeasibleError, match="gridpoint 4"):  # the velocity limit forbids it
+        xmax = np.full(N + 1, 10.0)
+        xmax[4] = 0.4
+        reachability.solve(gp, a, b, lo, hi, xmax, 0.0, 0.0)
+
+
+def test_stage_intervals_match_a_linear_program():
+    """Each stage's x interval (u eliminated by Newton steps) against scipy's LP."""
+    rng = np.random.default_rng(3)
+    N, m = 40, 6
+    A = rng.normal(size=(N, m))
+    A[rng.random((N, m)) < 0.1] = 0.0  # rows bounding x alone
+    B = rng.normal(size=(N, m))
+    LO = -rng.uniform(0.5, 2.0, (N, m))
+    HI = rng.uniform(0.5, 2.0, (N, m))
+    LO[rng.random((N, m)) < 0.2] = -np.inf
+    xmax = rng.uniform(1.0, 5.0, N)
+    lines = _u_lines(A, B, LO, HI)
+    xlo, xhi = _stage_intervals(A, B, LO, HI, lines, xmax)
+    for i in range(N):
+        # variables (u, x): lo <= a u + b x <= hi, 0 <= x <= xmax
+        G = np.vstack([np.stack([A[i], B[i]], 1), -np.stack([A[i], B[i]], 1)])
+        h = np.concatenate([HI[i], -LO[i]])
+        keep = np.isfinite(h)
+        res = [
+            linprog([0, sign], A_ub=G[keep], b_ub=h[keep], bounds=[(None, None), (0, xmax[i])])
+            for sign in (1.0, -1.0)
+        ]
+        if res[0].status == 2:  # infeasible
+            assert xlo[i] > xhi[i]
+            continue
+        assert res[0].status == 0 and res[1].status == 0
+        assert xlo[i] == pytest.approx(res[0].fun, abs=1e-7)
+        assert xhi[i] == pytest.approx(-res[1].fun, abs=1e-7)
+
+
+def test_envelope_pruning_keeps_the_minimum():
+    rng = np.random.default_rng(5)
+    N, m = 200, 12
+    s = rng.normal(size=(N, m))
+    s[:, :4] = 1.0 + 1e-3 * rng.normal(size=(N, 4))  # nearly parallel, as in the passes
+    c = rng.normal(size=(N, m))
+    c[rng.random((N, m)) < 0.2] = np.inf  # inactive lines
+    h0 = rng.uniform(-1, 0, N)
+    h1 = h0 + rng.uniform(0, 3, N)
+    env = _Envelope(s, c, h0, h1)
+    kept = np.diff(env.offsets)
+    assert kept.mean() < m / 2  # it prunes
+    for i in range(N):
+        for h in np.linspace(h0[i], h1[i], 25):
+            ref = np.min(np.where(np.isfinite(c[i]), c[i] + s[i] * h, np.inf))
+            assert env.min_at(i, h) == pytest.approx(ref, rel=1e-9, abs=1e-9)
