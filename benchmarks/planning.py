@@ -42,6 +42,7 @@ import numpy as np
 
 from planners import InfeasibleError, JointPath, Limits, jerk_limited, optimal, time_optimal
 from planners.optimal import ConvergenceError
+from planners.time_optimal import make_gridpoints
 from trajdyn.models import panda, puma560, ur5
 
 GRIDPOINTS = (100, 400, 1000)
@@ -146,6 +147,19 @@ def _best(f: Callable[[], Any], repeats: int) -> tuple[float, Any]:
     return best, out
 
 
+def _interleaved(fs: list[Callable[[], Any]], repeats: int) -> list[tuple[float, Any]]:
+    """Best-of-``repeats`` time and last result of each function, the repeats interleaved
+    (each repeat runs every function once), so a change in the shared machine's
+    speed hits all of them alike."""
+    best = [(float("inf"), None)] * len(fs)
+    for _ in range(repeats):
+        for k, f in enumerate(fs):
+            t0 = time.perf_counter()
+            out = f()
+            best[k] = (min(best[k][0], time.perf_counter() - t0), out)
+    return best
+
+
 def run(
     quick: bool = False,
     gridpoints: tuple[int, ...] | None = None,
@@ -168,11 +182,13 @@ def run(
         for N in gridpoints:
             if progress:
                 progress(f"time_optimal {name} gridpoints={N}")
-            t_ours, tr = _best(lambda: time_optimal(robot, path, lim, gridpoints=N), repeats)  # noqa: B023
-            gp = np.array(tr.info["gridpoints"])
-            t_peer, ref = _best(lambda: toppra_standard(robot, path, gp, lim), repeats)  # noqa: B023
-            t_rne, _ = _best(
-                lambda: toppra_standard(robot, path, gp, lim, "trajdyn"),  # noqa: B023
+            gp = make_gridpoints(path, N)
+            (t_ours, tr), (t_peer, ref), (t_rne, _) = _interleaved(
+                [
+                    lambda: time_optimal(robot, path, lim, gridpoints=gp),  # noqa: B023
+                    lambda: toppra_standard(robot, path, gp, lim),  # noqa: B023
+                    lambda: toppra_standard(robot, path, gp, lim, "trajdyn"),  # noqa: B023
+                ],
                 repeats,
             )
             out["time_optimal"].append(
