@@ -84,7 +84,7 @@ class Kernel:
         # one (strided) column view per input variable, read in place: cheaper than
         # transposing the inputs first (measured); shared inputs become scalars
         cols = [
-            list(a.tolist()) if sh else [a[:, j] for j in range(a.shape[1])]
+            [np.array(v) for v in a.tolist()] if sh else [a[:, j] for j in range(a.shape[1])]
             for a, sh in zip(inputs, self.shared, strict=True)
         ]
         C = min(chunk, N)
@@ -152,8 +152,12 @@ class _Value:
     args: tuple[int | str, ...]  # value ids, or source text of inputs and constants
 
 
-def _values(fn: ca.Function) -> tuple[list[_Value], list[tuple[str, int | str]]]:
-    """CasADi's instructions renamed to single-assignment values, plus the outputs."""
+def _values(
+    fn: ca.Function,
+) -> tuple[list[_Value], list[tuple[str, int | str]], list[float]]:
+    """CasADi's instructions renamed to single-assignment values, the outputs, and the
+    constants (named ``k0``, ``k1``, ... in the values)."""
+    constants: dict[str, int] = {}
     values: list[_Value] = []
     outputs: list[tuple[str, int | str]] = []  # (output name, value id or source)
     slot: dict[int, int | str] = {}  # CasADi work slot -> what it holds now
@@ -163,7 +167,8 @@ def _values(fn: ca.Function) -> tuple[list[_Value], list[tuple[str, int | str]]]
         if op == ca.OP_INPUT:
             slot[outs[0]] = f"i{ins[0]}_{ins[1]}"  # read in place, never written
         elif op == ca.OP_CONST:
-            slot[outs[0]] = repr(float(fn.instruction_constant(k)))
+            c = repr(float(fn.instruction_constant(k)))  # keyed by repr: -0.0 is not 0.0
+            slot[outs[0]] = f"k{constants.setdefault(c, len(constants))}"
         elif op == ca.OP_OUTPUT:
             outputs.append((f"o{outs[0]}_{outs[1]}", slot[ins[0]]))
         elif op in _BINARY or op in _UNARY or op in (ca.OP_TWICE, ca.OP_ASSIGN):
@@ -171,7 +176,7 @@ def _values(fn: ca.Function) -> tuple[list[_Value], list[tuple[str, int | str]]]
             slot[outs[0]] = len(values) - 1
         else:
             raise NotImplementedError(f"{fn.name()}: CasADi operation {op} is not supported")
-    return values, outputs
+    return values, outputs, [float(c) for c in constants]
 
 
 def _schedule(values: list[_Value], window: int = 48) -> list[int]:
@@ -228,7 +233,7 @@ def compile_function(fn: ca.Function) -> Kernel:
     for j in range(fn.n_out()):
         if fn.nnz_out(j) != fn.numel_out(j):
             raise TypeError(f"{fn.name()}: output {j} must be dense")
-    values, outputs = _values(fn)
+    values, outputs, constants = _values(fn)
     # CasADi's order or the rescheduled one, whichever needs fewer work rows
     src, n_work = min(
         (_generate(values, outputs, order) for order in (range(len(values)), _schedule(values))),
@@ -240,9 +245,16 @@ def compile_function(fn: ca.Function) -> Kernel:
     ufuncs = sorted({*_BINARY.values(), *_UNARY.values(), "multiply", "copyto"})
     # ufuncs bound as defaults (local lookups) and ``out`` passed by position: each
     # call is ~0.8 us of Python on this machine, paid once per value and chunk
-    params = [*in_names, *out_names, *work_names, *(f"{u}=_np.{u}" for u in ufuncs)]
+    # constants as 0-d arrays, also defaults: a ufunc takes one ~0.35 us faster than a float
+    params = [
+        *in_names,
+        *out_names,
+        *work_names,
+        *(f"{u}=_np.{u}" for u in ufuncs),
+        *(f"k{i}=_K[{i}]" for i in range(len(constants))),
+    ]
     src = f"def _batch({', '.join(params)}):\n{src}"
-    namespace: dict[str, Any] = {"_np": np}
+    namespace: dict[str, Any] = {"_np": np, "_K": [np.array(c) for c in constants]}
     exec(compile(src, f"<trajdyn kernel {fn.name()}>", "exec"), namespace)  # noqa: S102
     return Kernel(
         fn=fn,
