@@ -101,24 +101,14 @@ class TorqueCoefficients(tc.LinearConstraint):
 def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
     """a, b, c, beta (N + 1, n) of the torque along ``path`` at ``gridpoints`` (see module doc).
 
-    Four batched trajdyn calls: the frictionless, gravity-free RNE for a and b
-    (one call over 2(N + 1) states), ``gravload`` and ``friction``.
+    Two batched trajdyn calls: ``path_torque`` (a, b and gravity from one
+    kernel) and ``friction`` at p' and 2 p' (viscous and Coulomb apart).
     """
     p, ps, pss = path(gridpoints, 0), path(gridpoints, 1), path(gridpoints, 2)
     N1 = p.shape[0]
-    bare = robot.without_friction()
-    zero = np.zeros_like(p)
-    ab = trajdyn.rne(
-        bare,
-        np.concatenate([p, p]),
-        np.concatenate([zero, ps]),
-        np.concatenate([ps, pss]),
-        gravity=np.zeros(3),
-    )
-    a, b = ab[:N1], ab[N1:]
-    G = trajdyn.gravload(robot, p)
-    F1 = trajdyn.friction(robot, ps)
-    F2 = trajdyn.friction(robot, 2.0 * ps)
+    a, b, G = trajdyn.path_torque(robot, p, ps, pss)
+    F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
+    F1, F2 = F[:N1], F[N1:]
     beta = F2 - F1  # B p'
     coulomb = F1 - beta
     return {"p": p, "ps": ps, "pss": pss, "a": a, "b": b, "c": G + coulomb, "beta": beta}

@@ -5,7 +5,17 @@ them, named as in the Robotics Toolbox the textbook uses. Every numeric
 function takes one state ``(n,)`` or a batch ``(N, n)``.
 """
 
-from trajdyn.dynamics import accel, coriolis, energy, fdyn, friction, gravload, inertia, itorque
+from trajdyn.dynamics import (
+    accel,
+    coriolis,
+    energy,
+    fdyn,
+    friction,
+    gravload,
+    inertia,
+    itorque,
+    path_torque,
+)
 from trajdyn.kinematics import Resolution, fkine, jacobian, jacobian_dot, resolution
 from trajdyn.rne import rne
 from trajdyn.robot import Link, Robot
@@ -25,6 +35,7 @@ __all__ = [
     "itorque",
     "jacobian",
     "jacobian_dot",
+    "path_torque",
     "resolution",
     "rne",
 ]

@@ -53,6 +53,29 @@ def gravload(robot: Robot, q: Any, gravity: Any = None) -> np.ndarray:
     return _eval(robot, "gravload", (q, _gravity(robot, gravity)), single)
 
 
+def path_torque(
+    robot: Robot, q: Any, qs: Any, qss: Any, gravity: Any = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The torque along a path q = p(s) as a(s) sdd + b(s) sd^2 + G(s) + friction.
+
+    ``q``, ``qs``, ``qss``: p(s), p'(s), p''(s), each (n,) or (N, n). Returns
+    ``(a, b, G)`` of that shape: a = M(q) qs, b = M(q) qss + C(q, qs) qs (motor
+    inertia included, friction not: add ``friction(robot, qs * sd)``), G the
+    gravity torque. The coefficients of time-optimal path parametrization
+    (TOPP), from one compiled kernel; equal to ``rne`` of the frictionless
+    robot with (0, qs) and (qs, qss) and no gravity, and ``gravload``.
+    """
+    (q, qs, qss), single = _checks.states(robot.n, q=q, qs=qs, qss=qss)
+    inputs = (q, qs, qss, _gravity(robot, gravity))
+    if single:
+        a, b, G = _kernel.evaluate_one(
+            robot, "path_torque", [x[0] if x.ndim == 2 else x for x in inputs]
+        )
+        return a, b, G
+    a, b, G = _kernel.evaluate(robot, "path_torque", inputs)
+    return a, b, G
+
+
 def friction(robot: Robot, qd: Any) -> np.ndarray:
     """Joint friction torque F(qd) = G^2 B qd + |G| Tc(sign qd), (n,) or (N, n).
 

@@ -6,6 +6,8 @@ be embedded in an ``Opti`` problem, differentiated or code-generated):
 - ``rne(robot)``: ``(q, qd, qdd, g) -> tau``, friction and motor inertia included;
 - ``inertia(robot)``: ``q -> M`` (n x n, motor inertia on the diagonal);
 - ``gravload(robot)``: ``(q, g) -> G``;
+- ``path_torque(robot)``: ``(q, qs, qss, g) -> (a, b, G)``, the torque along a
+  path as a sdd + b sd^2 + G (+ friction), for time-optimal parametrization;
 - ``coriolis(robot)``: ``(q, qd) -> C`` with ``C qd = V``, from the Christoffel
   symbols of M, so that ``dM/dt - 2 C`` is skew-symmetric;
 - ``accel(robot)``: ``(q, qd, tau, g) -> qdd``, the forward dynamics;
@@ -62,6 +64,25 @@ def _inertia_expr(robot: Robot, q: ca.SX) -> ca.SX:
     M = ca.horzcat(*cols)
     # symmetrise from the lower triangle (exactly symmetric in floating point)
     return ca.tril(M) + ca.tril(M, False).T
+
+
+@functools.lru_cache(maxsize=64)
+def path_torque(robot: Robot) -> ca.Function:
+    """``(q, qs, qss, g) -> (a, b, G)``: along a path q = p(s) (qs = p', qss = p''),
+    tau = a sdd + b sd^2 + G + friction(qs sd), with a = M qs and
+    b = M qss + C(q, qs) qs (motor inertia in M, no friction; a and b from the
+    RNE with unit path rates, G from it at rest). One Function so that the three
+    share their trigonometry and rotations."""
+    n = robot.n
+    q, qs, qss, g = (ca.SX.sym(name, k) for name, k in (("q", n), ("qs", n), ("qss", n), ("g", 3)))
+    bare, qe, qse = chain(robot.without_friction()), _elements(q), _elements(qs)
+    a = rne_source(bare, qe, _zeros(n), qse, _zeros(3), ca)
+    b = rne_source(bare, qe, qse, _elements(qss), _zeros(3), ca)
+    G = rne_source(chain(robot), qe, _zeros(n), _zeros(n), _elements(g), ca, drive=False)
+    outs = ca.cse([ca.vertcat(*a), ca.vertcat(*b), ca.vertcat(*G)])
+    return ca.Function(
+        "path_torque", [q, qs, qss, g], outs, ["q", "qs", "qss", "g"], ["a", "b", "G"]
+    )
 
 
 @functools.lru_cache(maxsize=64)
