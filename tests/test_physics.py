@@ -72,6 +72,26 @@ def test_lagrange_form_matches_rne(seed):
     close(td.itorque(robot, q, qdd), np.einsum("nij,nj->ni", M, qdd), 1e-12)
 
 
+@few
+@given(seed=seeds)
+def test_path_torque_is_the_chain_rule_of_rne(seed):
+    # along q = p(s): qd = p' sd, qdd = p' sdd + p'' sd^2, so
+    # rne(q, qd, qdd) = a sdd + b sd^2 + G + friction(qd) with a = M p', b = M p'' + C(p') p'
+    robot = random_robot(seed)
+    rng = np.random.default_rng(seed)
+    q, qs, qss = random_states(robot, 40, seed)
+    sd, sdd = rng.uniform(0.1, 2.0, (40, 1)), rng.uniform(-3.0, 3.0, (40, 1))
+    a, b, G = td.path_torque(robot, q, qs, qss)
+    tau = td.rne(robot, q, qs * sd, qs * sdd + qss * sd**2)
+    close(a * sdd + b * sd**2 + G + td.friction(robot, qs * sd), tau, 1e-9)
+    M, C = td.inertia(robot, q), td.coriolis(robot, q, qs)
+    close(a, np.einsum("nij,nj->ni", M, qs), 1e-9)
+    close(b, np.einsum("nij,nj->ni", M, qss) + np.einsum("nij,nj->ni", C, qs), 1e-9)
+    one = td.path_torque(robot, q[0], qs[0], qss[0])  # a single state: (n,) each
+    for x, y in zip(one, (a, b, G), strict=True):
+        close(x, y[0], 1e-12)
+
+
 @settings(max_examples=8, deadline=None)
 @given(seed=seeds)
 def test_textbook_lagrange_formulation_agrees(seed):

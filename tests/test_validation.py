@@ -84,6 +84,7 @@ CALLS = {
     "inertia": lambda q=GOOD: td.inertia(ROBOT, q),
     "coriolis": lambda q=GOOD, qd=GOOD: td.coriolis(ROBOT, q, qd),
     "gravload": lambda q=GOOD: td.gravload(ROBOT, q),
+    "path_torque": lambda q=GOOD, qs=GOOD, qss=GOOD: td.path_torque(ROBOT, q, qs, qss),
     "friction": lambda qd=GOOD: td.friction(ROBOT, qd),
     "itorque": lambda q=GOOD, qdd=GOOD: td.itorque(ROBOT, q, qdd),
     "accel": lambda q=GOOD, qd=GOOD, tau=GOOD: td.accel(ROBOT, q, qd, tau),
