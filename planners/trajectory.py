@@ -126,10 +126,12 @@ class Trajectory:
         tau = h[:, None] * theta[None, :]  # (P, k)
         c = np.asarray(self.pp.c)  # (deg+1, P, n), highest power first
         zero = np.zeros((tau.size, self.n))
-        vals = _poly_eval_orders(c, tau, min(orders, 4))
+        vals = _poly_eval_orders(c, tau, min(orders, 4))  # (orders, n, P, k)
         if orders > 1 and per_piece > 2:
             _one_sided_rest(vals[1])
-        out = [vals[order].reshape(-1, self.n) if order < orders else zero for order in range(4)]
+        # (T, n) views of joint-major memory: per-joint reductions and the dynamics
+        # kernels (which read one joint at a time) run over contiguous rows
+        out = [vals[order].reshape(self.n, -1).T if order < orders else zero for order in range(4)]
         t = (x[:-1, None] + tau).reshape(-1)
         return t, Sample(*out)
 
@@ -238,25 +240,29 @@ class Trajectory:
 
 
 def _one_sided_rest(qd: np.ndarray) -> None:
-    """In place on (P, k, n) piece samples: end values below 1e-9 of the piece's peak
-    speed take the sign of their interior neighbour (0 where that is 0)."""
-    scale = 1e-9 * np.max(np.abs(qd), axis=1)  # (P, n)
+    """In place on (n, P, k) piece samples: an end value below 1e-9 of its interior
+    neighbour takes the neighbour's sign (the one-sided limit of the motion)."""
     for end, inner in ((0, 1), (-1, -2)):
-        v = qd[:, end, :]
-        tiny = np.abs(v) <= scale
-        v[tiny] = np.abs(v[tiny]) * np.sign(qd[:, inner, :][tiny])
+        v, w = qd[:, :, end], qd[:, :, inner]
+        flip = (np.abs(v) <= 1e-9 * np.abs(w)) & (v * w < 0)
+        if flip.any():
+            v[flip] = -v[flip]
 
 
-def _poly_eval_orders(c: np.ndarray, tau: np.ndarray, orders: int) -> list[np.ndarray]:
+def _poly_eval_orders(c: np.ndarray, tau: np.ndarray, orders: int) -> np.ndarray:
     """Derivatives 0 .. ``orders`` - 1 of PPoly pieces ``c`` (deg+1, P, n) at local times
-    ``tau`` (P, k), each (P, k, n): one batched matrix product over the powers of tau."""
+    ``tau`` (P, k): (orders, n, P, k), from one batched matrix product over the
+    powers of tau."""
     deg, (P, k), n = c.shape[0] - 1, tau.shape, c.shape[2]
-    powers = tau[..., None] ** np.arange(deg + 1)  # (P, k, deg+1)
-    a = c[::-1].transpose(1, 0, 2)  # (P, deg+1, n), coefficient of tau^m in row m
-    coef = np.zeros((P, deg + 1, orders, n))
+    powers = np.empty((P, deg + 1, k))  # tau^0 .. tau^deg by repeated products
+    powers[:, 0] = 1.0
+    for m in range(1, deg + 1):
+        np.multiply(powers[:, m - 1], tau, out=powers[:, m])
+    a = c[::-1].transpose(1, 2, 0)  # (P, n, deg+1), coefficient of tau^m in column m
+    coef = np.zeros((P, orders, n, deg + 1))
     for r in range(min(orders, deg + 1)):
         m = np.arange(r, deg + 1)
         perm = np.array([math.perm(int(j), r) for j in m], dtype=float)
-        coef[:, : deg + 1 - r, r, :] = a[:, m, :] * perm[None, :, None]
-    out = np.matmul(powers, coef.reshape(P, deg + 1, orders * n)).reshape(P, k, orders, n)
-    return [out[:, :, r, :] for r in range(orders)]
+        coef[:, r, :, : deg + 1 - r] = a[:, :, m] * perm
+    out = np.matmul(coef.reshape(P, orders * n, deg + 1), powers)  # (P, orders n, k)
+    return np.ascontiguousarray(out.reshape(P, orders, n, k).transpose(1, 2, 0, 3))
