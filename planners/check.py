@@ -182,7 +182,7 @@ def _accel_jumps(trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     n = trajectory.n
     if x.size < 3:
         return np.zeros(n), np.zeros(n)
-    d2 = trajectory._derivs[1]
+    d2 = trajectory.derivatives()[1]
     c = np.asarray(d2.c)
     h = np.diff(x)[:-1]
     deg = c.shape[0] - 1

@@ -220,12 +220,19 @@ class _Envelope(_Lines):
         with np.errstate(divide="ignore", invalid="ignore"):
             cross = np.where(s0 != s1, (c1 - c0) / (s0 - s1), h0)
         cross = np.clip(np.nan_to_num(cross, nan=0.0), h0, h1)
-        keep = np.zeros(s.shape, dtype=bool)
         with np.errstate(invalid="ignore"):
-            for h, m in ((h0, v0[rows, j0]), (h1, v1[rows, j1]), (cross, c0 + s0 * cross)):
-                keep |= c + s * h[:, None] <= (m + 1e-12 * (np.abs(m) + 1.0))[:, None]
-        keep[~bounded] = True
-        super().__init__(s, c, keep & np.isfinite(c))
+            keep = np.isfinite(c) & (
+                (v0 <= _slack(v0[rows, j0]))
+                | (v1 <= _slack(v1[rows, j1]))
+                | (c + s * cross[:, None] <= _slack(c0 + s0 * cross))
+            )
+        keep[~bounded] = np.isfinite(c[~bounded])
+        super().__init__(s, c, keep)
+
+
+def _slack(m: np.ndarray) -> np.ndarray:
+    """(N,) minima as an (N, 1) column, raised by a relative 1e-12."""
+    return (m + 1e-12 * (np.abs(m) + 1.0))[:, None]
 
 
 def _u_lines(
@@ -235,14 +242,12 @@ def _u_lines(
 
     Rows with a = 0 bound x alone (``_stage_intervals``) and give no u-line.
     """
-    pos, neg = A > 0, A < 0
+    pos, zero = A > 0, A == 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = np.where(pos | neg, 1.0 / np.where(pos | neg, A, 1.0), 0.0)
+        inv = 1.0 / A
+        P = np.where(zero, np.inf, np.where(pos, HI, LO) * inv)
+        R = np.where(zero, -np.inf, np.where(pos, LO, HI) * inv)
         slope = -B * inv
-        P = np.where(pos, HI * inv, np.where(neg, LO * inv, np.inf))
-        R = np.where(pos, LO * inv, np.where(neg, HI * inv, -np.inf))
-    P = np.where(np.isnan(P), np.inf, P)
-    R = np.where(np.isnan(R), -np.inf, R)
     Q = np.where(np.isfinite(P), slope, 0.0)
     S = np.where(np.isfinite(R), slope, 0.0)
     return P, Q, R, S
@@ -287,30 +292,34 @@ def _newton_end(
     """Move each x (N,) towards ``side`` (+1 up, -1 down) onto the nearest root of g.
 
     A stage whose g stays negative all the way comes back as -inf (upper end) or
-    +inf (lower end): empty.
+    +inf (lower end): empty. The first evaluation covers every stage; the next
+    ones only those still moving (a few percent), so they gather small arrays.
     """
     x = x.copy()
-    rows = np.arange(x.size)
-    todo = np.isfinite(x)
+    idx = np.flatnonzero(np.isfinite(x))
+    if idx.size < x.size:
+        P, Q, R, S = P[idx], Q[idx], R[idx], S[idx]
     for _ in range(P.shape[1] + R.shape[1] + 2):
-        idx = rows[todo]
         if idx.size == 0:
             break
         xi = x[idx]
-        up = P[idx] + Q[idx] * xi[:, None]
-        dn = R[idx] + S[idx] * xi[:, None]
+        up = P + Q * xi[:, None]
+        dn = R + S * xi[:, None]
+        r = np.arange(idx.size)
         j, k = np.argmin(up, axis=1), np.argmax(dn, axis=1)
-        g = up[np.arange(idx.size), j] - dn[np.arange(idx.size), k]
-        scale = np.maximum(1.0, np.abs(up[np.arange(idx.size), j]))
-        ok = g >= -_TOL * scale
-        slope = Q[idx, j] - S[idx, k]
+        up_j = up[r, j]
+        g = up_j - dn[r, k]
+        bad = g < -_TOL * np.maximum(1.0, np.abs(up_j))
+        if not bad.any():
+            break
+        slope = Q[r, j] - S[r, k]
         with np.errstate(divide="ignore", invalid="ignore"):
             step = -g / slope
         # the root lies in the direction of travel only if the tangent slopes that way
-        moving = ~ok & (slope * side > 0) & np.isfinite(step)
-        x[idx[~ok & ~moving]] = np.inf * side
+        moving = bad & (slope * side > 0) & np.isfinite(step)
+        x[idx[bad & ~moving]] = np.inf * side
         x[idx[moving]] = xi[moving] + step[moving]
-        todo[idx[~moving]] = False
+        idx, P, Q, R, S = idx[moving], P[moving], Q[moving], R[moving], S[moving]
     return x
 
 

@@ -555,8 +555,7 @@ def parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray) -> PPoly:
     T0, S0, V0, U0 = T0[keep], S0[keep], V0[keep], U0[keep]
     breaks = np.concatenate([T0, [t[-1]]])
     deg = pp.c.shape[0] - 1
-    # Taylor coefficients of p at S0 (right-hand pieces)
-    taylor = [pp(S0, nu=k) / _fact(k) for k in range(deg + 1)]  # each (P, n)
+    taylor = _taylor(pp, S0)  # p's Taylor coefficients at S0 (right-hand pieces)
     P = S0.size
     step = np.stack([np.zeros(P), V0, U0 / 2], axis=1)  # ds(tau), ascending powers
     power = np.ones((P, 1))
@@ -569,8 +568,21 @@ def parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray) -> PPoly:
     return PPoly(np.ascontiguousarray(c), breaks)
 
 
-def _fact(k: int) -> float:
-    return float(np.prod(np.arange(1, k + 1))) if k else 1.0
+def _taylor(pp: PPoly, s: np.ndarray) -> list[np.ndarray]:
+    """p^(k)(s) / k! for k = 0 .. deg, each (len(s), n), from the PPoly's own coefficients
+    (the piece to the right of a breakpoint, as PPoly evaluates)."""
+    x = np.asarray(pp.x, dtype=float)
+    i = np.clip(np.searchsorted(x, s, side="right") - 1, 0, x.size - 2)
+    d = (s - x[i])[:, None]
+    c = np.asarray(pp.c)[:, i, :]  # (deg+1, len(s), n), highest power first
+    deg = c.shape[0] - 1
+    out = []
+    for k in range(deg + 1):
+        acc = np.zeros(c.shape[1:])
+        for m in range(deg, k - 1, -1):  # Horner in d over C(m, k) a_m d^(m - k)
+            acc = acc * d + math.comb(m, k) * c[deg - m]
+        out.append(acc)
+    return out
 
 
 def _polymul(p: np.ndarray, q: np.ndarray) -> np.ndarray:

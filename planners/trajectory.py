@@ -61,10 +61,15 @@ class Trajectory:
         if len(names) != c.shape[2]:
             raise ValueError(f"joint_names: expected {c.shape[2]} names, got {len(names)}")
         object.__setattr__(self, "joint_names", names)
-        d1 = self.pp.derivative(1)
-        d2 = d1.derivative(1)
-        d3 = d2.derivative(1) if c.shape[0] > 3 else None
-        object.__setattr__(self, "_derivs", (d1, d2, d3))
+
+    def derivatives(self) -> tuple:
+        """The PPolys of qd, qdd and jerk (``None`` below degree 3), built on first use."""
+        if not self._derivs:
+            d1 = self.pp.derivative(1)
+            d2 = d1.derivative(1)
+            d3 = d2.derivative(1) if self.pp.c.shape[0] > 3 else None
+            object.__setattr__(self, "_derivs", (d1, d2, d3))
+        return self._derivs
 
     @property
     def n(self) -> int:
@@ -90,7 +95,7 @@ class Trajectory:
         if not np.all(np.isfinite(t_arr)):
             raise ValueError("t: contains NaN or infinite values")
         tc = np.clip(t_arr, 0.0, self.duration)
-        d1, d2, d3 = self._derivs
+        d1, d2, d3 = self.derivatives()
         q, qd, qdd = self.pp(tc), d1(tc), d2(tc)
         jerk = d3(tc) if d3 is not None else np.zeros_like(q)
         return Sample(q, qd, qdd, jerk)
