@@ -101,18 +101,24 @@ def cases() -> dict[str, dict]:
 
 
 def toppra_standard(
-    robot: Any, path: Any, gridpoints: np.ndarray, limits: Limits, backend: str = "pinocchio"
+    robot: Any,
+    path: Any,
+    gridpoints: np.ndarray,
+    limits: Limits,
+    backend: str = "pinocchio",
+    model: Any = None,
 ) -> Any:
     """toppra the standard way, with a per-gridpoint inverse-dynamics callback:
-    ``pin.rnea`` on ``robot.to_pinocchio()`` (``backend="pinocchio"``) or
-    ``trajdyn.rne`` (``"trajdyn"``)."""
+    ``pin.rnea`` on ``model`` (default ``robot.to_pinocchio()``; pass it built
+    once, as a user would, to keep its construction out of the timing;
+    ``backend="pinocchio"``) or ``trajdyn.rne`` (``"trajdyn"``)."""
     import toppra.algorithm as ta
     import toppra.constraint as tc
 
     if backend == "pinocchio":
         import pinocchio as pin
 
-        model = robot.to_pinocchio()
+        model = robot.to_pinocchio() if model is None else model
         data = model.createData()
 
         def inv_dyn(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
@@ -179,6 +185,7 @@ def run(
     for name, case in cases().items():
         robot, W, lim = case["robot"], case["waypoints"], case["limits"]
         path = JointPath(W)
+        model = robot.to_pinocchio()  # built once, outside the timing
         for N in gridpoints:
             if progress:
                 progress(f"time_optimal {name} gridpoints={N}")
@@ -186,7 +193,7 @@ def run(
             (t_ours, tr), (t_peer, ref), (t_rne, _) = _interleaved(
                 [
                     lambda: time_optimal(robot, path, lim, gridpoints=gp),  # noqa: B023
-                    lambda: toppra_standard(robot, path, gp, lim),  # noqa: B023
+                    lambda: toppra_standard(robot, path, gp, lim, model=model),  # noqa: B023
                     lambda: toppra_standard(robot, path, gp, lim, "trajdyn"),  # noqa: B023
                 ],
                 repeats,
