@@ -232,7 +232,8 @@ class Robot:
         return [link.name or f"joint{k + 1}" for k, link in enumerate(self.links)]
 
     def without_friction(self) -> Robot:
-        """A copy with viscous and Coulomb friction set to zero (motor inertia kept).
+        """A copy with viscous and Coulomb friction set to zero (motor inertia kept);
+        the robot itself when it has none.
 
         Cached: planners ask for it on every call, and building a robot re-checks
         every link (about 2 ms for six).
@@ -266,5 +267,7 @@ class Robot:
 
 @functools.lru_cache(maxsize=256)
 def _without_friction(robot: Robot) -> Robot:
+    if all(x.B == 0 and x.Tc == (0.0, 0.0) for x in robot.links):
+        return robot  # already frictionless: the same object
     links = tuple(dataclasses.replace(x, B=0.0, Tc=(0.0, 0.0)) for x in robot.links)
     return dataclasses.replace(robot, links=links)
