@@ -1,5 +1,11 @@
-"""Time-optimal path parametrization (TOPP-RA, through toppra) under joint velocity,
-acceleration and torque limits, with the torque coefficients from batched trajdyn.
+"""Time-optimal path parametrization (TOPP-RA) under joint velocity, acceleration and
+torque limits, with the torque coefficients from batched trajdyn.
+
+The two TOPP-RA passes run in ``planners.reachability`` (vectorised over the
+gridpoints; the default ``solver="trajdyn"``) or in toppra's own ``TOPPRA``
+(``solver="seidel"`` or another toppra solver wrapper) on the same constraints:
+the profiles agree to round-off (tests/test_planners_reach.py), ours in a
+quarter of the time.
 
 Along a path q = p(s) with path velocity sd and x = sd^2, u = sdd:
 
@@ -12,7 +18,7 @@ Along a path q = p(s) with path velocity sd and x = sd^2, u = sdd:
     beta = B p'                       (viscous friction, linear in sd, not in x)
 
 with ``rne0`` the RNE of the frictionless robot without gravity (motor inertia
-kept). Each of a, b, c is one batched trajdyn call over all gridpoints.
+kept): ``trajdyn.path_torque`` gives a, b and G in one batched call.
 
 Viscous friction is not linear in (u, x) (toppra issue 92). It is bounded
 soundly by linear functions of x: sqrt is concave, so its tangent at any
@@ -24,11 +30,12 @@ pass is conservative. A first pass without viscous friction gives x0; the
 second pass re-solves with tangents at that x0, tight where the profile stays
 near it (``viscous_passes`` sets the number of tangent passes).
 
-Output parametrizer: toppra's constant-acceleration parametrization (the
-spline parametrizer is known to violate the constraints, toppra issues 41, 56,
-150), composed exactly with the path: within each grid interval s(t) is
-quadratic in t, so a cubic path piece becomes a degree-6 polynomial in t, and
-the returned ``Trajectory`` is exactly q(p(s(t))). toppra enforces the
+Output parametrizer: constant acceleration over each grid interval, as toppra's
+``ParametrizeConstAccel`` (its spline parametrizer is known to violate the
+constraints, toppra issues 41, 56, 150), composed exactly with the path:
+within each grid interval s(t) is quadratic in t, so a cubic path piece becomes
+a degree-6 polynomial in t, and
+the returned ``Trajectory`` is exactly q(p(s(t))). TOPP-RA enforces the
 constraints at the gridpoints (interpolation discretization: both ends of each
 interval); between them they can be exceeded slightly. The result is re-sampled
 densely (``planners.check``) and, where any limit is exceeded, uniformly slowed
@@ -192,8 +199,8 @@ def time_optimal(
     module docstring).
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
-    gridpoints, the path velocities, the toppra duration before verification,
-    the time-scale factor applied and the timings. Raises ``InfeasibleError``
+    gridpoints, the path velocities, the duration before verification
+    (``topp_duration``), the time-scale factor applied and the timings. Raises ``InfeasibleError``
     (which limit, joint, path position) when no parametrization exists, e.g.
     where gravity alone needs more torque than the limit.
     """
@@ -229,21 +236,21 @@ def time_optimal(
     if not limits.given() or limits.given() == ["jerk"]:
         raise ValueError("limits: give at least one of velocity, acceleration, torque")
     names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
-    timings["toppra_s"] = 0.0
+    timings["solve_s"] = 0.0
 
     def plan(lim: Limits) -> Trajectory:
         t0 = time.perf_counter()
         sd, passes = _solve(
             path, gp, lim, coef, viscous, sd_start, sd_end, discretization, viscous_passes, solver
         )
-        timings["toppra_s"] += time.perf_counter() - t0
+        timings["solve_s"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         pp = parametrize(path, gp, sd)
         info = {
             "grid": int(gp.size),
             "gridpoints": gp.tolist(),
             "sd": sd.tolist(),
-            "toppra_duration": float(pp.x[-1]),
+            "topp_duration": float(pp.x[-1]),
             "pass_durations": passes,
             "discretization": discretization,
             "viscous": "tangent bound" if viscous else "none",

@@ -23,7 +23,7 @@ def _both(robot, path, lim, **kw):
     out = []
     for solver in ("trajdyn", "seidel"):
         tr = time_optimal(robot, path, lim, solver=solver, verify=False, **kw)
-        out.append((np.array(tr.info["sd"]), tr.info["toppra_duration"]))
+        out.append((np.array(tr.info["sd"]), tr.info["topp_duration"]))
     return out
 
 
