@@ -6,27 +6,31 @@ of gridpoints (100, 400, 1000) on the same path (a cubic ``JointPath`` through
 fixed waypoints) and the same gridpoints and velocity, acceleration and torque
 limits, it reports the best-of-``repeats`` wall time of
 
-- ``planners.time_optimal``: torque coefficients a, b, c from a few batched
-  trajdyn calls, toppra's TOPP-RA (seidel, interpolation discretization), the
-  exact constant-acceleration output and its dense verification;
+- ``planners.time_optimal``: torque coefficients from ``trajdyn.path_torque``
+  (one batched kernel), TOPP-RA's two passes in ``planners.reachability``
+  (interpolation discretization), the exact constant-acceleration output and
+  its dense verification;
 - toppra the standard way: ``JointTorqueConstraint`` with a per-gridpoint
   Python callback to Pinocchio's ``pin.rnea`` on ``robot.to_pinocchio()``
-  (toppra's default collocation discretization and spline parametrizer), and
-  the same with a ``trajdyn.rne`` callback,
+  (built once, outside the timing; toppra's default collocation discretization,
+  seidel solver and spline parametrizer), and the same with a ``trajdyn.rne``
+  callback,
 
-the ratios, and both durations with their relative difference.
+the ratios, and both durations with their relative difference. The repeats
+of the three are interleaved, so the shared machine's drifting speed (2x
+within minutes) hits them alike.
 
-Where the time goes: toppra's reachability passes are a Python loop over the
-stages calling its Cython LP per stage (about 25 us per stage and pass); both
-planners pay it (ours twice the LP rows: the interpolation discretization,
-which keeps the output within the limits). The trajdyn side replaces 3 (N + 1)
-callbacks by four batched calls (about 3 ms at 400 gridpoints) and adds the
-exact output and its dense verification (rne over 10x the grid). A Pinocchio
-callback costs only a few microseconds, so against it the shared toppra loop
-dominates and the ratio stays above 1; against a trajdyn.rne callback (about
-20 us a call) trajdyn's planner is the faster. It also times
-``jerk_limited`` (kinematic, and with torque limits and a robot) and
-``optimal`` (minimum time, 6 joints) on the same arms.
+Where the time goes (Panda, 402 gridpoints, profiled; this machine's fast
+phase, ms): torque coefficients 0.8 (one kernel call over 402 states, mostly
+its ~1400 ufunc calls), the two passes 2.2 (about 100 array operations over
+(N, 28) stage rows: u-lines, the stage polygons' x intervals by Newton steps,
+exact pruning to the 1-3 lines that can bind; then the per-stage Python loops,
+~0.6), the exact output 0.7, the dense verification 3.5 (``rne`` over 4444
+samples, 11 per piece, is 2.3 of it). toppra's passes alone, with its Cython
+LP per stage, take 10-18 ms at 400 gridpoints; the Pinocchio callbacks 3-4.
+The verification is what the peer does not do: its output is not checked.
+It also times ``jerk_limited`` (kinematic, and with torque limits and a
+robot) and ``optimal`` (minimum time, 6 joints) on the same arms.
 """
 
 from __future__ import annotations

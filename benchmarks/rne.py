@@ -13,27 +13,37 @@ reports single-state latency (N = 1) for ``rne`` and for ``inertia`` + ``rne``
 (the path of a 1 kHz computed-torque loop) beside ``pin.rnea`` and
 ``pin.crba`` + ``pin.rnea`` called from Python.
 
-Where the time goes (profiled on the Puma 560; see ``trajdyn._kernel``):
+Where the time goes (profiled; see ``trajdyn._kernel``):
 
 - The RNE is traced once per robot to CasADi SX, which folds the structural
   zeros (DH twists of +-pi/2, joints about z, massless links) and shares
   common subexpressions: 559 scalar instructions for the frictionless Puma 560,
-  about 1.5 flops per instruction-state on average. A generic 6-joint RNE on
-  4x4 or 6x6 matrices needs several thousand.
-- Each instruction becomes one NumPy ufunc over a chunk of states with
-  ``out=`` into a preallocated work row (101 rows for the Puma, 141 for the
-  Panda); nothing is allocated inside the loop. Python's overhead is ~0.3 us
-  per ufunc call, paid once per instruction and chunk, so chunks must be long;
-  past L2 the rows stream from L3. Interleaved runs on one machine (Xeon, 2 MB
-  L2 per core, shared with other jobs), per-state us for chunks of
-  4096 / 8192 / 16384 / 32768 at N = 65536: Puma 0.70 / 0.66 / 0.67 / 0.68,
-  Panda 0.76 / 0.74 / 0.77 / 1.24; hence 8192. Chunks of 1024 cost 30 % more.
-- What remains is memory traffic and the ufunc inner loops: the 12 sin/cos
-  (SIMD in NumPy) and the multiply/add passes over the work rows.
+  594 for the UR5, 929 for the Panda (full inertia tensors and COMs).
+- Each computed value becomes one NumPy ufunc call over a chunk of states,
+  ``out=`` a preallocated work row, ``out`` positional and the ufuncs and
+  constants (as 0-d arrays) bound as locals: ~0.7 us of Python per call on
+  this machine, 1.07 us with a Python-float operand. So at N = 4096 about a
+  third of the time is call overhead; at 1e5 it is the memory traffic.
+- Rows: CasADi's own allocation keeps 141 rows alive for the Panda (9 MB per
+  8192-state chunk, streamed from L3). The values are re-scheduled so the
+  forward pass's quantities are consumed early, rows are reused last-freed-
+  first and written in place over an operand that dies: 82 rows (Puma 57).
+  That took the Panda from 1.04 to 0.78 us/state (N = 65536). Chunks of 8192
+  stay the best (interleaved at N = 65536, us/state for 2048 / 4096 / 8192 /
+  16384 / 32768: Puma 0.61 / 0.56 / 0.58 / 0.56 / 0.66, Panda 0.90 / 0.78 /
+  0.75 / 0.78 / 0.79 before the trigonometry change below).
+- Trigonometry: NumPy's float64 ``sin`` and ``cos`` are scalar libm loops
+  (205 us for both over 8192 values here) while ``tan`` is vectorised (24
+  us); each joint's pair comes from t = tan(q / 2) instead (sin = 2t / (1 +
+  t^2), cos = (1 - t^2) / (1 + t^2)), 55 us with the extra ufuncs, within a
+  few ulp. That alone took the Puma from 0.64 to 0.41 us/state.
+- Reading the (N, n) inputs through strided column views is cheaper than
+  transposing them first (0.84 -> 0.76 us/state, Panda, N = 1e5).
 - Below ``trajdyn._kernel.SMALL`` states the same expressions run in CasADi's
   virtual machine through its zero-copy buffer interface (about 1.6 us per
-  state on an idle machine); the single-state latency is bounded by that plus
-  the argument checks and copies on the Python side, a few microseconds.
+  state on an idle machine for the Puma, 3.8 for the Panda); the single-state
+  latency is bounded by that plus the argument checks and copies on the
+  Python side, a few microseconds.
 """
 
 from __future__ import annotations
