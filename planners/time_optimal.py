@@ -146,13 +146,20 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
         gp = np.linspace(s0, s1, N)
         pp = as_ppoly(path)
         if pp is not None:
-            gp = np.union1d(gp, np.asarray(pp.x, dtype=float))
-            # drop points closer than a hundredth of the spacing to a neighbour
-            keep = np.concatenate([[True], np.diff(gp) > 1e-2 * (s1 - s0) / N])
-            keep[-1] = True
-            gp = gp[keep]
-            if gp.size > 2 and gp[-1] - gp[-2] <= 1e-2 * (s1 - s0) / N:
-                gp = np.delete(gp, -2)
+            # the path's breakpoints join the grid (each grid interval then lies on
+            # one polynomial piece); a uniform point closer than a hundredth of the
+            # spacing to one of them is dropped
+            bx = np.asarray(pp.x, dtype=float)
+            bx = bx[(bx > s0) & (bx < s1)]
+            near = np.zeros(gp.size, dtype=bool)
+            if bx.size:
+                j = np.clip(np.searchsorted(bx, gp), 1, bx.size) - 1
+                gap = np.minimum(
+                    np.abs(gp - bx[j]), np.abs(gp - bx[np.minimum(j + 1, bx.size - 1)])
+                )
+                near = gap <= 1e-2 * (s1 - s0) / N
+                near[[0, -1]] = False
+            gp = np.union1d(gp[~near], bx)
         return gp
     gp = np.asarray(gridpoints, dtype=float)
     if gp.ndim != 1 or gp.size < 2 or np.any(np.diff(gp) <= 0):

@@ -6,6 +6,7 @@ from scipy.optimize import linprog
 
 from planners import InfeasibleError, JointPath, Limits, reachability, time_optimal
 from planners.reachability import _Envelope, _stage_intervals, _u_lines
+from planners.time_optimal import make_gridpoints
 from trajdyn import models
 
 W_PUMA = np.array(
@@ -135,3 +136,18 @@ def test_envelope_pruning_keeps_the_minimum():
         for h in np.linspace(h0[i], h1[i], 25):
             ref = np.min(np.where(np.isfinite(c[i]), c[i] + s[i] * h, np.inf))
             assert env.min_at(i, h) == pytest.approx(ref, rel=1e-9, abs=1e-9)
+
+
+def test_gridpoints_keep_every_waypoint():
+    # a uniform point near a waypoint gives way to it, so each grid interval lies on one
+    # polynomial piece of the path (the output then has one piece per interval)
+    rng = np.random.default_rng(7)
+    for N in (50, 100, 400, 1000):
+        path = JointPath(rng.uniform(-1, 1, (6, 6)))
+        gp = make_gridpoints(path, N)
+        bx = np.asarray(path.ss_waypoints)
+        assert np.all(np.isin(bx, gp)) and np.all(np.diff(gp) > 0)
+        assert abs(gp.size - N) <= bx.size
+        lim = Limits(velocity=np.full(6, 2.0), acceleration=np.full(6, 10.0))
+        tr = time_optimal(None, path, lim, gridpoints=gp, verify=False)
+        assert len(tr.pp.x) == gp.size
