@@ -188,18 +188,70 @@ class Trajectory:
         """A ROS ``trajectory_msgs/JointTrajectory`` as JSON (joint_names, points).
 
         Written to ``path`` when given; the JSON text is returned either way.
-        The planner's ``method`` and ``duration`` ride along under ``"trajdyn"``.
+        The planner's ``method``, ``duration`` and the exact piecewise polynomial
+        (``"ppoly"``: breakpoints (m + 1,), coefficients (k, m, n), highest power
+        first) ride along under ``"trajdyn"``, so ``from_json`` gets this
+        trajectory back exactly; ROS readers ignore the extra key.
         """
         doc = {
             "joint_names": list(self.joint_names),
             "points": self.points(times, dt, robot),
-            "trajdyn": {"method": self.method, "duration": self.duration},
+            "trajdyn": {
+                "method": self.method,
+                "duration": self.duration,
+                "ppoly": {
+                    "breakpoints": np.asarray(self.pp.x).tolist(),
+                    "coefficients": np.asarray(self.pp.c).tolist(),
+                },
+            },
         }
         text = json.dumps(doc, indent=1)
         if path is not None:
             with open(path, "w", encoding="utf-8") as fh:
                 fh.write(text)
         return text
+
+    @classmethod
+    def from_json(cls, source: Any) -> Trajectory:
+        """A trajectory from ``to_json``'s output or any ROS JointTrajectory JSON.
+
+        ``source``: a file path or the JSON text. With trajdyn's ``"ppoly"`` the
+        planned trajectory comes back exactly; otherwise the points are joined by
+        quintic Hermite pieces (positions, velocities, accelerations), cubic
+        Hermite (no accelerations) or a cubic spline (positions only); ``info``
+        then says ``"from_points"``. Raises ``ValueError`` saying what is wrong
+        (malformed JSON, missing joint names or positions, times that do not
+        increase).
+        """
+        text = str(source)
+        if not text.lstrip().startswith("{"):
+            try:
+                with open(text, encoding="utf-8") as fh:
+                    text = fh.read()
+            except OSError as exc:
+                raise ValueError(f"source: cannot read {source!r}: {exc.strerror}") from None
+        try:
+            doc = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"source: malformed JSON, line {exc.lineno}: {exc.msg}") from None
+        if not isinstance(doc, dict) or "joint_names" not in doc or "points" not in doc:
+            raise ValueError("source: expected a JointTrajectory with joint_names and points")
+        names = tuple(str(x) for x in doc["joint_names"])
+        extra = doc.get("trajdyn") or {}
+        exact = extra.get("ppoly")
+        try:
+            if exact is not None:
+                pp = PPoly(
+                    np.asarray(exact["coefficients"], float),
+                    np.asarray(exact["breakpoints"], float),
+                )
+                info = {"source": "ppoly"}
+            else:
+                pp = _from_points(doc["points"], len(names))
+                info = {"source": "from_points"}
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"source: not a readable trajectory: {exc!r}") from None
+        return cls(pp, names, str(extra.get("method", "from_json")), info)
 
     def to_csv(
         self,
@@ -242,6 +294,50 @@ class Trajectory:
             m = max(1, math.ceil(self.duration / dt - 1e-9))
             return np.minimum(np.arange(m + 1) * dt, self.duration)
         return np.asarray(self.pp.x, dtype=float)
+
+
+def _from_points(points: Any, n: int) -> PPoly:
+    """Hermite pieces through JointTrajectory points (see ``Trajectory.from_json``)."""
+    from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
+    if not isinstance(points, list) or len(points) < 2:
+        raise ValueError("points: expected at least 2 points")
+    try:
+        t = np.array(
+            [p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"] for p in points],
+            dtype=float,
+        )
+    except (KeyError, TypeError):
+        raise ValueError("points: every point needs time_from_start {sec, nanosec}") from None
+    if np.any(np.diff(t) <= 0):
+        k = int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
+        raise ValueError(f"points: point {k + 1}: time_from_start does not increase")
+    t = t - t[0]
+
+    def column(name: str) -> np.ndarray | None:
+        rows = [p.get(name) or [] for p in points]
+        if all(len(r) == n for r in rows):
+            return np.asarray(rows, dtype=float)
+        return None
+
+    q = column("positions")
+    if q is None:
+        raise ValueError(f"points: every point needs {n} positions")
+    v, a = column("velocities"), column("accelerations")
+    if v is None:
+        cs = CubicSpline(t, q)
+        return PPoly(cs.c, cs.x)
+    if a is None:
+        ch = CubicHermiteSpline(t, q, v)
+        return PPoly(ch.c, ch.x)
+    h = np.diff(t)[:, None]
+    y0, y1, v0, v1 = q[:-1], q[1:], v[:-1] * h, v[1:] * h
+    a0, a1 = a[:-1] * h**2, a[1:] * h**2
+    c0, c1, c2 = y0, v0, a0 / 2
+    c3 = 10 * (y1 - y0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
+    c4 = -15 * (y1 - y0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
+    c5 = 6 * (y1 - y0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
+    return PPoly(np.stack([c5 / h**5, c4 / h**4, c3 / h**3, c2 / h**2, c1 / h, c0]), t)
 
 
 def _one_sided_rest(qd: np.ndarray) -> None:

@@ -131,6 +131,53 @@ def test_trajectory_export_ros_layout(tmp_path):
     assert np.allclose(doc["points"][0]["effort"], tr.torques(r, 0.5))
 
 
+def test_trajectory_json_round_trip_exact_and_from_points(tmp_path):
+    tr = _quintic_traj()
+    back = Trajectory.from_json(tr.to_json(tmp_path / "t.json", dt=0.25))
+    np.testing.assert_array_equal(back.pp.c, tr.pp.c)
+    assert back.joint_names == ("a", "b") and back.method == "test"
+    assert Trajectory.from_json(str(tmp_path / "t.json")).duration == tr.duration  # a path
+    # without trajdyn's ppoly: quintic Hermite through positions, velocities,
+    # accelerations; q is quartic, so 5 points reproduce it to round-off
+    doc = json.loads(tr.to_json(dt=0.25))
+    del doc["trajdyn"]
+    pts = Trajectory.from_json(json.dumps(doc))
+    t = np.linspace(0, 1, 41)
+    assert pts.info["source"] == "from_points"
+    np.testing.assert_allclose(pts.sample(t).q, tr.sample(t).q, atol=1e-12)
+    for p in doc["points"]:  # positions only: a cubic spline through them
+        p["velocities"] = p["accelerations"] = []
+    spline = Trajectory.from_json(json.dumps(doc))
+    np.testing.assert_allclose(spline.sample(t[::10]).q, tr.sample(t[::10]).q, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("{not json", "malformed JSON, line 1"),
+        ('{"points": []}', "joint_names and points"),
+        ('{"joint_names": ["a"], "points": [{"positions": [0.0]}]}', "at least 2 points"),
+        (
+            '{"joint_names": ["a"], "points": ['
+            '{"positions": [0], "time_from_start": {"sec": 1, "nanosec": 0}},'
+            '{"positions": [1], "time_from_start": {"sec": 1, "nanosec": 0}}]}',
+            "point 2: time_from_start does not increase",
+        ),
+        (
+            '{"joint_names": ["a", "b"], "points": ['
+            '{"positions": [0], "time_from_start": {"sec": 0, "nanosec": 0}},'
+            '{"positions": [1], "time_from_start": {"sec": 1, "nanosec": 0}}]}',
+            "every point needs 2 positions",
+        ),
+    ],
+)
+def test_trajectory_from_json_bad_input(text, match):
+    with pytest.raises(ValueError, match=match):
+        Trajectory.from_json(text)
+    with pytest.raises(ValueError, match="cannot read"):
+        Trajectory.from_json("no/such/file.json")
+
+
 def test_trajectory_scaled_and_piece_samples():
     tr = _quintic_traj()
     s = tr.scaled(2.0)
