@@ -75,27 +75,33 @@ def solve(
     # i.e. x-bounds linear in H or L. alpha, gamma > 0 is the usual case; lines
     # steeper than 1 / d flip the inequality.
     alpha, gamma = 1.0 + d * S, 1.0 + d * Q
-    act_r, act_p = np.isfinite(R), np.isfinite(P)
     with np.errstate(divide="ignore", invalid="ignore"):
         ia, ig = 1.0 / alpha, 1.0 / gamma
         ca, cg = -d * R * ia, -d * P * ig  # x <=> H ia + ca, x <=> L ig + cg
+    # inactive rows (R = -inf, S = 0; P = inf, Q = 0) give alpha = gamma = 1 and
+    # ca = inf, cg = -inf: neutral in the min and max below without masking
+    steep_r, steep_p = alpha <= 0, gamma <= 0
+    rare_rows = np.flatnonzero(steep_r.any(axis=1) | steep_p.any(axis=1))
+    if rare_rows.size:
+        ia_h, ca_h = np.where(steep_r, 0.0, ia), np.where(steep_r, np.inf, ca)
+        cg_l = np.where(steep_p, -np.inf, cg)
+    else:
+        ia_h, ca_h, cg_l = ia, ca, cg
     # x <= H ia + ca (alpha > 0): pruned to the lines that can bind for H in [0, xhi_{i+1}]
-    reach = np.append(xhi[1:], x_end)
-    h_up = _Envelope(
-        np.where(act_r & (alpha > 0), ia, 0.0),
-        np.where(act_r & (alpha > 0), ca, np.inf),
-        np.zeros(N),
-        reach,
-    )
+    h_up = _Envelope(ia_h, ca_h, np.zeros(N), np.append(xhi[1:], x_end))
     # x >= L ig + cg (gamma > 0): L = 0 almost everywhere when the motion ends at rest
-    l_mask = act_p & (gamma > 0)
     l_dn: _Lines | None = None  # built when first needed (L > 0)
-    l_dn0 = np.max(np.where(l_mask, cg, -np.inf), axis=1, initial=-np.inf).tolist()
-    h_dn = _Lines(ia, ca, act_r & (alpha < 0))  # x >= H ia + ca
-    l_up = _Lines(ig, cg, act_p & (gamma < 0))  # x <= L ig + cg
-    # alpha = 0 or gamma = 0 exactly: no x in the stage unless H >= d R or L <= d P
-    need_h = _Lines(np.zeros_like(R), d * R, act_r & (alpha == 0))
-    need_l = _Lines(np.zeros_like(P), d * P, act_p & (gamma == 0))
+    l_dn0 = np.max(cg_l, axis=1, initial=-np.inf).tolist()
+    # the steep lines' pairs (x >= H ia + ca, x <= L ig + cg; alpha = 0 or gamma = 0:
+    # no x unless H >= d R or L <= d P), on the few stages that have them
+    rare = {int(i): k for k, i in enumerate(rare_rows)}
+    sr, sp = steep_r[rare_rows], steep_p[rare_rows]
+    aR, gP = alpha[rare_rows], gamma[rare_rows]
+    dR, dP = d[rare_rows] * R[rare_rows], d[rare_rows] * P[rare_rows]
+    h_dn = _Lines(ia[rare_rows], ca[rare_rows], sr & (aR < 0))
+    l_up = _Lines(ig[rare_rows], cg[rare_rows], sp & (gP < 0))
+    need_h = _Lines(np.zeros_like(dR), dR, sr & (aR == 0))
+    need_l = _Lines(np.zeros_like(dP), dP, sp & (gP == 0))
     xlo_l, xhi_l = xlo.tolist(), xhi.tolist()
 
     if not (x_end <= xmax[-1] * (1 + _TOL) + _TOL):
@@ -105,11 +111,6 @@ def solve(
             limit="velocity",
             where=float(gp[-1]),
         )
-    rare = set(
-        np.flatnonzero(
-            (act_r & (alpha <= 0)).any(axis=1) | (act_p & (gamma <= 0)).any(axis=1)
-        ).tolist()
-    )
     hs, hc, ho = h_up.s, h_up.c, h_up.offsets
     L = H = float(x_end)
     K = [[L, H] for _ in range(N + 1)]
@@ -123,14 +124,15 @@ def solve(
         if L == 0.0:
             v = l_dn0[i]
         else:
-            l_dn = l_dn or _Lines(ig, cg, l_mask)
+            l_dn = l_dn or _Lines(ig, cg_l, np.isfinite(cg_l))
             v = l_dn.max_at(i, L)
         if v > lo_i:
             lo_i = v
         if i in rare:
-            lo_i = max(lo_i, h_dn.max_at(i, H))
-            hi_i = min(hi_i, l_up.min_at(i, L))
-            if need_h.max_at(i, 0.0) > H or need_l.min_at(i, 0.0) < L:
+            k = rare[i]
+            lo_i = max(lo_i, h_dn.max_at(k, H))
+            hi_i = min(hi_i, l_up.min_at(k, L))
+            if need_h.max_at(k, 0.0) > H or need_l.min_at(k, 0.0) < L:
                 hi_i = -np.inf
         if lo_i > hi_i:
             if lo_i - hi_i > _TOL * max(1.0, abs(hi_i)):
@@ -299,12 +301,14 @@ def _newton_end(
     idx = np.flatnonzero(np.isfinite(x))
     if idx.size < x.size:
         P, Q, R, S = P[idx], Q[idx], R[idx], S[idx]
+    zero = not np.any(x[idx])  # at x = 0 the lines are their intercepts
     for _ in range(P.shape[1] + R.shape[1] + 2):
         if idx.size == 0:
             break
         xi = x[idx]
-        up = P + Q * xi[:, None]
-        dn = R + S * xi[:, None]
+        up = P if zero else P + Q * xi[:, None]
+        dn = R if zero else R + S * xi[:, None]
+        zero = False
         r = np.arange(idx.size)
         j, k = np.argmin(up, axis=1), np.argmax(dn, axis=1)
         up_j = up[r, j]
