@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -306,11 +307,43 @@ def _solve(
     viscous_passes: int,
     solver: str,
 ) -> tuple[np.ndarray, list[float]]:
-    """Path velocities at the gridpoints, (N + 1,), and the duration of each pass."""
+    """Path velocities at the gridpoints, (N + 1,), and the duration of each pass.
+
+    The first pass leaves viscous friction out; each further pass bounds it by
+    tangents at the previous pass's x (module docstring).
+    """
+    n = path.dof
+    tb = limits.bounds("torque", n)
+    vb = limits.bounds("velocity", n)
+    torque = coef is not None and tb is not None
+    xmax = _xmax(coef["ps"] if coef is not None else path(gp, 1), vb)
     if solver == "trajdyn":
-        return _solve_own(
-            path, gp, limits, coef, viscous, sd_start, sd_end, discretization, viscous_passes
-        )
+        solve = _own_pass(path, gp, limits, coef, xmax, sd_start, sd_end, discretization)
+    else:
+        solve = _toppra_pass(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, solver)
+    passes = []
+    sd = solve(None)
+    if viscous and torque:
+        for _ in range(max(1, int(viscous_passes))):
+            passes.append(_duration(gp, sd))
+            x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
+            sd = solve(x0)
+    passes.append(_duration(gp, sd))
+    return sd, passes
+
+
+def _toppra_pass(
+    path: Any,
+    gp: np.ndarray,
+    limits: Limits,
+    coef: dict | None,
+    xmax: np.ndarray | None,
+    sd_start: float,
+    sd_end: float,
+    discretization: str,
+    solver: str,
+) -> Callable[[np.ndarray | None], np.ndarray]:
+    """One pass through toppra's ``TOPPRA`` (``solver`` names its solver wrapper)."""
     n = path.dof
     constraints: list = []
     vb = limits.bounds("velocity", n)
@@ -323,9 +356,12 @@ def _solve(
                 np.stack(ab, axis=1), discretization_scheme=_DISCRETIZATION[discretization]
             )
         )
+    tb = limits.bounds("torque", n)
 
-    def solve(torque_constraint: Any) -> np.ndarray:
-        cons = constraints + ([torque_constraint] if torque_constraint is not None else [])
+    def solve(x0: np.ndarray | None) -> np.ndarray:
+        cons = list(constraints)
+        if coef is not None and tb is not None:
+            cons.append(_split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization))
         inst = talgo.TOPPRA(cons, path, gridpoints=gp, solver_wrapper=solver)
         inst.compute_parameterization(sd_start, sd_end)
         data = inst.problem_data
@@ -333,35 +369,20 @@ def _solve(
             _diagnose(data, gp, sd_start, sd_end)
         return np.asarray(data.sd_vec, dtype=float)
 
-    passes = []
-    tb = limits.bounds("torque", n)
-    if coef is None or tb is None:
-        sd = solve(None)
-    else:
-        lo, hi = tb
-        sd = solve(_split_torque(gp, coef, lo, hi, None, None, discretization))
-        if viscous:
-            xmax = _xmax(coef["ps"], vb)
-            for _ in range(max(1, int(viscous_passes))):
-                passes.append(_duration(gp, sd))
-                x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
-                sd = solve(_split_torque(gp, coef, lo, hi, x0, xmax, discretization))
-    passes.append(_duration(gp, sd))
-    return sd, passes
+    return solve
 
 
-def _solve_own(
+def _own_pass(
     path: Any,
     gp: np.ndarray,
     limits: Limits,
     coef: dict | None,
-    viscous: bool,
+    xmax: np.ndarray | None,
     sd_start: float,
     sd_end: float,
     discretization: str,
-    viscous_passes: int,
-) -> tuple[np.ndarray, list[float]]:
-    """``_solve`` with ``planners.reachability`` in place of toppra's per-stage LPs."""
+) -> Callable[[np.ndarray | None], np.ndarray]:
+    """One pass through ``planners.reachability`` on the same constraints."""
     n = path.dof
     ps = coef["ps"] if coef is not None else path(gp, 1)
     pss = coef["pss"] if coef is not None else path(gp, 2)
@@ -372,11 +393,8 @@ def _solve_own(
         rows_b.append(pss)
         rows_lo.append(np.broadcast_to(ab[0], ps.shape))
         rows_hi.append(np.broadcast_to(ab[1], ps.shape))
-    xmax = _xmax(ps, limits.bounds("velocity", n))
-    if xmax is None:
-        xmax = np.full(gp.size, np.inf)
+    x_max = np.full(gp.size, np.inf) if xmax is None else xmax
     tb = limits.bounds("torque", n)
-    interpolation = discretization == "interpolation"
 
     def solve(x0: np.ndarray | None) -> np.ndarray:
         a, b, lo, hi = list(rows_a), list(rows_b), list(rows_lo), list(rows_hi)
@@ -387,12 +405,11 @@ def _solve_own(
             hi.append(tb[1] - coef["c"])
         elif coef is not None and tb is not None:  # viscous: upper and lower rows differ
             tq = _split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization)
-            m = n
-            inf = np.full((gp.size, m), np.inf)
-            a += [tq.a[:, :m], tq.a[:, m:]]
-            b += [tq.b[:, :m], tq.b[:, m:]]
-            lo += [-inf, tb[0] - tq.c[:, m:]]
-            hi += [tb[1] - tq.c[:, :m], inf]
+            inf = np.full((gp.size, n), np.inf)
+            a += [tq.a[:, :n], tq.a[:, n:]]
+            b += [tq.b[:, :n], tq.b[:, n:]]
+            lo += [-inf, tb[0] - tq.c[:, n:]]
+            hi += [tb[1] - tq.c[:, :n], inf]
         empty = [np.zeros((gp.size, 0))]
         x, _ = reachability.solve(
             gp,
@@ -400,22 +417,14 @@ def _solve_own(
             np.concatenate(b or empty, axis=1),
             np.concatenate(lo or empty, axis=1),
             np.concatenate(hi or empty, axis=1),
-            xmax,
+            x_max,
             sd_start**2,
             sd_end**2,
-            interpolation=interpolation,
+            interpolation=discretization == "interpolation",
         )
         return np.sqrt(np.maximum(x, 0.0))
 
-    passes = []
-    sd = solve(None)
-    if viscous and coef is not None and tb is not None:
-        for _ in range(max(1, int(viscous_passes))):
-            passes.append(_duration(gp, sd))
-            x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
-            sd = solve(x0)
-    passes.append(_duration(gp, sd))
-    return sd, passes
+    return solve
 
 
 def _duration(gp: np.ndarray, sd: np.ndarray) -> float:
