@@ -64,6 +64,7 @@ from planners.limits import InfeasibleError, Limits
 from planners.path import JointPath, as_ppoly, hermite_resample
 from planners.trajectory import Trajectory
 
+SOLVERS = ("trajdyn", "seidel", "hotqpoases", "qpoases", "ecos", "cvxpy")  # ours, then toppra's
 _DISCRETIZATION = {
     "interpolation": tc.DiscretizationType.Interpolation,
     "collocation": tc.DiscretizationType.Collocation,
@@ -217,8 +218,8 @@ def time_optimal(
         raise ValueError(f"limits: expected planners.Limits, got {type(limits).__name__}")
     if robot is None and limits.torque is not None:
         raise ValueError("robot: needed for torque limits")
-    if not isinstance(solver, str):
-        raise ValueError(f"solver: expected a name, got {solver!r}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
     if discretization not in _DISCRETIZATION:
         raise ValueError(f"discretization: expected one of {tuple(_DISCRETIZATION)}")
     for name, v in (("sd_start", sd_start), ("sd_end", sd_end)):

@@ -65,6 +65,11 @@ def test_velocity_limit_only_and_no_torque_robot():
     np.testing.assert_allclose(sd, sd_ref, atol=1e-6)
 
 
+def test_unknown_solver_is_named():
+    with pytest.raises(ValueError, match="solver: expected one of"):
+        time_optimal(None, W_PUMA, Limits(velocity=np.full(6, 2.0)), solver="simplex")
+
+
 def test_infeasible_start_velocity_names_it():
     lim = Limits(velocity=np.full(6, 4.0), acceleration=np.full(6, 60.0), torque=TAU)
     r = models.puma560().without_friction()
