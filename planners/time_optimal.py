@@ -46,6 +46,7 @@ torque as 1/k^2, gravity stays), so the returned trajectory passes ``check``.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -120,7 +121,16 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
     F1, F2 = F[:N1], F[N1:]
     beta = F2 - F1  # B p'
     coulomb = F1 - beta
-    return {"p": p, "ps": ps, "pss": pss, "a": a, "b": b, "c": G + coulomb, "beta": beta}
+    return {
+        "p": p,
+        "ps": ps,
+        "pss": pss,
+        "a": a,
+        "b": b,
+        "G": G,
+        "c": G + coulomb,
+        "beta": beta,
+    }
 
 
 def _as_path(robot: Any, waypoints_or_path: Any, path_kind: str) -> Any:
@@ -268,10 +278,17 @@ def time_optimal(
         timings["parametrize_s"] = timings.get("parametrize_s", 0.0) + time.perf_counter() - t0
         return Trajectory(pp, names, "time_optimal", info)
 
+    def verified(traj: Trajectory) -> tuple[float, dict]:
+        t, smp = dense_samples(traj)
+        tau = None
+        if coef is not None and limits.torque is not None:
+            tau = _torque_samples(robot, traj, gp, coef, limits, smp)
+        return measure(robot, traj, limits, sampled=(t, smp, tau))
+
     traj = plan(limits)
     if verify:
         t0 = time.perf_counter()
-        k, peaks = measure(robot, traj, limits)
+        k, peaks = verified(traj)
         if k > 1.0 and sd_start == 0 and sd_end == 0:
             traj = traj.scaled(k)
         elif k > 1.0:
@@ -282,7 +299,7 @@ def time_optimal(
                 target = 1.0 - 1e-4 * (attempt + 1)
                 lim = lim.scaled(**{kd: target / pk for kd, pk in peaks.items() if pk > target})
                 traj = plan(lim)
-                k, peaks = measure(robot, traj, limits)
+                k, peaks = verified(traj)
                 if k <= 1.0:
                     break
             else:
@@ -624,7 +641,11 @@ def repair(robot: Any, traj: Trajectory, limits: Limits, margin: float = 1e-4) -
 
 
 def measure(
-    robot: Any, traj: Trajectory, limits: Limits, margin: float = 1e-4
+    robot: Any,
+    traj: Trajectory,
+    limits: Limits,
+    margin: float = 1e-4,
+    sampled: tuple | None = None,
 ) -> tuple[float, dict[str, float]]:
     """The time scale k >= 1 that brings every dense sample within ``limits``, and the
     sampled peak utilisation of each limit.
@@ -635,12 +656,12 @@ def measure(
     sampled velocity, which only falls as k grows) held fixed, so one
     evaluation gives the k that brings the worst sample of every limit to
     ``1 - margin`` of it. Jerk is not limited here. A path position outside
-    the robot's joint limits raises ``InfeasibleError``.
+    the robot's joint limits raises ``InfeasibleError``. ``sampled``: ``(t, smp,
+    tau)`` from ``dense_samples`` when the caller has them, ``tau`` the torques
+    at those samples or ``None`` for ``rne``.
     """
     n = traj.n
-    samples = default_samples(traj)
-    per = max(2, math.ceil(samples / (len(traj.pp.x) - 1)) + 1)
-    t, smp = traj.piece_samples(per, orders=3)
+    t, smp, tau = sampled if sampled is not None else (*dense_samples(traj), None)
     target = 1.0 - margin
     k = 1.0
     peaks: dict[str, float] = {}
@@ -654,7 +675,8 @@ def measure(
         k = max(k, (r / target) ** (1.0 / power))
     tb = limits.bounds("torque", n)
     if tb is not None:
-        tau = trajdyn.rne(robot, smp.q, smp.qd, smp.qdd)
+        if tau is None:
+            tau = trajdyn.rne(robot, smp.q, smp.qd, smp.qdd)
         peaks["torque"] = _peak(tau, tb)
         lo, hi = tb[0] * target, tb[1] * target
         # only samples beyond the target can need k > 1: split those into static + dynamic
@@ -699,3 +721,94 @@ def _peak(v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> float:
     """max over samples and joints of v / upper and v / lower (utilisation), (T, n) in."""
     lo, hi = bounds
     return float(max((v * (1.0 / hi)).max(), (v * (1.0 / lo)).max()))
+
+
+def dense_samples(traj: Trajectory) -> tuple[np.ndarray, Any]:
+    """``check``'s default samples: times (T,) and a ``Sample`` of (T, n) (no jerk)."""
+    return traj.piece_samples(_per_piece(traj), orders=3)
+
+
+def _per_piece(traj: Trajectory) -> int:
+    return max(2, math.ceil(default_samples(traj) / (len(traj.pp.x) - 1)) + 1)
+
+
+_NODES = (0.0, 0.2, 0.5, 0.8, 1.0)  # where a piece's torque is evaluated (near Chebyshev)
+
+
+@functools.lru_cache(maxsize=16)
+def _interpolation(per: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """For ``per`` equally spaced samples of a piece: the indices of the five nodes among
+    them, the (per, 5) interpolation matrix, and the (per, 5) matrix that gives the
+    five-point interpolant minus the four-point one (the nodes without the middle);
+    ``None`` where the nodes would not be five distinct samples with some between."""
+    theta = np.linspace(0.0, 1.0, per)
+    idx = np.unique(np.round(np.asarray(_NODES) * (per - 1)).astype(int))
+    if idx.size != len(_NODES) or per <= idx.size + 1:
+        return None
+
+    def lagrange(nodes: np.ndarray) -> np.ndarray:
+        L = np.ones((per, nodes.size))
+        for j in range(nodes.size):
+            for m in range(nodes.size):
+                if m != j:
+                    L[:, j] *= (theta - nodes[m]) / (nodes[j] - nodes[m])
+        return L
+
+    L5 = lagrange(theta[idx])
+    L4 = np.zeros_like(L5)
+    L4[:, [0, 1, 3, 4]] = lagrange(theta[idx[[0, 1, 3, 4]]])
+    return idx, L5, L5 - L4
+
+
+def _torque_samples(
+    robot: Any,
+    traj: Trajectory,
+    gp: np.ndarray,
+    coef: dict,
+    limits: Limits,
+    smp: Any,
+    margin: float = 1e-4,
+) -> np.ndarray | None:
+    """The torques at ``dense_samples`` of a ``time_optimal`` trajectory, (P per, n), or
+    ``None`` where its pieces are not the grid intervals (then ``measure`` runs ``rne``).
+
+    Within a grid interval the motion is smooth (constant path acceleration on a
+    polynomial path), so the torque without friction is interpolated through
+    five of its samples: the two ends, known exactly from the TOPP coefficients
+    (a u + b x + G, one-sided), and ``rne`` at 0.2, 0.5 and 0.8 of the interval.
+    On the benchmark arms at 100 and 400 gridpoints the interpolation error is
+    at most 6.5e-7 of the limit, against the 1e-4 margin ``measure`` keeps. An
+    interval is evaluated exactly instead where the four-point interpolant (the
+    five without the middle) differs from it by more than half the margin, which
+    bounds the five-point error with room to spare (measured: 4e-5 at most).
+    Friction, which jumps where a velocity changes sign, is added exactly at
+    every sample. ``rne`` runs at 3 points per interval instead of 11.
+    """
+    N = gp.size - 1
+    if len(traj.pp.x) != gp.size or (plan := _interpolation(_per_piece(traj))) is None:
+        return None
+    idx, L5, D = plan
+    per = L5.shape[0]
+    x = np.asarray(traj.info["sd"], dtype=float) ** 2
+    u = ((x[1:] - x[:-1]) / (2 * np.diff(gp)))[:, None]
+    a, b, G = coef["a"], coef["b"], coef["G"]
+    n = a.shape[1]
+    bare = robot.without_friction()
+    rows = (np.arange(N)[:, None] * per + idx[1:-1]).reshape(-1)
+    nodes = np.empty((N, idx.size, n))
+    nodes[:, 1:-1] = trajdyn.rne(bare, smp.q[rows], smp.qd[rows], smp.qdd[rows]).reshape(
+        N, idx.size - 2, n
+    )
+    nodes[:, 0] = a[:-1] * u + b[:-1] * x[:-1, None] + G[:-1]
+    nodes[:, -1] = a[1:] * u + b[1:] * x[1:, None] + G[1:]
+    tau = np.matmul(L5, nodes)  # (N, per, n)
+    lo, hi = limits.bounds("torque", n)
+    est = np.matmul(D, nodes) * (2.0 / (margin * np.minimum(hi, -lo)))
+    exact = (est.max(axis=(1, 2)) > 1.0) | (est.min(axis=(1, 2)) < -1.0)
+    if np.any(exact):
+        rows = (np.flatnonzero(exact)[:, None] * per + np.arange(per)).reshape(-1)
+        tau[exact] = trajdyn.rne(bare, smp.q[rows], smp.qd[rows], smp.qdd[rows]).reshape(-1, per, n)
+    tau = tau.reshape(N * per, n)
+    if bare is not robot:
+        tau += trajdyn.friction(robot, smp.qd)
+    return tau
