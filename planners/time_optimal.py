@@ -580,33 +580,38 @@ def parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray) -> PPoly:
     bx = np.asarray(pp.x, dtype=float)
     inner = bx[(bx > ss[0]) & (bx < ss[-1])]
     inner = inner[~np.isin(inner, ss)]
-    i_of = np.searchsorted(ss, inner, side="right") - 1
-    d = inner - ss[i_of]
-    disc = np.maximum(sd[i_of] ** 2 + 2 * u[i_of] * d, 0.0)
-    tau = 2 * d / (sd[i_of] + np.sqrt(disc))
-    T0 = np.concatenate([t[:-1], t[i_of] + tau])
-    S0 = np.concatenate([ss[:-1], inner])
-    I0 = np.concatenate([np.arange(ss.size - 1), i_of])
-    order = np.lexsort((S0, T0))
-    T0, S0, I0 = T0[order], S0[order], I0[order]
-    V0 = sd[I0] + u[I0] * (T0 - t[I0])
-    U0 = u[I0]
+    if inner.size:
+        i_of = np.searchsorted(ss, inner, side="right") - 1
+        d = inner - ss[i_of]
+        disc = np.maximum(sd[i_of] ** 2 + 2 * u[i_of] * d, 0.0)
+        tau = 2 * d / (sd[i_of] + np.sqrt(disc))
+        T0 = np.concatenate([t[:-1], t[i_of] + tau])
+        S0 = np.concatenate([ss[:-1], inner])
+        I0 = np.concatenate([np.arange(ss.size - 1), i_of])
+        order = np.lexsort((S0, T0))
+        T0, S0, I0 = T0[order], S0[order], I0[order]
+        V0 = sd[I0] + u[I0] * (T0 - t[I0])
+        U0 = u[I0]
+    else:  # every grid interval on one polynomial piece (make_gridpoints sees to it)
+        T0, S0, V0, U0 = t[:-1], ss[:-1], sd[:-1], u
     T1 = np.concatenate([T0[1:], [t[-1]]])
     keep = T1 - T0 > 1e-14 * max(1.0, t[-1])
-    T0, S0, V0, U0 = T0[keep], S0[keep], V0[keep], U0[keep]
+    if not keep.all():
+        T0, S0, V0, U0 = T0[keep], S0[keep], V0[keep], U0[keep]
     breaks = np.concatenate([T0, [t[-1]]])
     deg = pp.c.shape[0] - 1
-    taylor = _taylor(pp, S0)  # p's Taylor coefficients at S0 (right-hand pieces)
+    taylor = np.stack(_taylor(pp, S0), axis=1)  # (P, deg+1, n): p's Taylor coefficients at S0
     P = S0.size
-    step = np.stack([np.zeros(P), V0, U0 / 2], axis=1)  # ds(tau), ascending powers
+    # powers of ds(tau) = V0 tau + U0 tau^2 / 2, ascending coefficients, (P, 2 deg + 1, deg + 1)
+    step = np.stack([np.zeros(P), V0, U0 / 2], axis=1)
+    powers = np.zeros((P, 2 * deg + 1, deg + 1))
     power = np.ones((P, 1))
-    out = np.zeros((P, 2 * deg + 1, pp.c.shape[2]))
     for k in range(deg + 1):
-        out[:, : power.shape[1], :] += power[:, :, None] * taylor[k][:, None, :]
+        powers[:, : power.shape[1], k] = power
         if k < deg:
             power = _polymul(power, step)
-    c = np.transpose(out[:, ::-1, :], (1, 0, 2))
-    return PPoly(np.ascontiguousarray(c), breaks)
+    out = np.matmul(powers, taylor)  # (P, 2 deg + 1, n), ascending powers of tau
+    return PPoly(np.ascontiguousarray(out[:, ::-1, :].transpose(1, 0, 2)), breaks)
 
 
 def _taylor(pp: PPoly, s: np.ndarray) -> list[np.ndarray]:
