@@ -18,7 +18,10 @@ limits, it reports the best-of-``repeats`` wall time of
 
 the ratios, and both durations with their relative difference. The repeats
 of the three are interleaved, so the shared machine's drifting speed (2x
-within minutes) hits them alike.
+within minutes) hits them alike; the times shown are the best of the
+repeats, the ratio the median over repeats of the ratio within one repeat
+(two runs seconds apart), which a change of speed between repeats does not
+skew.
 
 Where the time goes (Panda, 402 gridpoints, profiled; this machine's fast
 phase, ms): torque coefficients 0.8 (one kernel call over 402 states, mostly
@@ -157,17 +160,21 @@ def _best(f: Callable[[], Any], repeats: int) -> tuple[float, Any]:
     return best, out
 
 
-def _interleaved(fs: list[Callable[[], Any]], repeats: int) -> list[tuple[float, Any]]:
-    """Best-of-``repeats`` time and last result of each function, the repeats interleaved
-    (each repeat runs every function once), so a change in the shared machine's
-    speed hits all of them alike."""
-    best = [(float("inf"), None)] * len(fs)
-    for _ in range(repeats):
+def _interleaved(
+    fs: list[Callable[[], Any]], repeats: int
+) -> tuple[list[float], list[Any], np.ndarray]:
+    """Best time and last result of each function, and every repeat's times
+    (``repeats``, len(fs)): the repeats are interleaved (each runs every function
+    once, back to back), so a change in the shared machine's speed hits all of
+    them alike and the ratio within one repeat is a fair comparison."""
+    times = np.empty((repeats, len(fs)))
+    outs: list[Any] = [None] * len(fs)
+    for r in range(repeats):
         for k, f in enumerate(fs):
             t0 = time.perf_counter()
-            out = f()
-            best[k] = (min(best[k][0], time.perf_counter() - t0), out)
-    return best
+            outs[k] = f()
+            times[r, k] = time.perf_counter() - t0
+    return times.min(axis=0).tolist(), outs, times
 
 
 def run(
@@ -194,7 +201,7 @@ def run(
             if progress:
                 progress(f"time_optimal {name} gridpoints={N}")
             gp = make_gridpoints(path, N)
-            (t_ours, tr), (t_peer, ref), (t_rne, _) = _interleaved(
+            (t_ours, t_peer, t_rne), (tr, ref, _), times = _interleaved(
                 [
                     lambda: time_optimal(robot, path, lim, gridpoints=gp),  # noqa: B023
                     lambda: toppra_standard(robot, path, gp, lim, model=model),  # noqa: B023
@@ -209,9 +216,11 @@ def run(
                     "gridpoints": int(gp.size),
                     "trajdyn_s": t_ours,
                     "toppra_pin_s": t_peer,
-                    "ratio": t_ours / t_peer,
+                    # the median over repeats of the ratio within a repeat: robust to
+                    # the machine's speed changing between repeats
+                    "ratio": float(np.median(times[:, 0] / times[:, 1])),
                     "toppra_rne_s": t_rne,
-                    "ratio_vs_rne_callback": t_ours / t_rne,
+                    "ratio_vs_rne_callback": float(np.median(times[:, 0] / times[:, 2])),
                     "trajdyn_duration": tr.duration,
                     "toppra_duration": float(ref.duration),
                     "duration_rel_diff": tr.duration / float(ref.duration) - 1.0,
