@@ -813,7 +813,9 @@ def _torque_samples(
     if np.any(exact):
         rows = (np.flatnonzero(exact)[:, None] * per + np.arange(per)).reshape(-1)
         tau[exact] = trajdyn.rne(bare, smp.q[rows], smp.qd[rows], smp.qdd[rows]).reshape(-1, per, n)
-    tau = tau.reshape(N * per, n)
+    # joint-major memory behind the (T, n) result: measure's per-sample reductions
+    # over the joints then run along contiguous rows
+    tau = np.ascontiguousarray(tau.reshape(N * per, n).T).T
     if bare is not robot:
         tau += trajdyn.friction(robot, smp.qd)
     return tau
