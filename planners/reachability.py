@@ -94,14 +94,27 @@ def solve(
     l_dn0 = np.max(cg_l, axis=1, initial=-np.inf).tolist()
     # the steep lines' pairs (x >= H ia + ca, x <= L ig + cg; alpha = 0 or gamma = 0:
     # no x unless H >= d R or L <= d P), on the few stages that have them
-    rare = {int(i): k for k, i in enumerate(rare_rows)}
     sr, sp = steep_r[rare_rows], steep_p[rare_rows]
     aR, gP = alpha[rare_rows], gamma[rare_rows]
-    dR, dP = d[rare_rows] * R[rare_rows], d[rare_rows] * P[rare_rows]
     h_dn = _Lines(ia[rare_rows], ca[rare_rows], sr & (aR < 0))
     l_up = _Lines(ig[rare_rows], cg[rare_rows], sp & (gP < 0))
-    need_h = _Lines(np.zeros_like(dR), dR, sr & (aR == 0))
-    need_l = _Lines(np.zeros_like(dP), dP, sp & (gP == 0))
+    dR, dP = d[rare_rows] * R[rare_rows], d[rare_rows] * P[rare_rows]
+    need_h = np.max(np.where(sr & (aR == 0), dR, -np.inf), axis=1, initial=-np.inf).tolist()
+    need_l = np.min(np.where(sp & (gP == 0), dP, np.inf), axis=1, initial=np.inf).tolist()
+    # per rare stage: the slopes and intercepts of x >= H s + c and of x <= L s + c,
+    # and the largest d R / smallest d P of its zero-coefficient lines
+    ho_, lo_ = h_dn.offsets, l_up.offsets
+    rare = {
+        i: (
+            h_dn.s[ho_[k] : ho_[k + 1]],
+            h_dn.c[ho_[k] : ho_[k + 1]],
+            l_up.s[lo_[k] : lo_[k + 1]],
+            l_up.c[lo_[k] : lo_[k + 1]],
+            need_h[k],
+            need_l[k],
+        )
+        for k, i in enumerate(rare_rows.tolist())
+    }
     xlo_l, xhi_l = xlo.tolist(), xhi.tolist()
 
     if not (x_end <= xmax[-1] * (1 + _TOL) + _TOL):
@@ -113,7 +126,7 @@ def solve(
         )
     hs, hc, ho = h_up.s, h_up.c, h_up.offsets
     L = H = float(x_end)
-    K = [[L, H] for _ in range(N + 1)]
+    KL, KH = [L] * (N + 1), [H] * (N + 1)  # the controllable sets' bounds
     for i in range(N - 1, -1, -1):
         hi_i = xhi_l[i]
         for k in range(ho[i], ho[i + 1]):  # h_up.min_at, inlined: the hot loop
@@ -129,35 +142,41 @@ def solve(
         if v > lo_i:
             lo_i = v
         if i in rare:
-            k = rare[i]
-            lo_i = max(lo_i, h_dn.max_at(k, H))
-            hi_i = min(hi_i, l_up.min_at(k, L))
-            if need_h.max_at(k, 0.0) > H or need_l.min_at(k, 0.0) < L:
+            hs_i, hc_i, ls_i, lc_i, need_h_i, need_l_i = rare[i]
+            for k in range(len(hs_i)):
+                v = H * hs_i[k] + hc_i[k]
+                if v > lo_i:
+                    lo_i = v
+            for k in range(len(ls_i)):
+                v = L * ls_i[k] + lc_i[k]
+                if v < hi_i:
+                    hi_i = v
+            if need_h_i > H or need_l_i < L:
                 hi_i = -np.inf
         if lo_i > hi_i:
             if lo_i - hi_i > _TOL * max(1.0, abs(hi_i)):
                 raise _empty(gp, i, N, x_end)
             lo_i = hi_i
         L, H = max(lo_i, 0.0), hi_i
-        K[i] = [L, H]
+        KL[i], KH[i] = L, H
     x0 = float(x_start)
-    if not (K[0][0] * (1 - _TOL) - _TOL <= x0 <= K[0][1] * (1 + _TOL) + _TOL):
+    if not (KL[0] * (1 - _TOL) - _TOL <= x0 <= KH[0] * (1 + _TOL) + _TOL):
         raise InfeasibleError(
             f"sd_start: path velocity {np.sqrt(x0):.6g} at s = {gp[0]:.6g} cannot be brought "
-            f"to the end within the limits (at most {np.sqrt(max(K[0][1], 0.0)):.6g})",
+            f"to the end within the limits (at most {np.sqrt(max(KH[0], 0.0)):.6g})",
             limit="sd_start",
             where=float(gp[0]),
         )
     # forward: the largest u the stage allows that keeps x_{i+1} in K_{i+1}
-    Ka = np.asarray(K)
+    Ka = np.array([KL, KH]).T
     u_up = _Envelope(Q, P, Ka[:-1, 0], Ka[:-1, 1])  # u <= min over x Q + P
     dl = d[:, 0].tolist()
     x = [0.0] * (N + 1)
-    xi = min(max(x0, K[0][0]), K[0][1])
+    xi = min(max(x0, KL[0]), KH[0])
     x[0] = xi
     us, uc, uo = u_up.s, u_up.c, u_up.offsets
     for i in range(N):
-        lo_n, hi_n = K[i + 1]
+        lo_n, hi_n = KL[i + 1], KH[i + 1]
         u = (hi_n - xi) / dl[i]
         for k in range(uo[i], uo[i + 1]):  # u_up.min_at, inlined
             v = xi * us[k] + uc[k]
