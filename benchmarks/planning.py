@@ -23,15 +23,18 @@ repeats, the ratio the median over repeats of the ratio within one repeat
 (two runs seconds apart), which a change of speed between repeats does not
 skew.
 
-Where the time goes (Panda, 402 gridpoints, profiled; this machine's fast
-phase, ms): torque coefficients 0.8 (one kernel call over 402 states, mostly
-its ~1400 ufunc calls), the two passes 2.2 (about 100 array operations over
-(N, 28) stage rows: u-lines, the stage polygons' x intervals by Newton steps,
-exact pruning to the 1-3 lines that can bind; then the per-stage Python loops,
-~0.6), the exact output 0.7, the dense verification 3.5 (``rne`` over 4444
-samples, 11 per piece, is 2.3 of it). toppra's passes alone, with its Cython
-LP per stage, take 10-18 ms at 400 gridpoints; the Pinocchio callbacks 3-4.
-The verification is what the peer does not do: its output is not checked.
+Where the time goes (402 gridpoints, best of 11, this machine's slow phase,
+ms, Puma / UR5 / Panda): torque coefficients 1.0 / 1.2 / 1.6 (one
+``path_torque`` kernel call over 402 states: mostly its ~800-1300 ufunc calls
+of ~1 us); the two passes 3.8 / 4.2 / 4.3 (about 100 array operations over the
+(N, 24-28) stage rows: u-lines, the stage polygons' x intervals by Newton
+steps, exact pruning to the 1-3 lines that can bind; then the per-stage Python
+loops, ~1 ms); the exact output 0.9; the dense verification 3.3 / 3.7 / 3.4
+(11 samples per interval from one batched matmul; ``rne`` at 3 of them, the
+interval ends exactly from the TOPP coefficients and the rest interpolated,
+see ``planners.time_optimal._torque_samples``). toppra's passes alone, with
+its Cython LP per stage, take 10-18 ms; the Pinocchio callbacks 3-4 ms. The
+verification is what the peer does not do: its output is not checked.
 It also times ``jerk_limited`` (kinematic, and with torque limits and a
 robot) and ``optimal`` (minimum time, 6 joints) on the same arms.
 """

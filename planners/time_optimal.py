@@ -34,14 +34,18 @@ Output parametrizer: constant acceleration over each grid interval, as toppra's
 ``ParametrizeConstAccel`` (its spline parametrizer is known to violate the
 constraints, toppra issues 41, 56, 150), composed exactly with the path:
 within each grid interval s(t) is quadratic in t, so a cubic path piece becomes
-a degree-6 polynomial in t, and
-the returned ``Trajectory`` is exactly q(p(s(t))). TOPP-RA enforces the
+a degree-6 polynomial in t, and the returned ``Trajectory`` is exactly
+q(p(s(t))). TOPP-RA enforces the
 constraints at the gridpoints (interpolation discretization: both ends of each
 interval); between them they can be exceeded slightly. The result is re-sampled
-densely (``planners.check``) and, where any limit is exceeded, uniformly slowed
-down in time by the smallest factor that brings every sample back within its
-limits (velocities scale as 1/k, accelerations and the dynamic part of the
-torque as 1/k^2, gravity stays), so the returned trajectory passes ``check``.
+densely (``planners.check``'s samples) and, where any limit is exceeded,
+uniformly slowed down in time by the smallest factor that brings every sample
+back within its limits (velocities scale as 1/k, accelerations and the dynamic
+part of the torque as 1/k^2, gravity stays), so the returned trajectory passes
+``check``. The torques at those samples come from ``rne`` at three points of
+each interval, the interval's ends (exact, from the coefficients) and
+interpolation in between, with an error estimate that falls back to ``rne``
+(``_torque_samples``).
 """
 
 from __future__ import annotations
