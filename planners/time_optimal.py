@@ -121,10 +121,13 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
     p, ps, pss = path(gridpoints, 0), path(gridpoints, 1), path(gridpoints, 2)
     N1 = p.shape[0]
     a, b, G = trajdyn.path_torque(robot, p, ps, pss)
-    F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
-    F1, F2 = F[:N1], F[N1:]
-    beta = F2 - F1  # B p'
-    coulomb = F1 - beta
+    if robot.without_friction() is robot:
+        beta = coulomb = np.zeros_like(a)
+    else:
+        F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
+        F1, F2 = F[:N1], F[N1:]
+        beta = F2 - F1  # B p'
+        coulomb = F1 - beta
     return {
         "p": p,
         "ps": ps,
@@ -604,7 +607,7 @@ def parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray) -> PPoly:
         T0, S0, V0, U0 = T0[keep], S0[keep], V0[keep], U0[keep]
     breaks = np.concatenate([T0, [t[-1]]])
     deg = pp.c.shape[0] - 1
-    taylor = np.stack(_taylor(pp, S0), axis=1)  # (P, deg+1, n): p's Taylor coefficients at S0
+    taylor = _taylor(pp, S0)  # (P, deg+1, n): p's Taylor coefficients at S0
     P = S0.size
     # powers of ds(tau) = V0 tau + U0 tau^2 / 2, ascending coefficients, (P, 2 deg + 1, deg + 1)
     step = np.stack([np.zeros(P), V0, U0 / 2], axis=1)
@@ -618,21 +621,23 @@ def parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray) -> PPoly:
     return PPoly(np.ascontiguousarray(out[:, ::-1, :].transpose(1, 0, 2)), breaks)
 
 
-def _taylor(pp: PPoly, s: np.ndarray) -> list[np.ndarray]:
-    """p^(k)(s) / k! for k = 0 .. deg, each (len(s), n), from the PPoly's own coefficients
-    (the piece to the right of a breakpoint, as PPoly evaluates)."""
+def _taylor(pp: PPoly, s: np.ndarray) -> np.ndarray:
+    """p^(k)(s) / k! for k = 0 .. deg, (len(s), deg+1, n), from the PPoly's own
+    coefficients (the piece to the right of a breakpoint, as PPoly evaluates):
+    T_k = sum over m >= k of C(m, k) a_m d^(m - k), d the offset into the piece."""
     x = np.asarray(pp.x, dtype=float)
     i = np.clip(np.searchsorted(x, s, side="right") - 1, 0, x.size - 2)
-    d = (s - x[i])[:, None]
-    c = np.asarray(pp.c)[:, i, :]  # (deg+1, len(s), n), highest power first
+    d = s - x[i]
+    c = np.asarray(pp.c)
     deg = c.shape[0] - 1
-    out = []
-    for k in range(deg + 1):
-        acc = np.zeros(c.shape[1:])
-        for m in range(deg, k - 1, -1):  # Horner in d over C(m, k) a_m d^(m - k)
-            acc = acc * d + math.comb(m, k) * c[deg - m]
-        out.append(acc)
-    return out
+    a = c[::-1, i, :].transpose(1, 0, 2)  # (len(s), deg+1, n), a_m in row m
+    dpow = d[:, None] ** np.arange(deg + 1)  # (len(s), deg+1)
+    k, m = np.meshgrid(np.arange(deg + 1), np.arange(deg + 1), indexing="ij")
+    binom = np.where(
+        m >= k, [[math.comb(mm, kk) for mm in range(deg + 1)] for kk in range(deg + 1)], 0
+    )
+    W = binom * dpow[:, np.clip(m - k, 0, deg)]  # (len(s), deg+1, deg+1)
+    return np.matmul(W, a)
 
 
 def _polymul(p: np.ndarray, q: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ and the optimal-control planner's splines, ruckig's cubic jerk phases.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import math
@@ -360,10 +361,17 @@ def _poly_eval_orders(c: np.ndarray, tau: np.ndarray, orders: int) -> np.ndarray
     for m in range(1, deg + 1):
         np.multiply(powers[:, m - 1], tau, out=powers[:, m])
     a = c[::-1].transpose(1, 2, 0)  # (P, n, deg+1), coefficient of tau^m in column m
-    coef = np.zeros((P, orders, n, deg + 1))
-    for r in range(min(orders, deg + 1)):
-        m = np.arange(r, deg + 1)
-        perm = np.array([math.perm(int(j), r) for j in m], dtype=float)
-        coef[:, r, :, : deg + 1 - r] = a[:, :, m] * perm
-    out = np.matmul(coef.reshape(P, orders * n, deg + 1), powers)  # (P, orders n, k)
-    return np.ascontiguousarray(out.reshape(P, orders, n, k).transpose(1, 2, 0, 3))
+    coef = np.matmul(a, _derivative_matrix(deg, orders))  # (P, n, orders (deg+1))
+    out = np.matmul(coef.reshape(P, n * orders, deg + 1), powers)  # (P, n orders, k)
+    return np.ascontiguousarray(out.reshape(P, n, orders, k).transpose(2, 1, 0, 3))
+
+
+@functools.lru_cache(maxsize=32)
+def _derivative_matrix(deg: int, orders: int) -> np.ndarray:
+    """(deg+1, orders (deg+1)): ascending coefficients to those of derivatives 0 .. orders-1:
+    column r (deg+1) + j takes perm(j + r, r) of the coefficient of tau^(j + r)."""
+    D = np.zeros((deg + 1, orders * (deg + 1)))
+    for r in range(orders):
+        for j in range(deg + 1 - r):
+            D[j + r, r * (deg + 1) + j] = math.perm(j + r, r)
+    return D
