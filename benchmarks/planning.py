@@ -194,7 +194,7 @@ def run(
     ``others``: also time ``jerk_limited`` and ``optimal``.
     """
     gridpoints = gridpoints or (QUICK_GRIDPOINTS if quick else GRIDPOINTS)
-    repeats = repeats or (2 if quick else 5)
+    repeats = repeats or (2 if quick else 9)  # 9: a stable median ratio on this machine
     out: dict = {"benchmark": "planning", "quick": quick, "time_optimal": [], "others": []}
     for name, case in cases().items():
         robot, W, lim = case["robot"], case["waypoints"], case["limits"]

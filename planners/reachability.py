@@ -234,20 +234,22 @@ class _Envelope(_Lines):
         bounded = np.isfinite(h0) & np.isfinite(h1)
         h0, h1 = np.where(bounded, h0, 0.0), np.where(bounded, h1, 0.0)
         rows = np.arange(s.shape[0])
-        v0 = c + s * h0[:, None]
-        v1 = c + s * h1[:, None]
+        with np.errstate(invalid="ignore"):
+            v0 = c if not h0.any() else c + s * h0[:, None]
+            v1 = c + s * h1[:, None]
         j0, j1 = np.argmin(v0, axis=1), np.argmin(v1, axis=1)
         s0, c0, s1, c1 = s[rows, j0], c[rows, j0], s[rows, j1], c[rows, j1]
         with np.errstate(divide="ignore", invalid="ignore"):
             cross = np.where(s0 != s1, (c1 - c0) / (s0 - s1), h0)
-        cross = np.clip(np.nan_to_num(cross, nan=0.0), h0, h1)
-        with np.errstate(invalid="ignore"):
-            keep = np.isfinite(c) & (
+            cross = np.clip(np.nan_to_num(cross, nan=0.0), h0, h1)
+            # inactive lines (c = inf) fail every test unless the whole row is
+            # inactive, and then they are harmless (they evaluate to inf)
+            keep = (
                 (v0 <= _slack(v0[rows, j0]))
                 | (v1 <= _slack(v1[rows, j1]))
                 | (c + s * cross[:, None] <= _slack(c0 + s0 * cross))
             )
-        keep[~bounded] = np.isfinite(c[~bounded])
+        keep[~bounded] = True
         super().__init__(s, c, keep)
 
 
