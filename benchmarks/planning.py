@@ -230,8 +230,11 @@ def run(
                     "trajdyn_breakdown_s": tr.info["timings"],
                 }
             )
-        if not others:
-            continue
+    # the other planners after every comparison: an IPOPT run leaves the process
+    # ~10 % slower for our planner for a while (measured), which would skew the next
+    # arm's ratio
+    for name, case in cases().items() if others else ():
+        robot, W, lim = case["robot"], case["waypoints"], case["limits"]
         if progress:
             progress(f"jerk_limited / optimal {name}")
         n = robot.n
