@@ -127,15 +127,22 @@ def solve(
     hs, hc, ho = h_up.s, h_up.c, h_up.offsets
     L = H = float(x_end)
     KL, KH = [L] * (N + 1), [H] * (N + 1)  # the controllable sets' bounds
-    for i in range(N - 1, -1, -1):
-        hi_i = xhi_l[i]
-        for k in range(ho[i], ho[i + 1]):  # h_up.min_at, inlined: the hot loop
+    stages = zip(
+        range(N - 1, -1, -1),
+        xlo_l[::-1],
+        xhi_l[::-1],
+        l_dn0[::-1],
+        ho[-2::-1],
+        ho[:0:-1],
+        strict=True,
+    )
+    for i, lo_i, hi_i, v_l0, k0, k1 in stages:
+        for k in range(k0, k1):  # h_up.min_at, inlined: the hot loop
             v = H * hs[k] + hc[k]
             if v < hi_i:
                 hi_i = v
-        lo_i = xlo_l[i]
         if L == 0.0:
-            v = l_dn0[i]
+            v = v_l0
         else:
             l_dn = l_dn or _Lines(ig, cg_l, np.isfinite(cg_l))
             v = l_dn.max_at(i, L)
@@ -175,14 +182,15 @@ def solve(
     xi = min(max(x0, KL[0]), KH[0])
     x[0] = xi
     us, uc, uo = u_up.s, u_up.c, u_up.offsets
-    for i in range(N):
-        lo_n, hi_n = KL[i + 1], KH[i + 1]
-        u = (hi_n - xi) / dl[i]
-        for k in range(uo[i], uo[i + 1]):  # u_up.min_at, inlined
+    for i, di, lo_n, hi_n, k0, k1 in zip(
+        range(N), dl, KL[1:], KH[1:], uo[:-1], uo[1:], strict=True
+    ):
+        u = (hi_n - xi) / di
+        for k in range(k0, k1):  # u_up.min_at, inlined
             v = xi * us[k] + uc[k]
             if v < u:
                 u = v
-        xn = xi + dl[i] * u
+        xn = xi + di * u
         xi = lo_n if xn < lo_n else (hi_n if xn > hi_n else xn)
         x[i + 1] = xi
     return np.asarray(x), Ka

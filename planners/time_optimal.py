@@ -700,7 +700,9 @@ def measure(
             rows = np.zeros(0, dtype=int)
         t_over, tau = t[rows], tau[rows]
         q, qd = smp.q[rows], smp.qd[rows]
-        static = trajdyn.gravload(robot, q) + trajdyn.friction(robot, qd)
+        static = trajdyn.gravload(robot, q)
+        if robot.without_friction() is not robot:
+            static += trajdyn.friction(robot, qd)
         dyn = tau - static
         bad = (static >= hi) | (static <= lo)
         if np.any(bad):
