@@ -167,11 +167,12 @@ def _interleaved(
     fs: list[Callable[[], Any]], repeats: int
 ) -> tuple[list[float], list[Any], np.ndarray]:
     """Best time and last result of each function, and every repeat's times
-    (``repeats``, len(fs)): the repeats are interleaved (each runs every function
-    once, back to back), so a change in the shared machine's speed hits all of
-    them alike and the ratio within one repeat is a fair comparison."""
+    (``repeats``, len(fs)), after one untimed warm-up call each: the repeats are
+    interleaved (each runs every function once, back to back), so a change in the
+    shared machine's speed hits all of them alike and the ratio within one repeat
+    is a fair comparison."""
     times = np.empty((repeats, len(fs)))
-    outs: list[Any] = [None] * len(fs)
+    outs: list[Any] = [f() for f in fs]  # warm-up, untimed: kernels compile on first use
     for r in range(repeats):
         for k, f in enumerate(fs):
             t0 = time.perf_counter()
