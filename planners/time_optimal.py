@@ -648,12 +648,6 @@ def _polymul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def repair(robot: Any, traj: Trajectory, limits: Limits, margin: float = 1e-4) -> Trajectory:
-    """``traj`` slowed down uniformly in time just enough to hold ``limits`` (see ``measure``)."""
-    k, _ = measure(robot, traj, limits, margin)
-    return traj.scaled(k) if k > 1.0 else traj
-
-
 def measure(
     robot: Any,
     traj: Trajectory,
