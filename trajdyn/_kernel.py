@@ -2,18 +2,19 @@
 
 The batched dynamics are the RNE (and M, C, G derived from it) traced to SX
 expressions by ``trajdyn.symbolic``. CasADi has already folded the structural
-zeros, shared common subexpressions and allocated a minimal work vector; here
-each of its instructions becomes one NumPy ufunc call with ``out=`` into a
-preallocated row of the work array, so a batch of N states costs one Python
-call per instruction, not per state. The batch is processed in chunks whose
-work array stays in the CPU cache.
+zeros and shared common subexpressions; here its instructions are renamed to
+single-assignment values (``_values``), each joint's sin and cos come from one
+vectorised tan(q/2) (``_half_angle``), the values are re-scheduled and given
+work rows so that few rows stay live (``_schedule``, ``_generate``), and each
+becomes one NumPy ufunc call with ``out`` a preallocated row. A batch of N
+states costs one Python call per value, not per state, in chunks of ``CHUNK``
+states whose rows stay in the CPU cache.
 
-Below ``SMALL`` states the ufunc-call overhead (~0.3 us each, hundreds per
+Below ``SMALL`` states the ufunc-call overhead (~0.7 us each, hundreds per
 evaluation) dominates, and the same expressions run in CasADi's own virtual
 machine instead, through its zero-copy buffer interface (``Function.map`` over
 the batch): about 2 us per state for a 6-joint RNE, with no Python per state.
 """
-
 from __future__ import annotations
 
 import functools
