@@ -15,6 +15,7 @@ evaluation) dominates, and the same expressions run in CasADi's own virtual
 machine instead, through its zero-copy buffer interface (``Function.map`` over
 the batch): about 2 us per state for a 6-joint RNE, with no Python per state.
 """
+
 from __future__ import annotations
 
 import functools
