@@ -181,3 +181,18 @@ def test_interpolated_verification_torques_match_rne(name):
     tau = _torque_samples(robot, tr, gp, torque_coefficients(robot, path, gp), lim, smp)
     exact = td.rne(robot, smp.q, smp.qd, smp.qdd)
     assert np.max(np.abs(tau - exact) / lim.bounds("torque", robot.n)[1]) < 1e-5
+
+
+def test_explicit_gridpoints_between_waypoints_still_verified():
+    # a grid that misses the waypoints: intervals split at the path's breakpoints, the
+    # interpolated verification does not apply and rne runs at every sample instead
+    r = models.puma560()
+    lim = Limits(velocity=np.full(6, 4.0), acceleration=np.full(6, 60.0), torque=TAU)
+    path = JointPath(W_PUMA)
+    gp = np.linspace(*path.path_interval, 157)
+    tr = time_optimal(r, path, lim, gridpoints=gp)
+    assert len(tr.pp.x) > gp.size
+    from planners import check
+
+    rep = check(r, tr, lim)
+    assert rep.ok, str(rep)
