@@ -5,7 +5,7 @@ import pytest
 from scipy.optimize import linprog
 
 import trajdyn as td
-from planners import InfeasibleError, JointPath, Limits, reachability, time_optimal
+from planners import InfeasibleError, JointPath, Limits, check, reachability, time_optimal
 from planners.reachability import _Envelope, _stage_intervals, _u_lines
 from planners.time_optimal import make_gridpoints
 from trajdyn import models
@@ -192,7 +192,5 @@ def test_explicit_gridpoints_between_waypoints_still_verified():
     gp = np.linspace(*path.path_interval, 157)
     tr = time_optimal(r, path, lim, gridpoints=gp)
     assert len(tr.pp.x) > gp.size
-    from planners import check
-
     rep = check(r, tr, lim)
     assert rep.ok, str(rep)
