@@ -80,6 +80,14 @@ class CheckReport:
         return "\n".join(lines)
 
 
+def per_piece(trajectory: Trajectory, samples: int | None = None) -> int:
+    """Samples per polynomial piece for about ``samples`` in all (default
+    ``default_samples``), both ends of each piece included."""
+    if samples is None:
+        samples = default_samples(trajectory)
+    return max(2, math.ceil(samples / (len(trajectory.pp.x) - 1)) + 1)
+
+
 def default_samples(trajectory: Trajectory) -> int:
     """10x the planner's own grid (``info["grid"]``, else the number of pieces), >= 1000."""
     grid = int(trajectory.info.get("grid", 0) or 0)
@@ -118,9 +126,7 @@ def check(
     samples = int(samples)
     if samples < 2:
         raise ValueError(f"samples: expected at least 2, got {samples}")
-    pieces = len(trajectory.pp.x) - 1
-    per_piece = max(2, math.ceil(samples / pieces) + 1)
-    t, smp = trajectory.piece_samples(per_piece)
+    t, smp = trajectory.piece_samples(per_piece(trajectory, samples))
     values: dict[str, np.ndarray] = {
         "velocity": smp.qd,
         "acceleration": smp.qdd,

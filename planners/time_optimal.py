@@ -54,7 +54,7 @@ import functools
 import math
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import toppra.algorithm as talgo
@@ -64,7 +64,7 @@ from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
 import trajdyn
 from planners import reachability
-from planners.check import default_samples
+from planners.check import per_piece
 from planners.limits import InfeasibleError, Limits
 from planners.path import JointPath, as_ppoly, hermite_resample
 from planners.trajectory import Trajectory
@@ -342,10 +342,8 @@ def _solve(
     vb = limits.bounds("velocity", n)
     torque = coef is not None and tb is not None
     xmax = _xmax(coef["ps"] if coef is not None else path(gp, 1), vb)
-    if solver == "trajdyn":
-        solve = _own_pass(path, gp, limits, coef, xmax, sd_start, sd_end, discretization)
-    else:
-        solve = _toppra_pass(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, solver)
+    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization)
+    solve = _own_pass(problem) if solver == "trajdyn" else _toppra_pass(problem, solver)
     passes = []
     sd = solve(None)
     if viscous and torque:
@@ -357,18 +355,22 @@ def _solve(
     return sd, passes
 
 
-def _toppra_pass(
-    path: Any,
-    gp: np.ndarray,
-    limits: Limits,
-    coef: dict | None,
-    xmax: np.ndarray | None,
-    sd_start: float,
-    sd_end: float,
-    discretization: str,
-    solver: str,
-) -> Callable[[np.ndarray | None], np.ndarray]:
+class _Problem(NamedTuple):
+    """What one TOPP-RA pass solves, whichever solver runs it."""
+
+    path: Any
+    gp: np.ndarray
+    limits: Limits
+    coef: dict | None
+    xmax: np.ndarray | None  # (N + 1,) from the velocity limits, None without them
+    sd_start: float
+    sd_end: float
+    discretization: str
+
+
+def _toppra_pass(problem: _Problem, solver: str) -> Callable[[np.ndarray | None], np.ndarray]:
     """One pass through toppra's ``TOPPRA`` (``solver`` names its solver wrapper)."""
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization = problem
     n = path.dof
     constraints: list = []
     vb = limits.bounds("velocity", n)
@@ -397,17 +399,9 @@ def _toppra_pass(
     return solve
 
 
-def _own_pass(
-    path: Any,
-    gp: np.ndarray,
-    limits: Limits,
-    coef: dict | None,
-    xmax: np.ndarray | None,
-    sd_start: float,
-    sd_end: float,
-    discretization: str,
-) -> Callable[[np.ndarray | None], np.ndarray]:
+def _own_pass(problem: _Problem) -> Callable[[np.ndarray | None], np.ndarray]:
     """One pass through ``planners.reachability`` on the same constraints."""
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization = problem
     n = path.dof
     ps = coef["ps"] if coef is not None else path(gp, 1)
     pss = coef["pss"] if coef is not None else path(gp, 2)
@@ -735,11 +729,7 @@ def _peak(v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> float:
 
 def dense_samples(traj: Trajectory) -> tuple[np.ndarray, Any]:
     """``check``'s default samples: times (T,) and a ``Sample`` of (T, n) (no jerk)."""
-    return traj.piece_samples(_per_piece(traj), orders=3)
-
-
-def _per_piece(traj: Trajectory) -> int:
-    return max(2, math.ceil(default_samples(traj) / (len(traj.pp.x) - 1)) + 1)
+    return traj.piece_samples(per_piece(traj), orders=3)
 
 
 _NODES = (0.0, 0.2, 0.5, 0.8, 1.0)  # where a piece's torque is evaluated (near Chebyshev)
@@ -795,7 +785,7 @@ def _torque_samples(
     every sample. ``rne`` runs at 3 points per interval instead of 11.
     """
     N = gp.size - 1
-    if len(traj.pp.x) != gp.size or (plan := _interpolation(_per_piece(traj))) is None:
+    if len(traj.pp.x) != gp.size or (plan := _interpolation(per_piece(traj))) is None:
         return None
     idx, L5, D = plan
     per = L5.shape[0]
