@@ -123,7 +123,7 @@ def jerk_limited(
     *,
     velocities: Any = None,
     accelerations: Any = None,
-    gridpoints: int = 100,
+    gridpoints: Any = "auto",
     path_kind: str = "cubic",
     margin: float = 1e-3,
     max_iterations: int = 40,

@@ -190,12 +190,76 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
     return gp
 
 
+AUTO_START = 201  # gridpoints of the estimating solve
+AUTO_TOLERANCE = 1.5e-4  # the target excess of the local refinement
+AUTO_MAX = 4001
+
+
+def auto_gridpoints(
+    path: Any,
+    coefficients: Callable[[np.ndarray], dict | None],
+    topp_sd: Callable[[np.ndarray, dict | None], np.ndarray],
+) -> tuple[np.ndarray, dict | None, dict]:
+    """Gridpoints where the duration needs them, for a duration within about 0.1 %
+    of the converged one (the limit of ever finer grids).
+
+    TOPP-RA's interpolation discretization holds u = sdd constant over each
+    interval with the constraints at both of its ends, which costs time:
+    T(N) ~ T* + C / N overall. A uniform grid of ``AUTO_START`` points (the
+    waypoints added) and its every other point (the same coefficients, no new
+    dynamics) measure where: loss_j, the coarse time of coarse interval j less
+    the fine time of its two halves. Splitting those halves into m_j parts each
+    brings their excess to about loss_j / m_j; m_j ~ sqrt(loss_j) minimises the
+    points for a total of ``AUTO_TOLERANCE`` T (at most ``AUTO_MAX`` points).
+    The grid never gets coarser than the uniform one: a non-uniform grid that
+    equidistributed the measured excess with fewer points was tried and came
+    out 2-30 % slow (sparse stretches lose more than the model predicts), and a
+    uniform refinement to the same accuracy needed 1.5-5x the points.
+    ``coefficients(gp)``: the torque coefficients (None without torque limits);
+    ``topp_sd(gp, coef)``: TOPP-RA's path velocities. Returns the gridpoints,
+    their coefficients and the estimated excess of the uniform grid (``info``).
+    """
+    gp = make_gridpoints(path, AUTO_START)
+    coef = coefficients(gp)
+    keep = np.zeros(gp.size, dtype=bool)
+    keep[::2] = True
+    keep[-1] = True
+    pp = as_ppoly(path)
+    if pp is not None:  # the waypoints stay in the coarse grid too
+        keep[np.isin(gp, np.asarray(pp.x, dtype=float))] = True
+    sd_f = topp_sd(gp, coef)
+    sub = None if coef is None else {k: v[keep] for k, v in coef.items()}
+    sd_c = topp_sd(gp[keep], sub)
+    dt_f = 2 * np.diff(gp) / (sd_f[:-1] + sd_f[1:])
+    dt_c = 2 * np.diff(gp[keep]) / (sd_c[:-1] + sd_c[1:])
+    T = float(np.sum(dt_f))
+    if not (np.isfinite(T) and T > 0 and np.all(np.isfinite(dt_c))):
+        return gp, coef, {"grid_estimate": None, "grid_tolerance": AUTO_TOLERANCE}
+    pair = np.cumsum(keep)[:-1] - 1  # the coarse interval of each fine one
+    loss = np.maximum(dt_c - np.bincount(pair, weights=dt_f, minlength=dt_c.size), 0.0)
+    estimate = float(np.sum(loss)) / T
+    # split the fine intervals of coarse interval j into m_j parts: the excess
+    # there falls to about loss_j / m_j; m_j ~ sqrt(loss_j) minimises sum m_j
+    # for a total of AUTO_TOLERANCE T
+    root = np.sqrt(loss)
+    m = np.ceil(root * np.sum(root) / (AUTO_TOLERANCE * T))[pair]
+    m = np.clip(m, 1, None)
+    scale = max(1.0, float(np.sum(m)) / AUTO_MAX)
+    m = np.maximum(1, np.floor(m / scale)).astype(int)
+    if np.any(m > 1):
+        frac = np.concatenate([np.arange(k) / k for k in m])
+        start = np.repeat(gp[:-1], m)
+        gp = np.append(start + frac * np.repeat(np.diff(gp), m), gp[-1])
+        coef = coefficients(gp)
+    return gp, coef, {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE}
+
+
 def time_optimal(
     robot: Any,
     waypoints_or_path: Any,
     limits: Limits,
     *,
-    gridpoints: Any = 100,
+    gridpoints: Any = "auto",
     sd_start: float = 0.0,
     sd_end: float = 0.0,
     path_kind: str = "cubic",
@@ -212,10 +276,12 @@ def time_optimal(
     into ``JointPath(waypoints, kind=path_kind)`` with the robot's position
     limits checked), a ``JointPath``, or any toppra interpolator (used as
     given). ``limits``: ``planners.Limits``; velocity, acceleration and torque
-    are enforced (jerk is not: use ``jerk_limited``). ``gridpoints``: a count
-    (spread uniformly, the waypoints added) or an explicit array over
-    ``path.path_interval``. ``sd_start``, ``sd_end``: path velocities ds/dt at
-    the ends (joint velocity = p'(s) sd). ``discretization``: toppra's
+    are enforced (jerk is not: use ``jerk_limited``). ``gridpoints``: ``"auto"``
+    (default: as dense as the duration needs to be within about 0.1 % of the
+    converged one, ``auto_gridpoints``), a count (spread uniformly, the
+    waypoints added) or an explicit array over ``path.path_interval``.
+    ``sd_start``, ``sd_end``: path velocities ds/dt at the ends (joint
+    velocity = p'(s) sd). ``discretization``: toppra's
     ``"interpolation"`` (default, both ends of each interval) or
     ``"collocation"``. ``solver``: ``"trajdyn"`` (default: ``planners.reachability``,
     both passes vectorised) or one of toppra's solver wrappers (``"seidel"``,
@@ -247,20 +313,38 @@ def time_optimal(
     limits.check_n(n)
     if path.dof != n:
         raise ValueError(f"path has {path.dof} joints, robot {n}")
-    gp = make_gridpoints(path, gridpoints)
-    timings: dict[str, float] = {}
-
-    tb = limits.bounds("torque", n)
-    coef = None
-    viscous = False
-    if tb is not None:
-        t0 = time.perf_counter()
-        coef = torque_coefficients(robot, path, gp)
-        timings["coefficients_s"] = time.perf_counter() - t0
-        _static_check(path, gp, coef, tb)
-        viscous = bool(np.any(coef["beta"] != 0))
     if not limits.given() or limits.given() == ["jerk"]:
         raise ValueError("limits: give at least one of velocity, acceleration, torque")
+    timings: dict[str, float] = {}
+    tb = limits.bounds("torque", n)
+
+    def coefficients(gp: np.ndarray) -> dict | None:
+        if tb is None:
+            return None
+        t0 = time.perf_counter()
+        coef = torque_coefficients(robot, path, gp)
+        timings["coefficients_s"] = timings.get("coefficients_s", 0.0) + time.perf_counter() - t0
+        _static_check(path, gp, coef, tb)
+        return coef
+
+    def topp_sd(gp: np.ndarray, coef: dict | None) -> np.ndarray:
+        visc = coef is not None and bool(np.any(coef["beta"] != 0))
+        return _solve(
+            path, gp, limits, coef, visc, sd_start, sd_end, discretization, viscous_passes, solver
+        )[0]
+
+    if isinstance(gridpoints, str):
+        if gridpoints != "auto":
+            raise ValueError(
+                f"gridpoints: expected a count, an array or 'auto', got {gridpoints!r}"
+            )
+        t0 = time.perf_counter()
+        gp, coef, grid_info = auto_gridpoints(path, coefficients, topp_sd)
+        timings["grid_s"] = time.perf_counter() - t0
+    else:
+        gp = make_gridpoints(path, gridpoints)
+        coef, grid_info = coefficients(gp), {}
+    viscous = coef is not None and bool(np.any(coef["beta"] != 0))
     names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
     timings["solve_s"] = 0.0
 
@@ -281,6 +365,7 @@ def time_optimal(
             "discretization": discretization,
             "viscous": "tangent bound" if viscous else "none",
             "time_scale": 1.0,
+            **grid_info,
         }
         timings["parametrize_s"] = timings.get("parametrize_s", 0.0) + time.perf_counter() - t0
         return Trajectory(pp, names, "time_optimal", info)

@@ -134,3 +134,29 @@ def test_velocity_only_and_bad_arguments():
         time_optimal(r, W_PUMA, lim, sd_start=-1.0)
     with pytest.raises(ValueError):
         time_optimal(r, "path", lim)
+
+
+@pytest.mark.parametrize("friction", [False, True])
+def test_auto_grid_duration_close_to_the_converged_one(friction):
+    """The default grid ("auto") gives a TOPP duration within 0.1 % of a 8001-point
+    grid's (converged to ~1e-5 here: the excess falls as 1 / N), with fewer points."""
+    r = models.puma560() if friction else models.puma560().without_friction()
+    W = np.vstack([W_PUMA, W_PUMA[0]]) if friction else W_PUMA
+    lim = PUMA_LIM if not friction else Limits(
+        velocity=[3, 3, 3, 5, 5, 5], acceleration=[15, 15, 15, 30, 30, 30], torque=PUMA_TAU
+    )
+    auto = time_optimal(r, W, lim)
+    fine = time_optimal(r, W, lim, gridpoints=8001, verify=False)
+    coarse = time_optimal(r, W, lim, gridpoints=100, verify=False)
+    rel = auto.info["topp_duration"] / fine.info["topp_duration"] - 1
+    assert 0 <= rel < 1e-3, rel
+    # the estimate is an over-estimate of the 201-point grid's excess, and 100 points
+    # (the old default) are far off
+    assert coarse.info["topp_duration"] / fine.info["topp_duration"] - 1 > 2e-3
+    assert auto.info["grid"] < 2000
+    assert check(r, auto, lim).ok
+
+
+def test_auto_grid_rejects_unknown_words():
+    with pytest.raises(ValueError, match="gridpoints"):
+        time_optimal(None, W_PUMA, Limits(velocity=np.ones(6)), gridpoints="fine")

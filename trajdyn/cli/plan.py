@@ -79,10 +79,11 @@ def add_plan_options(p: Any) -> None:
     )
     p.add_argument(
         "--gridpoints",
-        type=int,
-        default=100,
-        metavar="N",
-        help="path grid of the time-optimal planner (default %(default)s)",
+        type=_gridpoints,
+        default="auto",
+        metavar="N|auto",
+        help="path grid of the time-optimal planner: a count, or auto (as dense as the "
+        "duration needs, within about 0.1 %% of the converged one) (default %(default)s)",
     )
     p.add_argument(
         "--intervals",
@@ -110,7 +111,7 @@ def make_plan(args: Any, bar: Any = None) -> dict:
         wp = c.default_waypoints(robot, key)
     c.check_waypoints(robot, wp)
     lim, src = c.limits_for(robot, key, args)
-    if args.gridpoints < 2:
+    if args.gridpoints != "auto" and args.gridpoints < 2:
         raise c.UserError(f"--gridpoints: expected at least 2, got {args.gridpoints}")
     method = args.method
     enforced = {
@@ -288,3 +289,13 @@ def run(args: Any) -> int:
     print(table(plan))
     print("wrote " + ", ".join(paths.values()))
     return 0 if plan["report"].ok else 1
+
+
+def _gridpoints(text: str) -> int | str:
+    """``--gridpoints``: a count or ``auto``."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a count or 'auto', got {text!r}") from None
