@@ -24,6 +24,9 @@ gets. The conversion is exact, not approximate:
 - Chains only: a tree (two joints with the same parent), a floating base or
   a ``<mimic>`` joint raises ``ValueError``; ``fixed_joints`` locks joints (a gripper's fingers) the
   way ``pin.buildReducedModel`` does, which usually turns a tree into a chain.
+  ``gripper_joints`` names the joints that look like a gripper's (a ``<mimic>``
+  joint and the joint it mimics, or a joint or link named finger, gripper or
+  jaw), for a caller to suggest locking them.
 - Limits: position limits (``qlim``; none for a continuous joint), velocity
   (``qd_max``) and effort (``tau_max``) limits; a limit that is zero, infinite
   or Pinocchio's "no limit" value (the largest double) becomes ``None``.
@@ -44,6 +47,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -138,6 +142,56 @@ def _check_mimic(pin: Any, path: str, fixed: Any) -> None:
         )
 
 
+_GRIPPER_WORDS = re.compile(r"finger|gripper|jaw", re.IGNORECASE)
+
+
+def gripper_joints(path: str | os.PathLike) -> dict[str, str]:
+    """The moving joints of a URDF that look like a gripper's, each with why.
+
+    A ``<mimic>`` joint ("mimics J") and the joint J it follows ("mimicked by
+    M"), then any other moving joint whose name or child link's name contains
+    finger, gripper or jaw ("named ..."), in the file's joint order. Read
+    through Pinocchio (with mimic joints kept as such). Returns ``{name: reason}``;
+    empty when nothing looks like a gripper. Raises ``ValueError`` as
+    ``from_urdf`` does for a missing or unparsable file.
+    """
+    pin = _pin()
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"path: no URDF file at {path!r}")
+    try:
+        model = pin.buildModelFromUrdf(path, True)
+    except TypeError:  # pragma: no cover - a Pinocchio without mimic support
+        model = pin.buildModelFromUrdf(path)
+    except (RuntimeError, ValueError) as exc:
+        raise ValueError(f"path: Pinocchio could not parse {path!r}: {exc}") from None
+    found: dict[str, str] = {}
+    joints = range(1, model.njoints)
+    mimic = {j for j in joints if model.joints[j].shortname() == "JointModelMimic"}
+    for j in sorted(mimic):
+        # a mimic joint shares its configuration index with the joint it follows
+        lead = [
+            i for i in joints if i not in mimic and model.joints[i].idx_q == model.joints[j].idx_q
+        ]
+        if lead:
+            found.setdefault(model.names[lead[0]], f"mimicked by {model.names[j]}")
+            found[model.names[j]] = f"mimics {model.names[lead[0]]}"
+        else:  # pragma: no cover - a mimic of nothing Pinocchio kept
+            found[model.names[j]] = "a mimic joint"
+    children = {f.parentJoint: f.name for f in reversed(model.frames) if f.type == pin.BODY}
+    for j in joints:
+        name = model.names[j]
+        if j in mimic or name in found or model.joints[j].nv == 0:
+            continue
+        for label in (name, children.get(j, "")):
+            m = _GRIPPER_WORDS.search(label)
+            if m:
+                found[name] = f"named {label!r}"
+                break
+    order = {model.names[j]: j for j in joints}
+    return dict(sorted(found.items(), key=lambda kv: order[kv[0]]))
+
+
 def from_pinocchio(
     model: Any,
     *,
@@ -192,6 +246,16 @@ def _lock(pin: Any, model: Any, fixed: Sequence[str] | Mapping[str, float]) -> A
                 q_ref[joint.idx_q : joint.idx_q + 2] = (math.cos(x), math.sin(x))
             else:
                 q_ref[joint.idx_q] = x
+        if joint.nq == 1:  # a joint locked outside its range is a pose the robot cannot take
+            x = float(q_ref[joint.idx_q])
+            lo, hi = (
+                float(b[joint.idx_q]) for b in (model.lowerPositionLimit, model.upperPositionLimit)
+            )
+            if (lo > -_NO_LIMIT and x < lo) or (hi < _NO_LIMIT and x > hi):
+                raise ValueError(
+                    f"fixed_joints: {jname!r} locked at {x:.6g} is outside its limits "
+                    f"[{lo:.6g}, {hi:.6g}]; give a position inside them"
+                )
         ids.append(jid)
     return pin.buildReducedModel(model, sorted(ids), q_ref)
 

@@ -34,12 +34,16 @@ def _robots_parser(sub: Any) -> None:
         "robots",
         help="the built-in robot models, or what a URDF file loads as",
         description="Without an argument: one line per built-in robot. With a name or a "
-        ".urdf path: its joints, limits and masses, and the limits `trajdyn plan` would use.",
+        ".urdf path: its joints, limits, masses, damping and friction, the joints that look "
+        "like a gripper's (with the --fix-joint flags that lock them) and the limits "
+        "`trajdyn plan` would use.",
         epilog="examples:\n  trajdyn robots\n  trajdyn robots puma560\n"
-        "  trajdyn robots my_arm.urdf",
+        "  trajdyn robots my_arm.urdf\n  trajdyn robots panda.urdf --fix-joint panda_finger_joint1 "
+        "--fix-joint panda_finger_joint2",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("robot", nargs="?", metavar="NAME|PATH.urdf", help="show this robot in detail")
+    _common.add_fix_joint_option(p)
     p.set_defaults(func=_robots)
 
 
@@ -96,8 +100,15 @@ def _fmt_lim(x: float, k: float = 1.0) -> str:
     return "-" if x == float("inf") or x != x else f"{x * k:g}"
 
 
+def _joint_side_friction(link: Any) -> tuple[float, tuple[float, float]]:
+    """(viscous G^2 B, Coulomb (|G| Tc+, |G| Tc-)): the drive terms as the joint feels them."""
+    g = link.G
+    return float(g * g * link.B), (float(abs(g) * link.Tc[0]), float(abs(g) * link.Tc[1]))
+
+
 def _robots(args: Any) -> int:
     import math
+    import os
 
     import numpy as np
 
@@ -117,24 +128,63 @@ def _robots(args: Any) -> int:
             print(f"{name:<10} {r.n:>6}  {conv:<4} {mass:>8.2f}  {', '.join(have) or 'none'}")
         print("\n`trajdyn robots NAME` or `trajdyn robots PATH.urdf` shows one robot in detail.")
         return 0
-    robot = _common.load_robot(args.robot, flag="robot")
+    fixed = _common.parse_fix_joints(args.fix_joint)
+    grip: dict = {}
+    if _common.robot_key(None, args.robot) == "" and os.path.isfile(args.robot):
+        from trajdyn import urdf
+
+        try:
+            grip = urdf.gripper_joints(args.robot)
+        except ValueError as exc:
+            raise _common.UserError(f"robot: cannot load {args.robot}: {exc}") from None
+    # unlocked <mimic> joints cannot be loaded: show the robot with the gripper locked
+    auto = [j for j, why in grip.items() if why.startswith("mimic") and j not in fixed]
+    if not any(grip[j].startswith("mimics") for j in auto):
+        auto = []
+    robot = _common.load_robot(args.robot, "robot", {**fixed, **dict.fromkeys(auto)})
     key = _common.robot_key(robot, args.robot)
     print(f"{robot.name}: {robot.n} joints, gravity {list(robot.gravity)} m/s^2")
     w = max(4, *(len(x) for x in robot.joint_names))
     print(
         f"{'#':>2} {'name':<{w}} {'type':<9} {'DH':<4} {'qlim (deg or m)':<20} "
-        f"{'qd_max':>8} {'tau_max':>8} {'mass kg':>8}"
+        f"{'qd_max':>8} {'tau_max':>8} {'mass kg':>8} {'damping':>8} {'friction':>13}"
     )
     for j, link in enumerate(robot.links):
         k = 180 / math.pi if link.revolute else 1.0
         ql = link.qlim
         qls = "-" if ql is None else f"[{ql[0] * k:.4g}, {ql[1] * k:.4g}]"
+        b, tc = _joint_side_friction(link)
+        fr = f"{tc[0]:.4g}" if tc[0] == -tc[1] else f"{tc[0]:.4g}/{tc[1]:.4g}"
         print(
             f"{j + 1:>2} {robot.joint_names[j]:<{w}} {link.joint:<9} {link.convention:<4} "
             f"{qls:<20} {_fmt_lim(robot.qd_max[j]):>8} {_fmt_lim(robot.tau_max[j]):>8} "
-            f"{link.m:>8.3f}"
+            f"{link.m:>8.3f} {b:>8.4g} {fr:>13}"
         )
     print(f"total mass {sum(link.m for link in robot.links):.3f} kg")
+    print(
+        "damping: viscous, N m s/rad (N s/m prismatic); friction: Coulomb, N m (N),\n"
+        "Tc+/Tc- where they differ; both at the joint (the motor side's times the gear ratio)"
+    )
+    if any(_joint_side_friction(x) != (0.0, (0.0, 0.0)) for x in robot.links):
+        print(
+            "`trajdyn plan`'s efforts and torque limits include them on top of the rigid-body\n"
+            "torque; `trajdyn plan --no-friction` leaves them out"
+        )
+    if fixed:
+        locks = ", ".join(k if v is None else f"{k}={v:g}" for k, v in fixed.items())
+        print(f"locked (--fix-joint): {locks}")
+    if grip:
+        print("\njoints that look like a gripper's:")
+        for j, why in grip.items():
+            state = (
+                "locked here (its <mimic> cannot be loaded unlocked)"
+                if j in auto
+                else ("locked" if j in fixed else f"joint {robot.joint_names.index(j) + 1} here")
+            )
+            print(f"  {j:<{w}}  {why}; {state}")
+        todo = [j for j in grip if j not in fixed]
+        if todo:
+            print(f"plan the arm alone with: {_common.fix_joint_flags(todo)}")
     lim, src = _common.default_limits(robot, key)
     print("\nlimits `trajdyn plan` uses for it (SI units; override with --limits, --*-scale):")
     for kind in _common.KINDS:

@@ -86,13 +86,64 @@ def robot_names() -> tuple[str, ...]:
     return BUILTIN
 
 
-def load_robot(spec: str, flag: str = "--robot") -> Any:
-    """A built-in model by name, or a URDF file by path (``--robot``)."""
-    from trajdyn import Robot, models
+def parse_fix_joints(items: Any) -> dict[str, float | None]:
+    """``--fix-joint NAME[=VALUE]`` flags (a list of strings, or None) as ``{name: value}``.
 
+    VALUE in rad (revolute) or m (prismatic), or degrees with a ``deg`` suffix
+    (``j7=30deg``); without it the joint is locked at its neutral position (0).
+    """
+    out: dict[str, float | None] = {}
+    for item in items or ():
+        name, sep, text = str(item).partition("=")
+        name = name.strip()
+        if not name:
+            raise UserError(f"--fix-joint {item!r}: expected NAME or NAME=VALUE")
+        value = None
+        if sep:
+            t = text.strip().lower()
+            k = 1.0
+            if t.endswith("deg"):
+                t, k = t[:-3].strip(), math.pi / 180
+            try:
+                value = float(t) * k
+            except ValueError:
+                raise UserError(
+                    f"--fix-joint {item!r}: VALUE must be a number (rad or m, or e.g. 30deg)"
+                ) from None
+            if not math.isfinite(value):
+                raise UserError(f"--fix-joint {item!r}: VALUE must be finite")
+        if name in out:
+            raise UserError(f"--fix-joint: joint {name!r} given twice")
+        out[name] = value
+    return out
+
+
+def fix_joint_flags(names: Any) -> str:
+    """The command-line flags that lock ``names``: ``--fix-joint a --fix-joint b``."""
+    return " ".join(f"--fix-joint {x}" for x in names)
+
+
+def load_robot(spec: str, flag: str = "--robot", fixed: dict | None = None) -> Any:
+    """A built-in model by name, or a URDF file by path (``--robot``), with the
+    ``fixed`` joints (``parse_fix_joints``) locked.
+
+    A URDF whose ``<mimic>`` joints are not all locked is refused with the
+    ``--fix-joint`` flags that lock the gripper (the mimic joints and the
+    joints they follow).
+    """
+    from trajdyn import Robot, models, urdf
+
+    fixed = dict(fixed or {})
+    kw = {"fixed_joints": fixed} if fixed else {}
     name = ALIASES.get(spec.lower(), spec.lower())
     if name in BUILTIN:
-        return getattr(models, name)()
+        robot = getattr(models, name)()
+        if not fixed:
+            return robot
+        try:  # lock through Pinocchio: the same reduction a URDF gets (exact round trip)
+            return Robot.from_pinocchio(robot.to_pinocchio(), name=robot.name, **kw)
+        except ValueError as exc:
+            raise UserError(_fix_message(f"{flag} {spec}", exc)) from None
     looks_like_path = spec.lower().endswith(".urdf") or os.sep in spec or os.path.exists(spec)
     if not looks_like_path:
         raise UserError(
@@ -102,9 +153,47 @@ def load_robot(spec: str, flag: str = "--robot") -> Any:
     if not os.path.isfile(spec):
         raise UserError(f"{flag}: no such URDF file: {spec}")
     try:
-        return Robot.from_urdf(spec)
+        grip = urdf.gripper_joints(spec)
+        mimic = [j for j, why in grip.items() if why.startswith("mimics") and j not in fixed]
+        if mimic:
+            lock = [j for j, why in grip.items() if why.startswith("mimic") and j not in fixed]
+            raise UserError(
+                f"{flag}: cannot load {spec}: joints {mimic} mimic other joints (<mimic>), "
+                "and trajdyn has no coupled joints; lock the gripper with "
+                f"{fix_joint_flags(lock)} (NAME=VALUE to lock it elsewhere than 0)"
+            )
+        return Robot.from_urdf(spec, **kw)
     except ValueError as exc:
-        raise UserError(f"{flag}: cannot load {spec}: {exc}") from None
+        raise UserError(_fix_message(f"{flag}: cannot load {spec}", exc)) from None
+
+
+def _fix_message(where: str, exc: Exception) -> str:
+    """A loader's message, its keyword (``fixed_joints``) named as the flag."""
+    msg = (
+        str(exc)
+        .replace("fixed_joints=[...]", "--fix-joint NAME")
+        .replace("fixed_joints:", "--fix-joint:")
+    )
+    return f"{where}: {msg}"
+
+
+def robot_description(robot: Any, spec: str, fixed: dict) -> str:
+    """How a robot was loaded, for output files: the spec and its locked joints."""
+    if not fixed:
+        return spec
+    locks = ", ".join(f"{k}" if v is None else f"{k}={v:g}" for k, v in fixed.items())
+    return f"{spec} (locked: {locks})"
+
+
+def add_fix_joint_option(p: Any) -> None:
+    p.add_argument(
+        "--fix-joint",
+        action="append",
+        default=None,
+        metavar="NAME[=VALUE]",
+        help="lock this joint (repeatable), e.g. a gripper's fingers: at 0, or at VALUE "
+        "(rad or m; 30deg for degrees); `trajdyn robots FILE` lists the gripper joints",
+    )
 
 
 def robot_key(robot: Any, spec: str) -> str:

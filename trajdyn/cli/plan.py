@@ -43,6 +43,12 @@ def add_parser(sub: Any) -> None:
         metavar="S",
         help="time step of the points in trajectory.json/.csv (default %(default)s s)",
     )
+    p.add_argument(
+        "--no-friction",
+        action="store_true",
+        help="plan and report without the robot's damping and Coulomb friction (the efforts "
+        "and torque limits are then the rigid-body torque and motor inertia only)",
+    )
     p.add_argument("--no-plot", action="store_true", help="do not write plan.png")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -56,6 +62,7 @@ def add_plan_options(p: Any) -> None:
         help=f"built-in robot ({', '.join(c.BUILTIN)}) or a URDF file (default puma560; "
         "for tune --trajectory, the robot the plan was made for)",
     )
+    c.add_fix_joint_option(p)
     p.add_argument(
         "--waypoints",
         metavar="FILE",
@@ -102,7 +109,10 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     method enforces), ``traj`` (``planners.Trajectory``), ``report``
     (``planners.check`` against the enforced limits).
     """
-    robot = c.load_robot(args.robot)
+    fixed = c.parse_fix_joints(getattr(args, "fix_joint", None))
+    robot = c.load_robot(args.robot, fixed=fixed)
+    if getattr(args, "no_friction", False):
+        robot = robot.without_friction()
     key = c.robot_key(robot, args.robot)
     if args.waypoints:
         wp = c.load_waypoints(args.waypoints, robot, args.units)
@@ -135,10 +145,10 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     try:
         traj = _plan(method, robot, wp, limits, args)
     except planners.InfeasibleError as exc:
-        j = exc.joint
+        j = exc.joint  # an index, counted from 0
         who = ""
-        if isinstance(j, int) and 0 <= j < robot.n:
-            who = f" [the planner counts joints from 0: joint {j} is {robot.joint_names[j]}]"
+        if isinstance(j, int) and 0 <= j < robot.n and robot.joint_names[j] not in str(exc):
+            who = f" [joint {j + 1} of {robot.n}: {robot.joint_names[j]}]"
         raise c.UserError(f"infeasible ({method}): {exc}{who}") from None
     except RuntimeError as exc:
         from planners.optimal import ConvergenceError
@@ -155,6 +165,7 @@ def make_plan(args: Any, bar: Any = None) -> dict:
         bar.update()
     return {
         "robot": robot,
+        "fixed": fixed,
         "key": key,
         "waypoints": wp,
         "limits": lim,
@@ -180,11 +191,63 @@ def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any) -> Any:
     return optimal(robot, wp.q[0], wp.q[-1], limits, waypoints=wp.q[1:-1], intervals=args.intervals)
 
 
-def waypoint_times(traj: Any) -> list[float] | None:
+def waypoint_times(traj: Any, waypoints: np.ndarray | None = None) -> list[float] | None:
+    """When the trajectory passes its waypoints (s), or None if that is not known.
+
+    Jerk-limited plans keep their segment durations. Other plans: each waypoint
+    (K, n) is matched, in order, to the nearest of the trajectory's breakpoints
+    (a time-optimal trajectory has one at every path gridpoint and the
+    waypoints are gridpoints), else of dense samples.
+    """
     seg = traj.info.get("segment_durations")
     if seg:
         return [0.0, *np.cumsum(seg).tolist()]
-    return None
+    if waypoints is None:
+        return None
+    W = np.asarray(waypoints, dtype=float)
+    t = np.asarray(traj.pp.x, dtype=float)
+    if t.size < 4 * len(W):
+        t = np.linspace(0.0, traj.duration, 50 * len(W) + 1)
+    q = traj.sample(t).q
+    out, start = [], 0
+    for w in W:
+        d = np.linalg.norm(q[start:] - w, axis=1)
+        k = start + int(np.argmin(d))
+        out.append(float(t[k]))
+        start = k
+    return out
+
+
+def drive_terms(robot: Any) -> dict:
+    """Which terms the efforts of ``robot`` include (``trajdyn.rne`` adds the drive
+    terms to the rigid-body torque): ``{"rigid_body", "motor_inertia", "viscous",
+    "coulomb"}``, each true or false."""
+    links = robot.links
+    return {
+        "rigid_body": True,
+        "motor_inertia": any(x.G * x.G * x.Jm != 0 for x in links),
+        "viscous": any(x.B != 0 for x in links),
+        "coulomb": any(x.Tc != (0.0, 0.0) for x in links),
+    }
+
+
+def drive_terms_text(robot: Any) -> list[str]:
+    """The terms of ``drive_terms`` in words: the table's torque lines."""
+    words = {
+        "rigid_body": "rigid body",
+        "motor_inertia": "motor inertia",
+        "viscous": "viscous damping",
+        "coulomb": "Coulomb friction",
+    }
+    terms = drive_terms(robot)
+    lines = ["torque = " + " + ".join(words[k] for k, v in terms.items() if v)]
+    if terms["viscous"] or terms["coulomb"]:
+        lines.append(
+            "  (efforts and torque limits; --no-friction plans without damping and friction)"
+        )
+    else:
+        lines[0] += " (efforts and torque limits)"
+    return lines
 
 
 def table(plan: dict) -> str:
@@ -194,12 +257,17 @@ def table(plan: dict) -> str:
     w = max(12, *(len(x) + 2 for x in robot.joint_names))
     lines = [
         f"robot {robot.name} ({robot.n} joints), {len(wp.q)} waypoints ({wp.source}, {wp.units})",
-        f"method {traj.method}, duration {traj.duration:.4f} s"
-        + (
-            f" (time-optimal along the same path: {traj.info['time_optimal_duration']:.4f} s)"
+        f"method {traj.method}, duration {traj.duration:.4f} s",
+        *(
+            [
+                "  (for comparison, time-optimal with no jerk limit along a spline through the "
+                f"same waypoints: {traj.info['time_optimal_duration']:.4f} s;",
+                "  the jerk-limited motion takes its own path between the waypoints)",
+            ]
             if "time_optimal_duration" in traj.info
-            else ""
+            else []
         ),
+        *drive_terms_text(robot),
         "",
         "peak utilisation, peak |value| / limit (- : not limited by this method)",
         f"{'joint':<{w}}" + "".join(f"{k:>14}" for k in c.KINDS),
@@ -243,6 +311,8 @@ def write(plan: dict, out: str, dt: float) -> dict:
     meta = {
         "robot": robot.name,
         "robot_arg": plan.get("robot_arg", robot.name),
+        "fixed_joints": plan.get("fixed") or {},
+        "effort_terms": drive_terms(robot),
         "joint_units": ["rad" if link.revolute else "m" for link in robot.links],
         "waypoints": plan["waypoints"].q.tolist(),
         "waypoints_source": plan["waypoints"].source,
@@ -281,7 +351,7 @@ def run(args: Any) -> int:
                 {k: plan["limits"][k] for k in plan["enforced"]},
                 paths["png"],
                 title=f"{plan['robot'].name}: {traj.method}, {traj.duration:.3f} s",
-                waypoint_times=waypoint_times(traj),
+                waypoint_times=waypoint_times(traj, plan["waypoints"].q),
                 jerk_limited="jerk" in plan["enforced"],
             )
         bar.update()

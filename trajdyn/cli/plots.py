@@ -1,7 +1,10 @@
 """PNG figures of the CLI (matplotlib's Agg backend: no display needed).
 
 Every panel draws its limits as red dashed lines with the region beyond them
-shaded, so a reader sees at a glance that the curves stay inside.
+shaded, so a reader sees at a glance that the curves stay inside. Position
+panels are scaled to the motion, not to the joint range (a +-360 deg range
+would flatten every move): their limits are drawn only when near the motion
+and otherwise named as "off scale".
 """
 
 from __future__ import annotations
@@ -24,23 +27,59 @@ def _pyplot() -> Any:
     return plt
 
 
-def _limits(ax: Any, lo: float | None, hi: float | None, data: np.ndarray) -> None:
-    """Draw lower/upper limits (None: none) and frame the data and the limits."""
+NEAR = 0.25  # a position limit is drawn when within this fraction of the motion's span
+
+
+def _limits(
+    ax: Any,
+    lo: float | None,
+    hi: float | None,
+    data: np.ndarray,
+    *,
+    only_near: bool = False,
+    min_span: float = 1e-9,
+) -> None:
+    """Draw lower/upper limits (None: none) and frame the data and the limits.
+
+    ``only_near``: the axis is scaled to the data (a span of at least
+    ``min_span``) and a limit is drawn only when it lies within ``NEAR`` of that
+    span from the data; the others are named in a corner note ("off scale").
+    """
     finite = data[np.isfinite(data)]
     dmin = float(finite.min()) if finite.size else 0.0
     dmax = float(finite.max()) if finite.size else 0.0
+    if dmax - dmin < min_span:
+        mid = 0.5 * (dmin + dmax)
+        dmin, dmax = mid - min_span / 2, mid + min_span / 2
     ymin, ymax = dmin, dmax
+    drawn, off = [], []
     for v in (lo, hi):
-        if v is not None and math.isfinite(v):
-            ax.axhline(v, **_LIMIT)
-            ymin, ymax = min(ymin, v), max(ymax, v)
+        if v is None or not math.isfinite(v):
+            continue
+        gap = max(dmin - v, v - dmax, 0.0)
+        if only_near and gap > NEAR * (dmax - dmin):
+            off.append(v)
+            continue
+        drawn.append(v)
+        ax.axhline(v, **_LIMIT)
+        ymin, ymax = min(ymin, v), max(ymax, v)
     span = max(ymax - ymin, 1e-9)
     bottom, top = ymin - 0.12 * span, ymax + 0.12 * span
-    if hi is not None and math.isfinite(hi):
+    if hi is not None and hi in drawn:
         ax.axhspan(hi, top, **_SHADE)
-    if lo is not None and math.isfinite(lo):
+    if lo is not None and lo in drawn:
         ax.axhspan(bottom, lo, **_SHADE)
     ax.set_ylim(bottom, top)
+    if off:
+        ax.text(
+            0.02,
+            0.97,
+            "limit " + ", ".join(f"{v:.4g}" for v in off) + " off scale",
+            transform=ax.transAxes,
+            fontsize=6,
+            color="tab:red",
+            va="top",
+        )
 
 
 def _save(fig: Any, path: str) -> None:
@@ -62,7 +101,8 @@ def plan_figure(
     """Position, velocity, acceleration, jerk and torque of every joint against time.
 
     ``limits``: per kind an (n,) list of symmetric bounds (SI); position limits
-    come from ``robot.qlim``. Each polynomial piece is sampled at both its ends,
+    come from ``robot.qlim``. ``waypoint_times``: black dots on the position
+    panels. Each polynomial piece is sampled at both its ends,
     so jumps (of a time-optimal acceleration) show as vertical steps.
     Revolute joints are drawn in degrees.
     """
@@ -96,7 +136,10 @@ def plan_figure(
                 lo = -hi
             else:
                 lo = hi = None
-            _limits(ax, lo, hi, data[:, j])
+            if label == "position":  # scaled to the motion: limits only when near
+                _limits(ax, lo, hi, data[:, j], only_near=True, min_span=1.0 if rev[j] else 0.01)
+            else:
+                _limits(ax, lo, hi, data[:, j])
             if waypoint_times and label == "position":
                 wt = np.asarray(waypoint_times)
                 ax.plot(wt, traj.sample(wt).q[:, j] * k[j], "o", color="black", markersize=3)
