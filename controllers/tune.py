@@ -412,21 +412,34 @@ def scaled(robot: Robot, mass: float = 1.0, friction: float = 1.0) -> Robot:
     return robot.with_links(links)
 
 
+PAYLOAD_FRACTION = 0.2  # default payload variant: this fraction of the moving links' mass
+
+
+def default_payload(robot: Robot) -> float:
+    """The payload (kg) of the default variant: ``PAYLOAD_FRACTION`` of the moving
+    links' mass, so a 0.6 kg arm is tried with 0.12 kg, not with a fixed 1 kg (an
+    arm's rated payload, where known, is the better choice: pass it)."""
+    return PAYLOAD_FRACTION * float(sum(x.m for x in robot.links))
+
+
 def plant_variations(
     robot: Robot,
     *,
-    payload: float = 1.0,
+    payload: float | None = None,
     mass: float = 0.2,
     friction: float = 0.5,
     combine: bool = False,
 ) -> dict[str, Robot]:
     """Named plant variants around ``robot``.
 
+    ``payload`` (kg) defaults to ``default_payload(robot)``.
     One at a time (default): nominal, ``payload`` kg at the tool, every link
     mass -+``mass`` (a fraction), friction times 1 -+ ``friction``. With
     ``combine=True``, every combination of {0, payload} x {1 - mass, 1, 1 + mass}
     x {1 - friction, 1, 1 + friction}.
     """
+    if payload is None:
+        payload = default_payload(robot)
     if combine:
         out = {}
         for p, ms, fs in itertools.product(
@@ -459,11 +472,16 @@ class RobustResult:
     ``rows``: one dict per (candidate, variant): ``candidate``, ``wn``, ``zeta``
     (first joint's, for uniform candidates), ``variant``, ``max_error``,
     ``rms_error`` (rad, all joints), ``peak_torque_utilisation``,
-    ``saturated_periods``, ``fallbacks``, ``diverged``. ``summary``: per
-    candidate, the worst case over the variants and ``feasible`` (no variant
-    diverged or exceeded a torque limit). ``best``: the index of the pick
-    (smallest worst-case max error among the feasible; the least saturated if
-    none is), ``gains``: its ``Gains``.
+    ``saturated_periods``, ``fallbacks``, ``diverged`` (a diverged run has
+    infinite errors and never counts as a result). ``summary``: per
+    candidate, the worst case over the variants, ``diverged`` (how many of its
+    runs did) and ``feasible`` (no run diverged, none exceeded a torque limit
+    and, with a bound, every max error within ``max_error``). ``best``: the
+    index of the pick (smallest worst-case max error among the feasible; when
+    none is, the least saturated, then smallest error, among the candidates
+    with no diverged run), ``gains``: its ``Gains``; ``max_error``: the bound
+    (rad, m for prismatic joints; None: none); ``reason``: why no candidate is
+    feasible ("" when one is).
     """
 
     rows: list
@@ -471,6 +489,8 @@ class RobustResult:
     best: int
     gains: Gains
     feasible: bool
+    max_error: float | None = None
+    reason: str = ""
 
     def table(self) -> str:
         head = f"{'cand':>4} {'wn':>7} {'zeta':>5}  {'variant':<28} {'max err':>9} "
@@ -483,15 +503,64 @@ class RobustResult:
                 f"{r['peak_torque_utilisation']:>5.2f} {r['saturated_periods']:>4}"
             )
         lines.append("")
-        lines.append(f"{'cand':>4} {'wn':>7} {'zeta':>5}  worst max err  worst util  feasible")
+        lines.append(
+            f"{'cand':>4} {'wn':>7} {'zeta':>5}  worst max err  worst util  diverged  feasible"
+        )
         for s in self.summary:
-            mark = "  <- best" if s["candidate"] == self.best else ""
+            mark = "  <- best" if s["candidate"] == self.best and self.usable else ""
             lines.append(
                 f"{s['candidate']:>4} {s['wn']:>7.3g} {s['zeta']:>5.2f}  "
                 f"{s['worst_max_error']:>13.2e}  {s['worst_utilisation']:>10.2f}  "
-                f"{s['feasible']!s:>8}{mark}"
+                f"{s.get('diverged', 0):>8}  {s['feasible']!s:>8}{mark}"
             )
+        bound = "" if self.max_error is None else f", max error <= {self.max_error:g}"
+        lines.append(f"feasible: no run diverged, torque inside the limits{bound}")
         return "\n".join(lines)
+
+    @property
+    def usable(self) -> bool:
+        """Whether some candidate ran every plant without diverging."""
+        return any(s.get("diverged", 0) == 0 for s in self.summary)
+
+
+class TuningError(ValueError):
+    """No candidate is usable: every one diverged on some plant. ``result``: the
+    ``RobustResult`` with every run (its ``reason`` says which diverged where)."""
+
+    def __init__(self, message: str, result: RobustResult) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+def _pick(summary: list, rows: list, max_error: float | None) -> tuple[int, str]:
+    """(index of the pick, why no candidate is feasible, or "") over ``summary``.
+
+    Candidates with a diverged run are never picked; -1 when every one has one.
+    """
+    feasible = [s for s in summary if s["feasible"]]
+    if feasible:
+        return min(feasible, key=lambda s: s["worst_max_error"])["candidate"], ""
+    ran = [s for s in summary if s["diverged"] == 0]
+    if not ran:
+        div = [r for r in rows if r["diverged"]]
+        where = "; ".join(f"cand {r['candidate']} on '{r['variant']}'" for r in div[:4])
+        more = f" and {len(div) - 4} more" if len(div) > 4 else ""
+        return -1, (
+            f"every candidate's closed loop diverged on some plant ({len(div)} of "
+            f"{len(rows)} runs: {where}{more}): the simulation left the finite numbers, so "
+            "no run is a result; try lower gains (--wn, --scales), a shorter --dt, or check "
+            "the model (stiff damping on a light link)"
+        )
+    why = []
+    if any(s["saturated_periods"] for s in ran):
+        why.append("the torque saturated")
+    if max_error is not None and any(s["worst_max_error"] > max_error for s in ran):
+        best_err = min(s["worst_max_error"] for s in ran)
+        why.append(f"the worst-case error exceeds the bound {max_error:g} (best {best_err:.3g})")
+    if any(s["diverged"] for s in summary):
+        why.append("some candidates diverged")
+    pick = min(ran, key=lambda s: (s["saturated_periods"], s["worst_max_error"]))["candidate"]
+    return pick, "no candidate is feasible: " + "; ".join(why)
 
 
 ControllerFactory = Callable[[Robot, np.ndarray, np.ndarray], Any]
@@ -510,6 +579,7 @@ def robust(
     noise: Any = None,
     disturbance: Any = None,
     seed: int | None = 0,
+    max_error: float | None = None,
 ) -> RobustResult:
     """Pick the gains with the smallest worst-case tracking error inside the torque limits.
 
@@ -520,7 +590,10 @@ def robust(
     factory ``f(model, Kp, Kd) -> Controller``; ``dt``: control period;
     ``tau_max``: the actuators' limits (default each plant's); ``noise``,
     ``disturbance``, ``seed``: as for ``simulate`` (the same noise sequence for
-    every run). Each candidate runs ``simulate`` on each variant.
+    every run); ``max_error``: a candidate is feasible only if every run's max
+    tracking error is within it (rad, m for prismatic joints; None: no bound).
+    Each candidate runs ``simulate`` on each variant. Raises ``TuningError``
+    when every candidate diverged on some plant (nothing to pick).
     """
     from controllers.qp import JointQP
     from controllers.simulate import simulate
@@ -531,6 +604,8 @@ def robust(
     variants = plant_variations(model) if variants is None else dict(variants)
     if not variants:
         raise ValueError("variants: expected at least one plant")
+    if max_error is not None and not (math.isfinite(max_error) and max_error > 0):
+        raise ValueError(f"max_error: expected a positive bound, got {max_error!r}")
     if callable(controller):
         factory = controller
     elif controller == "computed_torque":
@@ -588,6 +663,7 @@ def robust(
             worst_err = max(worst_err, rows[-1]["max_error"])
             worst_util = max(worst_util, util) if math.isfinite(util) else worst_util
             ok = ok and not s["diverged"] and s["saturated_periods"] == 0
+            ok = ok and (max_error is None or rows[-1]["max_error"] <= max_error)
         summary.append(
             {
                 "candidate": i,
@@ -598,16 +674,20 @@ def robust(
                 "saturated_periods": sum(
                     r["saturated_periods"] for r in rows if r["candidate"] == i
                 ),
+                "diverged": sum(1 for r in rows if r["candidate"] == i and r["diverged"]),
                 "feasible": ok,
             }
         )
-    feasible = [s for s in summary if s["feasible"]]
-    if feasible:
-        best = min(feasible, key=lambda s: s["worst_max_error"])["candidate"]
-    else:
-        best = min(summary, key=lambda s: (s["saturated_periods"], s["worst_max_error"]))[
-            "candidate"
-        ]
-    return RobustResult(
-        rows=rows, summary=summary, best=best, gains=cands[best], feasible=bool(feasible)
+    best, reason = _pick(summary, rows, max_error)
+    result = RobustResult(
+        rows=rows,
+        summary=summary,
+        best=best,
+        gains=cands[best],
+        feasible=not reason,
+        max_error=max_error,
+        reason=reason,
     )
+    if best < 0:
+        raise TuningError(reason, result)
+    return result

@@ -12,6 +12,8 @@ import numpy as np
 from trajdyn.cli import _common as c
 
 CONTROLLERS = ("joint-qp", "computed-torque", "pd-gravity")
+MAX_ERROR = 0.05  # rad (about 3 deg): the default tracking bound of a feasible candidate
+PAYLOAD_FRACTION = 0.2  # controllers.tune.PAYLOAD_FRACTION (not imported: --help stays fast)
 EXAMPLE = """examples:
   trajdyn tune                                   # the default plan, JointQP, wn = 20 rad/s
   trajdyn tune --trajectory trajdyn-out/trajectory.json --controller computed-torque
@@ -29,8 +31,11 @@ def add_parser(sub: Any) -> None:
         "time and overshoot, or bandwidth; python-control's pole placement), then "
         "candidates around them (--scales) simulated in closed loop on the plant "
         "variations (payload, link masses, friction). Picks the candidate with the "
-        "smallest worst-case tracking error that keeps the torque inside the limits; "
-        "writes gains.json and tune.png (the worst-case run of the pick).",
+        "smallest worst-case tracking error among the feasible (no run diverged, the "
+        "torque inside the limits, the error within --max-error); writes gains.json and "
+        "tune.png (the worst-case run of the pick). Exit code 1 when no candidate is "
+        "feasible (a diverged run is never ranked; if every candidate diverged, nothing "
+        "is written).",
         epilog=EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -69,9 +74,18 @@ def add_parser(sub: Any) -> None:
     t.add_argument(
         "--payload",
         type=float,
-        default=1.0,
+        default=None,
         metavar="KG",
-        help="payload variant (default %(default)s kg)",
+        help="payload variant, kg (default: the built-in robot's rated payload, else "
+        f"{100 * PAYLOAD_FRACTION:g} %% of the robot's moving mass; the output says which)",
+    )
+    t.add_argument(
+        "--max-error",
+        type=float,
+        default=MAX_ERROR,
+        metavar="RAD",
+        help="a candidate is feasible only if every run's max tracking error is within "
+        "this (rad; m for prismatic joints) (default %(default)s)",
     )
     t.add_argument(
         "--mass",
@@ -140,7 +154,11 @@ def _reference(args: Any, bar: Any) -> tuple[Any, Any, np.ndarray, str]:
 
         traj, meta = trajfile.read_json(args.trajectory)
         spec = args.robot or meta.get("robot_arg") or "puma560"
-        robot = c.load_robot(spec)
+        fixed = c.parse_fix_joints(args.fix_joint)
+        if not args.fix_joint and not args.robot:  # the joints the plan was made with locked
+            fixed = dict(meta.get("fixed_joints") or {})
+        robot = c.load_robot(spec, fixed=fixed)
+        args.robot_spec = spec
         if robot.n != traj.n:
             raise c.UserError(
                 f"--trajectory {args.trajectory}: has {traj.n} joints, robot {robot.name} {robot.n}"
@@ -155,6 +173,7 @@ def _reference(args: Any, bar: Any) -> tuple[Any, Any, np.ndarray, str]:
         from trajdyn.cli.plan import make_plan
 
         args.robot = args.robot or "puma560"
+        args.robot_spec = args.robot
         plan = make_plan(args, None)
         robot, traj = plan["robot"], plan["traj"]
         tau = plan["limits"].get("torque")
@@ -177,8 +196,12 @@ def run(args: Any) -> int:
             raise c.UserError(f"--{name}: expected a positive number of seconds, got {v}")
     for name in ("payload", "mass", "friction"):
         v = getattr(args, name)
+        if v is None:
+            continue
         if not (math.isfinite(v) and v >= 0) or (name != "payload" and v >= 1):
             raise c.UserError(f"--{name}: out of range: {v}")
+    if not (math.isfinite(args.max_error) and args.max_error > 0):
+        raise c.UserError(f"--max-error: expected a positive bound, got {args.max_error}")
     out = c.out_dir(args.out)
     variants_n = 18 if args.combine else None
     with c.progress(2, "trajdyn tune", args.quiet) as bar:
@@ -191,9 +214,10 @@ def run(args: Any) -> int:
             g0 = tune.gains(n, dt=args.dt, **spec)
         except ValueError as exc:
             raise c.UserError(f"specification: {exc}") from None
+        payload, payload_why = _payload(args, robot, tune)
         variants = tune.plant_variations(
             robot,
-            payload=args.payload,
+            payload=payload,
             mass=args.mass,
             friction=args.friction,
             combine=args.combine,
@@ -215,16 +239,27 @@ def run(args: Any) -> int:
 
         bar.set_postfix_str(f"{len(cands)} candidates x {variants_n} plants")
         t_final = traj.duration + args.hold
-        result = tune.robust(
-            robot,
-            traj,
-            cands,
-            variants=variants,
-            controller=factory,
-            dt=args.dt,
-            tau_max=fin,
-            t_final=t_final,
-        )
+        try:
+            result = tune.robust(
+                robot,
+                traj,
+                cands,
+                variants=variants,
+                controller=factory,
+                dt=args.dt,
+                tau_max=fin,
+                t_final=t_final,
+                max_error=args.max_error,
+            )
+        except tune.TuningError as exc:
+            result = None
+            failed = exc
+        if result is None:
+            bar.close()
+            _head(robot, source, args, spec, payload, payload_why)
+            print(failed.result.table())
+            print(f"\nNOTHING PICKED: {failed}; gains.json not written")
+            return 1
         best = result.best
         rows = [r for r in result.rows if r["candidate"] == best]
         worst = max(rows, key=lambda r: (r["max_error"], r["peak_torque_utilisation"]))
@@ -235,9 +270,7 @@ def run(args: Any) -> int:
             plant, factory(robot, g.Kp, g.Kd), traj, args.dt, t_final=t_final, tau_max=fin
         )
     chosen = tune.gains(n, wn=g.wn, zeta=g.zeta, dt=args.dt)
-    print(f"robot {robot.name}, reference {source}, controller {args.controller}, dt {args.dt:g} s")
-    print("spec: " + ", ".join(f"{k} {v:g}" for k, v in spec.items()))
-    print("\nclosed-loop runs (errors in rad, util = peak |torque| / limit):")
+    _head(robot, source, args, spec, payload, payload_why)
     print(result.table())
     print(f"\npicked candidate {best} (wn x{scales[best]:g}); its gains and step figures:")
     print(chosen.table())
@@ -246,7 +279,7 @@ def run(args: Any) -> int:
         f"peak torque utilisation {worst['peak_torque_utilisation']:.3f}"
     )
     if not result.feasible:
-        print("NOTE: no candidate kept every plant inside the torque limits (see 'feasible')")
+        print(f"NOT FEASIBLE: {result.reason}; the pick is the least bad (exit code 1)")
     paths = {"json": os.path.join(out, "gains.json")}
     doc = {
         "robot": robot.name,
@@ -258,6 +291,9 @@ def run(args: Any) -> int:
         "tau_max": [x if math.isfinite(x) else None for x in tau_max.tolist()],
         "picked": best,
         "feasible": result.feasible,
+        "infeasible_reason": result.reason or None,
+        "max_error_bound": args.max_error,
+        "payload": {"kg": payload, "source": payload_why},
         "Kp": chosen.Kp.tolist(),
         "Kd": chosen.Kd.tolist(),
         "wn": chosen.wn.tolist(),
@@ -287,7 +323,30 @@ def run(args: Any) -> int:
             f"'{worst['variant']}'",
         )
     print("wrote " + ", ".join(paths.values()))
-    return 0
+    return 0 if result.feasible else 1
+
+
+# Rated payloads (kg) of the built-in robots, from their makers' datasheets.
+RATED_PAYLOAD = {"puma560": 2.5, "ur5": 5.0, "panda": 3.0}
+
+
+def _payload(args: Any, robot: Any, tune: Any) -> tuple[float, str]:
+    """The payload variant (kg) and where it came from, for the output."""
+    if args.payload is not None:
+        return args.payload, "--payload"
+    key = c.robot_key(robot, getattr(args, "robot_spec", None) or "")
+    if key in RATED_PAYLOAD:
+        return RATED_PAYLOAD[key], f"the {robot.name}'s rated payload"
+    mass = sum(x.m for x in robot.links)
+    kg = tune.default_payload(robot)
+    return kg, f"{100 * tune.PAYLOAD_FRACTION:g} % of its {mass:.3g} kg moving mass"
+
+
+def _head(robot: Any, source: str, args: Any, spec: dict, payload: float, why: str) -> None:
+    print(f"robot {robot.name}, reference {source}, controller {args.controller}, dt {args.dt:g} s")
+    print("spec: " + ", ".join(f"{k} {v:g}" for k, v in spec.items()))
+    print(f"payload variant {payload:.3g} kg ({why}; --payload to change)")
+    print("\nclosed-loop runs (errors in rad, util = peak |torque| / limit):")
 
 
 def _finite(x: Any) -> Any:
