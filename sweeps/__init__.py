@@ -29,18 +29,28 @@ a JSON list or a YAML list. Each case may give ``id`` (default
   ``controllers.tune.gains`` spec, or ``{"Kp", "Kd"}``; a list of them is a
   candidate set), ``variant`` (``"nominal"``, ``"all"`` =
   ``plant_variations``, ``{"payload": kg, "mass": x, "friction": x}`` or a
-  list), ``dt``, ``t_final``, ``tau_max``, ``noise``, ``seed``. Each case is
-  one ``controllers.tune.robust`` run.
+  list), ``dt``, ``t_final``, ``tau_max``, ``noise``, ``seed``, ``max_error``
+  (the tracking bound of a feasible candidate, rad; default none). Each case
+  is one ``controllers.tune.robust`` run; when every candidate diverged the
+  case is ``infeasible`` with ``limit: "diverged"``.
+
+A URDF with gripper joints: lock them as ``trajdyn --fix-joint`` does, with
+``{"urdf": path, "fixed_joints": ["finger_joint1", ...]}`` (or ``{name:
+position}``). Waypoints (and quintic ends) outside the joint limits make the
+case an ``error`` (it is wrong as written), before any planning.
 
 Results file: one JSON object per line and case: ``id``, ``line``, ``case``
 (a hash of the case's content), ``status`` (``ok`` | ``infeasible`` |
 ``error``), then ``result`` (ok) or ``error`` (the message; ``line N: ...``
-for a malformed case; infeasible cases add ``limit``, ``joint``, ``where``),
+for a malformed case; infeasible cases add ``limit``, ``joint`` (counted
+from 1) with ``joint_name``, and ``where``),
 ``elapsed_s`` (wall time of the case's compute, s) and ``cpu_s`` (CPU time
 the computing thread got; below ``elapsed_s`` when the cores are shared). A
 rerun with the same ``out`` skips the ids already ``ok`` or ``infeasible``
 whose content is unchanged and runs the rest (errors and edited cases
-included).
+included); before it appends anything it drops the lines it will recompute, so
+the file holds one line per case even while a sweep runs or after one is
+interrupted.
 """
 
 from __future__ import annotations

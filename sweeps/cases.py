@@ -40,6 +40,7 @@ _TUNE_KEYS = {
     "tau_max",
     "noise",
     "seed",
+    "max_error",
 }
 _TRAJ_KEYS = {"waypoints", "limits", "method", "options", "quintic"}
 
@@ -218,7 +219,14 @@ def build_robot(key: str) -> Any:
     d = json.loads(key)
     if "urdf" in d:
         kw = {k: v for k, v in d.items() if k != "urdf"}
-        return trajdyn.Robot.from_urdf(d["urdf"], **kw)
+        try:
+            return trajdyn.Robot.from_urdf(d["urdf"], **kw)
+        except ValueError as exc:  # name the case's key, not the Python keyword
+            msg = str(exc).replace(
+                "fixed_joints=[...]",
+                '{"urdf": ..., "fixed_joints": [NAME, ...]} (or {NAME: position})',
+            )
+            raise ValueError(f"robot: {msg}") from None
     name = d.get("model")
     unknown = set(d) - {"model", "args"}
     if unknown:
@@ -324,7 +332,8 @@ def _check_plan_part(d: dict, robot: Any, what: str) -> None:
         raise ValueError(f"{what}method: expected one of {PLAN_METHODS}, got {method!r}")
     if "waypoints" not in d:
         raise ValueError(f"{what}waypoints: missing")
-    waypoint_array(d["waypoints"], robot.n, name=f"{what}waypoints")
+    W = waypoint_array(d["waypoints"], robot.n, name=f"{what}waypoints")
+    check_joint_limits(robot, W, f"{what}waypoints")
     _check_limits(robot, json.dumps(d.get("limits"), sort_keys=True))
     opts = d.get("options") or {}
     if not isinstance(opts, dict):
@@ -334,6 +343,21 @@ def _check_plan_part(d: dict, robot: Any, what: str) -> None:
         raise ValueError(
             f"{what}options: {sorted(bad)} are not options of {method} "
             f"(expected some of {sorted(planner_options(method))})"
+        )
+
+
+def check_joint_limits(robot: Any, q: Any, what: str) -> None:
+    """Raise ``ValueError`` if a row of ``q`` (K, n), rad or m, is outside the
+    robot's joint limits: the case is wrong (an ``error``), not a motion the
+    limits forbid (``infeasible``). Rows and joints counted from 1, joints named."""
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    ql = np.asarray(robot.qlim, dtype=float)
+    out = (q < ql[:, 0]) | (q > ql[:, 1])
+    if out.any():
+        k, j = (int(x[0]) for x in np.nonzero(out))
+        raise ValueError(
+            f"{what}[{k + 1}]: joint {j + 1} ({robot.joint_names[j]}) at {q[k, j]:.6g} is "
+            f"outside its limits [{ql[j, 0]:.6g}, {ql[j, 1]:.6g}] (rows and joints counted from 1)"
         )
 
 
@@ -355,6 +379,10 @@ def check_case(kind: str, d: dict, robot: Any) -> None:
         q = traj["quintic"]
         if not isinstance(q, dict) or not {"q0", "q1", "T"} <= set(q):
             raise ValueError("trajectory.quintic: expected a mapping with q0, q1, T (and hold)")
+        from planners.path import waypoint_array
+
+        ends = waypoint_array([q["q0"], q["q1"]], robot.n, name="trajectory.quintic q0, q1")
+        check_joint_limits(robot, ends, "trajectory.quintic [q0, q1]")
     else:
         _check_plan_part(traj, robot, "trajectory.")
     ctrl = d.get("controller", "computed_torque")
@@ -367,6 +395,8 @@ def check_case(kind: str, d: dict, robot: Any) -> None:
             {"Kp", "Kd"} <= set(g) or {"wn", "bandwidth", "settling_time"} & set(g)
         ):
             raise ValueError(f"gains: expected {{'wn', 'zeta'}} or {{'Kp', 'Kd'}}, got {g!r}")
+    if "max_error" in d and not (isinstance(d["max_error"], int | float) and d["max_error"] > 0):
+        raise ValueError(f"max_error: expected a positive bound (rad), got {d['max_error']!r}")
     if "dt" in d and not (isinstance(d["dt"], int | float) and d["dt"] > 0):
         raise ValueError(f"dt: expected a positive control period (s), got {d['dt']!r}")
 

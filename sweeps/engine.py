@@ -135,13 +135,52 @@ class _Writer:
 
 
 def _rewrite(path: str | os.PathLike, records: list[dict]) -> None:
+    """Replace ``path`` by ``records``, atomically: a temporary file beside it,
+    ``<path>.tmp-<pid>``, renamed over it; removed if the writing fails. One left
+    by a killed process is removed by the next sweep on ``path`` (``_clean_tmp``)."""
     tmp = f"{os.fspath(path)}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        for r in records:
-            fh.write(json.dumps(r, allow_nan=False) + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            for r in records:
+                fh.write(json.dumps(r, allow_nan=False) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def _clean_tmp(path: str | os.PathLike) -> list[str]:
+    """Remove ``<path>.tmp-<pid>`` files whose process is gone (a sweep killed
+    during its final rewrite); returns their paths."""
+    d = os.path.dirname(os.path.abspath(path)) or "."
+    stem = os.path.basename(os.fspath(path)) + ".tmp-"
+    gone = []
+    for name in os.listdir(d):
+        pid = name[len(stem) :]
+        if name.startswith(stem) and pid.isdigit() and int(pid) != os.getpid():
+            if not _alive(int(pid)):
+                full = os.path.join(d, name)
+                os.remove(full)
+                gone.append(full)
+    return gone
+
+
+def _line_count(path: str | os.PathLike) -> int:
+    with open(path, "rb") as fh:
+        return sum(1 for line in fh if line.strip())
 
 
 # ---------------------------------------------------------------- batching
@@ -266,6 +305,8 @@ def sweep(
     if group_size is not None and (int(group_size) != group_size or group_size < 1):
         raise ValueError(f"group_size: expected a positive integer, got {group_size!r}")
     all_cases = load_cases(cases, kind, base_dir)
+    if out is not None and os.path.isdir(os.path.dirname(os.path.abspath(out))):
+        _clean_tmp(out)
     done = read_results(out)
     new: dict[str, dict] = {}
     res = SweepResult(records=[])
@@ -302,6 +343,15 @@ def sweep(
                 res.malformed.append(c.id)
             else:
                 todo.append(c)
+        if out is not None and os.path.isfile(out):
+            # one line per case at every moment: the records about to be recomputed
+            # (errors, edited cases) and repeated lines go before any is appended
+            ids = {c.id for c in all_cases}
+            keep = [done[k] for k in res.skipped] + [r for k, r in done.items() if k not in ids]
+            if _line_count(out) != len(keep):
+                writer.close()
+                _rewrite(out, keep)
+                writer = _Writer(out)
         emit(bad)
         own_client = own_cluster = None
         if client is None and scheduler is None:

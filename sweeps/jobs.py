@@ -163,11 +163,13 @@ def tune_result(robot: Any, spec: dict, refs: dict) -> dict:
         t_final=spec.get("t_final"),
         noise=spec.get("noise"),
         seed=spec.get("seed", 0),
+        max_error=spec.get("max_error"),
     )
     return {
         "reference_duration": ref.duration,
         "best": rr.best,
         "feasible": rr.feasible,
+        "infeasible_reason": rr.reason or None,
         "gains": {"Kp": rr.gains.Kp, "Kd": rr.gains.Kd},
         "summary": rr.summary,
         "rows": rr.rows,
@@ -189,11 +191,21 @@ def run_case(kind: str, robot: Any, spec: dict, refs: dict | None = None) -> dic
             }
     except InfeasibleError as exc:
         body = {"status": "infeasible", "error": str(exc)}
-        for k in ("limit", "joint", "where"):
+        for k in ("limit", "where"):
             if getattr(exc, k, None) is not None:
                 body[k] = getattr(exc, k)
+        j = getattr(exc, "joint", None)
+        if isinstance(j, int | np.integer) and 0 <= j < robot.n:  # counted from 1, and named
+            body["joint"] = int(j) + 1
+            body["joint_name"] = robot.joint_names[j]
     except Exception as exc:  # a bad case must not stop the sweep
         body = {"status": "error", "error": f"{type(exc).__name__}: {exc}"}
+        if kind == "tune":
+            from controllers.tune import TuningError
+
+            if isinstance(exc, TuningError):  # every candidate diverged: a result, not a bug
+                body = {"status": "infeasible", "limit": "diverged", "error": str(exc)}
+                body["result"] = {"summary": exc.result.summary, "rows": exc.result.rows}
     body["elapsed_s"] = time.perf_counter() - t0
     body["cpu_s"] = time.thread_time() - c0
     return jsonable(body)
