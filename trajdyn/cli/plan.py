@@ -260,9 +260,9 @@ def table(plan: dict) -> str:
         f"method {traj.method}, duration {traj.duration:.4f} s",
         *(
             [
-                "  (for comparison, time-optimal with no jerk limit along a spline through the "
-                f"same waypoints: {traj.info['time_optimal_duration']:.4f} s;",
-                "  the jerk-limited motion takes its own path between the waypoints)",
+                "  (time-optimal without a jerk limit along a spline through the same waypoints: "
+                f"{traj.info['time_optimal_duration']:.4f} s;",
+                "   the jerk-limited motion does not follow that spline between the waypoints)",
             ]
             if "time_optimal_duration" in traj.info
             else []
