@@ -14,7 +14,7 @@ a JSON list or a YAML list. Each case may give ``id`` (default
 - ``robot``: a model name (``puma560``, ``puma`` = Puma 560 with its drives'
   torque limits, ``ur5``, ``panda``, ``planar2r``, ``planar3r``, ``arm7``), a
   ``.urdf`` path (relative to the cases file) or ``{"model": name, "args":
-  {...}}`` / ``{"urdf": path, "fixed_joints": [...], ...}``;
+  {...}, "fixed_joints": [...]}`` / ``{"urdf": path, "fixed_joints": [...], ...}``;
 - planning: ``waypoints`` (K, n) rad; ``limits`` ``{"velocity": [...],
   "acceleration": ..., "jerk": ..., "torque": ..., "from_robot": bool,
   "scale": {...}}`` (each a number, an (n,) list, a [lower, upper] pair or
@@ -28,11 +28,12 @@ a JSON list or a YAML list. Each case may give ``id`` (default
   ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any
   ``controllers.tune.gains`` spec, or ``{"Kp", "Kd"}``; a list of them is a
   candidate set), ``variant`` (``"nominal"``, ``"all"`` =
-  ``plant_variations``, ``{"payload": kg, "mass": x, "friction": x}`` or a
-  list), ``dt``, ``t_final``, ``tau_max``, ``noise``, ``seed``, ``max_error``
-  (the tracking bound of a feasible candidate, rad; default none). Each case
-  is one ``controllers.tune.robust`` run; when every candidate diverged the
-  case is ``infeasible`` with ``limit: "diverged"``.
+  ``plant_variations``, its payload 20 % of the robot's moving mass,
+  ``{"payload": kg, "mass": x, "friction": x}`` or a list), ``dt``,
+  ``t_final``, ``tau_max``, ``noise``, ``seed``, ``max_error`` (the tracking
+  bound of a feasible candidate, rad; default none). Each case is one
+  ``controllers.tune.robust`` run; when every candidate diverged the case is
+  ``infeasible`` with ``limit: "diverged"``.
 
 A URDF with gripper joints: lock them as ``trajdyn --fix-joint`` does, with
 ``{"urdf": path, "fixed_joints": ["finger_joint1", ...]}`` (or ``{name:

@@ -210,8 +210,9 @@ def robot_key(spec: Any, base_dir: str = ".") -> str:
 def build_robot(key: str) -> Any:
     """The ``trajdyn.Robot`` for a canonical robot key (see ``robot_key``); cached.
 
-    ``{"model": name, "args": {...}}``: a built-in model (``ROBOT_NAMES``,
-    ``args`` to its factory, e.g. planar2r's link masses);
+    ``{"model": name, "args": {...}, "fixed_joints": [...]}``: a built-in model
+    (``ROBOT_NAMES``, ``args`` to its factory, e.g. planar2r's link masses;
+    ``fixed_joints`` locked as ``Robot.from_urdf`` locks them);
     ``{"urdf": path, ...}``: ``trajdyn.Robot.from_urdf(path, **rest)``.
     """
     import trajdyn
@@ -228,9 +229,11 @@ def build_robot(key: str) -> Any:
             )
             raise ValueError(f"robot: {msg}") from None
     name = d.get("model")
-    unknown = set(d) - {"model", "args"}
+    unknown = set(d) - {"model", "args", "fixed_joints"}
     if unknown:
-        raise ValueError(f"robot: unknown keys {sorted(unknown)}; expected model, args or urdf")
+        raise ValueError(
+            f"robot: unknown keys {sorted(unknown)}; expected model, args, fixed_joints or urdf"
+        )
     factories = _robot_factories()
     if name not in factories:
         raise ValueError(f"robot: unknown model {name!r}; expected one of {ROBOT_NAMES}")
@@ -238,9 +241,17 @@ def build_robot(key: str) -> Any:
     if not isinstance(args, dict):
         raise ValueError("robot: args must be a mapping")
     try:
-        return factories[name](**args)
+        robot = factories[name](**args)
     except TypeError as exc:
         raise ValueError(f"robot: bad args for {name}: {exc}") from None
+    if d.get("fixed_joints"):  # locked through Pinocchio, as a URDF's (an exact round trip)
+        try:
+            robot = trajdyn.Robot.from_pinocchio(
+                robot.to_pinocchio(), name=robot.name, fixed_joints=d["fixed_joints"]
+            )
+        except ValueError as exc:
+            raise ValueError(f"robot: {exc}") from None
+    return robot
 
 
 # ---------------------------------------------------------------- limits

@@ -436,6 +436,29 @@ def test_sweep_case_locks_gripper_joints(tmp_path):
          "finger_joint2"]}, "waypoints": wp, "options": {"gridpoints": 20}},
         {"id": "mimic", "robot": GRIPPER, "waypoints": wp},
     ]  # fmt: skip
+    cases.append(
+        {"id": "builtin", "robot": {"model": "planar3r", "fixed_joints": {"joint3": 0.5}},
+         "waypoints": [[0, 0], [0.4, -0.3]], "limits": {"velocity": 2, "acceleration": 5},
+         "options": {"gridpoints": 20}}
+    )  # fmt: skip
     res = sweeps.plan(cases, workers=0, progress=False)
     assert res.records[0]["status"] == "ok"
     assert res.records[1]["status"] == "error" and '"fixed_joints"' in res.records[1]["error"]
+    assert res.records[2]["status"] == "ok", res.records[2]
+
+
+def test_tune_on_a_plan_locks_what_the_plan_locked(tmp_path):
+    ok(
+        trajdyn(
+            "plan", "--robot", LIGHT, "--fix-joint", "gripper=0.3", "--method", "time-optimal",
+            "--gridpoints", "30", "--no-plot", "-q", "--out", str(tmp_path),
+        )
+    )  # fmt: skip
+    traj = tmp_path / "trajectory.json"
+    assert json.loads(traj.read_text())["trajdyn"]["fixed_joints"] == {"gripper": 0.3}
+    res = trajdyn(
+        "tune", "--trajectory", str(traj), "--scales", "1", "--dt", "0.002", "--hold", "0",
+        "--mass", "0", "--friction", "0", "--no-plot", "-q", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert res.returncode in (0, 1), res.stderr  # 1: the stiff servo damping may diverge
+    assert f"robot light_arm, reference {traj}" in res.stdout

@@ -177,14 +177,6 @@ def _fix_message(where: str, exc: Exception) -> str:
     return f"{where}: {msg}"
 
 
-def robot_description(robot: Any, spec: str, fixed: dict) -> str:
-    """How a robot was loaded, for output files: the spec and its locked joints."""
-    if not fixed:
-        return spec
-    locks = ", ".join(f"{k}" if v is None else f"{k}={v:g}" for k, v in fixed.items())
-    return f"{spec} (locked: {locks})"
-
-
 def add_fix_joint_option(p: Any) -> None:
     p.add_argument(
         "--fix-joint",
