@@ -454,6 +454,9 @@ def test_tune_on_a_plan_locks_what_the_plan_locked(tmp_path):
             "--gridpoints", "30", "--no-plot", "-q", "--out", str(tmp_path),
         )
     )  # fmt: skip
+    res = trajdyn("plan", "--robot", LIGHT, "--no-plot", "-q", "--out", str(tmp_path / "free"))
+    assert "note: gripper look(s) like a gripper's joint(s)" in res.stderr
+    assert "--fix-joint gripper plans the arm alone" in res.stderr
     traj = tmp_path / "trajectory.json"
     assert json.loads(traj.read_text())["trajdyn"]["fixed_joints"] == {"gripper": 0.3}
     res = trajdyn(

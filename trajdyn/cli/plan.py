@@ -114,6 +114,15 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     if getattr(args, "no_friction", False):
         robot = robot.without_friction()
     key = c.robot_key(robot, args.robot)
+    if not key:  # a URDF: say so when a gripper's joint is planned as an arm joint
+        from trajdyn import urdf
+
+        free = [j for j in urdf.gripper_joints(args.robot) if j in robot.joint_names]
+        if free:
+            c.note(
+                f"note: {', '.join(free)} look(s) like a gripper's joint(s), planned as arm "
+                f"joints here; {c.fix_joint_flags(free)} plans the arm alone"
+            )
     if args.waypoints:
         wp = c.load_waypoints(args.waypoints, robot, args.units)
     else:
