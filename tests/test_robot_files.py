@@ -465,3 +465,24 @@ def test_tune_on_a_plan_locks_what_the_plan_locked(tmp_path):
     )  # fmt: skip
     assert res.returncode in (0, 1), res.stderr  # 1: the stiff servo damping may diverge
     assert f"robot light_arm, reference {traj}" in res.stdout
+
+
+def test_stiff_wrist_at_1ms_a_diverged_run_is_never_the_pick(tmp_path):
+    """The xArm7-shaped wrist (2 N m s/rad on 1.4e-4 kg m^2) at the 1 ms control period:
+    whether or not the plant integration holds there, no diverged run is picked: either
+    the pick's runs are all finite, or nothing is picked, nothing written, exit 1."""
+    res = trajdyn(
+        "tune", "--robot", GRIPPER, *FINGERS, "--scales", "1,2", "--mass", "0",
+        "--friction", "0", "--hold", "0", "--no-plot", "-q", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert res.returncode in (0, 1), res.stderr
+    gains = tmp_path / "gains.json"
+    if "NOTHING PICKED" in res.stdout:
+        assert res.returncode == 1 and not gains.exists()
+        assert "every candidate's closed loop diverged" in res.stdout
+        return
+    doc = json.loads(gains.read_text())
+    picked = [r for r in doc["runs"] if r["candidate"] == doc["picked"]]
+    assert picked and not any(r["diverged"] for r in picked)
+    assert all(r["max_error"] is not None for r in picked)  # inf is written as null
+    assert (res.returncode == 0) == doc["feasible"]
