@@ -294,7 +294,19 @@ def test_tune_says_the_payload_and_exits_1_when_everything_diverges(tmp_path):
     assert not (tmp_path / "gains.json").exists()
 
 
-def test_tune_names_the_rated_payload_of_a_built_in(tmp_path):
+def test_tune_payload_rated_for_a_known_built_in_else_from_the_mass():
+    from types import SimpleNamespace
+
+    from trajdyn.cli import tune as cli_tune
+
+    args = SimpleNamespace(payload=None, robot_spec="puma560")
+    kg, why = cli_tune._payload(args, models.puma560(), tune)
+    assert kg == 2.5 and why == "the Puma560's rated payload"
+    args.payload = 0.7
+    assert cli_tune._payload(args, models.puma560(), tune) == (0.7, "--payload")
+
+
+def test_tune_payload_of_a_robot_without_a_rating(tmp_path):
     res = trajdyn(
         "tune", "--robot", "planar2r", "--wn", "10", "--scales", "1", "--dt", "0.004",
         "--mass", "0", "--friction", "0", "--hold", "0", "--no-plot", "--out", str(tmp_path),
@@ -454,7 +466,10 @@ def test_tune_on_a_plan_locks_what_the_plan_locked(tmp_path):
             "--gridpoints", "30", "--no-plot", "-q", "--out", str(tmp_path),
         )
     )  # fmt: skip
-    res = trajdyn("plan", "--robot", LIGHT, "--no-plot", "-q", "--out", str(tmp_path / "free"))
+    res = trajdyn(
+        "plan", "--robot", LIGHT, "--method", "time-optimal", "--gridpoints", "20",
+        "--no-plot", "-q", "--out", str(tmp_path / "free"),
+    )  # fmt: skip
     assert "note: gripper look(s) like a gripper's joint(s)" in res.stderr
     assert "--fix-joint gripper plans the arm alone" in res.stderr
     traj = tmp_path / "trajectory.json"
