@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from trajdyn import _checks, _kernel
+from trajdyn import _checks, _kernel, native
 from trajdyn.chain import chain
 from trajdyn.kinematics import fkine
 from trajdyn.rne import _gravity, coulomb, rne
@@ -34,6 +34,13 @@ def _single(x: np.ndarray, single: bool) -> np.ndarray:
 
 def inertia(robot: Robot, q: Any) -> np.ndarray:
     """Joint-space inertia matrix M(q), (n, n) or (N, n, n), motor inertia G^2 Jm included."""
+    fast = native.FAST.get(id(robot))
+    if fast is not None:
+        M = fast.inertia(q)
+        if M is not None:
+            return M
+    else:
+        native.miss(robot)
     (q,), single = _checks.states(robot.n, q=q)
     return _eval(robot, "inertia", (q,), single)
 
@@ -43,12 +50,26 @@ def coriolis(robot: Robot, q: Any, qd: Any) -> np.ndarray:
 
     Built from the Christoffel symbols of M, so dM/dt - 2C is skew-symmetric.
     """
+    fast = native.FAST.get(id(robot))
+    if fast is not None:
+        C = fast.coriolis(q, qd)
+        if C is not None:
+            return C
+    else:
+        native.miss(robot)
     (q, qd), single = _checks.states(robot.n, q=q, qd=qd)
     return _eval(robot, "coriolis", (q, qd), single)
 
 
 def gravload(robot: Robot, q: Any, gravity: Any = None) -> np.ndarray:
     """Gravity torque G(q), (n,) or (N, n). ``gravity``: (3,) world frame, default the robot's."""
+    fast = native.FAST.get(id(robot))
+    if fast is not None:
+        G = fast.gravload(q, gravity)
+        if G is not None:
+            return G
+    else:
+        native.miss(robot)
     (q,), single = _checks.states(robot.n, q=q)
     return _eval(robot, "gravload", (q, _gravity(robot, gravity)), single)
 
@@ -102,6 +123,13 @@ def accel(robot: Robot, q: Any, qd: Any, tau: Any, gravity: Any = None) -> np.nd
     those of the robot, exactly as ``rne`` includes them, so
     ``rne(q, qd, accel(q, qd, tau)) == tau``.
     """
+    fast = native.FAST.get(id(robot))
+    if fast is not None:
+        qdd = fast.accel(q, qd, tau, gravity)
+        if qdd is not None:
+            return qdd
+    else:
+        native.miss(robot)
     (q, qd, tau), single = _checks.states(robot.n, q=q, qd=qd, tau=tau)
     if single:  # one state: CasADi's symbolic solve in its VM, 5-7x faster than NumPy's here
         return _eval(robot, "accel", (q, qd, tau, _gravity(robot, gravity)), True)

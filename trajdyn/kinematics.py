@@ -13,7 +13,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from trajdyn import _checks, _kernel
+from trajdyn import _checks, _kernel, native
 from trajdyn.robot import Robot
 
 
@@ -24,6 +24,14 @@ def fkine(robot: Robot, q: Any, frames: bool = False) -> np.ndarray:
     the robot's convention (for DH, frame i at the distal end of link i); the
     tool pose is frame n times ``robot.tool``. A batch adds a leading N axis.
     """
+    fast = native.FAST.get(id(robot))
+    if fast is not None:
+        if not frames:
+            T = fast.fkine(q)
+            if T is not None:
+                return T
+    else:
+        native.miss(robot)
     (q,), single = _checks.states(robot.n, q=q)
     if frames:
         F = _kernel.evaluate(robot, "frames", (q,))[0]  # (N, 4, 4n): the frames side by side
@@ -40,6 +48,13 @@ def jacobian(robot: Robot, q: Any) -> np.ndarray:
     angular velocity, both expressed in the world frame (Pinocchio's
     LOCAL_WORLD_ALIGNED, the Robotics Toolbox's jacob0). Batched: (N, 6, n).
     """
+    fast = native.FAST.get(id(robot))
+    if fast is not None:
+        J = fast.jacobian(q)
+        if J is not None:
+            return J
+    else:
+        native.miss(robot)
     (q,), single = _checks.states(robot.n, q=q)
     if single:
         return _kernel.evaluate_one(robot, "jacobian", (q[0],))[0]

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from trajdyn import _checks, _kernel
+from trajdyn import _checks, _kernel, native
 from trajdyn.chain import Chain, chain
 from trajdyn.robot import Robot
 
@@ -226,6 +226,13 @@ def rne(
     Robotics Toolbox's ``rne`` does (``robot.without_friction()`` drops friction).
     Returns the shape of ``q``.
     """
+    fast = native.FAST.get(id(robot))  # the compiled module, if built (trajdyn.native)
+    if fast is not None:
+        tau = fast.rne(q, qd, qdd, gravity)
+        if tau is not None:  # None: declined (not plain finite float64), checked below
+            return tau
+    else:
+        native.miss(robot)
     (q, qd, qdd), single = _checks.states(robot.n, q=q, qd=qd, qdd=qdd)
     g = _gravity(robot, gravity)
     if single:

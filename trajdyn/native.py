@@ -1,0 +1,376 @@
+"""Optional compiled path: the dynamics of one robot as a C extension module.
+
+The same CasADi SX functions the NumPy kernels are compiled from
+(``trajdyn.symbolic``: rne, inertia, gravload, coriolis, accel, fkine,
+jacobian) are generated to C by CasADi, wrapped in a small CPython extension
+(one ``METH_FASTCALL`` function each) and compiled once with the system C
+compiler into a cache directory (``$TRAJDYN_CACHE``, else
+``~/.cache/trajdyn``). A call then costs a few hundred nanoseconds of Python
+plus the straight-line arithmetic, so one state costs about what Pinocchio's
+C++ does called from Python (``benchmarks/rne.py`` has the table).
+
+The extension checks its arguments itself and *accepts or declines*: exact
+``numpy.ndarray`` of native float64, aligned and C-contiguous, of shape
+``(n,)`` or one common ``(N, n)``, every value finite, gravity ``None`` or such
+a ``(3,)`` array. Anything else (lists, other dtypes, wrong shapes, NaN,
+infinities, an empty batch) returns ``None`` and the caller takes the ordinary
+NumPy/CasADi path, which converts or raises exactly as before: the error
+messages do not depend on whether a module is loaded.
+
+When a module is loaded (``FAST``, looked up by ``id(robot)``; the robot is
+kept alive with it, so the id cannot be reused):
+
+- at a robot's first call, if the cache already holds its module;
+- after ``THRESHOLD`` calls of that robot (a loop), built in a background
+  thread while the calls go on through the ordinary path;
+- at once with ``build(robot)``.
+
+``TRAJDYN_NO_COMPILE=1`` turns all of this off, and no compiler (or a failed
+compilation) leaves the ordinary path; both give the same numbers to
+round-off: the generated C runs CasADi's own instruction sequence (no FMA
+contraction: ``-ffp-contract=off``), the NumPy kernel a re-scheduled one with
+sin and cos from tan(q/2).
+
+The cache key is a SHA-256 of everything the generated source is a function
+of: the robot's ``repr`` (every parameter, floats exactly), the source of the
+trajdyn modules that build the expressions, this module, the CasADi, NumPy
+and Python versions and the compiler command. Computing it takes
+microseconds, where generating the source takes a second, so a warm cache
+costs nothing at start-up.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import threading
+import warnings
+from pathlib import Path
+from types import ModuleType
+
+import casadi as ca
+import numpy as np
+
+from trajdyn.robot import Robot
+
+# (name, per-state inputs, takes gravity): outputs are vectors unless in _MATRIX
+FUNCTIONS = (
+    ("rne", 3, True),
+    ("inertia", 1, False),
+    ("gravload", 1, True),
+    ("coriolis", 2, False),
+    ("accel", 3, True),
+    ("fkine", 1, False),
+    ("jacobian", 1, False),
+)
+_MATRIX = {"inertia", "coriolis", "fkine", "jacobian"}
+THRESHOLD = 200  # calls of one robot before its module is built in the background
+CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno")
+
+FAST: dict[int, ModuleType] = {}  # id(robot) -> loaded module
+_KEEP: dict[int, Robot] = {}  # keeps the robots of FAST alive (their ids stay theirs)
+_SEEN: dict[int, int] = {}  # id(robot) -> calls seen without a module (a hint only)
+_DONE: set[int] = set()  # ids whose module is loaded, being built, or unavailable
+_LOCK = threading.Lock()
+_FAILED: dict[str, str] = {}  # compiler -> why it failed in this process (not retried)
+_THREADS: list[threading.Thread] = []  # background builds (tests join them)
+
+
+def disabled() -> bool:
+    """True when ``TRAJDYN_NO_COMPILE`` is set to anything but '' or '0'."""
+    return os.environ.get("TRAJDYN_NO_COMPILE", "") not in ("", "0")
+
+
+def cache_dir() -> Path:
+    """``$TRAJDYN_CACHE``, else ``~/.cache/trajdyn``."""
+    env = os.environ.get("TRAJDYN_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "trajdyn"
+
+
+def miss(robot: Robot) -> None:
+    """Note a call that found no module for ``robot``: load or build one in time.
+
+    Cheap on every call: a robot already decided on costs one set lookup.
+    """
+    key = id(robot)
+    if key in _DONE:
+        return
+    seen = _SEEN.get(key, 0)
+    _SEEN[key] = seen + 1
+    if seen == 0 or seen + 1 >= THRESHOLD:
+        _decide(robot, background=seen > 0)
+
+
+def _decide(robot: Robot, background: bool) -> None:
+    if disabled():
+        return  # re-checked on every decision: the variable may be set later
+    with _LOCK:
+        key = id(robot)
+        if key in _DONE:
+            return
+        path = _so_path(robot)
+        if path.exists():
+            _DONE.add(key)
+            _load_into(robot, path)
+            return
+        if not background:
+            return
+        _DONE.add(key)
+        if len(_SEEN) > 4096:
+            _SEEN.clear()
+    thread = threading.Thread(target=_build_quietly, args=(robot,), daemon=True)
+    _THREADS.append(thread)
+    thread.start()
+
+
+def _build_quietly(robot: Robot) -> None:
+    try:
+        build(robot)
+    except Exception as exc:  # a background build must never break the caller
+        warnings.warn(f"trajdyn.native: build failed ({exc})", RuntimeWarning, stacklevel=1)
+
+
+def build(robot: Robot) -> ModuleType | None:
+    """Build (or load from the cache) ``robot``'s module and use it from now on.
+
+    Returns the module, or ``None`` when compilation is disabled
+    (``TRAJDYN_NO_COMPILE``) or no C compiler works here.
+    """
+    if disabled():
+        return None
+    key = id(robot)
+    if key in FAST:
+        return FAST[key]
+    path = _so_path(robot)
+    if not path.exists():
+        if _compiler() in _FAILED:
+            return None
+        try:
+            _compile(robot, path)
+        except (OSError, subprocess.SubprocessError) as exc:
+            _FAILED[_compiler()] = str(exc)
+            return None
+    with _LOCK:
+        _DONE.add(key)
+        return _load_into(robot, path)
+
+
+def forget(robot: Robot | None = None) -> None:
+    """Stop using the compiled module of ``robot`` (of every robot: ``None``).
+
+    The ordinary path serves the calls again; the cache on disk is kept.
+    """
+    with _LOCK:
+        keys = list(FAST) if robot is None else [id(robot)]
+        for key in keys:
+            FAST.pop(key, None)
+            _KEEP.pop(key, None)
+        if robot is None:
+            _DONE.clear()
+            _SEEN.clear()
+        else:
+            _DONE.discard(id(robot))
+            _SEEN.pop(id(robot), None)
+
+
+def _load_into(robot: Robot, path: Path) -> ModuleType | None:
+    name = path.name.split(".")[0]
+    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
+    try:
+        module = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+        loader.exec_module(module)
+    except (ImportError, OSError) as exc:  # a damaged cache entry: keep the ordinary path
+        warnings.warn(f"trajdyn.native: cannot load {path} ({exc})", RuntimeWarning, stacklevel=2)
+        return None
+    _KEEP[id(robot)] = robot
+    FAST[id(robot)] = module
+    return module
+
+
+_SOURCES = ("rne.py", "chain.py", "symbolic.py", "native.py", "robot.py")
+_SOURCE_HASH: list[str] = []
+
+
+def _key(robot: Robot) -> str:
+    if not _SOURCE_HASH:
+        h = hashlib.sha256()
+        here = Path(__file__).parent
+        for name in _SOURCES:
+            h.update((here / name).read_bytes())
+        _SOURCE_HASH.append(h.hexdigest())
+    ident = (
+        repr(robot),
+        _SOURCE_HASH[0],
+        ca.__version__,
+        np.__version__,
+        sys.version,
+        sysconfig.get_config_var("EXT_SUFFIX"),
+        _compiler(),
+        CFLAGS,
+    )
+    return hashlib.sha256(repr(ident).encode()).hexdigest()[:24]
+
+
+def _so_path(robot: Robot) -> Path:
+    suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+    return cache_dir() / f"trajdyn_{_key(robot)}{suffix}"
+
+
+def _compiler() -> str:
+    return os.environ.get("CC") or "gcc"
+
+
+def _compile(robot: Robot, path: Path) -> None:
+    cc = shutil.which(_compiler())
+    if cc is None:
+        raise OSError(f"no C compiler ({_compiler()!r}) on PATH")
+    name = path.name.split(".")[0]
+    source = generate(robot, name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+        c_file = Path(tmp) / f"{name}.c"
+        c_file.write_text(source)
+        out = Path(tmp) / path.name
+        cmd = [
+            cc,
+            *CFLAGS,
+            f"-I{sysconfig.get_paths()['include']}",
+            f"-I{np.get_include()}",
+            str(c_file),
+            "-o",
+            str(out),
+            "-lm",
+        ]
+        subprocess.run(cmd, check=True, capture_output=True, timeout=600)  # noqa: S603
+        os.replace(out, path)  # atomic: a concurrent loader sees all or nothing
+        (path.parent / f"{name}.c").write_text(source)  # kept for whoever reads the cache
+
+
+def generate(robot: Robot, module: str) -> str:
+    """The C source of ``robot``'s extension module named ``module``."""
+    from trajdyn import symbolic
+
+    n = robot.n
+    cg = ca.CodeGenerator(module, {"with_header": False, "casadi_real": "double"})
+    fns = []
+    for name, _, _ in FUNCTIONS:
+        fn = getattr(symbolic, name)(robot)
+        cg.add(fn)
+        fns.append(fn)
+    gravity = ", ".join(repr(float(x)) for x in robot.gravity)
+    parts = [
+        "#define PY_SSIZE_T_CLEAN\n#include <Python.h>\n"
+        "#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION\n#include <numpy/arrayobject.h>\n",
+        cg.dump(),
+        _DRIVER.replace("@N@", str(n)).replace("@GRAVITY@", gravity),
+    ]
+    table = []
+    for (name, k, grav), fn in zip(FUNCTIONS, fns, strict=True):
+        rows, cols = fn.size_out(0)
+        parts.append(
+            f"static casadi_real w_{name}[{max(fn.sz_w(), 1)}];\n"
+            f"static casadi_int iw_{name}[{max(fn.sz_iw(), 1)}];\n"
+            f"static const casadi_real* arg_{name}[{max(fn.sz_arg(), 4)}];\n"
+            f"static casadi_real* res_{name}[{max(fn.sz_res(), 1)}];\n"
+            f"static td_spec spec_{name} = {{{name}, {k}, {int(grav)}, {rows}, {cols}, "
+            f"{int(name in _MATRIX)}, w_{name}, iw_{name}, arg_{name}, res_{name}}};\n"
+            f"static PyObject* py_{name}(PyObject* self, PyObject* const* args, "
+            f"Py_ssize_t nargs) {{ return td_call(&spec_{name}, args, nargs); }}\n"
+        )
+        table.append(f'  {{"{name}", (PyCFunction)(void(*)(void))py_{name}, METH_FASTCALL, NULL}},')
+    parts.append(
+        "static PyMethodDef td_methods[] = {\n"
+        + "\n".join(table)
+        + "\n  {NULL, NULL, 0, NULL}\n};\n"
+        f'static struct PyModuleDef td_module = {{PyModuleDef_HEAD_INIT, "{module}", NULL, -1, '
+        "td_methods};\n"
+        f"PyMODINIT_FUNC PyInit_{module}(void) {{\n"
+        "  import_array();\n"
+        "  return PyModule_Create(&td_module);\n}\n"
+    )
+    return "\n".join(parts)
+
+
+# The argument checks and the loop over a batch, shared by every function.
+# td_in declines (returns NULL) rather than raise: the caller's ordinary path
+# then produces the documented error.
+_DRIVER = r"""
+#include <math.h>
+#define TD_N @N@
+static const casadi_real td_gravity[3] = {@GRAVITY@};
+
+typedef struct {
+  int (*f)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
+  int n_state, has_g, rows, cols, matrix;
+  casadi_real* w; casadi_int* iw; const casadi_real** arg; casadi_real** res;
+} td_spec;
+
+static int td_finite(const double* x, npy_intp k) {
+  double acc = 0.0;  /* x * 0 is 0 for finite x, NaN for NaN and +-inf */
+  for (npy_intp i = 0; i < k; ++i) acc += x[i] * 0.0;
+  return acc == 0.0;
+}
+
+/* the data of an exact float64 ndarray of shape (n,) (*N = 0) or (N, n), or NULL */
+static const double* td_in(PyObject* o, npy_intp n, npy_intp* N) {
+  if (Py_TYPE(o) != &PyArray_Type) return NULL;
+  PyArrayObject* a = (PyArrayObject*)o;
+  if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISNOTSWAPPED(a) || !PyArray_ISALIGNED(a)
+      || !PyArray_IS_C_CONTIGUOUS(a)) return NULL;
+  int nd = PyArray_NDIM(a);
+  npy_intp* d = PyArray_DIMS(a);
+  if (nd == 1 && d[0] == n) *N = 0;
+  else if (nd == 2 && d[1] == n && d[0] > 0) *N = d[0];
+  else return NULL;
+  return (const double*)PyArray_DATA(a);
+}
+
+static PyObject* td_call(td_spec* s, PyObject* const* args, Py_ssize_t nargs) {
+  const double* x[4];
+  npy_intp N = 0, Ni = 0;
+  if (nargs != s->n_state + s->has_g) Py_RETURN_NONE;
+  for (int i = 0; i < s->n_state; ++i) {
+    x[i] = td_in(args[i], TD_N, &Ni);
+    if (x[i] == NULL || (i > 0 && Ni != N)) Py_RETURN_NONE;
+    N = Ni;
+  }
+  npy_intp states = N ? N : 1;
+  for (int i = 0; i < s->n_state; ++i)
+    if (!td_finite(x[i], states * TD_N)) Py_RETURN_NONE;
+  const double* g = td_gravity;
+  if (s->has_g && args[s->n_state] != Py_None) {
+    npy_intp Ng = 0;
+    g = td_in(args[s->n_state], 3, &Ng);
+    if (g == NULL || Ng != 0 || !td_finite(g, 3)) Py_RETURN_NONE;
+  }
+  npy_intp dims[3];
+  int nd = 0;
+  if (N) dims[nd++] = N;
+  dims[nd++] = s->rows;
+  if (s->matrix) dims[nd++] = s->cols;
+  PyObject* out = PyArray_SimpleNew(nd, dims, NPY_DOUBLE);
+  if (out == NULL) return NULL;
+  double* y = (double*)PyArray_DATA((PyArrayObject*)out);
+  npy_intp size = (npy_intp)s->rows * s->cols;
+  double tmp[s->matrix ? size : 1];
+  for (npy_intp k = 0; k < states; ++k) {
+    for (int i = 0; i < s->n_state; ++i) s->arg[i] = x[i] + k * TD_N;
+    if (s->has_g) s->arg[s->n_state] = g;
+    double* yk = y + k * size;
+    s->res[0] = s->matrix ? tmp : yk;
+    s->f(s->arg, s->res, s->iw, s->w, 0);
+    if (s->matrix)  /* CasADi writes column-major, NumPy reads row-major */
+      for (int r = 0; r < s->rows; ++r)
+        for (int c = 0; c < s->cols; ++c) yk[r * s->cols + c] = tmp[c * s->rows + r];
+  }
+  return out;
+}
+"""
