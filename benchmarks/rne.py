@@ -58,14 +58,83 @@ from typing import Any
 import numpy as np
 
 import trajdyn as td
+from trajdyn import native
 from trajdyn.models import panda, puma560, ur5
 
 SIZES = (1, 10, 100, 1_000, 10_000, 100_000)
 QUICK_SIZES = (1, 10, 100, 1_000)
+FUNCTIONS = ("rne", "inertia", "gravload", "coriolis", "accel", "fkine", "jacobian")
+PEERS = {  # the Pinocchio call each single-state function is timed against
+    "rne": "rnea",
+    "inertia": "crba",
+    "gravload": "computeGeneralizedGravity",
+    "coriolis": "computeCoriolisMatrix",
+    "accel": "aba",
+    "fkine": "forwardKinematics + updateFramePlacement",
+    "jacobian": "computeFrameJacobian",
+}
+
+
+def _rpy(r: float, p: float, y: float) -> np.ndarray:
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+# A 7-joint humanoid arm as a URDF gives it (joint origins with rpy, axes along
+# x, y and z, full inertia tensors, centres of mass off every axis), in the
+# proportions of a 1.6 m humanoid. Columns: origin xyz (m), origin rpy (rad),
+# axis, mass (kg), centre of mass (m), principal moments (kg m^2) and the rpy
+# of the principal axes in the link frame.
+_ARM = (
+    ((0, 0.157, 0.232), (0.26, 0, 0), (0, 1, 0), 2.71, (0.012, 0.068, -0.021),
+     (0.0123, 0.0101, 0.0078), (0.3, -0.2, 0.5)),
+    ((0, 0.062, 0), (0, 0, 0), (1, 0, 0), 1.81, (0.009, 0.004, -0.112),
+     (0.0151, 0.0142, 0.0036), (-0.4, 0.1, 0.2)),
+    ((0, 0, -0.2), (0, 0, 0), (0, 0, 1), 1.53, (-0.008, 0.017, -0.063),
+     (0.0087, 0.0079, 0.0024), (0.2, 0.3, -0.6)),
+    ((0.02, 0, -0.2), (0, -0.1, 0), (0, 1, 0), 1.12, (0.011, -0.006, -0.085),
+     (0.0061, 0.0057, 0.0013), (0.1, -0.5, 0.3)),
+    ((-0.02, 0, -0.13), (0, 0, 0), (0, 0, 1), 0.94, (0.003, 0.009, -0.047),
+     (0.0031, 0.0028, 0.0009), (-0.3, 0.2, 0.4)),
+    ((0, 0, -0.13), (0.05, 0, 0), (0, 1, 0), 0.52, (-0.004, 0.002, -0.021),
+     (0.0009, 0.0008, 0.0004), (0.5, 0.1, -0.2)),
+    ((0, 0, -0.05), (0, 0, 0), (1, 0, 0), 0.31, (0.006, -0.003, -0.034),
+     (0.0006, 0.0005, 0.0002), (0.2, -0.3, 0.1)),
+)  # fmt: skip
+
+
+def humanoid_arm() -> td.Robot:
+    """The 7-joint test arm of ``_ARM`` (URDF convention, full inertias)."""
+    links = []
+    for k, (xyz, rpy, axis, m, com, moments, axes) in enumerate(_ARM):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = _rpy(*rpy), xyz
+        R = _rpy(*axes)
+        I = R @ np.diag(moments) @ R.T
+        links.append(
+            td.Link(
+                convention="urdf",
+                origin=T,
+                axis=axis,
+                m=m,
+                r=com,
+                I=(I + I.T) / 2,
+                name=f"arm_joint{k + 1}",
+            )
+        )
+    return td.Robot(links=tuple(links), name="HumanoidArm")
 
 
 def robots() -> dict[str, td.Robot]:
-    return {"puma560": puma560().without_friction(), "ur5": ur5(), "panda": panda()}
+    return {
+        "puma560": puma560().without_friction(),
+        "ur5": ur5(),
+        "panda": panda(),
+        "humanoid_arm": humanoid_arm(),
+    }
 
 
 def _per_call(*fs: Callable[[], Any], budget: float, repeats: int = 5) -> list[float]:
@@ -90,6 +159,16 @@ def _per_call(*fs: Callable[[], Any], budget: float, repeats: int = 5) -> list[f
     return best
 
 
+def _ordinary(f: Callable[[], Any]) -> Callable[[], Any]:
+    """``f`` on the ordinary (NumPy / CasADi VM) path, the compiled modules set aside."""
+
+    def g() -> Any:
+        with native.suspended():
+            return f()
+
+    return g
+
+
 def _batch_row(
     robot: td.Robot, model: Any, N: int, budget: float, rng: np.random.Generator
 ) -> dict:
@@ -108,44 +187,80 @@ def _batch_row(
         for k in range(m):
             pin.rnea(model, data, qF[:, k], vF[:, k], aF[:, k])
 
-    t_ours, t_pin, t_loop = _per_call(
-        lambda: td.rne(robot, q, qd, qdd),
+    ours = lambda: td.rne(robot, q, qd, qdd)  # noqa: E731
+    t_ours, t_numpy, t_pin, t_loop = _per_call(
+        ours,
+        _ordinary(ours),
         lambda: pin.rneaInParallel(1, pool, qF, vF, aF, tauF),
         loop,
         budget=budget,
     )
-    t_ours, t_pin, t_loop = t_ours / N, t_pin / N, t_loop / m
-    tau = td.rne(robot, q, qd, qdd)
+    t_ours, t_numpy, t_pin, t_loop = t_ours / N, t_numpy / N, t_pin / N, t_loop / m
     pin.rneaInParallel(1, pool, qF, vF, aF, tauF)
+    diff = max(float(np.max(np.abs(f() - tauF.T))) for f in (ours, _ordinary(ours)))
     return {
         "N": N,
         "trajdyn_us": t_ours * 1e6,
+        "numpy_us": t_numpy * 1e6,
         "pin_cpp_us": t_pin * 1e6,
         "pin_loop_us": t_loop * 1e6,
         "ratio_vs_pin_cpp": t_ours / t_pin,
-        "max_abs_diff": float(np.max(np.abs(tau - tauF.T))),
+        "numpy_ratio_vs_pin_cpp": t_numpy / t_pin,
+        "max_abs_diff": diff,
+    }
+
+
+def _single_calls(robot: td.Robot, model: Any) -> dict[str, tuple[Callable, Callable]]:
+    """Each function on one state, ours and the matching Pinocchio call."""
+    import pinocchio as pin
+
+    data = model.createData()
+    fid = model.getFrameId("tool")
+    rng = np.random.default_rng(1)
+    q, qd, x = rng.uniform(-1, 1, (3, robot.n))
+
+    def p_fkine() -> Any:
+        pin.forwardKinematics(model, data, q)
+        return pin.updateFramePlacement(model, data, fid)
+
+    return {
+        "rne": (lambda: td.rne(robot, q, qd, x), lambda: pin.rnea(model, data, q, qd, x)),
+        "inertia": (lambda: td.inertia(robot, q), lambda: pin.crba(model, data, q)),
+        "gravload": (
+            lambda: td.gravload(robot, q),
+            lambda: pin.computeGeneralizedGravity(model, data, q),
+        ),
+        "coriolis": (
+            lambda: td.coriolis(robot, q, qd),
+            lambda: pin.computeCoriolisMatrix(model, data, q, qd),
+        ),
+        "accel": (lambda: td.accel(robot, q, qd, x), lambda: pin.aba(model, data, q, qd, x)),
+        "fkine": (lambda: td.fkine(robot, q), p_fkine),
+        "jacobian": (
+            lambda: td.jacobian(robot, q),
+            lambda: pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED),
+        ),
     }
 
 
 def _latency(robot: td.Robot, model: Any, budget: float) -> dict:
-    import pinocchio as pin
-
-    data = model.createData()
-    rng = np.random.default_rng(1)
-    q, qd, qdd = rng.uniform(-1, 1, (3, robot.n))
-    rne, both, p_rne, p_both = _per_call(
-        lambda: td.rne(robot, q, qd, qdd),
-        lambda: (td.inertia(robot, q), td.rne(robot, q, qd, qdd)),
-        lambda: pin.rnea(model, data, q, qd, qdd),
-        lambda: (pin.crba(model, data, q), pin.rnea(model, data, q, qd, qdd)),
-        budget=budget,
-    )
-    return {
-        "rne_us": rne * 1e6,
-        "inertia_rne_us": both * 1e6,
-        "pin_rnea_us": p_rne * 1e6,
-        "pin_crba_rnea_us": p_both * 1e6,
-    }
+    """Single-state latency of every function: compiled, ordinary path, Pinocchio."""
+    out: dict = {}
+    for name, (ours, peer) in _single_calls(robot, model).items():
+        t_ours, t_ordinary, t_pin = _per_call(ours, _ordinary(ours), peer, budget=budget)
+        out[name] = {
+            "trajdyn_us": t_ours * 1e6,
+            "ordinary_us": t_ordinary * 1e6,
+            "pin_us": t_pin * 1e6,
+            "ratio": t_ours / t_pin,
+            "ordinary_ratio": t_ordinary / t_pin,
+        }
+    # the two calls of a computed-torque loop, as before
+    out["rne_us"] = out["rne"]["trajdyn_us"]
+    out["pin_rnea_us"] = out["rne"]["pin_us"]
+    out["inertia_rne_us"] = out["rne"]["trajdyn_us"] + out["inertia"]["trajdyn_us"]
+    out["pin_crba_rnea_us"] = out["rne"]["pin_us"] + out["inertia"]["pin_us"]
+    return out
 
 
 def run(
@@ -158,13 +273,19 @@ def run(
 
     ``quick``: sizes up to 1000 and short timing budgets (a few seconds in all).
     ``budget``: seconds per timing repeat (default 0.2, quick 0.02).
-    ``progress``: called with a label before each measurement.
+    ``progress``: called with a label before each measurement. Each robot's
+    compiled module (``trajdyn.native``) is built first (from the cache after
+    the first run); ``compiled`` says whether it could be, and ``trajdyn_us``
+    is the ordinary path when not (``TRAJDYN_NO_COMPILE=1``, no compiler).
     """
     sizes = sizes or (QUICK_SIZES if quick else SIZES)
     budget = budget if budget is not None else (0.02 if quick else 0.2)
     rng = np.random.default_rng(0)
     out: dict = {"benchmark": "rne", "quick": quick, "robots": {}}
     for name, robot in robots().items():
+        if progress:
+            progress(f"rne {name} build")
+        compiled = native.build(robot) is not None
         model = robot.to_pinocchio()
         rows = []
         for N in sizes:
@@ -175,6 +296,7 @@ def run(
             progress(f"rne {name} latency")
         out["robots"][name] = {
             "n": robot.n,
+            "compiled": compiled,
             "batch": rows,
             "latency": _latency(robot, model, budget),
         }
@@ -184,28 +306,36 @@ def run(
 def table(result: dict) -> str:
     """The result as Markdown tables."""
     lines = [
-        "| robot | N | trajdyn us/state | Pinocchio C++ us/state | pin.rnea loop us/state "
-        "| trajdyn / Pinocchio C++ | max abs diff (N m) |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| robot | N | trajdyn us/state | NumPy path us/state | Pinocchio C++ us/state "
+        "| pin.rnea loop us/state | trajdyn / Pinocchio C++ | NumPy path / Pinocchio C++ "
+        "| max abs diff (N m) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for name, r in result["robots"].items():
         for row in r["batch"]:
             lines.append(
-                f"| {name} | {row['N']} | {row['trajdyn_us']:.3f} | {row['pin_cpp_us']:.3f} "
-                f"| {row['pin_loop_us']:.3f} | {row['ratio_vs_pin_cpp']:.2f} "
+                f"| {name} | {row['N']} | {row['trajdyn_us']:.3f} | {row['numpy_us']:.3f} "
+                f"| {row['pin_cpp_us']:.3f} | {row['pin_loop_us']:.3f} "
+                f"| {row['ratio_vs_pin_cpp']:.2f} | {row['numpy_ratio_vs_pin_cpp']:.2f} "
                 f"| {row['max_abs_diff']:.1e} |"
             )
     lines += [
         "",
-        "| robot | rne us | inertia + rne us | pin.rnea us | pin.crba + pin.rnea us |",
-        "|---|---:|---:|---:|---:|",
+        "| robot | function | trajdyn us | ordinary path us | Pinocchio us "
+        "| trajdyn / Pinocchio | ordinary / Pinocchio | Pinocchio call |",
+        "|---|---|---:|---:|---:|---:|---:|---|",
     ]
     for name, r in result["robots"].items():
         lat = r["latency"]
-        lines.append(
-            f"| {name} | {lat['rne_us']:.2f} | {lat['inertia_rne_us']:.2f} "
-            f"| {lat['pin_rnea_us']:.2f} | {lat['pin_crba_rnea_us']:.2f} |"
-        )
+        for f in FUNCTIONS:
+            x = lat[f]
+            lines.append(
+                f"| {name} | {f} | {x['trajdyn_us']:.2f} | {x['ordinary_us']:.2f} "
+                f"| {x['pin_us']:.2f} | {x['ratio']:.2f} | {x['ordinary_ratio']:.2f} "
+                f"| {PEERS[f]} |"
+            )
+    compiled = [name for name, r in result["robots"].items() if r.get("compiled")]
+    lines += ["", f"compiled (trajdyn.native): {', '.join(compiled) or 'none'}"]
     return "\n".join(lines)
 
 

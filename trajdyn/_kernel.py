@@ -89,7 +89,7 @@ class Kernel:
             [np.array(v) for v in a.tolist()] if sh else [a[:, j] for j in range(a.shape[1])]
             for a, sh in zip(inputs, self.shared, strict=True)
         ]
-        C = min(chunk, N)
+        C = -(-N // -(-N // chunk))  # equal chunks of at most ``chunk`` (1e4: 2 x 5000)
         work = list(np.empty((self.n_work, C)))
         for lo in range(0, N, C):
             hi = min(lo + C, N)

@@ -41,6 +41,7 @@ costs nothing at start-up.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.machinery
 import importlib.util
@@ -52,6 +53,7 @@ import sysconfig
 import tempfile
 import threading
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from types import ModuleType
 
@@ -81,6 +83,7 @@ _DONE: set[int] = set()  # ids whose module is loaded, being built, or unavailab
 _LOCK = threading.Lock()
 _FAILED: dict[str, str] = {}  # compiler -> why it failed in this process (not retried)
 _THREADS: list[threading.Thread] = []  # background builds (tests join them)
+_OFF: list[bool] = []  # non-empty inside ``suspended()``
 
 
 def disabled() -> bool:
@@ -100,7 +103,7 @@ def miss(robot: Robot) -> None:
     Cheap on every call: a robot already decided on costs one set lookup.
     """
     key = id(robot)
-    if key in _DONE:
+    if key in _DONE or _OFF:
         return
     seen = _SEEN.get(key, 0)
     _SEEN[key] = seen + 1
@@ -160,6 +163,24 @@ def build(robot: Robot) -> ModuleType | None:
     with _LOCK:
         _DONE.add(key)
         return _load_into(robot, path)
+
+
+@contextlib.contextmanager
+def suspended() -> Iterator[None]:
+    """Within the block every call takes the ordinary path (benchmarks, tests).
+
+    The loaded modules are put aside and none is loaded or built meanwhile.
+    """
+    with _LOCK:
+        saved = dict(FAST)
+        FAST.clear()
+    _OFF.append(True)
+    try:
+        yield
+    finally:
+        _OFF.pop()
+        with _LOCK:
+            FAST.update(saved)
 
 
 def forget(robot: Robot | None = None) -> None:
