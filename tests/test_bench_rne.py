@@ -34,7 +34,7 @@ def test_humanoid_arm_is_full_and_matches_pinocchio():
     assert robot.n == 7
     for link in robot.links:
         I = np.array(link.I)
-        assert np.all(np.abs(I[np.triu_indices(3, 1)]) > 1e-5)  # products of inertia
+        assert np.all(np.abs(I[np.triu_indices(3, 1)]) > 1e-3 * np.trace(I))  # products
         assert np.all(np.abs(link.r) > 1e-3)  # off every axis
     model = robot.to_pinocchio()
     data = model.createData()
