@@ -49,6 +49,7 @@ Where the time goes (profiled; see ``trajdyn._kernel``):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -137,11 +138,24 @@ def robots() -> dict[str, td.Robot]:
     }
 
 
+class _Ordinary:
+    """A function to time on the ordinary (NumPy / CasADi VM) path: ``_per_call``
+    sets the compiled modules aside (``trajdyn.native.suspended``) around its loop."""
+
+    def __init__(self, f: Callable[[], Any]) -> None:
+        self.f = f
+
+    def __call__(self) -> Any:
+        with native.suspended():
+            return self.f()
+
+
 def _per_call(*fs: Callable[[], Any], budget: float, repeats: int = 5) -> list[float]:
     """Best-of-``repeats`` seconds per call of each function, the repeats interleaved.
 
     Each repeat times every function in turn for about ``budget`` seconds, so a
-    change in the machine's load (it is shared) hits all of them alike.
+    change in the machine's load (it is shared) hits all of them alike. An
+    ``_Ordinary`` function runs its whole loop inside one ``suspended()``.
     """
     loops = []
     for f in fs:
@@ -152,21 +166,14 @@ def _per_call(*fs: Callable[[], Any], budget: float, repeats: int = 5) -> list[f
     best = [float("inf")] * len(fs)
     for _ in range(repeats):
         for k, (f, m) in enumerate(zip(fs, loops, strict=True)):
-            t0 = time.perf_counter()
-            for _ in range(m):
-                f()
-            best[k] = min(best[k], (time.perf_counter() - t0) / m)
+            ordinary = isinstance(f, _Ordinary)
+            g = f.f if ordinary else f
+            with native.suspended() if ordinary else contextlib.nullcontext():
+                t0 = time.perf_counter()
+                for _ in range(m):
+                    g()
+                best[k] = min(best[k], (time.perf_counter() - t0) / m)
     return best
-
-
-def _ordinary(f: Callable[[], Any]) -> Callable[[], Any]:
-    """``f`` on the ordinary (NumPy / CasADi VM) path, the compiled modules set aside."""
-
-    def g() -> Any:
-        with native.suspended():
-            return f()
-
-    return g
 
 
 def _batch_row(
@@ -190,14 +197,14 @@ def _batch_row(
     ours = lambda: td.rne(robot, q, qd, qdd)  # noqa: E731
     t_ours, t_numpy, t_pin, t_loop = _per_call(
         ours,
-        _ordinary(ours),
+        _Ordinary(ours),
         lambda: pin.rneaInParallel(1, pool, qF, vF, aF, tauF),
         loop,
         budget=budget,
     )
     t_ours, t_numpy, t_pin, t_loop = t_ours / N, t_numpy / N, t_pin / N, t_loop / m
     pin.rneaInParallel(1, pool, qF, vF, aF, tauF)
-    diff = max(float(np.max(np.abs(f() - tauF.T))) for f in (ours, _ordinary(ours)))
+    diff = max(float(np.max(np.abs(f() - tauF.T))) for f in (ours, _Ordinary(ours)))
     return {
         "N": N,
         "trajdyn_us": t_ours * 1e6,
@@ -247,7 +254,7 @@ def _latency(robot: td.Robot, model: Any, budget: float) -> dict:
     """Single-state latency of every function: compiled, ordinary path, Pinocchio."""
     out: dict = {}
     for name, (ours, peer) in _single_calls(robot, model).items():
-        t_ours, t_ordinary, t_pin = _per_call(ours, _ordinary(ours), peer, budget=budget)
+        t_ours, t_ordinary, t_pin = _per_call(ours, _Ordinary(ours), peer, budget=budget)
         out[name] = {
             "trajdyn_us": t_ours * 1e6,
             "ordinary_us": t_ordinary * 1e6,

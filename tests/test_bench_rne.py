@@ -9,8 +9,12 @@ import trajdyn as td
 from benchmarks import rne as bench
 
 
-def test_rne_benchmark_tiny(tmp_path):
+def test_rne_benchmark_tiny(tmp_path, monkeypatch):
+    # no compilation here (tests/test_native.py covers the compiled path): a cold
+    # cache would take ~25 s of gcc for the four arms
+    monkeypatch.setenv("TRAJDYN_NO_COMPILE", "1")
     result = bench.run(quick=True, sizes=(1, 3, 300), budget=0.002)
+    assert not any(r["compiled"] for r in result["robots"].values())
     assert set(result["robots"]) == {"puma560", "ur5", "panda", "humanoid_arm"}
     for r in result["robots"].values():
         assert [row["N"] for row in r["batch"]] == [1, 3, 300]

@@ -1,8 +1,10 @@
 """The optional compiled path (``trajdyn.native``) against the ordinary one and Pinocchio.
 
-Each robot's C module is built once into a temporary cache. Compiled, NumPy /
-CasADi-VM (the ordinary path) and Pinocchio agree to round-off on single
-states and batches; bad input still raises the ordinary path's messages;
+Each robot's C module is built once into a temporary cache. Compiled and
+ordinary path (CasADi's VM below ``SMALL`` states, the NumPy kernel from
+there on) give the same bits, on single states and batches of every size;
+both agree with Pinocchio to round-off; bad input still raises the ordinary
+path's messages;
 ``TRAJDYN_NO_COMPILE=1`` and a missing compiler leave the ordinary path; a
 robot is loaded from the cache at its first call, and built in the background
 after ``THRESHOLD`` calls.
@@ -14,14 +16,15 @@ import shutil
 import numpy as np
 import pinocchio as pin
 import pytest
+from random_robots import random_robot
 
 import trajdyn as td
 from trajdyn import native
-from trajdyn.models import panda, planar2r, puma560
+from trajdyn._kernel import SMALL
+from trajdyn.models import planar2r, puma560
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs a C compiler")
 
-ROUND_OFF = 1e-12  # compiled vs ordinary path, relative to max(1, scale)
 TOL = 1e-9  # vs Pinocchio, as tests/test_pinocchio.py
 NAMES = ("rne", "inertia", "gravload", "coriolis", "accel", "fkine", "jacobian")
 
@@ -41,7 +44,9 @@ def cache(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def robots():
-    out = {"puma560": puma560(), "panda": panda()}  # the Puma with friction: sign terms
+    # the Puma with friction (sign terms); a robot with prismatic and URDF joints
+    # and full inertias
+    out = {"puma560": puma560(), "random": PRISMATIC}
     for r in out.values():
         assert native.build(r) is not None
     return out
@@ -63,39 +68,53 @@ def calls(robot, q, qd, x):
     }
 
 
-@pytest.mark.parametrize("name", ["puma560", "panda"])
-@pytest.mark.parametrize("N", [None, 1, 5, 300])
-def test_compiled_equals_ordinary_path(robots, name, N):
+def _prismatic() -> td.Robot:
+    for seed in range(100):
+        robot = random_robot(seed, n=4)
+        if not all(link.revolute for link in robot.links) and any(
+            link.convention == "urdf" for link in robot.links
+        ):
+            return robot
+    raise AssertionError("no random robot with a prismatic and a URDF joint")
+
+
+PRISMATIC = _prismatic()
+
+
+@pytest.mark.parametrize("name", ["puma560", "random"])
+@pytest.mark.parametrize("N", [None, 1, 5, SMALL - 1, SMALL, 1000])
+def test_compiled_equals_ordinary_path_bit_for_bit(robots, name, N):
     robot = robots[name]
     rng = np.random.default_rng(3)
     shape = (robot.n,) if N is None else (N, robot.n)
     q, qd, x = (rng.uniform(-2, 2, shape) for _ in range(3))
+    qd[..., 1] = 0.0  # Coulomb friction's sign at rest
+    mod = native.FAST[id(robot)]
+    assert mod.rne(q, qd, x, None) is not None  # the module takes batches of every size
+    assert (mod.accel(q, qd, x, None) is not None) == (N is None)  # accel: single states
     fast = {k: f() for k, f in calls(robot, q, qd, x).items()}
-    native.forget(robot)
-    try:
+    with native.suspended():
+        assert id(robot) not in native.FAST
         slow = {k: f() for k, f in calls(robot, q, qd, x).items()}
-    finally:
-        native.build(robot)
     for k in NAMES:
         assert fast[k].shape == slow[k].shape, k
         assert fast[k].dtype == np.float64
-        assert rel(fast[k], slow[k]) < ROUND_OFF, k
-    # the compiled module served the first set: it is loaded for this robot
-    assert native.FAST[id(robot)].rne(q, qd, x, None) is not None
+        assert np.array_equal(fast[k], slow[k]), k
 
 
 def test_compiled_matches_pinocchio(robots):
-    robot = robots["panda"]  # no friction, so Pinocchio's rnea is the whole torque
+    robot = robots["puma560"]  # Pinocchio has no friction: subtracted
     model = robot.to_pinocchio()
     data = model.createData()
     fid = model.getFrameId("tool")
     rng = np.random.default_rng(4)
     for _ in range(5):
         q, qd, qdd = rng.uniform(-2, 2, (3, robot.n))
-        assert rel(td.rne(robot, q, qd, qdd), pin.rnea(model, data, q, qd, qdd)) < TOL
+        F = td.friction(robot, qd)
+        assert rel(td.rne(robot, q, qd, qdd) - F, pin.rnea(model, data, q, qd, qdd)) < TOL
         assert rel(td.inertia(robot, q), pin.crba(model, data, q)) < TOL
         assert rel(td.gravload(robot, q), pin.computeGeneralizedGravity(model, data, q)) < TOL
-        assert rel(td.accel(robot, q, qd, qdd), pin.aba(model, data, q, qd, qdd)) < TOL
+        assert rel(td.accel(robot, q, qd, qdd), pin.aba(model, data, q, qd, qdd - F)) < TOL
         C = pin.computeCoriolisMatrix(model, data, q, qd)
         assert rel(td.coriolis(robot, q, qd) @ qd, C @ qd) < TOL
         pin.forwardKinematics(model, data, q)
@@ -155,13 +174,10 @@ def test_gravity_argument(robots):
         return tau, td.gravload(robot, q, g), td.accel(robot, q, qd, qdd, g)
 
     fast = three()
-    native.forget(robot)
-    try:
+    with native.suspended():
         slow = three()
-    finally:
-        native.build(robot)
     for a, b in zip(fast, slow, strict=True):
-        assert rel(a, b) < ROUND_OFF
+        assert np.array_equal(a, b)
 
 
 def test_no_compile_and_no_compiler_fall_back(monkeypatch):

@@ -62,7 +62,8 @@ import numpy as np
 
 from trajdyn.robot import Robot
 
-# (name, per-state inputs, takes gravity): outputs are vectors unless in _MATRIX
+# (name, per-state inputs, takes gravity): outputs are vectors unless in _MATRIX;
+# accel serves single states only (the ordinary batch path solves with LAPACK)
 FUNCTIONS = (
     ("rne", 3, True),
     ("inertia", 1, False),
@@ -73,6 +74,7 @@ FUNCTIONS = (
     ("jacobian", 1, False),
 )
 _MATRIX = {"inertia", "coriolis", "fkine", "jacobian"}
+_SINGLE_ONLY = {"accel"}
 THRESHOLD = 200  # calls of one robot before its module is built in the background
 CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno")
 
@@ -216,7 +218,7 @@ def _load_into(robot: Robot, path: Path) -> ModuleType | None:
     return module
 
 
-_SOURCES = ("rne.py", "chain.py", "symbolic.py", "native.py", "robot.py")
+_SOURCES = ("rne.py", "chain.py", "symbolic.py", "native.py", "robot.py", "_kernel.py")
 _SOURCE_HASH: list[str] = []
 
 
@@ -277,7 +279,7 @@ def _compile(robot: Robot, path: Path) -> None:
 
 def generate(robot: Robot, module: str) -> str:
     """The C source of ``robot``'s extension module named ``module``."""
-    from trajdyn import symbolic
+    from trajdyn import _kernel, symbolic
 
     n = robot.n
     cg = ca.CodeGenerator(module, {"with_header": False, "casadi_real": "double"})
@@ -291,18 +293,27 @@ def generate(robot: Robot, module: str) -> str:
         "#define PY_SSIZE_T_CLEAN\n#include <Python.h>\n"
         "#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION\n#include <numpy/arrayobject.h>\n",
         cg.dump(),
-        _DRIVER.replace("@N@", str(n)).replace("@GRAVITY@", gravity),
+        _DRIVER.replace("@N@", str(n))
+        .replace("@GRAVITY@", gravity)
+        .replace("@SMALL@", str(_kernel.SMALL)),
     ]
     table = []
     for (name, k, grav), fn in zip(FUNCTIONS, fns, strict=True):
         rows, cols = fn.size_out(0)
+        big = "NULL"
+        if name not in _SINGLE_ONLY:
+            body = _batch_source(fn, name, k)
+            if body is not None:
+                parts.append(body)
+                big = f"big_{name}"
         parts.append(
             f"static casadi_real w_{name}[{max(fn.sz_w(), 1)}];\n"
             f"static casadi_int iw_{name}[{max(fn.sz_iw(), 1)}];\n"
             f"static const casadi_real* arg_{name}[{max(fn.sz_arg(), 4)}];\n"
             f"static casadi_real* res_{name}[{max(fn.sz_res(), 1)}];\n"
             f"static td_spec spec_{name} = {{{name}, {k}, {int(grav)}, {rows}, {cols}, "
-            f"{int(name in _MATRIX)}, w_{name}, iw_{name}, arg_{name}, res_{name}}};\n"
+            f"{int(name in _MATRIX)}, {int(name not in _SINGLE_ONLY)}, w_{name}, iw_{name}, "
+            f"arg_{name}, res_{name}, {big}}};\n"
             f"static PyObject* py_{name}(PyObject* self, PyObject* const* args, "
             f"Py_ssize_t nargs) {{ return td_call(&spec_{name}, args, nargs); }}\n"
         )
@@ -315,9 +326,108 @@ def generate(robot: Robot, module: str) -> str:
         "td_methods};\n"
         f"PyMODINIT_FUNC PyInit_{module}(void) {{\n"
         "  import_array();\n"
+        "  PyObject* np = PyImport_ImportModule(\"numpy\");\n"
+        "  if (np == NULL) return NULL;\n"
+        "  td_tan = PyObject_GetAttrString(np, \"tan\");\n"
+        "  Py_DECREF(np);\n"
+        "  if (td_tan == NULL) return NULL;\n"
         "  return PyModule_Create(&td_module);\n}\n"
     )
     return "\n".join(parts)
+
+
+_C_BINARY = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
+
+
+def _batch_source(fn: ca.Function, name: str, n_state: int) -> str | None:
+    """C for a batch of at least ``SMALL`` states, bit for bit the NumPy kernel's.
+
+    The values are those ``trajdyn._kernel`` evaluates (CasADi's, with each sin
+    and cos pair from t = tan(q/2)); every one is a correctly rounded IEEE
+    operation, so C and NumPy agree exactly, except tan, which NumPy computes
+    with its own vectorised routine: the module calls ``numpy.tan`` on the
+    half angles of the whole batch first. ``None`` if an operation has no exact
+    C twin here (the batch then stays on the NumPy kernel).
+    """
+    from trajdyn import _kernel
+
+    values, outputs, constants = _kernel._values(fn)
+    values, outputs = _kernel._half_angle(values, outputs, constants)
+    half = f"k{constants.index(0.5)}" if 0.5 in constants else None
+    rows, cols = fn.size_out(0)
+
+    def const(c: float) -> str:
+        if c != c or c in (float("inf"), float("-inf")):
+            return "NAN" if c != c else ("INFINITY" if c > 0 else "-INFINITY")
+        return repr(c)
+
+    def ref(a: int | str) -> str:
+        if isinstance(a, int):
+            return f"v{a}"
+        if a[0] == "k":
+            return const(constants[int(a[1:])])
+        i, e = (int(x) for x in a[1:].split("_"))
+        return f"g[{e}]" if i == n_state else f"x{i}[{e}]"
+
+    tans: list[str] = []  # the inputs whose half angle each tan slot takes
+    lines = []
+    for i, v in enumerate(values):
+        a = [ref(x) for x in v.args]
+        if v.op in _C_BINARY:
+            expr = f"{a[0]} {_C_BINARY[v.op]} {a[1]}"
+        elif v.op == ca.OP_NEG:
+            expr = f"-{a[0]}"
+        elif v.op == ca.OP_SQ:
+            expr = f"{a[0]} * {a[0]}"
+        elif v.op == ca.OP_TWICE:
+            expr = f"{a[0]} * 2.0"
+        elif v.op == ca.OP_ASSIGN:
+            expr = a[0]
+        elif v.op == ca.OP_SIGN:  # numpy.sign: +0.0 at +-0, NaN at NaN
+            expr = f"({a[0]} > 0 ? 1.0 : ({a[0]} < 0 ? -1.0 : ({a[0]} == 0 ? 0.0 : {a[0]})))"
+        elif v.op == ca.OP_TAN:
+            m = v.args[0]
+            arg = values[m] if isinstance(m, int) else None
+            if (
+                arg is None
+                or arg.op != ca.OP_MUL
+                or not isinstance(arg.args[0], str)
+                or arg.args[0][0] != "i"
+                or arg.args[1] != half
+            ):
+                return None
+            i_in, e_in = (int(x) for x in arg.args[0][1:].split("_"))
+            if i_in >= n_state:
+                return None
+            expr = f"h[{len(tans)} * N + k]"
+            tans.append(f"x_{i_in}[k * TD_N + {e_in}]")
+        else:
+            return None
+        lines.append(f"    const double v{i} = {expr};")
+    for out, src in outputs:
+        e = int(out.split("_")[1])
+        r, c = e % rows, e // rows
+        lines.append(f"    y[k * {rows * cols} + {r * cols + c}] = {ref(src)};")
+    heads = [f"    const double* x{i} = x[{i}] + k * TD_N;" for i in range(n_state)]
+    fill = "\n".join(
+        f"  for (npy_intp k = 0; k < N; ++k) h[{j} * N + k] = {src} * 0.5;"
+        for j, src in enumerate(tans)
+    )
+    return (
+        f"static int big_{name}(const double** x, const double* g, double* y, npy_intp N) {{\n"
+        + "".join(f"  const double* x_{i} = x[{i}];\n" for i in range(n_state))
+        + "  (void)g;\n"
+        + f"  npy_intp hd[2] = {{{max(len(tans), 1)}, N}};\n"
+        + "  PyObject* H = PyArray_SimpleNew(2, hd, NPY_DOUBLE);\n"
+        + "  if (H == NULL) return -1;\n"
+        + "  double* h = (double*)PyArray_DATA((PyArrayObject*)H);\n"
+        + fill
+        + "\n"
+        + ("  if (td_tan_inplace(H)) { Py_DECREF(H); return -1; }\n" if tans else "")
+        + "  for (npy_intp k = 0; k < N; ++k) {\n"
+        + "\n".join(heads + lines)
+        + "\n  }\n  Py_DECREF(H);\n  return 0;\n}\n"
+    )
 
 
 # The argument checks and the loop over a batch, shared by every function.
@@ -326,13 +436,23 @@ def generate(robot: Robot, module: str) -> str:
 _DRIVER = r"""
 #include <math.h>
 #define TD_N @N@
+#define TD_SMALL @SMALL@  /* trajdyn._kernel.SMALL: from here on, the NumPy kernel's twin */
 static const casadi_real td_gravity[3] = {@GRAVITY@};
+static PyObject* td_tan;  /* numpy.tan */
 
 typedef struct {
   int (*f)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int);
-  int n_state, has_g, rows, cols, matrix;
+  int n_state, has_g, rows, cols, matrix, batch;
   casadi_real* w; casadi_int* iw; const casadi_real** arg; casadi_real** res;
+  int (*big)(const double**, const double*, double*, npy_intp);
 } td_spec;
+
+static int td_tan_inplace(PyObject* H) {
+  PyObject* r = PyObject_CallFunctionObjArgs(td_tan, H, H, NULL);
+  if (r == NULL) return -1;
+  Py_DECREF(r);
+  return 0;
+}
 
 static int td_finite(const double* x, npy_intp k) {
   double acc = 0.0;  /* x * 0 is 0 for finite x, NaN for NaN and +-inf */
@@ -363,6 +483,7 @@ static PyObject* td_call(td_spec* s, PyObject* const* args, Py_ssize_t nargs) {
     if (x[i] == NULL || (i > 0 && Ni != N)) Py_RETURN_NONE;
     N = Ni;
   }
+  if (N && (!s->batch || (N >= TD_SMALL && s->big == NULL))) Py_RETURN_NONE;
   npy_intp states = N ? N : 1;
   for (int i = 0; i < s->n_state; ++i)
     if (!td_finite(x[i], states * TD_N)) Py_RETURN_NONE;
@@ -380,6 +501,10 @@ static PyObject* td_call(td_spec* s, PyObject* const* args, Py_ssize_t nargs) {
   PyObject* out = PyArray_SimpleNew(nd, dims, NPY_DOUBLE);
   if (out == NULL) return NULL;
   double* y = (double*)PyArray_DATA((PyArrayObject*)out);
+  if (N >= TD_SMALL) {  /* the NumPy kernel's values, bit for bit */
+    if (s->big(x, g, y, N)) { Py_DECREF(out); return NULL; }
+    return out;
+  }
   npy_intp size = (npy_intp)s->rows * s->cols;
   double tmp[s->matrix ? size : 1];
   for (npy_intp k = 0; k < states; ++k) {
