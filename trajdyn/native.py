@@ -424,9 +424,10 @@ def _batch_source(fn: ca.Function, name: str, n_state: int) -> str | None:
         + fill
         + "\n"
         + ("  if (td_tan_inplace(H)) { Py_DECREF(H); return -1; }\n" if tans else "")
+        + "  Py_BEGIN_ALLOW_THREADS  /* locals only from here: other threads may run */\n"
         + "  for (npy_intp k = 0; k < N; ++k) {\n"
         + "\n".join(heads + lines)
-        + "\n  }\n  Py_DECREF(H);\n  return 0;\n}\n"
+        + "\n  }\n  Py_END_ALLOW_THREADS\n  Py_DECREF(H);\n  return 0;\n}\n"
     )
 
 
