@@ -159,7 +159,12 @@ def build(robot: Robot) -> ModuleType | None:
             return None
         try:
             _compile(robot, path)
-        except (OSError, subprocess.SubprocessError) as exc:
+        except subprocess.CalledProcessError as exc:  # this robot's source: say so, go on
+            err = exc.stderr.decode(errors="replace")[-500:] if exc.stderr else ""
+            msg = f"trajdyn.native: {robot.name}: {exc}\n{err}"
+            warnings.warn(msg, RuntimeWarning, stacklevel=2)
+            return None
+        except (OSError, subprocess.SubprocessError) as exc:  # no compiler, or it hangs
             _FAILED[_compiler()] = str(exc)
             return None
     with _LOCK:
@@ -326,9 +331,9 @@ def generate(robot: Robot, module: str) -> str:
         "td_methods};\n"
         f"PyMODINIT_FUNC PyInit_{module}(void) {{\n"
         "  import_array();\n"
-        "  PyObject* np = PyImport_ImportModule(\"numpy\");\n"
+        '  PyObject* np = PyImport_ImportModule("numpy");\n'
         "  if (np == NULL) return NULL;\n"
-        "  td_tan = PyObject_GetAttrString(np, \"tan\");\n"
+        '  td_tan = PyObject_GetAttrString(np, "tan");\n'
         "  Py_DECREF(np);\n"
         "  if (td_tan == NULL) return NULL;\n"
         "  return PyModule_Create(&td_module);\n}\n"
@@ -351,7 +356,10 @@ def _batch_source(fn: ca.Function, name: str, n_state: int) -> str | None:
     """
     from trajdyn import _kernel
 
-    values, outputs, constants = _kernel._values(fn)
+    try:
+        values, outputs, constants = _kernel._values(fn)
+    except NotImplementedError:  # the NumPy kernel cannot take it either
+        return None
     values, outputs = _kernel._half_angle(values, outputs, constants)
     half = f"k{constants.index(0.5)}" if 0.5 in constants else None
     rows, cols = fn.size_out(0)
