@@ -1,24 +1,60 @@
-"""Batched inverse dynamics: ``trajdyn.rne`` against Pinocchio, measured in the same run.
+"""Inverse dynamics and the single-state calls: trajdyn against Pinocchio, in the same run.
 
-Run as ``python -m benchmarks.rne [--quick] [--out FILE]``. For each robot
-(Puma 560 without friction, UR5, Panda) and batch size N it reports the
-per-state time of
+Run as ``python -m benchmarks.rne [--quick] [--out FILE]``. Robots: the Puma
+560 without friction, the UR5, the Panda and ``humanoid_arm()``, a 7-joint
+humanoid arm in URDF form (joint origins with rpy, axes along x, y and z,
+full inertia tensors, centres of mass off every axis). For each robot and
+batch size N it reports the per-state time of
 
-- ``trajdyn.rne`` on the whole (N, n) batch,
-- Pinocchio's C++ batch ``pin.rneaInParallel(1, pool, q, v, a, tau)`` (one thread),
-- a Python loop over ``pin.rnea`` (at most 2000 states timed; per-state cost),
+- ``trajdyn.rne`` on the whole (N, n) batch, as a user calls it (the compiled
+  module of ``trajdyn.native`` when it could be built, as here by default);
+- the same call on the ordinary path (NumPy kernel / CasADi VM: what runs with
+  ``TRAJDYN_NO_COMPILE=1`` or no C compiler), timed inside
+  ``trajdyn.native.suspended()``;
+- Pinocchio's C++ batch ``pin.rneaInParallel(1, pool, q, v, a, tau)`` (one
+  thread) and a Python loop over ``pin.rnea`` (at most 2000 states timed);
 
-the ratio trajdyn / Pinocchio C++, and the max abs torque difference. It also
-reports single-state latency (N = 1) for ``rne`` and for ``inertia`` + ``rne``
-(the path of a 1 kHz computed-torque loop) beside ``pin.rnea`` and
-``pin.crba`` + ``pin.rnea`` called from Python.
+the ratios to Pinocchio's C++ batch and the max abs torque difference (both
+paths). Then one state, called from Python, for each of ``rne``, ``inertia``,
+``gravload``, ``coriolis``, ``accel``, ``fkine`` and ``jacobian`` beside the
+matching Pinocchio call (``PEERS``): compiled, ordinary path, Pinocchio.
 
-Where the time goes (profiled; see ``trajdyn._kernel``):
+Where the time goes, per call size (measured on the shared 2-core Xeon; us
+are per state, the machine's load moves them by up to 2x):
+
+- One state, compiled (0.3-0.7 us for rne, 1.9-2.2 us for the 7-joint
+  Coriolis matrix): ~0.1 us of Python (the call, ``native.FAST.get(id(robot))``,
+  the method lookup); the extension's argument checks (exact ndarray,
+  float64, aligned, C-contiguous, shape, every value finite: a branch-free
+  ``sum(x * 0) == 0``), tens of ns (a call declined at its first argument
+  returns in 36 ns); under 0.1 us to allocate the result; the
+  rest is CasADi's straight-line C: ~0.1 us for the Puma's 559-instruction
+  RNE, ~1.5 us for the Panda's 6152-instruction Christoffel-symbol Coriolis
+  matrix (Pinocchio's ``computeCoriolisMatrix`` is ~2 us: the one call near
+  1x). Pinocchio pays about the same Python and conversion costs (Boost.Python)
+  on top of its C++, which is why one call of ours can be below one of its.
+- One state, ordinary path (5-35 us): ``_checks.states`` (~1.5 us for three
+  arrays), copies into and out of CasADi's buffers (~2 us), the VM
+  (1.6 us for the Puma RNE, 3.8 for the Panda's, 20+ for Coriolis).
+- 2 to ``trajdyn._kernel.SMALL - 1`` (191) states, compiled: a C loop over the
+  states of CasADi's code, 0.12-0.3 us per state; ordinary: the VM's map,
+  1.2-4 us per state.
+- From ``SMALL`` states on, compiled: ``numpy.tan`` of the batch's half angles
+  (vectorised, ~8 ns a state for 6-7 joints), then C of the NumPy kernel's own
+  values per state, 0.08-0.36 us per state (0.10-0.17x Pinocchio's C++ batch
+  at N = 1e4). The C gives the NumPy kernel's bits exactly (every value is a
+  correctly rounded IEEE operation; the tan is NumPy's own), so whether a
+  module is loaded never changes a result.
+- From ``SMALL`` states on, ordinary path: the NumPy kernel below (0.25-0.35x
+  Pinocchio at N = 1e4).
+
+The NumPy kernel (profiled; see ``trajdyn._kernel``):
 
 - The RNE is traced once per robot to CasADi SX, which folds the structural
   zeros (DH twists of +-pi/2, joints about z, massless links) and shares
   common subexpressions: 559 scalar instructions for the frictionless Puma 560,
-  594 for the UR5, 929 for the Panda (full inertia tensors and COMs).
+  594 for the UR5, 929 for the Panda, 1039 for the humanoid arm (full inertia
+  tensors and COMs, URDF placements).
 - Each computed value becomes one NumPy ufunc call over a chunk of states,
   ``out=`` a preallocated work row, ``out`` positional and the ufuncs and
   constants (as 0-d arrays) bound as locals: ~0.7 us of Python per call on
@@ -31,7 +67,8 @@ Where the time goes (profiled; see ``trajdyn._kernel``):
   That took the Panda from 1.04 to 0.78 us/state (N = 65536). Chunks of 8192
   stay the best (interleaved at N = 65536, us/state for 2048 / 4096 / 8192 /
   16384 / 32768: Puma 0.61 / 0.56 / 0.58 / 0.56 / 0.66, Panda 0.90 / 0.78 /
-  0.75 / 0.78 / 0.79 before the trigonometry change below).
+  0.75 / 0.78 / 0.79 before the trigonometry change below); a batch is cut
+  into equal chunks of at most 8192 (N = 1e4: 2 x 5000, not 8192 + 1808).
 - Trigonometry: NumPy's float64 ``sin`` and ``cos`` are scalar libm loops
   (205 us for both over 8192 values here) while ``tan`` is vectorised (24
   us); each joint's pair comes from t = tan(q / 2) instead (sin = 2t / (1 +
@@ -39,11 +76,12 @@ Where the time goes (profiled; see ``trajdyn._kernel``):
   few ulp. That alone took the Puma from 0.64 to 0.41 us/state.
 - Reading the (N, n) inputs through strided column views is cheaper than
   transposing them first (0.84 -> 0.76 us/state, Panda, N = 1e5).
-- Below ``trajdyn._kernel.SMALL`` states the same expressions run in CasADi's
-  virtual machine through its zero-copy buffer interface (about 1.6 us per
-  state on an idle machine for the Puma, 3.8 for the Panda); the single-state
-  latency is bounded by that plus the argument checks and copies on the
-  Python side, a few microseconds.
+- Weighed by operation count and not done: rotating each link's inertia to
+  principal axes (Io w costs 15 operations full, 3 diagonal, but rotating w
+  and wd into that frame and the moment back costs 45); turning the joint
+  frames about their axes to zero a product of inertia (it fills the sparse
+  DH placements that five vectors per joint cross). The compiled batch made
+  the instruction count matter less: the 7-joint arms are at 0.11-0.17x.
 """
 
 from __future__ import annotations
