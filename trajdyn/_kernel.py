@@ -14,6 +14,11 @@ Below ``SMALL`` states the ufunc-call overhead (~0.7 us each, hundreds per
 evaluation) dominates, and the same expressions run in CasADi's own virtual
 machine instead, through its zero-copy buffer interface (``Function.map`` over
 the batch): about 2 us per state for a 6-joint RNE, with no Python per state.
+
+Where a C compiler is available, ``trajdyn.native`` compiles the same values
+(and CasADi's own C for fewer than ``SMALL`` states) into an extension module
+that gives these bits exactly, in a fraction of the time; this module stays the
+path without one.
 """
 
 from __future__ import annotations
