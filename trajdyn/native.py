@@ -86,6 +86,7 @@ _LOCK = threading.Lock()
 _FAILED: dict[str, str] = {}  # compiler -> why it failed in this process (not retried)
 _THREADS: list[threading.Thread] = []  # background builds (tests join them)
 _OFF: list[bool] = []  # non-empty inside ``suspended()``
+_BACKGROUND = threading.Lock()
 
 
 def disabled() -> bool:
@@ -137,16 +138,19 @@ def _decide(robot: Robot, background: bool) -> None:
 
 def _build_quietly(robot: Robot) -> None:
     try:
-        build(robot)
+        with _BACKGROUND:  # one background build at a time, its compiler niced
+            build(robot, nice=True)
     except Exception as exc:  # a background build must never break the caller
         warnings.warn(f"trajdyn.native: build failed ({exc})", RuntimeWarning, stacklevel=1)
 
 
-def build(robot: Robot) -> ModuleType | None:
+def build(robot: Robot, nice: bool = False) -> ModuleType | None:
     """Build (or load from the cache) ``robot``'s module and use it from now on.
 
     Returns the module, or ``None`` when compilation is disabled
-    (``TRAJDYN_NO_COMPILE``) or no C compiler works here.
+    (``TRAJDYN_NO_COMPILE``) or no C compiler works here. Compiling takes 1-10 s
+    (the 7-joint arms' Coriolis matrix is the bulk); ``nice``: run the compiler
+    at the lowest CPU priority.
     """
     if disabled():
         return None
@@ -158,7 +162,7 @@ def build(robot: Robot) -> ModuleType | None:
         if _compiler() in _FAILED:
             return None
         try:
-            _compile(robot, path)
+            _compile(robot, path, nice)
         except subprocess.CalledProcessError as exc:  # this robot's source: say so, go on
             err = exc.stderr.decode(errors="replace")[-500:] if exc.stderr else ""
             msg = f"trajdyn.native: {robot.name}: {exc}\n{err}"
@@ -256,7 +260,7 @@ def _compiler() -> str:
     return os.environ.get("CC") or "gcc"
 
 
-def _compile(robot: Robot, path: Path) -> None:
+def _compile(robot: Robot, path: Path, nice: bool = False) -> None:
     cc = shutil.which(_compiler())
     if cc is None:
         raise OSError(f"no C compiler ({_compiler()!r}) on PATH")
@@ -267,7 +271,9 @@ def _compile(robot: Robot, path: Path) -> None:
         c_file = Path(tmp) / f"{name}.c"
         c_file.write_text(source)
         out = Path(tmp) / path.name
+        niced = shutil.which("nice") if nice else None
         cmd = [
+            *([niced, "-n", "19"] if niced else []),
             cc,
             *CFLAGS,
             f"-I{sysconfig.get_paths()['include']}",
