@@ -1,13 +1,25 @@
 """Optional compiled path: the dynamics of one robot as a C extension module.
 
-The same CasADi SX functions the NumPy kernels are compiled from
-(``trajdyn.symbolic``: rne, inertia, gravload, coriolis, accel, fkine,
-jacobian) are generated to C by CasADi, wrapped in a small CPython extension
-(one ``METH_FASTCALL`` function each) and compiled once with the system C
-compiler into a cache directory (``$TRAJDYN_CACHE``, else
-``~/.cache/trajdyn``). A call then costs a few hundred nanoseconds of Python
-plus the straight-line arithmetic, so one state costs about what Pinocchio's
-C++ does called from Python (``benchmarks/rne.py`` has the table).
+The seven functions ``rne``, ``inertia``, ``gravload``, ``coriolis``,
+``accel``, ``fkine`` and ``jacobian`` of ``trajdyn.symbolic`` become one small
+CPython extension per robot (a ``METH_FASTCALL`` function each), compiled once
+with the system C compiler (``$CC``, default ``gcc``) into a cache directory
+(``$TRAJDYN_CACHE``, else ``~/.cache/trajdyn``). A call then costs ~0.1 us of
+Python plus the straight-line arithmetic: one state about what, or less than,
+Pinocchio's C++ costs called from Python, and a batch a fraction of its C++
+batch (``benchmarks/rne.py`` has the tables and where the time goes).
+
+Each function gives the ordinary path's bits, not only its numbers to
+round-off, so whether a module is loaded never changes a result:
+
+- one state and batches below ``trajdyn._kernel.SMALL`` states, where the
+  ordinary path is CasADi's VM: CasADi's generated C of the same Function (its
+  instruction sequence, no FMA contraction: ``-ffp-contract=off``, libm's sin
+  and cos);
+- from ``SMALL`` states on, where it is the NumPy kernel: C of that kernel's
+  own values (``_batch_source``; sin and cos from tan(q/2), ``numpy.tan``
+  called on the batch's half angles), each a correctly rounded IEEE operation
+  as in NumPy. ``accel`` on a batch stays on the ordinary path (LAPACK).
 
 The extension checks its arguments itself and *accepts or declines*: exact
 ``numpy.ndarray`` of native float64, aligned and C-contiguous, of shape
@@ -22,21 +34,20 @@ kept alive with it, so the id cannot be reused):
 
 - at a robot's first call, if the cache already holds its module;
 - after ``THRESHOLD`` calls of that robot (a loop), built in a background
-  thread while the calls go on through the ordinary path;
+  thread (one at a time, the compiler niced) while the calls go on through
+  the ordinary path;
 - at once with ``build(robot)``.
 
-``TRAJDYN_NO_COMPILE=1`` turns all of this off, and no compiler (or a failed
-compilation) leaves the ordinary path; both give the same numbers to
-round-off: the generated C runs CasADi's own instruction sequence (no FMA
-contraction: ``-ffp-contract=off``), the NumPy kernel a re-scheduled one with
-sin and cos from tan(q/2).
+``TRAJDYN_NO_COMPILE=1`` turns loading and building off, ``suspended()`` sets
+the loaded modules aside for a block, ``forget()`` drops them. No compiler, an
+unwritable cache or a failed compilation leave the ordinary path.
 
 The cache key is a SHA-256 of everything the generated source is a function
 of: the robot's ``repr`` (every parameter, floats exactly), the source of the
-trajdyn modules that build the expressions, this module, the CasADi, NumPy
-and Python versions and the compiler command. Computing it takes
+trajdyn modules that build the expressions (this one included), the CasADi,
+NumPy and Python versions and the compiler command. Computing it takes
 microseconds, where generating the source takes a second, so a warm cache
-costs nothing at start-up.
+costs nothing at start-up. The generated ``.c`` is kept beside each module.
 """
 
 from __future__ import annotations
