@@ -122,7 +122,11 @@ def miss(robot: Robot) -> None:
     seen = _SEEN.get(key, 0)
     _SEEN[key] = seen + 1
     if seen == 0 or seen + 1 >= THRESHOLD:
-        _decide(robot, background=seen > 0)
+        try:
+            _decide(robot, background=seen > 0)
+        except Exception as exc:  # an optional accelerator must never break a call
+            _DONE.add(key)
+            warnings.warn(f"trajdyn.native: not used ({exc!r})", RuntimeWarning, stacklevel=3)
 
 
 def _decide(robot: Robot, background: bool) -> None:
