@@ -120,6 +120,8 @@ def miss(robot: Robot) -> None:
     if key in _DONE or _OFF:
         return
     seen = _SEEN.get(key, 0)
+    if not seen and len(_SEEN) >= 4096:  # ids of robots long gone: start over
+        _SEEN.clear()
     _SEEN[key] = seen + 1
     if seen == 0 or seen + 1 >= THRESHOLD:
         try:
@@ -144,8 +146,6 @@ def _decide(robot: Robot, background: bool) -> None:
         if not background:
             return
         _DONE.add(key)
-        if len(_SEEN) > 4096:
-            _SEEN.clear()
     thread = threading.Thread(target=_build_quietly, args=(robot,), daemon=True)
     _THREADS.append(thread)
     thread.start()
