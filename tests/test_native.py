@@ -185,9 +185,10 @@ def test_no_compile_and_no_compiler_fall_back(monkeypatch):
     native.forget()
     monkeypatch.setenv("TRAJDYN_NO_COMPILE", "1")
     assert native.build(robot) is None
+    threads = len(native._THREADS)  # earlier tests may have started some
     for _ in range(native.THRESHOLD + 1):
         td.rne(robot, np.zeros(2), np.zeros(2), np.zeros(2))
-    assert id(robot) not in native.FAST and not native._THREADS
+    assert id(robot) not in native.FAST and len(native._THREADS) == threads
     monkeypatch.delenv("TRAJDYN_NO_COMPILE")
     monkeypatch.setenv("CC", "no-such-compiler-trajdyn")
     assert native.build(robot) is None
