@@ -12,6 +12,8 @@ after ``THRESHOLD`` calls.
 
 import os
 import shutil
+import sysconfig
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -23,7 +25,11 @@ from trajdyn import native
 from trajdyn._kernel import SMALL
 from trajdyn.models import planar2r, puma560
 
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs a C compiler")
+pytestmark = pytest.mark.skipif(
+    shutil.which("gcc") is None
+    or not Path(sysconfig.get_paths()["include"], "Python.h").exists(),
+    reason="needs a C compiler and Python's headers (the ordinary path is tested everywhere)",
+)
 
 TOL = 1e-9  # vs Pinocchio, as tests/test_pinocchio.py
 NAMES = ("rne", "inertia", "gravload", "coriolis", "accel", "fkine", "jacobian")
