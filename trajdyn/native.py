@@ -279,6 +279,8 @@ def _compile(robot: Robot, path: Path, nice: bool = False) -> None:
     cc = shutil.which(_compiler())
     if cc is None:
         raise OSError(f"no C compiler ({_compiler()!r}) on PATH")
+    if not Path(sysconfig.get_paths()["include"], "Python.h").exists():
+        raise OSError("no Python.h (install the Python development headers)")
     name = path.name.split(".")[0]
     source = generate(robot, name)
     path.parent.mkdir(parents=True, exist_ok=True)
