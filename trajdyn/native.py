@@ -63,6 +63,7 @@ import sys
 import sysconfig
 import tempfile
 import threading
+import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -284,7 +285,8 @@ def _compile(robot: Robot, path: Path, nice: bool = False) -> None:
     name = path.name.split(".")[0]
     source = generate(robot, name)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+    _sweep(path.parent)
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix="build-") as tmp:
         c_file = Path(tmp) / f"{name}.c"
         c_file.write_text(source)
         out = Path(tmp) / path.name
@@ -303,6 +305,16 @@ def _compile(robot: Robot, path: Path, nice: bool = False) -> None:
         subprocess.run(cmd, check=True, capture_output=True, timeout=600)  # noqa: S603
         os.replace(out, path)  # atomic: a concurrent loader sees all or nothing
         (path.parent / f"{name}.c").write_text(source)  # kept for whoever reads the cache
+
+
+def _sweep(cache: Path, age: float = 3600.0) -> None:
+    """Remove build directories older than ``age`` s: a process that ended while
+    its background build ran leaves one behind."""
+    now = time.time()
+    for d in cache.glob("build-*"):
+        with contextlib.suppress(OSError):
+            if now - d.stat().st_mtime > age:
+                shutil.rmtree(d, ignore_errors=True)
 
 
 def generate(robot: Robot, module: str) -> str:
