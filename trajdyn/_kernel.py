@@ -14,6 +14,11 @@ Below ``SMALL`` states the ufunc-call overhead (~0.7 us each, hundreds per
 evaluation) dominates, and the same expressions run in CasADi's own virtual
 machine instead, through its zero-copy buffer interface (``Function.map`` over
 the batch): about 2 us per state for a 6-joint RNE, with no Python per state.
+
+Where a C compiler is available, ``trajdyn.native`` compiles the same values
+(and CasADi's own C for fewer than ``SMALL`` states) into an extension module
+that gives these bits exactly, in a fraction of the time; this module stays the
+path without one.
 """
 
 from __future__ import annotations
@@ -89,7 +94,7 @@ class Kernel:
             [np.array(v) for v in a.tolist()] if sh else [a[:, j] for j in range(a.shape[1])]
             for a, sh in zip(inputs, self.shared, strict=True)
         ]
-        C = min(chunk, N)
+        C = -(-N // -(-N // chunk))  # equal chunks of at most ``chunk`` (1e4: 2 x 5000)
         work = list(np.empty((self.n_work, C)))
         for lo in range(0, N, C):
             hi = min(lo + C, N)
