@@ -4,6 +4,8 @@ Independent sources: the textbook's Lagrange formulation (trajdyn.lagrange), the
 CasADi expressions evaluated by CasADi itself, finite differences, energy.
 """
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -244,7 +246,11 @@ def test_friction_toolbox_convention():
     )
 
 
-def test_fdyn_stops_when_coulomb_friction_chatters():
-    # 1 N m at the joints cannot overcome joint 1's |G| Tc = 25 N m: it chatters at qd = 0
-    with pytest.raises(RuntimeError, match="Coulomb"):
-        td.fdyn(puma560(), 0.1, np.zeros(6), np.zeros(6), torque=np.ones(6), max_evaluations=3000)
+def test_fdyn_stops_when_the_dynamics_are_stiff():
+    # (this test used to assert that Coulomb friction chatters at qd = 0; it now sticks, see
+    # tests/test_stickslip.py). Damping 1e4 times the Puma's on every joint: time constants of
+    # ~1e-5 s that an explicit method can only crawl through, with or without dry friction.
+    for robot in (puma560(), puma560().without_friction()):
+        stiff = robot.with_links([dataclasses.replace(x, B=x.B * 1e4 + 1.0) for x in robot.links])
+        with pytest.raises(RuntimeError, match="stiff for DOP853.*Radau"):
+            td.fdyn(stiff, 0.1, np.zeros(6), np.ones(6), torque=np.ones(6), max_evaluations=3000)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from trajdyn import _checks, _kernel
+from trajdyn import _checks, _kernel, stickslip
 from trajdyn.chain import chain
 from trajdyn.kinematics import fkine
 from trajdyn.rne import _gravity, coulomb, rne
@@ -133,11 +133,14 @@ def fdyn(
     ``torque(t, q, qd) -> (n,)``. ``t_eval``: output times (default: the
     integrator's steps). Returns times (K,), q (K, n) and qd (K, n).
 
-    The toolbox's Coulomb model (``Tc`` switches with the sign of qd, nothing at
-    rest) has no sticking phase: where the applied torque cannot overcome it,
-    the joint chatters around qd = 0 and an adaptive integrator crawls. After
-    ``max_evaluations`` right-hand-side evaluations this raises ``RuntimeError``
-    rather than run on; integrate ``robot.without_friction()`` there.
+    Dry friction sticks: a robot with Coulomb friction is integrated
+    event-driven by ``trajdyn.stickslip`` (a joint at rest stays stuck while
+    its holding torque, solved with the other joints' motion, is within
+    ``|G| Tc``; slipping joints feel the toolbox's ``G^2 B qd + |G| Tc(sign qd)``),
+    so the integrator never chatters at qd = 0. After ``max_evaluations``
+    right-hand-side evaluations (all phases together) this raises
+    ``RuntimeError`` rather than run on: the dynamics are then stiff for the
+    method (viscous damping large for a light link), try ``method="Radau"``.
     Raises ``ValueError`` for bad arguments.
     """
     T = _checks.positive(T, "T")
@@ -155,21 +158,39 @@ def fdyn(
     g = _gravity(robot, gravity)
     evaluations = 0
 
+    def limit(t: float) -> RuntimeError:
+        return RuntimeError(
+            f"fdyn: stopped after {max_evaluations} evaluations at t = {t:.6g} s of {T:g} s; "
+            f"the dynamics are stiff for {method} (viscous damping large for a light link?): "
+            'try method="Radau", or raise max_evaluations'
+        )
+
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         nonlocal evaluations
         evaluations += 1
         if evaluations > max_evaluations:
-            raise RuntimeError(
-                f"fdyn: stopped after {max_evaluations} evaluations at t = {t:.6g} s of {T:g} s; "
-                "if the robot has Coulomb friction a joint may be chattering around qd = 0 "
-                "(integrate robot.without_friction(), or raise max_evaluations)"
-            )
+            raise limit(t)
         q, qd = x[:n], x[n:]
         tau = _checks.finite_array(torque_fn(t, q, qd), "torque(t, q, qd)", (n,))
         return np.concatenate([qd, accel(robot, q, qd, tau, g)])
 
     if t_eval is not None:
         t_eval = _checks.finite_array(t_eval, "t_eval")
+    if stickslip.has_dry_friction(robot):
+        return stickslip.integrate(
+            robot,
+            T,
+            q0[0],
+            qd0[0],
+            lambda t, q, qd: _checks.finite_array(torque_fn(t, q, qd), "torque(t, q, qd)", (n,)),
+            g,
+            t_eval=t_eval,
+            rtol=rtol,
+            atol=atol,
+            method=method,
+            max_evaluations=max_evaluations,
+            on_limit=limit,
+        )
     sol = solve_ivp(
         rhs,
         (0.0, T),

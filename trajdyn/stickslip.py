@@ -1,0 +1,425 @@
+"""Dry friction that sticks: stick-slip forward dynamics (issue 17).
+
+The toolbox's Coulomb model, ``F = G^2 B qd + |G| Tc(sign qd)`` with nothing at
+``qd = 0``, has no sticking phase: a joint that friction should hold chatters
+around ``qd = 0`` and an adaptive integrator crawls. Here dry friction is a
+set-valued law at rest, as in a physics engine (MuJoCo's ``frictionloss``):
+
+- a *slipping* joint (``qd != 0``, or released from rest in direction ``s``)
+  feels ``G^2 B qd + |G| Tc(s)``, the toolbox's law (``Tc+`` for ``s = +1``,
+  ``Tc-`` for ``s = -1``);
+- a *stuck* joint has ``qd = 0`` and ``qdd = 0``, and its dry friction is
+  whatever holds it, ``f``, as long as ``Tc- <= f <= Tc+`` (static friction
+  equal to the Coulomb level, as the toolbox has no separate static level).
+
+With coupled joints the stuck set is found consistently (``modes``): with
+``M qdd = b - f``, ``b = tau - C qd - G - G^2 B qd``, the stuck joints'
+accelerations are zero, the others' follow from the reduced system, and a
+joint at rest sticks only if its holding torque ``f = b - M qdd`` (which
+depends on the other joints' accelerations) is inside its bounds; a joint
+released with ``s`` must accelerate in direction ``s``. This is the box
+complementarity problem of Gauss' principle with dry friction (strictly convex
+as M is positive definite, so the consistent set is unique); it is solved by an
+active-set iteration from the previous set, with an exhaustive search as the
+fallback.
+
+Integration is *event-driven* (``integrate``, used by ``trajdyn.fdyn``): within
+a phase the set is fixed and the dynamics are smooth, so an adaptive
+integrator takes its normal steps; a phase ends at an event, located by the
+integrator's root finder: a slipping joint's velocity reaching zero, or a stuck
+joint's holding torque reaching a bound. There the set is solved again.
+Chosen over Karnopp's velocity band because nothing depends on a band width
+(no drift of "stuck" joints inside the band, no chatter when a step crosses
+the band), stuck joints are held exactly, and the result converges to the
+exact stick-slip solution with the integrator's tolerance. ``step`` is the
+same scheme with fixed RK4 steps, zero-order-hold torque and the events
+located by bisection inside the step, for the control loop's plant.
+
+Sign convention as ``trajdyn.friction``: the torque the drive must add, so the
+power dissipated by friction is ``sum(F qd) >= 0``.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from trajdyn import symbolic
+from trajdyn.chain import chain
+from trajdyn.robot import Robot
+
+STUCK = 0
+
+
+@functools.lru_cache(maxsize=64)
+def _terms_fn(robot: Robot) -> ca.Function:
+    """``(q, qd, tau, g) -> (M, b)``, ``b = tau - C qd - G - G^2 B qd`` (no dry friction)."""
+    n = robot.n
+    q, qd, tau, g = (ca.SX.sym(s, k) for s, k in (("q", n), ("qd", n), ("tau", n), ("g", 3)))
+    M = symbolic.inertia(robot)(q)
+    h = symbolic.rne(robot.without_friction())(q, qd, ca.SX.zeros(n), g)
+    b = tau - h - ca.DM(chain(robot).B_visc) * qd
+    return ca.Function("stickslip_terms", [q, qd, tau, g], [ca.densify(M), b])
+
+
+class _Terms:
+    """Single-state evaluation of ``_terms_fn`` through CasADi's buffer interface."""
+
+    def __init__(self, robot: Robot, gravity: np.ndarray) -> None:
+        fn = _terms_fn(robot)
+        n = robot.n
+        self.q, self.qd, self.tau = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.g = np.array(gravity, dtype=float)
+        self._M, self.b = np.zeros(n * n), np.zeros(n)
+        buf, self._trigger = fn.buffer()
+        for i, a in enumerate((self.q, self.qd, self.tau, self.g)):
+            buf.set_arg(i, memoryview(a))
+        buf.set_res(0, memoryview(self._M))
+        buf.set_res(1, memoryview(self.b))
+        self._buf = buf
+        self.M = self._M.reshape(n, n)  # symmetric: column-major storage is the same matrix
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
+        self.q[:], self.qd[:], self.tau[:] = q, qd, tau
+        self._trigger()
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Joint-side dry friction: ``hi = |G| Tc+ >= 0``, ``lo = |G| Tc- <= 0`` (n,);
+    ``dry`` (n,) bool: the joints that have any (the others never stick)."""
+
+    hi: np.ndarray
+    lo: np.ndarray
+    dry: np.ndarray
+
+    @classmethod
+    def of(cls, robot: Robot) -> Bounds:
+        ch = chain(robot)
+        hi, lo = ch.Tc[:, 0].copy(), ch.Tc[:, 1].copy()
+        return cls(hi=hi, lo=lo, dry=(hi > 0) | (lo < 0))
+
+    def coulomb(self, s: np.ndarray) -> np.ndarray:
+        """The slipping law's dry part for directions ``s`` in {-1, 0, 1} (n,)."""
+        return np.where(s > 0, self.hi, np.where(s < 0, self.lo, 0.0))
+
+
+def has_dry_friction(robot: Robot) -> bool:
+    """Whether any joint has Coulomb friction (so that it can stick)."""
+    return bool(np.any(Bounds.of(robot).dry))
+
+
+def constrained(
+    M: np.ndarray, b: np.ndarray, mode: np.ndarray, fr: Bounds
+) -> tuple[np.ndarray, np.ndarray]:
+    """Accelerations and dry friction torques for a given set of modes.
+
+    ``mode`` (n,): 0 stuck, +-1 slipping in that direction. Returns ``qdd`` (n,),
+    zero for stuck joints, and ``f`` (n,): the slipping law's dry part where
+    slipping, the holding torque ``b - M qdd`` where stuck; ``M qdd = b - f``.
+    """
+    stuck = mode == STUCK
+    f = fr.coulomb(mode)
+    qdd = np.zeros_like(b)
+    free = ~stuck
+    if free.all():
+        qdd = np.linalg.solve(M, b - f)
+        return qdd, f
+    if free.any():
+        qdd[free] = np.linalg.solve(M[np.ix_(free, free)], (b - f)[free])
+    f = np.where(stuck, b - M @ qdd, f)
+    return qdd, f
+
+
+def _violation(
+    M: np.ndarray, b: np.ndarray, mode: np.ndarray, at_rest: np.ndarray, fr: Bounds, tol: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``qdd``, ``f`` and the per-joint inconsistency (N m; <= 0 when consistent)."""
+    qdd, f = constrained(M, b, mode, fr)
+    stuck = mode == STUCK
+    v = np.full(b.shape, -np.inf)
+    over = np.maximum(f - fr.hi, fr.lo - f)
+    v = np.where(stuck, over, v)
+    # a joint released from rest must accelerate the way it was released
+    released = at_rest & ~stuck
+    v = np.where(released, -mode * qdd * np.diag(M), v)
+    return qdd, f, v - tol
+
+
+def modes(
+    M: np.ndarray,
+    b: np.ndarray,
+    qd: np.ndarray,
+    fr: Bounds,
+    guess: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The consistent stick-slip set at one state: ``(mode, qdd, f)``, each (n,).
+
+    ``M`` (n, n), ``b`` (n,): see ``_terms_fn``; ``qd`` (n,): the joint
+    velocities (a joint with dry friction and ``qd == 0`` exactly may stick);
+    ``guess``: modes to start from (e.g. the previous phase's, or a joint
+    released at a bound event). Moving joints slip in the direction of their
+    velocity; each joint at rest is stuck if its holding torque (given the
+    other joints' accelerations) is within ``[lo, hi]``, else it slips the way
+    the excess pushes it. Ties within round-off (``1e-10`` of the torque
+    scale) keep the guess.
+    """
+    n = b.shape[0]
+    at_rest = fr.dry & (qd == 0)
+    mode = np.where(fr.dry, np.sign(qd), 1.0)  # joints without dry friction never stick
+    if guess is not None:
+        mode = np.where(at_rest, guess, mode)
+    else:
+        mode = np.where(at_rest, 0.0, mode)
+    tol = 1e-10 * (1.0 + np.abs(b).max() + fr.hi.max() - fr.lo.min())
+    idx = np.flatnonzero(at_rest)
+    for _ in range(4 * len(idx) + 2):
+        qdd, f, v = _violation(M, b, mode, at_rest, fr, tol)
+        worst = int(np.argmax(v))
+        if v[worst] <= 0:
+            return mode, qdd, f
+        if mode[worst] == STUCK:
+            mode[worst] = 1.0 if f[worst] > fr.hi[worst] else -1.0
+        else:
+            mode[worst] = STUCK
+    # the active-set walk cycled: search every assignment of the joints at rest
+    best, best_v = None, np.inf
+    for combo in itertools.product((0.0, 1.0, -1.0), repeat=len(idx)):
+        trial = mode.copy()
+        trial[idx] = combo
+        qdd, f, v = _violation(M, b, trial, at_rest, fr, tol)
+        worst = float(v.max()) if n else 0.0
+        if worst <= 0:
+            return trial, qdd, f
+        if worst < best_v:
+            best, best_v = trial, worst
+    qdd, f = constrained(M, b, best, fr)
+    return best, qdd, f
+
+
+# -- event-driven integration (fdyn) -------------------------------------------------
+
+
+def integrate(
+    robot: Robot,
+    T: float,
+    q0: np.ndarray,
+    qd0: np.ndarray,
+    torque_fn: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
+    gravity: np.ndarray,
+    *,
+    t_eval: np.ndarray | None,
+    rtol: float,
+    atol: float,
+    method: str,
+    max_evaluations: int,
+    on_limit: Callable[[float], Exception],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Event-driven stick-slip integration over [0, T] with ``solve_ivp``.
+
+    ``torque_fn(t, q, qd) -> (n,)`` checked by the caller; ``on_limit(t)`` the
+    exception to raise once ``max_evaluations`` right-hand sides (all phases
+    together) are spent. Returns times (K,), q (K, n), qd (K, n) as ``fdyn``.
+    """
+    n = robot.n
+    fr = Bounds.of(robot)
+    terms = _Terms(robot, gravity)
+    count = 0
+
+    def evaluate(t: float, x: np.ndarray, mode: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nonlocal count
+        count += 1
+        if count > max_evaluations:
+            raise on_limit(t)
+        q, qd = x[:n], x[n:]
+        terms(q, qd, torque_fn(t, q, qd))
+        return constrained(terms.M, terms.b, mode, fr)
+
+    t0, x = 0.0, np.concatenate([q0, qd0])
+    terms(x[:n], x[n:], torque_fn(0.0, x[:n], x[n:]))
+    mode, _, _ = modes(terms.M, terms.b, x[n:], fr)
+    ts, ys = [np.array([0.0])], [x[:, None]]
+    pending = None if t_eval is None else np.asarray(t_eval, dtype=float)
+    if pending is not None:
+        ts, ys = [], []
+    while True:
+        stuck = np.flatnonzero(mode == STUCK)
+        slipping = np.flatnonzero((mode != STUCK) & fr.dry)
+        cache: dict = {}
+
+        def forces(t: float, x: np.ndarray, mode: np.ndarray = mode, cache: dict = cache):
+            key = (t, x.tobytes())
+            if key not in cache:
+                cache.clear()
+                cache[key] = evaluate(t, x, mode)
+            return cache[key]
+
+        def rhs(t: float, x: np.ndarray, mode: np.ndarray = mode) -> np.ndarray:
+            qdd, _ = forces(t, x)
+            qd = np.where(mode == STUCK, 0.0, x[n:])
+            return np.concatenate([qd, qdd])
+
+        events = []
+        for i in slipping:
+            events.append(_event(lambda t, x, i=i, s=mode[i]: s * x[n + i]))
+        for i in stuck:
+            events.append(_event(lambda t, x, i=i: fr.hi[i] - forces(t, x)[1][i]))
+            events.append(_event(lambda t, x, i=i: forces(t, x)[1][i] - fr.lo[i]))
+        seg_eval = None
+        if pending is not None:
+            pending = pending[pending >= t0]
+            seg_eval = pending
+        sol = solve_ivp(
+            rhs,
+            (t0, T),
+            x,
+            method=method,
+            t_eval=seg_eval,
+            events=events or None,
+            rtol=rtol,
+            atol=atol,
+        )
+        if sol.status == -1:
+            raise RuntimeError(f"fdyn: integration failed: {sol.message}")
+        keep = sol.t > t0 if pending is None else np.ones(sol.t.shape, bool)
+        if pending is None and sol.status == 1:
+            keep[-1] = False  # the event point, appended below with its velocity set
+        ts.append(sol.t[keep])
+        ys.append(sol.y[:, keep])
+        if pending is not None:
+            pending = pending[pending > (sol.t[-1] if sol.t.size else t0)]
+        if sol.status == 0:
+            break
+        # the earliest event ends the phase
+        hits = [(te[0], k) for k, te in enumerate(sol.t_events) if te.size]
+        te, k = min(hits)
+        x = sol.y_events[k][0].copy()
+        guess = mode.copy()
+        if k < len(slipping):
+            i = slipping[k]
+            x[n + i] = 0.0  # the velocity reached zero: the joint may stick here
+            guess[i] = STUCK
+        else:
+            j, side = divmod(k - len(slipping), 2)
+            guess[stuck[j]] = 1.0 if side == 0 else -1.0
+        if pending is None:
+            ts.append(np.array([te]))
+            ys.append(x[:, None])
+        t0 = te
+        terms(x[:n], x[n:], torque_fn(te, x[:n], x[n:]))
+        mode, _, _ = modes(terms.M, terms.b, x[n:], fr, guess)
+        if t0 >= T:
+            break
+    t = np.concatenate(ts)
+    y = np.concatenate(ys, axis=1)
+    return t, y[:n].T, y[n:].T
+
+
+def _event(fn: Callable) -> Callable:
+    fn.terminal = True
+    fn.direction = -1.0
+    return fn
+
+
+# -- fixed-step integration (the control loop's plant) --------------------------------
+
+
+class Stepper:
+    """RK4 steps of the stick-slip dynamics with a constant torque, events inside a step.
+
+    ``step(q, qd, tau, h)`` advances one step of ``h`` s: the stick-slip set is
+    solved at the start (from the previous step's, ``modes``), one RK4 step is
+    taken with it, and if a slipping joint's velocity changed sign or a stuck
+    joint's holding torque left its bounds during the step, the earliest such
+    event is located by bisection on the step length, the state is advanced
+    to it (the joint's velocity set to zero), the set solved again and the
+    rest of the step taken the same way.
+    """
+
+    def __init__(self, robot: Robot, gravity: np.ndarray) -> None:
+        self.n = robot.n
+        self.fr = Bounds.of(robot)
+        self._terms = _Terms(robot, gravity)
+        self.mode = None
+
+    def reset(self) -> None:
+        self.mode = None
+
+    def _acc(self, q, qd, tau, mode):
+        self._terms(q, qd, tau)
+        return constrained(self._terms.M, self._terms.b, mode, self.fr)
+
+    def _rk4(self, q, qd, tau, mode, h, a1):
+        held = mode == STUCK
+        v1 = np.where(held, 0.0, qd)
+        v2 = v1 + 0.5 * h * a1
+        a2, _ = self._acc(q + 0.5 * h * v1, v2, tau, mode)
+        v3 = v1 + 0.5 * h * a2
+        a3, _ = self._acc(q + 0.5 * h * v2, v3, tau, mode)
+        v4 = v1 + h * a3
+        a4, _ = self._acc(q + h * v3, v4, tau, mode)
+        q1 = q + h / 6 * (v1 + 2 * v2 + 2 * v3 + v4)
+        qd1 = v1 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        return q1, qd1
+
+    def _crossing(self, q1, qd1, tau, mode) -> float:
+        """The largest event function at the end state (> 0: an event in the step)."""
+        fr = self.fr
+        g = -np.inf
+        slip = (mode != STUCK) & fr.dry
+        if slip.any():
+            g = max(g, float(np.max(np.where(slip, -mode * qd1, -np.inf))))
+        held = mode == STUCK
+        if held.any():
+            _, f = self._acc(q1, qd1, tau, mode)
+            over = np.maximum(f - fr.hi, fr.lo - f)
+            g = max(g, float(np.max(np.where(held, over, -np.inf))))
+        return g
+
+    def step(self, q, qd, tau, h: float, max_events: int = 16):
+        """One step of ``h`` s from ``(q, qd)`` (n,) under ``tau`` (n,); returns ``(q, qd)``."""
+        fr = self.fr
+        rest = h
+        guess = self.mode
+        for _ in range(max_events):
+            self._terms(q, qd, tau)
+            mode, a1, _ = modes(self._terms.M, self._terms.b, qd, fr, guess)
+            q1, qd1 = self._rk4(q, qd, tau, mode, rest, a1)
+            if self._crossing(q1, qd1, tau, mode) <= 0:
+                self.mode = mode
+                return q1, np.where(mode == STUCK, 0.0, qd1)
+            lo, hi = 0.0, rest  # an event lies in (lo, hi]: bisect on the step length
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                qm, qdm = self._rk4(q, qd, tau, mode, mid, a1)
+                if self._crossing(qm, qdm, tau, mode) > 0:
+                    hi = mid
+                else:
+                    lo = mid
+                if hi - lo <= 1e-12 * h:
+                    break
+            q, qd = self._rk4(q, qd, tau, mode, hi, a1)
+            guess = mode.copy()
+            crossed = (mode != STUCK) & fr.dry & (mode * qd <= 0)
+            qd = np.where(crossed | (mode == STUCK), 0.0, qd)
+            guess[crossed] = STUCK
+            _, f = self._acc(q, qd, tau, mode)
+            guess = np.where((mode == STUCK) & (f > fr.hi), 1.0, guess)
+            guess = np.where((mode == STUCK) & (f < fr.lo), -1.0, guess)
+            rest -= hi
+            if rest <= 1e-12 * h:
+                self._terms(q, qd, tau)
+                self.mode, _, _ = modes(self._terms.M, self._terms.b, qd, fr, guess)
+                return q, qd
+        # too many events in one step (a Zeno-like cascade): finish it in the last set
+        self._terms(q, qd, tau)
+        mode, a1, _ = modes(self._terms.M, self._terms.b, qd, fr, guess)
+        q1, qd1 = self._rk4(q, qd, tau, mode, rest, a1)
+        self.mode = mode
+        return q1, np.where(mode == STUCK, 0.0, qd1)
