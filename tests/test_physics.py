@@ -252,5 +252,5 @@ def test_fdyn_stops_when_the_dynamics_are_stiff():
     # ~1e-5 s that an explicit method can only crawl through, with or without dry friction.
     for robot in (puma560(), puma560().without_friction()):
         stiff = robot.with_links([dataclasses.replace(x, B=x.B * 1e4 + 1.0) for x in robot.links])
-        with pytest.raises(RuntimeError, match="stiff for DOP853.*Radau"):
+        with pytest.raises(RuntimeError, match=r"stiff for DOP853.*Radau"):
             td.fdyn(stiff, 0.1, np.zeros(6), np.ones(6), torque=np.ones(6), max_evaluations=3000)

@@ -287,13 +287,15 @@ def integrate(
         )
         if sol.status == -1:
             raise RuntimeError(f"fdyn: integration failed: {sol.message}")
-        keep = sol.t > t0 if pending is None else np.ones(sol.t.shape, bool)
+        st = np.asarray(sol.t, dtype=float)  # a list when t_eval has no point in the phase
+        sy = np.asarray(sol.y, dtype=float).reshape(2 * n, st.size)
+        keep = st > t0 if pending is None else np.ones(st.shape, bool)
         if pending is None and sol.status == 1:
             keep[-1] = False  # the event point, appended below with its velocity set
-        ts.append(sol.t[keep])
-        ys.append(sol.y[:, keep])
+        ts.append(st[keep])
+        ys.append(sy[:, keep])
         if pending is not None:
-            pending = pending[pending > (sol.t[-1] if sol.t.size else t0)]
+            pending = pending[pending > (st[-1] if st.size else t0)]
         if sol.status == 0:
             break
         # the earliest event ends the phase

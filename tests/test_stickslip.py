@@ -1,0 +1,214 @@
+"""Stick-slip forward dynamics (issue 17) against independent references.
+
+References written here, sharing nothing with ``trajdyn.stickslip`` but the
+rigid-body terms (``trajdyn.inertia``, ``trajdyn.rne``):
+
+- a fixed-step time-stepping scheme (Moreau's velocity-level scheme: implicit
+  velocity, the dry friction an impulse inside its box, each step's velocity
+  the exact minimiser of a strictly convex function found by coordinate
+  descent), first order in the step, run with small steps;
+- closed forms for one prismatic joint on a slope (a block with Coulomb and
+  viscous friction);
+- energy: the mechanical energy lost equals the friction work plus the input
+  work, with the friction power ``trajdyn.friction(qd) . qd`` from the output;
+- finite differences of the output: stuck joints' holding torque inside the
+  static bounds, slipping joints' friction equal to the Coulomb + viscous law.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from random_robots import random_robot
+from scipy.integrate import simpson, solve_ivp
+
+import trajdyn as td
+from trajdyn.models import puma560
+from trajdyn.robot import Link, Robot
+
+EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "8"))
+
+
+def moreau(robot: Robot, T: float, q0, qd0, tau, h: float):
+    """Time-stepping reference: (M + h B) v+ = M v + h (tau - C v - G) - h f, f in the
+    friction box where v+_i = 0, else Tc(sign v+_i); q+ = q + h v+."""
+    n = robot.n
+    B = np.array([x.G**2 * x.B for x in robot.links])
+    hi = np.array([abs(x.G) * x.Tc[0] for x in robot.links])
+    lo = np.array([abs(x.G) * x.Tc[1] for x in robot.links])
+    bare = robot.without_friction()
+    q, v = np.array(q0, float), np.array(qd0, float)
+    for _ in range(round(T / h)):
+        M = td.inertia(robot, q)
+        A = M + h * np.diag(B)
+        r = M @ v + h * (tau - td.rne(bare, q, v, np.zeros(n)))
+        # minimise v'Av/2 - r'v + h sum(hi max(v, 0) - lo min(v, 0)): exact per coordinate
+        w = v.copy()
+        for _ in range(200):
+            w_old = w.copy()
+            for i in range(n):
+                c = r[i] - A[i] @ w + A[i, i] * w[i]
+                w[i] = (c - h * hi[i]) / A[i, i] if c > h * hi[i] else 0.0
+                if c < h * lo[i]:
+                    w[i] = (c - h * lo[i]) / A[i, i]
+            if np.max(np.abs(w - w_old)) < 1e-15:
+                break
+        v = w
+        q = q + h * v
+    return q, v
+
+
+def test_puma_falls_under_gravity_as_the_reference():
+    robot = puma560()
+    t, q, _qd = td.fdyn(robot, 0.5, np.zeros(6), np.zeros(6))
+    assert t[-1] == pytest.approx(0.5)
+    # joints 1, 4, 5, 6: friction holds them (exactly)
+    assert np.max(np.abs(q[:, [0, 3, 4, 5]])) <= 1e-6
+    assert abs(q[-1, 2]) < 1e-3  # joint 3 slips a little, dragged by joint 2
+    # the reference, first order in its step: two steps and their Richardson extrapolation
+    q1, _ = moreau(robot, 0.5, np.zeros(6), np.zeros(6), np.zeros(6), 1e-3)
+    q2, _ = moreau(robot, 0.5, np.zeros(6), np.zeros(6), np.zeros(6), 5e-4)
+    ref = 2 * q2 - q1
+    assert abs(q2[1] - q1[1]) < 5e-3  # the reference converges
+    assert q[-1, 1] == pytest.approx(ref[1], abs=5e-4)
+    assert q[-1, 1] == pytest.approx(-0.6164, abs=5e-4)
+    np.testing.assert_array_equal(q2[[0, 3, 4, 5]], 0.0)
+    assert abs(ref[2]) < 1e-3
+
+
+def _friction_work(robot: Robot, t, qd) -> float:
+    return float(simpson(np.sum(td.friction(robot, qd) * qd, axis=1), x=t))
+
+
+def test_puma_energy_lost_equals_friction_work():
+    robot = puma560()
+    t, q, qd = td.fdyn(robot, 0.5, np.zeros(6), np.zeros(6), t_eval=np.linspace(0, 0.5, 20001))
+    K, P = td.energy(robot, q, qd)
+    lost = (K[0] + P[0]) - (K[-1] + P[-1])
+    work = _friction_work(robot, t, qd)
+    assert lost > 1.0
+    assert abs(lost - work) <= 1e-4 * lost, (lost, work)
+
+
+def block(m=2.0, slope=0.3, B=0.0, Tc=(3.0, -3.0)) -> Robot:
+    """One prismatic joint along z, gravity g (0, 0, -9.81 sin(slope)): a block on a slope."""
+    link = Link(joint="prismatic", m=m, B=B, Tc=Tc, qlim=(-100.0, 100.0))
+    return Robot(links=(link,), gravity=(0.0, 0.0, -9.81 * np.sin(slope)))
+
+
+def test_block_pushed_by_a_ramp_breaks_away_at_the_static_bound():
+    m, B, c, k = 2.0, 1.5, 8.0, 20.0  # m g sin(0.3) = 5.8 N < c: held at first
+    robot = block(m=m, B=B, Tc=(c, -c))
+    g0 = 9.81 * np.sin(0.3)
+    t_star = (m * g0 + c) / k  # F = k t overcomes gravity and friction here
+    ts = np.linspace(0, 2.0, 41)
+    t, q, qd = td.fdyn(robot, 2.0, [0.0], [0.0], torque=lambda t, q, qd: [k * t], t_eval=ts)
+    u = np.maximum(t - t_star, 0.0)
+    # m v' + B v = k u from rest
+    tau_ = m / B
+    v = k / B * (u - tau_ * (1 - np.exp(-u / tau_)))
+    x = k / B * (u**2 / 2 - tau_ * u + tau_**2 * (1 - np.exp(-u / tau_)))
+    np.testing.assert_allclose(qd[:, 0], v, atol=1e-8)
+    np.testing.assert_allclose(q[:, 0], x, atol=1e-8)
+    assert np.all(q[t <= t_star, 0] == 0.0)
+
+
+@pytest.mark.parametrize("holds", [True, False])
+def test_block_thrown_up_the_slope_stops_then_sticks_or_slides_back(holds):
+    m, v0, slope = 1.0, 2.0, 0.3
+    g0 = 9.81 * np.sin(slope)
+    c = 2.5 * m * g0 if holds else 0.4 * m * g0  # the hold needs m g0 <= c / 2
+    robot = block(m=m, slope=slope, Tc=(c, -0.5 * c))  # asymmetric: Tc- = -c / 2
+    up = g0 + c / m
+    t1 = v0 / up
+    ts = np.linspace(0, 1.5, 31)
+    t, q, qd = td.fdyn(robot, 1.5, [0.0], [v0], t_eval=ts)
+    x1 = v0 * t1 - up * t1**2 / 2
+    down = 0.0 if 0.5 * c >= m * g0 else g0 - 0.5 * c / m
+    u = np.maximum(t - t1, 0.0)
+    x = np.where(t <= t1, v0 * t - up * t**2 / 2, x1 - down * u**2 / 2)
+    v = np.where(t <= t1, v0 - up * t, -down * u)
+    np.testing.assert_allclose(q[:, 0], x, atol=1e-9)
+    np.testing.assert_allclose(qd[:, 0], v, atol=1e-9)
+    if holds:
+        assert np.all(qd[t > t1, 0] == 0.0)
+
+
+def test_frictionless_and_viscous_only_paths_unchanged():
+    # no dry friction: fdyn takes its previous path (no events), bit for bit
+    robot = puma560().without_friction()
+    q0 = np.deg2rad([10, 20, -30, 40, 10, 5])
+    _t, q, _qd = td.fdyn(robot, 0.2, q0, np.zeros(6), t_eval=[0.2])
+    def rhs(t, x):
+        return np.concatenate([x[6:], td.accel(robot, x[:6], x[6:], np.zeros(6))])
+
+    sol = solve_ivp(rhs, (0, 0.2), np.concatenate([q0, np.zeros(6)]), method="DOP853",
+                    t_eval=[0.2], rtol=1e-9, atol=1e-11)
+    np.testing.assert_array_equal(q[-1], sol.y[:6, -1])
+
+
+def _fd_check(robot: Robot, tau: np.ndarray, T: float, q0, qd0, delta=1e-5):
+    """Energy balance and the friction law along an fdyn run, from finite differences."""
+    n = robot.n
+    grid = np.linspace(0, T, 2001)
+    t, q, qd = td.fdyn(robot, T, q0, qd0, torque=tau, t_eval=grid, rtol=1e-11, atol=1e-13)
+    K, P = td.energy(robot, q, qd)
+    lost = (K[0] + P[0]) - (K[-1] + P[-1])
+    inp = float(simpson(qd @ tau, x=t))
+    work = _friction_work(robot, t, qd)
+    scale = max(abs(inp), work, abs(K).max(), 1e-6)
+    assert abs(lost + inp - work) <= 1e-5 * scale + 1e-9, (lost, inp, work)
+    # the friction torque at a few instants, from rne with finite-difference accelerations
+    hi = np.array([abs(x.G) * x.Tc[0] for x in robot.links])
+    lo = np.array([abs(x.G) * x.Tc[1] for x in robot.links])
+    Bv = np.array([x.G**2 * x.B for x in robot.links])
+    bare = robot.without_friction()
+    for tk in np.linspace(0.1 * T, 0.9 * T, 5):
+        tt = np.array([tk - delta, tk, tk + delta])
+        _, qs, qds = td.fdyn(robot, T, q0, qd0, torque=tau, t_eval=tt, rtol=1e-12, atol=1e-14)
+        if np.any(np.diff(np.sign(qds), axis=0) != 0):
+            continue  # a stick-slip switch inside the difference stencil
+        qdd = (qds[2] - qds[0]) / (2 * delta)
+        f = tau - td.rne(bare, qs[1], qds[1], qdd) - Bv * qds[1]  # the dry friction torque
+        tol = 1e-4 * (1 + np.abs(tau).max() + hi.max())
+        for i in range(n):
+            if qds[1, i] == 0.0:  # stuck: held within the static bounds
+                assert lo[i] - tol <= f[i] <= hi[i] + tol, (i, f[i], lo[i], hi[i])
+            else:  # slipping: the Coulomb law in the direction of motion
+                expected = hi[i] if qds[1, i] > 0 else lo[i]
+                assert f[i] == pytest.approx(expected, abs=tol), (i, f[i], expected)
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n=st.integers(1, 3),
+    dry=st.floats(0.0, 3.0),
+    data=st.data(),
+)
+def test_random_robots_energy_and_friction_law(seed, n, dry, data):
+    base = random_robot(seed, n=n, friction=True)
+    rng = np.random.default_rng(seed)
+    links = [  # joint-side dry friction up to `dry` N m, damping up to 0.5 N m s/rad
+        dataclasses.replace(
+            x,
+            Tc=(dry * rng.uniform(0.2, 1.0) / abs(x.G), -dry * rng.uniform(0.2, 1.0) / abs(x.G)),
+            B=rng.uniform(0, 0.5) / x.G**2,
+        )
+        for x in base.links
+    ]
+    robot = base.with_links(links)
+    tau = np.array(data.draw(st.lists(st.floats(-4.0, 4.0), min_size=n, max_size=n)))
+    q0 = rng.uniform(-1, 1, n)
+    qd0 = np.where(rng.uniform(size=n) < 0.5, 0.0, rng.uniform(-1, 1, n))
+    _fd_check(robot, tau, 0.4, q0, qd0)
+
+
+def test_puma_holding_torques_within_bounds():
+    robot = puma560()
+    _fd_check(robot, np.array([10.0, 20.0, -3.0, 0.5, -0.2, 1.0]), 0.3, np.zeros(6), np.zeros(6))
