@@ -1,10 +1,11 @@
-"""Closed-loop simulation: a controller driving a (possibly different) plant model.
+"""Closed-loop simulation: a controller driving a (possibly different) plant.
 
-The plant is integrated between control periods by fixed-step RK4 on its forward
-dynamics (``trajdyn.symbolic.accel``, the same expressions as ``trajdyn.accel``,
-friction and motor inertia included), with the torque held constant over each
-period (zero-order hold). The controller sees the state at the start of the
-period, optionally with measurement noise.
+The plant (``controllers.plant``) is stepped between control periods with the
+torque held constant over each period (zero-order hold): trajdyn's own model
+(``RobotPlant``: fixed-step RK4 on ``trajdyn.accel``'s dynamics, dry friction
+that sticks, sub-steps where the damping is stiff) or another engine
+(``controllers.mujoco.MujocoPlant``). The controller sees the state at the
+start of the period, optionally with measurement noise.
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from controllers import _model
-from controllers.base import Controller, check_reference, check_robot, clock, positive
+from controllers.base import Controller, check_reference, clock, positive
+from controllers.plant import as_plant
 
 
 @dataclass
@@ -67,7 +68,7 @@ def simulate(
     substeps: int = 1,
     seed: int | None = 0,
 ) -> SimResult:
-    """Run ``controller`` on ``plant`` (a ``trajdyn.Robot``) along ``trajectory``.
+    """Run ``controller`` on ``plant`` (a ``trajdyn.Robot`` or a ``controllers.plant.Plant``).
 
     ``trajectory``: anything with ``duration`` and ``sample(t) -> (q, qd, qdd, ...)``
     (a ``planners.Trajectory``); after its end the reference holds its final
@@ -77,8 +78,9 @@ def simulate(
     a scalar or (n,) on q, or a pair ``(sigma_q, sigma_qd)``. ``disturbance``:
     an external joint torque added to the applied torque, (n,) constant or a
     function of time. ``saturate``: clip the command at the actuator limits,
-    ``tau_max`` (default the plant's; inf where none). ``substeps``: RK4 steps
-    per period.
+    ``tau_max`` (default the plant's; inf where none). ``substeps``: the
+    fewest RK4 steps per period of a ``trajdyn.Robot`` plant (more where its
+    damping is stiff; a ``Plant`` object sets its own).
 
     ``stats``: ``rms_error`` and ``max_error`` per joint (rad), ``max_error_all``,
     ``peak_torque_utilisation`` per joint (max |applied| / tau_max, NaN where no
@@ -92,7 +94,10 @@ def simulate(
     period, or a reference outside the plant's or the controller's joint limits
     (checked once, before the loop).
     """
-    plant = check_robot(plant, "plant")
+    if int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
+    stepper = as_plant(plant, int(substeps))
+    plant = stepper.robot
     if not isinstance(controller, Controller):
         raise ValueError(f"controller: expected a Controller, got {type(controller).__name__}")
     n = plant.n
@@ -108,8 +113,6 @@ def simulate(
         raise ValueError("trajectory: expected an object with duration and sample(t)")
     T = float(trajectory.duration) if t_final is None else positive(t_final, "t_final")
     K = max(1, round(T / dt))
-    if int(substeps) < 1:
-        raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
     t = np.arange(K + 1) * dt
     ref = trajectory.sample(t)
     q_ref, qd_ref, qdd_ref = (np.asarray(ref[i], dtype=float) for i in range(3))
@@ -129,9 +132,7 @@ def simulate(
     dist = _disturbance(disturbance, n)
     rng = np.random.default_rng(seed)
 
-    step = _model.Evaluator(_model.rk4_fn(plant, dt, int(substeps)))
-    xq, xv, xt = step.inputs
-    oq, ov = step.outputs
+    stepper.reset()
     Q, QD = np.full((K + 1, n), np.nan), np.full((K + 1, n), np.nan)
     Q[0], QD[0] = q, qd
     tau_cmd, tau_app = np.full((K, n), np.nan), np.full((K, n), np.nan)
@@ -160,10 +161,7 @@ def simulate(
         app = np.clip(cmd, -lim, lim) if saturate else cmd
         sat[k] = saturate and bool(np.any(app != cmd))
         tau_app[k] = app
-        xq[:], xv[:] = q, qd
-        xt[:] = app if dist is None else app + dist(t[k])
-        step()
-        q, qd = oq.copy(), ov.copy()
+        q, qd = stepper.step(q, qd, app if dist is None else app + dist(t[k]), dt)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))) or np.abs(q).max() > 1e6:
             diverged, done = True, k + 1
             break

@@ -62,32 +62,93 @@ def _terms_fn(robot: Robot) -> ca.Function:
     """``(q, qd, tau, g) -> (M, b)``, ``b = tau - C qd - G - G^2 B qd`` (no dry friction)."""
     n = robot.n
     q, qd, tau, g = (ca.SX.sym(s, k) for s, k in (("q", n), ("qd", n), ("tau", n), ("g", 3)))
-    M = symbolic.inertia(robot)(q)
-    h = symbolic.rne(robot.without_friction())(q, qd, ca.SX.zeros(n), g)
-    b = tau - h - ca.DM(chain(robot).B_visc) * qd
+    M, b = _terms_expr(robot, q, qd, tau, g)
     return ca.Function("stickslip_terms", [q, qd, tau, g], [ca.densify(M), b])
 
 
+def _terms_expr(robot: Robot, q, qd, tau, g) -> tuple:
+    M = symbolic.inertia(robot)(q)
+    h = symbolic.rne(robot.without_friction())(q, qd, ca.SX.zeros(robot.n), g)
+    return M, tau - h - ca.DM(chain(robot).B_visc) * qd
+
+
+@functools.lru_cache(maxsize=64)
+def _phase_fn(robot: Robot) -> ca.Function:
+    """``(q, qd, tau, w, s, g) -> (qdd, f)`` in one stick-slip phase (``constrained``).
+
+    ``w`` (n,): 1 for a stuck joint, 0 for a slipping one; ``s`` (n,) in {-1, 1}:
+    the slipping direction. The stuck joints' rows and columns of M are replaced
+    by the identity, so their accelerations are exactly zero.
+    """
+    n = robot.n
+    q, qd, tau, w, s = (ca.SX.sym(x, n) for x in ("q", "qd", "tau", "w", "s"))
+    g = ca.SX.sym("g", 3)
+    M, b = _terms_expr(robot, q, qd, tau, g)
+    ch = chain(robot)
+    hi, lo = ca.DM(ch.Tc[:, 0]), ca.DM(ch.Tc[:, 1])
+    fc = 0.5 * (hi - lo) * s + 0.5 * (hi + lo) * s * s
+    P = ca.diag(1 - w)
+    A = ca.mtimes(ca.mtimes(P, M), P) + ca.diag(w)
+    qdd = (1 - w) * ca.solve(A, (1 - w) * (b - fc))  # exactly zero where stuck
+    f = w * (b - ca.mtimes(M, qdd)) + (1 - w) * fc
+    return ca.Function("stickslip_phase", [q, qd, tau, w, s, g], [qdd, f])
+
+
+@functools.lru_cache(maxsize=64)
+def _rk4_fn(robot: Robot) -> ca.Function:
+    """``(q, qd, tau, w, s, g, h) -> (q1, qd1, f1)``: one RK4 step of ``h`` s in a phase,
+    and the dry friction torques at its end (holding torques of the stuck joints)."""
+    n = robot.n
+    ph = _phase_fn(robot)
+    q, qd, tau, w, s = (ca.MX.sym(x, n) for x in ("q", "qd", "tau", "w", "s"))
+    g, h = ca.MX.sym("g", 3), ca.MX.sym("h")
+    v1 = (1 - w) * qd
+    a1 = ph(q, v1, tau, w, s, g)[0]
+    v2 = v1 + 0.5 * h * a1
+    a2 = ph(q + 0.5 * h * v1, v2, tau, w, s, g)[0]
+    v3 = v1 + 0.5 * h * a2
+    a3 = ph(q + 0.5 * h * v2, v3, tau, w, s, g)[0]
+    v4 = v1 + h * a3
+    a4 = ph(q + h * v3, v4, tau, w, s, g)[0]
+    q1 = q + (1 - w) * (h / 6 * (v1 + 2 * v2 + 2 * v3 + v4))
+    v = (1 - w) * (v1 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
+    f1 = ph(q1, v, tau, w, s, g)[1]
+    return ca.Function("stickslip_rk4", [q, qd, tau, w, s, g, h], [q1, v, f1])
+
+
+class _Buffer:
+    """Single-state evaluation of a CasADi function into preallocated arrays."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.outputs = [np.zeros(fn.nnz_out(j)) for j in range(fn.n_out())]
+        buf, self._trigger = fn.buffer()
+        for i, a in enumerate(self.inputs):
+            buf.set_arg(i, memoryview(a))
+        for j, r in enumerate(self.outputs):
+            buf.set_res(j, memoryview(r))
+        self._buf = buf
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        for a, x in zip(self.inputs, args, strict=True):
+            a[:] = x
+        self._trigger()
+        return self.outputs
+
+
 class _Terms:
-    """Single-state evaluation of ``_terms_fn`` through CasADi's buffer interface."""
+    """``_terms_fn`` at one state: call ``(q, qd, tau)``, then read ``M`` (n, n) and ``b`` (n,)."""
 
     def __init__(self, robot: Robot, gravity: np.ndarray) -> None:
-        fn = _terms_fn(robot)
-        n = robot.n
-        self.q, self.qd, self.tau = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._ev = _Buffer(_terms_fn(robot))
         self.g = np.array(gravity, dtype=float)
-        self._M, self.b = np.zeros(n * n), np.zeros(n)
-        buf, self._trigger = fn.buffer()
-        for i, a in enumerate((self.q, self.qd, self.tau, self.g)):
-            buf.set_arg(i, memoryview(a))
-        buf.set_res(0, memoryview(self._M))
-        buf.set_res(1, memoryview(self.b))
-        self._buf = buf
-        self.M = self._M.reshape(n, n)  # symmetric: column-major storage is the same matrix
+        n = robot.n
+        # symmetric: the column-major storage is the same matrix
+        self.M = self._ev.outputs[0].reshape(n, n)
+        self.b = self._ev.outputs[1]
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> None:
-        self.q[:], self.qd[:], self.tau[:] = q, qd, tau
-        self._trigger()
+        self._ev(q, qd, tau, self.g)
 
 
 @dataclass(frozen=True)
@@ -337,52 +398,42 @@ class Stepper:
 
     ``step(q, qd, tau, h)`` advances one step of ``h`` s: the stick-slip set is
     solved at the start (from the previous step's, ``modes``), one RK4 step is
-    taken with it, and if a slipping joint's velocity changed sign or a stuck
-    joint's holding torque left its bounds during the step, the earliest such
-    event is located by bisection on the step length, the state is advanced
-    to it (the joint's velocity set to zero), the set solved again and the
-    rest of the step taken the same way.
+    taken with it (``_rk4_fn``, one CasADi call), and if a slipping joint's
+    velocity changed sign or a stuck joint's holding torque left its bounds
+    during the step, the earliest such event is located by bisection on the
+    step length, the state is advanced to it (the joint's velocity set to
+    zero), the set solved again and the rest of the step taken the same way.
     """
 
     def __init__(self, robot: Robot, gravity: np.ndarray) -> None:
         self.n = robot.n
         self.fr = Bounds.of(robot)
+        self.g = np.array(gravity, dtype=float)
         self._terms = _Terms(robot, gravity)
+        self._rk4 = _Buffer(_rk4_fn(robot))
         self.mode = None
 
     def reset(self) -> None:
         self.mode = None
 
-    def _acc(self, q, qd, tau, mode):
-        self._terms(q, qd, tau)
-        return constrained(self._terms.M, self._terms.b, mode, self.fr)
+    def _advance(self, q, qd, tau, mode, h):
+        w = (mode == STUCK).astype(float)
+        s = np.where(mode < 0, -1.0, 1.0)
+        q1, qd1, f1 = self._rk4(q, qd, tau, w, s, self.g, h)
+        return q1.copy(), qd1.copy(), f1.copy()
 
-    def _rk4(self, q, qd, tau, mode, h, a1):
-        held = mode == STUCK
-        v1 = np.where(held, 0.0, qd)
-        v2 = v1 + 0.5 * h * a1
-        a2, _ = self._acc(q + 0.5 * h * v1, v2, tau, mode)
-        v3 = v1 + 0.5 * h * a2
-        a3, _ = self._acc(q + 0.5 * h * v2, v3, tau, mode)
-        v4 = v1 + h * a3
-        a4, _ = self._acc(q + h * v3, v4, tau, mode)
-        q1 = q + h / 6 * (v1 + 2 * v2 + 2 * v3 + v4)
-        qd1 = v1 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        return q1, qd1
-
-    def _crossing(self, q1, qd1, tau, mode) -> float:
+    def _crossing(self, qd1, f1, mode) -> float:
         """The largest event function at the end state (> 0: an event in the step)."""
         fr = self.fr
-        g = -np.inf
         slip = (mode != STUCK) & fr.dry
-        if slip.any():
-            g = max(g, float(np.max(np.where(slip, -mode * qd1, -np.inf))))
         held = mode == STUCK
-        if held.any():
-            _, f = self._acc(q1, qd1, tau, mode)
-            over = np.maximum(f - fr.hi, fr.lo - f)
-            g = max(g, float(np.max(np.where(held, over, -np.inf))))
-        return g
+        g1 = np.where(slip, -mode * qd1, -np.inf)
+        g2 = np.where(held, np.maximum(f1 - fr.hi, fr.lo - f1), -np.inf)
+        return float(max(g1.max(), g2.max()))
+
+    def _modes(self, q, qd, tau, guess):
+        self._terms(q, qd, tau)
+        return modes(self._terms.M, self._terms.b, qd, self.fr, guess)[0]
 
     def step(self, q, qd, tau, h: float, max_events: int = 16):
         """One step of ``h`` s from ``(q, qd)`` (n,) under ``tau`` (n,); returns ``(q, qd)``."""
@@ -390,38 +441,33 @@ class Stepper:
         rest = h
         guess = self.mode
         for _ in range(max_events):
-            self._terms(q, qd, tau)
-            mode, a1, _ = modes(self._terms.M, self._terms.b, qd, fr, guess)
-            q1, qd1 = self._rk4(q, qd, tau, mode, rest, a1)
-            if self._crossing(q1, qd1, tau, mode) <= 0:
+            mode = self._modes(q, qd, tau, guess)
+            q1, qd1, f1 = self._advance(q, qd, tau, mode, rest)
+            if self._crossing(qd1, f1, mode) <= 0:
                 self.mode = mode
-                return q1, np.where(mode == STUCK, 0.0, qd1)
+                return q1, qd1
             lo, hi = 0.0, rest  # an event lies in (lo, hi]: bisect on the step length
-            for _ in range(40):
+            while hi - lo > 1e-12 * h:
                 mid = 0.5 * (lo + hi)
-                qm, qdm = self._rk4(q, qd, tau, mode, mid, a1)
-                if self._crossing(qm, qdm, tau, mode) > 0:
-                    hi = mid
+                qm, qdm, fm = self._advance(q, qd, tau, mode, mid)
+                if self._crossing(qdm, fm, mode) > 0:
+                    hi, q1, qd1, f1 = mid, qm, qdm, fm
                 else:
                     lo = mid
-                if hi - lo <= 1e-12 * h:
-                    break
-            q, qd = self._rk4(q, qd, tau, mode, hi, a1)
+            q, qd = q1, qd1
             guess = mode.copy()
             crossed = (mode != STUCK) & fr.dry & (mode * qd <= 0)
-            qd = np.where(crossed | (mode == STUCK), 0.0, qd)
+            qd = np.where(crossed, 0.0, qd)
             guess[crossed] = STUCK
-            _, f = self._acc(q, qd, tau, mode)
-            guess = np.where((mode == STUCK) & (f > fr.hi), 1.0, guess)
-            guess = np.where((mode == STUCK) & (f < fr.lo), -1.0, guess)
+            held = mode == STUCK
+            guess = np.where(held & (f1 > fr.hi), 1.0, guess)
+            guess = np.where(held & (f1 < fr.lo), -1.0, guess)
             rest -= hi
             if rest <= 1e-12 * h:
-                self._terms(q, qd, tau)
-                self.mode, _, _ = modes(self._terms.M, self._terms.b, qd, fr, guess)
+                self.mode = self._modes(q, qd, tau, guess)
                 return q, qd
         # too many events in one step (a Zeno-like cascade): finish it in the last set
-        self._terms(q, qd, tau)
-        mode, a1, _ = modes(self._terms.M, self._terms.b, qd, fr, guess)
-        q1, qd1 = self._rk4(q, qd, tau, mode, rest, a1)
+        mode = self._modes(q, qd, tau, guess)
+        q1, qd1, _ = self._advance(q, qd, tau, mode, rest)
         self.mode = mode
-        return q1, np.where(mode == STUCK, 0.0, qd1)
+        return q1, qd1
