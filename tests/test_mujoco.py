@@ -1,0 +1,105 @@
+"""MuJoCo as the plant (issue 12 point 3): MuJoCo's URDF import against trajdyn's."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import trajdyn
+from controllers import ComputedTorque, simulate, testing
+
+mujoco = pytest.importorskip("mujoco", reason='the mujoco extra: pip install ".[mujoco]"')
+from controllers.mujoco import MujocoPlant, MujocoUnavailable  # noqa: E402
+
+DATA = Path(__file__).parent / "data"
+TESTBOT = str(DATA / "testbot.urdf")
+
+
+def _rigid(plant: MujocoPlant) -> MujocoPlant:
+    """The plant's model with damping, frictionloss and limit constraints off."""
+    plant.model.dof_damping[:] = 0.0
+    plant.model.dof_frictionloss[:] = 0.0
+    plant.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    return plant
+
+
+def _states(robot, k=20, seed=0):
+    rng = np.random.default_rng(seed)
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    lo, hi = np.where(np.isfinite(lo), lo, -np.pi), np.where(np.isfinite(hi), hi, np.pi)
+    q = rng.uniform(lo, hi, (k, robot.n))
+    return q, rng.uniform(-2, 2, (k, robot.n)), rng.uniform(-5, 5, (k, robot.n))
+
+
+def test_mj_inverse_matches_rne_with_full_inertias():
+    plant = _rigid(MujocoPlant.from_urdf(TESTBOT, tool="tool0"))
+    robot = plant.robot
+    bare = robot.without_friction()
+    Q, QD, QDD = _states(robot)
+    worst = 0.0
+    for q, qd, qdd in zip(Q, QD, QDD, strict=True):
+        tau = trajdyn.rne(bare, q, qd, qdd)
+        worst = max(worst, np.abs(plant.inverse(q, qd, qdd) - tau).max() / np.abs(tau).max())
+    assert worst < 1e-12, worst
+
+
+def test_mujoco_damping_is_the_urdf_damping():
+    plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
+    plant.model.dof_frictionloss[:] = 0.0
+    plant.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    robot = plant.robot
+    B = np.array([x.B for x in robot.links])
+    assert np.any(B > 0)
+    np.testing.assert_array_equal(plant.model.dof_damping[plant.dadr], B)
+    frictionless = robot.with_links([dataclasses.replace(x, Tc=(0.0, 0.0))
+                                     for x in robot.links])
+    q, qd, qdd = (x[0] for x in _states(robot, 1, seed=4))
+    np.testing.assert_allclose(
+        plant.inverse(q, qd, qdd), trajdyn.rne(frictionless, q, qd, qdd), rtol=0, atol=1e-12
+    )
+
+
+def test_fixed_joints_and_missing_meshes(tmp_path):
+    text = Path(TESTBOT).read_text()
+    mesh = '<visual><geometry><mesh filename="package://nowhere/x.stl"/></geometry></visual>'
+    coll = '<collision><geometry><mesh filename="meshes/missing.stl"/></geometry></collision>'
+    text = text.replace('<link name="link3">', f'<link name="link3">{mesh}{coll}')
+    path = tmp_path / "meshy.urdf"
+    path.write_text(text)
+    with pytest.raises(ValueError):
+        mujoco.MjModel.from_xml_path(str(path))  # MuJoCo alone cannot load it
+    plant = _rigid(MujocoPlant.from_urdf(str(path), fixed_joints={"j2": 0.4}, tool="tool0"))
+    robot = trajdyn.Robot.from_urdf(TESTBOT, fixed_joints={"j2": 0.4}, tool="tool0")
+    assert plant.robot.joint_names == robot.joint_names == ["j1", "j3", "j4"]
+    bare = robot.without_friction()
+    for q, qd, qdd in zip(*_states(robot, 5, seed=2), strict=True):
+        np.testing.assert_allclose(
+            plant.inverse(q, qd, qdd), trajdyn.rne(bare, q, qd, qdd), rtol=0, atol=1e-12
+        )
+
+
+def test_closed_loop_on_mujoco_tracks_as_on_trajdyn():
+    plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
+    robot = plant.robot
+    q0 = np.zeros(robot.n)
+    q1 = np.array([0.6, -0.5, 0.1, 0.4])
+    traj = testing.quintic(robot, q0, q1, 0.6, hold=0.2)
+    ct = ComputedTorque(robot, 400.0, 40.0)
+    mj = simulate(plant, ct, traj, 1e-3, saturate=False)
+    td = simulate(robot, ComputedTorque(robot, 400.0, 40.0), traj, 1e-3, saturate=False)
+    assert not mj.stats["diverged"]
+    assert mj.stats["max_error_all"] < 1e-3
+    # the same arm in two engines: MuJoCo's Euler steps and soft frictionloss against
+    # trajdyn's RK4 and exact stick-slip
+    assert np.abs(mj.q - td.q).max() < 1e-3
+    assert np.abs(mj.error[-1]).max() < 1e-4
+
+
+def test_without_mujoco_the_error_names_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "mujoco", None)
+    with pytest.raises(MujocoUnavailable, match=r'pip install "\.\[mujoco\]"'):
+        MujocoPlant.from_urdf(TESTBOT)
