@@ -21,6 +21,7 @@ them (the joint becomes fixed, its position folded into its origin).
 
 from __future__ import annotations
 
+import copy
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -167,6 +168,44 @@ class MujocoPlant(Plant):
             model.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_CONTACT)
         return cls(model, robot, timestep)
 
+    def variant(
+        self, mass: float = 1.0, friction: float = 1.0, payload: float = 0.0
+    ) -> MujocoPlant:
+        """A copy with every body's mass and inertia times ``mass``, damping and
+        frictionloss times ``friction``, and a point mass of ``payload`` kg at the
+        origin of the last joint's body (as ``controllers.tune.plant_variations``
+        does for trajdyn's model, which puts it at the tool point)."""
+        mj = self._mj
+        m = copy.copy(self.model)
+        m.body_mass[1:] *= mass
+        m.body_inertia[1:] *= mass
+        m.dof_damping[:] *= friction
+        m.dof_frictionloss[:] *= friction
+        if payload < 0 or not np.isfinite(payload):
+            raise ValueError(f"payload: expected a non-negative mass in kg, got {payload!r}")
+        if payload > 0:
+            b = int(m.dof_bodyid[self.dadr[-1]])
+            m1, c1 = float(m.body_mass[b]), m.body_ipos[b].copy()
+            R = np.zeros(9)
+            mj.mju_quat2Mat(R, m.body_iquat[b])
+            R = R.reshape(3, 3)
+            I1 = R @ np.diag(m.body_inertia[b]) @ R.T
+            mt = m1 + payload
+            c = m1 * c1 / mt  # the payload sits at the body origin
+            d1, d2 = c1 - c, -c
+            eye = np.eye(3)
+            I = I1 + m1 * (d1 @ d1 * eye - np.outer(d1, d1))
+            I = I + payload * (d2 @ d2 * eye - np.outer(d2, d2))
+            w, V = np.linalg.eigh(I)
+            if np.linalg.det(V) < 0:
+                V[:, 0] = -V[:, 0]
+            quat = np.zeros(4)
+            mj.mju_mat2Quat(quat, V.flatten())
+            m.body_mass[b], m.body_ipos[b], m.body_inertia[b], m.body_iquat[b] = mt, c, w, quat
+        out = MujocoPlant(m, self.robot, self.timestep)
+        mj.mj_setConst(m, out.data)
+        return out
+
     def reset(self) -> None:
         self._mj.mj_resetData(self.model, self.data)
 
@@ -189,3 +228,21 @@ class MujocoPlant(Plant):
         d.qpos[self.qadr], d.qvel[self.dadr], d.qacc[self.dadr] = q, qd, qdd
         self._mj.mj_inverse(m, d)
         return d.qfrc_inverse[self.dadr].copy()
+
+
+def variations(
+    plant: MujocoPlant, *, payload: float = 1.0, mass: float = 0.2, friction: float = 0.5
+) -> dict[str, MujocoPlant]:
+    """Named MuJoCo plant variants, one change at a time, named as
+    ``controllers.tune.plant_variations`` names them (the payload at the last
+    body's origin)."""
+    out = {"nominal": plant}
+    if payload > 0:
+        out[f"payload {payload:g} kg"] = plant.variant(payload=payload)
+    if mass > 0:
+        out[f"mass -{100 * mass:g}%"] = plant.variant(mass=1 - mass)
+        out[f"mass +{100 * mass:g}%"] = plant.variant(mass=1 + mass)
+    if friction > 0:
+        out[f"friction x{1 - friction:g}"] = plant.variant(friction=1 - friction)
+        out[f"friction x{1 + friction:g}"] = plant.variant(friction=1 + friction)
+    return out

@@ -502,7 +502,7 @@ def robust(
     trajectory: Any,
     candidates: Sequence[Any],
     *,
-    variants: dict[str, Robot] | None = None,
+    variants: dict[str, Any] | None = None,
     controller: str | ControllerFactory = "computed_torque",
     dt: float = 1e-3,
     tau_max: Any = None,
@@ -514,8 +514,10 @@ def robust(
     """Pick the gains with the smallest worst-case tracking error inside the torque limits.
 
     ``model``: the controller's model; ``trajectory``: the planned motion;
-    ``candidates``: ``Gains`` or ``(Kp, Kd)`` pairs; ``variants``: named plants
-    (default ``plant_variations(model)``); ``controller``: ``"computed_torque"``,
+    ``candidates``: ``Gains`` or ``(Kp, Kd)`` pairs; ``variants``: named plants,
+    ``trajdyn.Robot`` or ``controllers.plant.Plant`` (e.g.
+    ``controllers.mujoco.variations``; default ``plant_variations(model)``);
+    ``controller``: ``"computed_torque"``,
     ``"joint_qp"``, ``"pd_gravity"`` (gains times diag M at the start) or a
     factory ``f(model, Kp, Kd) -> Controller``; ``dt``: control period;
     ``tau_max``: the actuators' limits (default each plant's); ``noise``,

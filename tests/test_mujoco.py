@@ -103,3 +103,36 @@ def test_without_mujoco_the_error_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)
     with pytest.raises(MujocoUnavailable, match=r'pip install "\.\[mujoco\]"'):
         MujocoPlant.from_urdf(TESTBOT)
+
+
+def test_variants_match_trajdyn_payload_and_scaling():
+    from controllers import tune
+    from controllers.mujoco import variations
+
+    plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
+    names = list(variations(plant, payload=2.0))
+    assert names == list(tune.plant_variations(plant.robot, payload=2.0))
+    v = _rigid(plant.variant(mass=1.2, payload=2.0))
+    # trajdyn's payload at the last link's origin: MuJoCo's last body frame is that frame
+    bare = tune.with_payload(tune.scaled(plant.robot, mass=1.2), 2.0, point=np.zeros(3))
+    bare = bare.without_friction()
+    for q, qd, qdd in zip(*_states(bare, 5, seed=3), strict=True):
+        np.testing.assert_allclose(
+            v.inverse(q, qd, qdd), trajdyn.rne(bare, q, qd, qdd), rtol=0, atol=1e-12
+        )
+    assert plant.model.body_mass[-1] == pytest.approx(0.5)  # the original is untouched
+    f = plant.variant(friction=1.5)
+    np.testing.assert_allclose(f.model.dof_frictionloss, 1.5 * plant.model.dof_frictionloss)
+
+
+def test_cli_tune_on_the_mujoco_plant(tmp_path, capsys):
+    from trajdyn.cli import main
+
+    args = ["tune", "--robot", TESTBOT, "--plant", "mujoco", "--scales", "1", "--no-plot",
+            "-q", "--controller", "computed-torque", "--hold", "0.05", "--out", str(tmp_path)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "nominal" in out and "friction x1.5" in out
+    assert (tmp_path / "gains.json").exists()
+    assert main(["tune", "--plant", "mujoco", "-q", "--out", str(tmp_path)]) == 2
+    assert "needs --robot FILE.urdf" in capsys.readouterr().err

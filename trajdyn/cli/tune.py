@@ -91,6 +91,13 @@ def add_parser(sub: Any) -> None:
         "--combine", action="store_true", help="every combination of the variations (18 plants)"
     )
     t.add_argument(
+        "--plant",
+        choices=("trajdyn", "mujoco"),
+        default="trajdyn",
+        help="the simulated arm: trajdyn's model, or MuJoCo's import of the same URDF "
+        '(--robot FILE.urdf; needs pip install ".[mujoco]"); default %(default)s',
+    )
+    t.add_argument(
         "--hold",
         type=float,
         default=0.2,
@@ -140,6 +147,7 @@ def _reference(args: Any, bar: Any) -> tuple[Any, Any, np.ndarray, str]:
 
         traj, meta = trajfile.read_json(args.trajectory)
         spec = args.robot or meta.get("robot_arg") or "puma560"
+        args.robot = spec  # the arm the plant is built from (--plant mujoco)
         robot = c.load_robot(spec)
         if robot.n != traj.n:
             raise c.UserError(
@@ -191,13 +199,16 @@ def run(args: Any) -> int:
             g0 = tune.gains(n, dt=args.dt, **spec)
         except ValueError as exc:
             raise c.UserError(f"specification: {exc}") from None
-        variants = tune.plant_variations(
-            robot,
-            payload=args.payload,
-            mass=args.mass,
-            friction=args.friction,
-            combine=args.combine,
-        )
+        if args.plant == "mujoco":
+            variants = _mujoco_variants(args, robot)
+        else:
+            variants = tune.plant_variations(
+                robot,
+                payload=args.payload,
+                mass=args.mass,
+                friction=args.friction,
+                combine=args.combine,
+            )
         variants_n = len(variants)
         cands = [tune.gains(n, wn=g0.wn * k, zeta=g0.zeta, report=False) for k in scales]
         bar.reset(total=1 + len(cands) * variants_n + 1)
@@ -288,6 +299,32 @@ def run(args: Any) -> int:
         )
     print("wrote " + ", ".join(paths.values()))
     return 0
+
+
+def _mujoco_variants(args: Any, robot: Any) -> dict:
+    """MuJoCo plants of the --robot URDF: nominal, payload (at the last body's origin),
+    masses and friction, as the trajdyn variants (no --combine)."""
+    spec = args.robot or ""
+    if not spec.lower().endswith(".urdf"):
+        raise c.UserError(
+            f"--plant mujoco: needs --robot FILE.urdf (MuJoCo imports it), got {spec!r}"
+        )
+    if args.combine:
+        raise c.UserError("--plant mujoco: --combine is for trajdyn's plants only")
+    from controllers import mujoco
+
+    try:
+        plant = mujoco.MujocoPlant.from_urdf(spec)
+    except mujoco.MujocoUnavailable as exc:
+        raise c.UserError(f"--plant mujoco: {exc}") from None
+    except ValueError as exc:
+        raise c.UserError(f"--plant mujoco: {exc}") from None
+    if plant.robot.joint_names != robot.joint_names:
+        raise c.UserError(
+            f"--plant mujoco: MuJoCo's joints {plant.robot.joint_names} are not the plan's "
+            f"{robot.joint_names}"
+        )
+    return mujoco.variations(plant, payload=args.payload, mass=args.mass, friction=args.friction)
 
 
 def _finite(x: Any) -> Any:
