@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from random_robots import random_robot
 
 import trajdyn
 from controllers import ComputedTorque, PDGravity, _model, simulate, testing
 from controllers.plant import RobotPlant, as_plant, stiff_substeps
 
+EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "8"))
 DATA = Path(__file__).parent / "data"
 STIFF = DATA / "stiff_damping_arm.urdf"
 
@@ -127,3 +132,30 @@ def test_as_plant_checks():
         as_plant(RobotPlant(robot), substeps=2)
     with pytest.raises(ValueError, match="substeps"):
         RobotPlant(robot, substeps=0)
+
+
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 3), dry=st.floats(0.05, 3.0))
+def test_random_plants_step_as_fdyn_integrates(seed, n, dry):
+    # fixed RK4 steps with events found by bisection against the adaptive event-driven fdyn
+    base = random_robot(seed, n=n, friction=True)
+    rng = np.random.default_rng(seed)
+    robot = base.with_links(
+        [
+            dataclasses.replace(
+                x, Tc=(dry * rng.uniform(0.2, 1) / abs(x.G), -dry * rng.uniform(0.2, 1) / abs(x.G))
+            )
+            for x in base.links
+        ]
+    )
+    q0 = rng.uniform(-1, 1, n)
+    qd0 = np.where(rng.uniform(size=n) < 0.5, 0.0, rng.uniform(-0.5, 0.5, n))
+    tau = trajdyn.gravload(robot, q0) + rng.uniform(-2, 2, n) * dry
+    plant = RobotPlant(robot)
+    q, qd = q0, qd0
+    for _ in range(20):
+        q, qd = plant.step(q, qd, tau, 1e-3)
+    _, qf, qdf = trajdyn.fdyn(robot, 0.02, q0, qd0, torque=tau, t_eval=[0.02], rtol=1e-12,
+                              atol=1e-14)
+    np.testing.assert_allclose(q, qf[-1], atol=1e-8)
+    np.testing.assert_allclose(qd, qdf[-1], atol=1e-6)
