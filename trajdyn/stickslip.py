@@ -89,9 +89,29 @@ def _phase_fn(robot: Robot) -> ca.Function:
     fc = 0.5 * (hi - lo) * s + 0.5 * (hi + lo) * s * s
     P = ca.diag(1 - w)
     A = ca.mtimes(ca.mtimes(P, M), P) + ca.diag(w)
-    qdd = (1 - w) * ca.solve(A, (1 - w) * (b - fc))  # exactly zero where stuck
+    qdd = (1 - w) * _spd_solve(A, (1 - w) * (b - fc))  # exactly zero where stuck
     f = w * (b - ca.mtimes(M, qdd)) + (1 - w) * fc
     return ca.Function("stickslip_phase", [q, qd, tau, w, s, g], [qdd, f])
+
+
+def _spd_solve(A: ca.SX, r: ca.SX) -> ca.SX:
+    """``A^-1 r`` for a symmetric positive definite ``A`` by an unrolled LDL^T
+    factorisation (a third of the operations of CasADi's symbolic QR)."""
+    n = A.shape[0]
+    L = [[None] * n for _ in range(n)]
+    D = [None] * n
+    for j in range(n):
+        D[j] = A[j, j] - sum((L[j][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
+        for i in range(j + 1, n):
+            s = A[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
+            L[i][j] = s / D[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = r[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] / D[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*x)
 
 
 @functools.lru_cache(maxsize=64)
@@ -432,6 +452,8 @@ class Stepper:
         return float(max(g1.max(), g2.max()))
 
     def _modes(self, q, qd, tau, guess):
+        if not np.any(self.fr.dry & (qd == 0)):  # every joint moving: nothing to solve
+            return np.where(self.fr.dry, np.sign(qd), 1.0)
         self._terms(q, qd, tau)
         return modes(self._terms.M, self._terms.b, qd, self.fr, guess)[0]
 
