@@ -9,13 +9,16 @@ gains, then called each control period as
 - ``JointQP``: the closest torque-feasible acceleration to the computed-torque
   one, a QP solved by OSQP each period.
 - ``TaskQP``: end-effector pose task plus a posture task, the same QP.
-- ``simulate``: closed loop against a plant model (``SimResult``).
+- ``simulate``: closed loop against a plant (``SimResult``): a ``trajdyn.Robot``
+  (``controllers.plant.RobotPlant``: dry friction that sticks, sub-steps for
+  stiff damping) or MuJoCo's import of the URDF (``controllers.mujoco``).
 - ``controllers.tune``: gains from specifications with python-control, the
   discrete-time view, and robust tuning over plant variations.
 """
 
 from controllers import tune
 from controllers.base import Controller
+from controllers.plant import Plant, RobotPlant
 from controllers.qp import JointQP, TaskQP
 from controllers.simulate import SimResult, simulate
 from controllers.torque import ComputedTorque, PDGravity
@@ -25,6 +28,8 @@ __all__ = [
     "Controller",
     "JointQP",
     "PDGravity",
+    "Plant",
+    "RobotPlant",
     "SimResult",
     "TaskQP",
     "simulate",

@@ -124,10 +124,7 @@ class RobotPlant(Plant):
             xq[:], xv[:], xt[:] = q, qd, tau
             oq, ov = ev()
             return oq.copy(), ov.copy()
-        h = dt / m
-        for _ in range(m):
-            q, qd = self._stepper.step(q, qd, tau, h)
-        return q, qd
+        return self._stepper.advance(q, qd, tau, dt, m)
 
 
 def as_plant(plant: Any, substeps: int = 1) -> Plant:

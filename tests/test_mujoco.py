@@ -136,3 +136,20 @@ def test_cli_tune_on_the_mujoco_plant(tmp_path, capsys):
     assert (tmp_path / "gains.json").exists()
     assert main(["tune", "--plant", "mujoco", "-q", "--out", str(tmp_path)]) == 2
     assert "needs --robot FILE.urdf" in capsys.readouterr().err
+
+
+def test_stick_slip_against_mujoco_frictionloss():
+    # joint 1 pushed below its friction, joint 2 falling against it: MuJoCo's (soft)
+    # frictionloss and implicit damping against trajdyn's exact stick-slip and sub-stepped RK4
+    path = str(DATA / "stiff_damping_arm.urdf")
+    mj = MujocoPlant.from_urdf(path, timestep=5e-5)
+    from controllers.plant import RobotPlant
+
+    ours = RobotPlant(mj.robot)
+    q0, tau = np.array([0.3, 0.0, 0.0]), np.array([0.3, 0.0, 0.0])  # friction 0.5 N m
+    qa, va, qb, vb = q0, np.zeros(3), q0, np.zeros(3)
+    for _ in range(500):
+        qa, va = mj.step(qa, va, tau, 1e-3)
+        qb, vb = ours.step(qb, vb, tau, 1e-3)
+    assert qb[0] == 0.3 and abs(qa[0] - 0.3) < 1e-2  # MuJoCo's soft constraint creeps
+    assert qb[1] > 0.2 and abs(qa[1] - qb[1]) < 1e-5

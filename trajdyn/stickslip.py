@@ -136,6 +136,29 @@ def _rk4_fn(robot: Robot) -> ca.Function:
     return ca.Function("stickslip_rk4", [q, qd, tau, w, s, g, h], [q1, v, f1])
 
 
+@functools.lru_cache(maxsize=256)
+def _fused_fn(robot: Robot, m: int) -> ca.Function:
+    """``(q, qd, tau, w, s, g, h) -> (q_m, qd_m, event)``: ``m`` RK4 steps of ``h`` s in
+    one phase; ``event`` > 0 if at the end of any of them a slipping joint's velocity
+    has reversed or a stuck joint's holding torque is outside its bounds."""
+    n = robot.n
+    step = _rk4_fn(robot)
+    fr = Bounds.of(robot)
+    q, qd, tau, w, s = (ca.MX.sym(x, n) for x in ("q", "qd", "tau", "w", "s"))
+    g, h = ca.MX.sym("g", 3), ca.MX.sym("h")
+    hi, lo, dry = ca.DM(fr.hi), ca.DM(fr.lo), ca.DM(fr.dry.astype(float))
+    slip = dry * (1 - w)
+    big = 1e30
+    event = ca.MX(-big)
+    x, v = q, qd
+    for _ in range(m):
+        x, v, f = step(x, v, tau, w, s, g, h)
+        e_slip = slip * (-s * v) - (1 - slip) * big
+        e_hold = w * ca.fmax(f - hi, lo - f) - (1 - w) * big
+        event = ca.fmax(event, ca.fmax(ca.mmax(e_slip), ca.mmax(e_hold)))
+    return ca.Function("stickslip_fused", [q, qd, tau, w, s, g, h], [x, v, event])
+
+
 class _Buffer:
     """Single-state evaluation of a CasADi function into preallocated arrays."""
 
@@ -431,6 +454,8 @@ class Stepper:
         self.g = np.array(gravity, dtype=float)
         self._terms = _Terms(robot, gravity)
         self._rk4 = _Buffer(_rk4_fn(robot))
+        self._robot = robot
+        self._fused: dict = {}
         self.mode = None
 
     def reset(self) -> None:
@@ -456,6 +481,24 @@ class Stepper:
             return np.where(self.fr.dry, np.sign(qd), 1.0)
         self._terms(q, qd, tau)
         return modes(self._terms.M, self._terms.b, qd, self.fr, guess)[0]
+
+    def advance(self, q, qd, tau, dt: float, m: int):
+        """``m`` steps of ``dt / m`` s: one fused CasADi call when no event occurs in
+        them (the usual case), else step by step with the events located."""
+        mode = self._modes(q, qd, tau, self.mode)
+        key = m
+        if key not in self._fused:
+            self._fused[key] = _Buffer(_fused_fn(self._robot, m))
+        w = (mode == STUCK).astype(float)
+        s = np.where(mode < 0, -1.0, 1.0)
+        q1, qd1, event = self._fused[key](q, qd, tau, w, s, self.g, dt / m)
+        if event[0] <= 0:
+            self.mode = mode
+            return q1.copy(), qd1.copy()
+        h = dt / m
+        for _ in range(m):
+            q, qd = self.step(q, qd, tau, h)
+        return q, qd
 
     def step(self, q, qd, tau, h: float, max_events: int = 16):
         """One step of ``h`` s from ``(q, qd)`` (n,) under ``tau`` (n,); returns ``(q, qd)``."""
