@@ -212,3 +212,21 @@ def test_random_robots_energy_and_friction_law(seed, n, dry, data):
 def test_puma_holding_torques_within_bounds():
     robot = puma560()
     _fd_check(robot, np.array([10.0, 20.0, -3.0, 0.5, -0.2, 1.0]), 0.3, np.zeros(6), np.zeros(6))
+
+
+def test_a_torque_exactly_at_the_friction_level_holds_without_crawling():
+    # slope 0: nothing but the push and friction along the joint
+    robot = block(m=1.0, slope=0.0, Tc=(2.0, -1.0))
+    for push in (2.0, -1.0):
+        _, q, qd = td.fdyn(robot, 1.0, [0.0], [0.0], torque=[push], max_evaluations=5000)
+        assert np.all(q == 0.0) and np.all(qd == 0.0)
+    _, q, _ = td.fdyn(robot, 1.0, [0.0], [0.0], torque=[2.5], t_eval=[1.0])
+    assert q[-1, 0] == pytest.approx(0.5 * 0.5, rel=1e-9)  # (2.5 - 2) / m t^2 / 2
+    # the plant too: a push at the bound, stepped at 1 ms, stays put
+    from controllers.plant import RobotPlant
+
+    plant = RobotPlant(robot)
+    x, v = np.zeros(1), np.zeros(1)
+    for _ in range(100):
+        x, v = plant.step(x, v, np.array([2.0]), 1e-3)
+    assert x[0] == 0.0 and v[0] == 0.0

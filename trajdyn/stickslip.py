@@ -154,7 +154,7 @@ def _fused_fn(robot: Robot, m: int) -> ca.Function:
     for _ in range(m):
         x, v, f = step(x, v, tau, w, s, g, h)
         e_slip = slip * (-s * v) - (1 - slip) * big
-        e_hold = w * ca.fmax(f - hi, lo - f) - (1 - w) * big
+        e_hold = w * (ca.fmax(f - hi, lo - f) - fr.tol) - (1 - w) * big
         event = ca.fmax(event, ca.fmax(ca.mmax(e_slip), ca.mmax(e_hold)))
     return ca.Function("stickslip_fused", [q, qd, tau, w, s, g, h], [x, v, event])
 
@@ -197,17 +197,21 @@ class _Terms:
 @dataclass(frozen=True)
 class Bounds:
     """Joint-side dry friction: ``hi = |G| Tc+ >= 0``, ``lo = |G| Tc- <= 0`` (n,);
-    ``dry`` (n,) bool: the joints that have any (the others never stick)."""
+    ``dry`` (n,) bool: the joints that have any (the others never stick); ``tol``
+    (N m): a holding torque breaks away only beyond its bound by more than this
+    (1e-9 of the largest bound), so that a torque exactly at the bound holds."""
 
     hi: np.ndarray
     lo: np.ndarray
     dry: np.ndarray
+    tol: float
 
     @classmethod
     def of(cls, robot: Robot) -> Bounds:
         ch = chain(robot)
         hi, lo = ch.Tc[:, 0].copy(), ch.Tc[:, 1].copy()
-        return cls(hi=hi, lo=lo, dry=(hi > 0) | (lo < 0))
+        tol = 1e-9 * (1.0 + max(float(hi.max()), float(-lo.min())))
+        return cls(hi=hi, lo=lo, dry=(hi > 0) | (lo < 0), tol=tol)
 
     def coulomb(self, s: np.ndarray) -> np.ndarray:
         """The slipping law's dry part for directions ``s`` in {-1, 0, 1} (n,)."""
@@ -281,7 +285,7 @@ def modes(
         mode = np.where(at_rest, guess, mode)
     else:
         mode = np.where(at_rest, 0.0, mode)
-    tol = 1e-10 * (1.0 + np.abs(b).max() + fr.hi.max() - fr.lo.min())
+    tol = max(fr.tol, 1e-10 * (1.0 + np.abs(b).max()))
     idx = np.flatnonzero(at_rest)
     for _ in range(4 * len(idx) + 2):
         qdd, f, v = _violation(M, b, mode, at_rest, fr, tol)
@@ -373,8 +377,8 @@ def integrate(
         for i in slipping:
             events.append(_event(lambda t, x, i=i, s=mode[i]: s * x[n + i]))
         for i in stuck:
-            events.append(_event(lambda t, x, i=i: fr.hi[i] - forces(t, x)[1][i]))
-            events.append(_event(lambda t, x, i=i: forces(t, x)[1][i] - fr.lo[i]))
+            events.append(_event(lambda t, x, i=i: fr.hi[i] + fr.tol - forces(t, x)[1][i]))
+            events.append(_event(lambda t, x, i=i: forces(t, x)[1][i] - fr.lo[i] + fr.tol))
         seg_eval = None
         if pending is not None:
             pending = pending[pending >= t0]
@@ -473,7 +477,7 @@ class Stepper:
         slip = (mode != STUCK) & fr.dry
         held = mode == STUCK
         g1 = np.where(slip, -mode * qd1, -np.inf)
-        g2 = np.where(held, np.maximum(f1 - fr.hi, fr.lo - f1), -np.inf)
+        g2 = np.where(held, np.maximum(f1 - fr.hi, fr.lo - f1) - fr.tol, -np.inf)
         return float(max(g1.max(), g2.max()))
 
     def _modes(self, q, qd, tau, guess):
@@ -525,8 +529,8 @@ class Stepper:
             qd = np.where(crossed, 0.0, qd)
             guess[crossed] = STUCK
             held = mode == STUCK
-            guess = np.where(held & (f1 > fr.hi), 1.0, guess)
-            guess = np.where(held & (f1 < fr.lo), -1.0, guess)
+            guess = np.where(held & (f1 > fr.hi + fr.tol), 1.0, guess)
+            guess = np.where(held & (f1 < fr.lo - fr.tol), -1.0, guess)
             rest -= hi
             if rest <= 1e-12 * h:
                 self.mode = self._modes(q, qd, tau, guess)
