@@ -217,8 +217,14 @@ class MujocoPlant(Plant):
         d.qvel[self.dadr] = qd
         d.qfrc_applied[:] = 0.0
         d.qfrc_applied[self.dadr] = tau
+        bad = int(self._mj.mjtWarning.mjWARN_BADQACC)
+        before = int(d.warning[bad].number)
         for _ in range(k):
             self._mj.mj_step(m, d)
+        if int(d.warning[bad].number) > before:
+            # MuJoCo resets the state after an unstable step: report it as diverged (NaN)
+            nan = np.full(len(self.qadr), np.nan)
+            return nan, nan.copy()
         return d.qpos[self.qadr].copy(), d.qvel[self.dadr].copy()
 
     def inverse(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
