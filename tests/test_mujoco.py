@@ -17,6 +17,7 @@ from controllers.mujoco import MujocoPlant, MujocoUnavailable  # noqa: E402
 
 DATA = Path(__file__).parent / "data"
 TESTBOT = str(DATA / "testbot.urdf")
+PANDA = str(DATA / "panda_like.urdf")  # trajdyn.models.panda()'s parameters as a URDF
 
 
 def _rigid(plant: MujocoPlant) -> MujocoPlant:
@@ -160,3 +161,27 @@ def test_an_unstable_mujoco_step_reads_as_diverged():
     plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
     q, qd = plant.step(np.zeros(4), np.zeros(4), np.full(4, 1e30), 1e-3)
     assert np.all(np.isnan(q)) and np.all(np.isnan(qd))
+
+
+def test_panda_urdf_in_mujoco_matches_trajdyns_dh_panda():
+    # two independent descriptions of one arm: MuJoCo's import of the URDF, trajdyn's DH model
+    plant = _rigid(MujocoPlant.from_urdf(PANDA, tool="panda_link8"))
+    panda = trajdyn.models.panda()
+    Q, QD, QDD = _states(panda, 20, seed=5)
+    worst = 0.0
+    for q, qd, qdd in zip(Q, QD, QDD, strict=True):
+        tau = trajdyn.rne(panda, q, qd, qdd)
+        worst = max(worst, np.abs(plant.inverse(q, qd, qdd) - tau).max() / np.abs(tau).max())
+    assert worst < 1e-12, worst
+
+
+def test_joint_qp_closed_loop_on_the_mujoco_panda():
+    from controllers import JointQP
+
+    plant = MujocoPlant.from_urdf(PANDA, tool="panda_link8")
+    panda = trajdyn.models.panda()
+    q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    traj = testing.quintic(panda, q0, q0 + 0.3, 0.5, hold=0.2)
+    res = simulate(plant, JointQP(panda, 400.0, 40.0, 1e-3), traj, 1e-3)
+    assert not res.stats["diverged"] and res.stats["fallbacks"] == 0
+    assert res.stats["max_error_all"] < 2e-3 and np.abs(res.error[-1]).max() < 1e-4
