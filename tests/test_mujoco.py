@@ -11,6 +11,7 @@ import pytest
 
 import trajdyn
 from controllers import ComputedTorque, simulate, testing
+from trajdyn import models
 
 mujoco = pytest.importorskip("mujoco", reason='the mujoco extra: pip install ".[mujoco]"')
 from controllers.mujoco import MujocoPlant, MujocoUnavailable  # noqa: E402
@@ -166,7 +167,7 @@ def test_an_unstable_mujoco_step_reads_as_diverged():
 def test_panda_urdf_in_mujoco_matches_trajdyns_dh_panda():
     # two independent descriptions of one arm: MuJoCo's import of the URDF, trajdyn's DH model
     plant = _rigid(MujocoPlant.from_urdf(PANDA, tool="panda_link8"))
-    panda = trajdyn.models.panda()
+    panda = models.panda()
     Q, QD, QDD = _states(panda, 20, seed=5)
     worst = 0.0
     for q, qd, qdd in zip(Q, QD, QDD, strict=True):
@@ -179,9 +180,9 @@ def test_joint_qp_closed_loop_on_the_mujoco_panda():
     from controllers import JointQP
 
     plant = MujocoPlant.from_urdf(PANDA, tool="panda_link8")
-    panda = trajdyn.models.panda()
+    panda = models.panda()
     q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
     traj = testing.quintic(panda, q0, q0 + 0.3, 0.5, hold=0.2)
     res = simulate(plant, JointQP(panda, 400.0, 40.0, 1e-3), traj, 1e-3)
     assert not res.stats["diverged"] and res.stats["fallbacks"] == 0
-    assert res.stats["max_error_all"] < 2e-3 and np.abs(res.error[-1]).max() < 1e-4
+    assert res.stats["max_error_all"] < 1e-3 and np.abs(res.error[-1]).max() < 1e-4

@@ -15,6 +15,7 @@ from random_robots import random_robot
 import trajdyn
 from controllers import ComputedTorque, PDGravity, _model, simulate, testing
 from controllers.plant import RobotPlant, as_plant, stiff_substeps
+from trajdyn import models
 
 EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "8"))
 DATA = Path(__file__).parent / "data"
@@ -124,7 +125,7 @@ def test_stiff_urdf_closed_loop_converges_as_dt_shrinks(scale):
 
 
 def test_as_plant_checks():
-    robot = trajdyn.models.planar2r()
+    robot = models.planar2r()
     assert isinstance(as_plant(robot), RobotPlant)
     with pytest.raises(ValueError, match=r"plant: expected a trajdyn\.Robot"):
         as_plant("robot")
