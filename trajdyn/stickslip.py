@@ -31,9 +31,10 @@ joint's holding torque reaching a bound. There the set is solved again.
 Chosen over Karnopp's velocity band because nothing depends on a band width
 (no drift of "stuck" joints inside the band, no chatter when a step crosses
 the band), stuck joints are held exactly, and the result converges to the
-exact stick-slip solution with the integrator's tolerance. ``step`` is the
+exact stick-slip solution with the integrator's tolerance. ``Stepper`` is the
 same scheme with fixed RK4 steps, zero-order-hold torque and the events
-located by bisection inside the step, for the control loop's plant.
+located by bisection inside the step, for the control loop's plant
+(``controllers.plant.RobotPlant``).
 
 Sign convention as ``trajdyn.friction``: the torque the drive must add, so the
 power dissipated by friction is ``sum(F qd) >= 0``.
@@ -275,8 +276,9 @@ def modes(
     released at a bound event). Moving joints slip in the direction of their
     velocity; each joint at rest is stuck if its holding torque (given the
     other joints' accelerations) is within ``[lo, hi]``, else it slips the way
-    the excess pushes it. Ties within round-off (``1e-10`` of the torque
-    scale) keep the guess.
+    the excess pushes it. A holding torque beyond its bound by less than
+    ``Bounds.tol`` (1e-9 of the largest bound, or 1e-10 of ``|b|``) still holds,
+    and such near-ties keep the guess.
     """
     n = b.shape[0]
     at_rest = fr.dry & (qd == 0)
