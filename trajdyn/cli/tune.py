@@ -187,6 +187,8 @@ def run(args: Any) -> int:
         v = getattr(args, name)
         if not (math.isfinite(v) and v >= 0) or (name != "payload" and v >= 1):
             raise c.UserError(f"--{name}: out of range: {v}")
+    if args.plant == "mujoco" and not args.trajectory:
+        _urdf_spec(args.robot)  # before planning
     out = c.out_dir(args.out)
     variants_n = 18 if args.combine else None
     with c.progress(2, "trajdyn tune", args.quiet) as bar:
@@ -301,14 +303,18 @@ def run(args: Any) -> int:
     return 0
 
 
-def _mujoco_variants(args: Any, robot: Any) -> dict:
-    """MuJoCo plants of the --robot URDF: nominal, payload (at the last body's origin),
-    masses and friction, as the trajdyn variants (no --combine)."""
-    spec = args.robot or ""
-    if not spec.lower().endswith(".urdf"):
+def _urdf_spec(spec: str | None) -> str:
+    if not (spec or "").lower().endswith(".urdf"):
         raise c.UserError(
             f"--plant mujoco: needs --robot FILE.urdf (MuJoCo imports it), got {spec!r}"
         )
+    return str(spec)
+
+
+def _mujoco_variants(args: Any, robot: Any) -> dict:
+    """MuJoCo plants of the --robot URDF: nominal, payload (at the last body's origin),
+    masses and friction, as the trajdyn variants (no --combine)."""
+    spec = _urdf_spec(args.robot)
     if args.combine:
         raise c.UserError("--plant mujoco: --combine is for trajdyn's plants only")
     from controllers import mujoco
