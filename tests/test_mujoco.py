@@ -157,8 +157,9 @@ def test_stick_slip_against_mujoco_frictionloss():
     assert qb[1] > 0.2 and abs(qa[1] - qb[1]) < 1e-5
 
 
-def test_an_unstable_mujoco_step_reads_as_diverged():
+def test_an_unstable_mujoco_step_reads_as_diverged(tmp_path, monkeypatch):
     # MuJoCo resets its state after a bad acceleration; the plant must not hide that
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to ./MUJOCO_LOG.TXT
     plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
     q, qd = plant.step(np.zeros(4), np.zeros(4), np.full(4, 1e30), 1e-3)
     assert np.all(np.isnan(q)) and np.all(np.isnan(qd))
