@@ -105,6 +105,13 @@ def add_parser(sub: Any) -> None:
         "--combine", action="store_true", help="every combination of the variations (18 plants)"
     )
     t.add_argument(
+        "--plant",
+        choices=("trajdyn", "mujoco"),
+        default="trajdyn",
+        help="the simulated arm: trajdyn's model, or MuJoCo's import of the same URDF "
+        '(--robot FILE.urdf; needs pip install ".[mujoco]"); default %(default)s',
+    )
+    t.add_argument(
         "--hold",
         type=float,
         default=0.2,
@@ -159,6 +166,8 @@ def _reference(args: Any, bar: Any) -> tuple[Any, Any, np.ndarray, str]:
             fixed = dict(meta.get("fixed_joints") or {})
         robot = c.load_robot(spec, fixed=fixed)
         args.robot_spec = spec
+        args.robot = spec  # the arm the plant is built from (--plant mujoco)
+        args.fixed_resolved = fixed
         if robot.n != traj.n:
             raise c.UserError(
                 f"--trajectory {args.trajectory}: has {traj.n} joints, robot {robot.name} {robot.n}"
@@ -202,6 +211,8 @@ def run(args: Any) -> int:
             raise c.UserError(f"--{name}: out of range: {v}")
     if not (math.isfinite(args.max_error) and args.max_error > 0):
         raise c.UserError(f"--max-error: expected a positive bound, got {args.max_error}")
+    if args.plant == "mujoco" and not args.trajectory:
+        _urdf_spec(args.robot)  # before planning
     out = c.out_dir(args.out)
     variants_n = 18 if args.combine else None
     with c.progress(2, "trajdyn tune", args.quiet) as bar:
@@ -215,13 +226,16 @@ def run(args: Any) -> int:
         except ValueError as exc:
             raise c.UserError(f"specification: {exc}") from None
         payload, payload_why = _payload(args, robot, tune)
-        variants = tune.plant_variations(
-            robot,
-            payload=payload,
-            mass=args.mass,
-            friction=args.friction,
-            combine=args.combine,
-        )
+        if args.plant == "mujoco":
+            variants = _mujoco_variants(args, robot, payload)
+        else:
+            variants = tune.plant_variations(
+                robot,
+                payload=payload,
+                mass=args.mass,
+                friction=args.friction,
+                combine=args.combine,
+            )
         variants_n = len(variants)
         cands = [tune.gains(n, wn=g0.wn * k, zeta=g0.zeta, report=False) for k in scales]
         bar.reset(total=1 + len(cands) * variants_n + 1)
@@ -347,6 +361,40 @@ def _head(robot: Any, source: str, args: Any, spec: dict, payload: float, why: s
     print("spec: " + ", ".join(f"{k} {v:g}" for k, v in spec.items()))
     print(f"payload variant {payload:.3g} kg ({why}; --payload to change)")
     print("\nclosed-loop runs (errors in rad, util = peak |torque| / limit):")
+
+
+def _urdf_spec(spec: str | None) -> str:
+    if not (spec or "").lower().endswith(".urdf"):
+        raise c.UserError(
+            f"--plant mujoco: needs --robot FILE.urdf (MuJoCo imports it), got {spec!r}"
+        )
+    return str(spec)
+
+
+def _mujoco_variants(args: Any, robot: Any, payload: float) -> dict:
+    """MuJoCo plants of the --robot URDF: nominal, payload (at the last body's origin),
+    masses and friction, as the trajdyn variants (no --combine)."""
+    spec = _urdf_spec(args.robot)
+    if args.combine:
+        raise c.UserError("--plant mujoco: --combine is for trajdyn's plants only")
+    from controllers import mujoco
+
+    try:
+        fixed = getattr(args, "fixed_resolved", None)
+        if fixed is None:
+            fixed = c.parse_fix_joints(args.fix_joint)
+        locks = {k: 0.0 if v is None else v for k, v in (fixed or {}).items()}  # None: neutral
+        plant = mujoco.MujocoPlant.from_urdf(spec, fixed_joints=locks or None)
+    except mujoco.MujocoUnavailable as exc:
+        raise c.UserError(f"--plant mujoco: {exc}") from None
+    except ValueError as exc:
+        raise c.UserError(f"--plant mujoco: {exc}") from None
+    if plant.robot.joint_names != robot.joint_names:
+        raise c.UserError(
+            f"--plant mujoco: MuJoCo's joints {plant.robot.joint_names} are not the plan's "
+            f"{robot.joint_names}"
+        )
+    return mujoco.variations(plant, payload=payload, mass=args.mass, friction=args.friction)
 
 
 def _finite(x: Any) -> Any:
