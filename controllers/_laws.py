@@ -22,9 +22,40 @@ from trajdyn.robot import Robot
 BIG = 1e20  # "no limit": large, yet every bound built from it stays below OSQP's 1e30
 
 
-def _split(n: int) -> tuple[ca.SX, tuple[ca.SX, ...]]:
-    x = ca.SX.sym("x", 5 * n)
-    return x, tuple(x[i * n : (i + 1) * n] for i in range(5))
+def _split(n: int, m: int = 0) -> tuple[ca.SX, tuple[ca.SX, ...]]:
+    """``x = [q, qd, q_ref, qd_ref, qdd_ref, z]``: five (n,) blocks and the integral state (m,)."""
+    x = ca.SX.sym("x", 5 * n + m)
+    return x, (*(x[i * n : (i + 1) * n] for i in range(5)), x[5 * n :])
+
+
+def _size(integ: dict | None) -> int:
+    return 0 if integ is None else int(np.asarray(integ["Ki"]).size)
+
+
+def _saturation(value: ca.SX, lo: ca.SX, hi: ca.SX) -> ca.SX:
+    """+1 where ``value`` is at or above ``hi``, -1 at or below ``lo``, else 0 (per row)."""
+    return (value >= hi) - (value <= lo)
+
+
+def _windup_update(z: ca.SX, e: ca.SX, dt: float, s_rows: ca.SX, A: ca.SX | None, s_own: ca.SX):
+    """Conditional integration: ``(z + dt e * allow, allow)`` per integrator.
+
+    Integrator j's increment ``dt e_j`` moves the saturated rows by
+    ``A[:, j] Ki_j dt e_j`` (``A``: how the integral enters those rows, e.g. the
+    inertia for a computed-torque law; ``Ki`` > 0 so only its sign matters). It
+    is frozen when that moves any row flagged ``s_rows`` (+1 at its upper limit,
+    -1 at its lower) further out, or its own flag ``s_own`` (a row acted on by
+    integrator j alone, e.g. the PD torque or a QP acceleration bound). Every
+    increment left then moves no saturated row outwards, so neither does their
+    sum: the integral never grows in a saturated direction.
+    """
+    m = z.shape[0]
+    push = (s_own * e) > 0
+    if A is not None:
+        for j in range(m):
+            push[j] = ca.logic_or(push[j], ca.mmax((s_rows * A[:, j]) * e[j]) > 0)
+    allow = 1 - push
+    return z + dt * (allow * e), allow
 
 
 def _c(v: np.ndarray) -> ca.DM:
@@ -61,24 +92,48 @@ def _fn(name: str, x: ca.SX, outs: list) -> ca.Function:
     return ca.Function(name, [x], [ca.cse(ca.densify(o)) for o in outs])
 
 
-def pd_law(robot: Robot, Kp, Kd, tau_max, saturate: bool) -> ca.Function:
-    """``x -> tau = Kp e + Kd ed + G(q)``."""
+def pd_law(robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = None) -> ca.Function:
+    """``x -> tau = Kp e + Kd ed + Ki z + G(q)``; with ``integ`` also ``(z_next, allow)``.
+
+    ``integ``: ``{"Ki": (n,), "dt": s}``; the integral ``z`` of ``e`` is the last
+    block of ``x`` and enters joint j's torque alone, so joint j integrates
+    unless its unsaturated torque is at the limit ``tau_max`` in the direction
+    ``e_j`` pushes (``_windup_update``).
+    """
     n = robot.n
-    x, (q, qd, qr, qdr, _) = _split(n)
+    x, (q, qd, qr, qdr, _, z) = _split(n, _size(integ))
     G = symbolic.gravload(robot)(q, ca.DM(np.asarray(robot.gravity)))
-    tau = _c(Kp) * (qr - q) + _c(Kd) * (qdr - qd) + G
-    return _fn("pd_law", x, [_sat(tau, tau_max) if saturate else tau])
+    e = qr - q
+    tau = _c(Kp) * e + _c(Kd) * (qdr - qd) + G
+    if integ is None:
+        return _fn("pd_law", x, [_sat(tau, tau_max) if saturate else tau])
+    tau = tau + _c(integ["Ki"]) * z
+    lim = _c(np.minimum(tau_max, BIG))
+    s = _saturation(tau, -lim, lim)
+    z_next, allow = _windup_update(z, e, integ["dt"], s, None, s)
+    return _fn("pid_law", x, [_sat(tau, tau_max) if saturate else tau, z_next, allow])
 
 
-def ct_law(robot: Robot, Kp, Kd, mode: str, tau_max, saturate: bool) -> ca.Function:
-    """``x -> tau = M (qdd_ref + Kd ed + Kp e) + h + F``."""
+def ct_law(
+    robot: Robot, Kp, Kd, mode: str, tau_max, saturate: bool, integ: dict | None = None
+) -> ca.Function:
+    """``x -> tau = M (qdd_ref + Kd ed + Kp e + Ki z) + h + F``; with ``integ`` also
+    ``(z_next, allow)``: the integral enters every torque through M, so joint j
+    integrates unless ``M[:, j] e_j`` pushes a torque at its limit further out."""
     n = robot.n
-    x, (q, qd, qr, qdr, qddr) = _split(n)
+    x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
     M, h = _dyn(robot, q, qd)
     e = qr - q
     v = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e
+    if integ is not None:
+        v = v + _c(integ["Ki"]) * z
     tau = ca.mtimes(M, v) + h + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
-    return _fn("ct_law", x, [_sat(tau, tau_max) if saturate else tau])
+    out = [_sat(tau, tau_max) if saturate else tau]
+    if integ is not None:
+        lim = _c(np.minimum(tau_max, BIG))
+        s = _saturation(tau, -lim, lim)
+        out.extend(_windup_update(z, e, integ["dt"], s, M, ca.DM.zeros(n)))
+    return _fn("pid_ct_law" if integ else "ct_law", x, out)
 
 
 def _bounds(q: ca.SX, qd: ca.SX, h: ca.SX, lim: dict) -> tuple[ca.SX, ca.SX]:
@@ -105,16 +160,66 @@ def _ax(M: ca.SX, n: int) -> ca.SX:
     return ca.vertcat(*[ca.vertcat(M[:, j], ca.DM.ones(1)) for j in range(n)])
 
 
-def joint_qp_law(robot: Robot, Kp, Kd, mode: str, lim: dict, reg: float) -> ca.Function:
-    """``x -> (Ax, c, l, u, M, h, qdd_des)`` of ``JointQP``'s QP (P = (1 + reg) I is constant)."""
+def joint_qp_law(
+    robot: Robot, Kp, Kd, mode: str, lim: dict, reg: float, integ: dict | None = None
+) -> ca.Function:
+    """``x -> (Ax, c, l, u, M, h, qdd_des)`` of ``JointQP``'s QP (P = (1 + reg) I is constant);
+    with ``integ``, ``qdd_des`` has ``+ Ki z`` and ``e`` is appended (for ``qp_windup_law``)."""
     n = robot.n
-    x, (q, qd, qr, qdr, qddr) = _split(n)
+    x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
     M, h0 = _dyn(robot, q, qd)
     e = qr - q
     h = h0 + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
     qdd_des = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e
+    if integ is not None:
+        qdd_des = qdd_des + _c(integ["Ki"]) * z
     lo, hi = _bounds(q, qd, h, lim)
-    return _fn("joint_qp_law", x, [_ax(M, n), -qdd_des, lo, hi, M, h, qdd_des])
+    out = [_ax(M, n), -qdd_des, lo, hi, M, h, qdd_des]
+    return _fn("joint_qp_law", x, out + [e] if integ is not None else out)
+
+
+def _near(value: ca.SX, lo: ca.SX, hi: ca.SX, tol: tuple[float, float]) -> ca.SX:
+    """``_saturation`` with the solver's tolerance: within ``abs + rel |bound|`` counts."""
+    a, r = tol
+    return _saturation(value, lo + a + r * ca.fabs(lo), hi - a - r * ca.fabs(hi))
+
+
+def joint_qp_windup_law(n: int, dt: float, tol: tuple[float, float]) -> ca.Function:
+    """``(z, e, qdd, M, l, u) -> (z_next, allow)``: ``JointQP``'s conditional integration.
+
+    ``qdd``: the acceleration applied (the QP's solution or the fallback's);
+    ``M`` (n, n), ``l``, ``u`` (2n,): the period's QP data. The integral moves
+    ``qdd_des`` by ``Ki dz`` and, P being a multiple of I, the unconstrained
+    optimum with it: joint j integrates unless ``M[:, j] e_j`` pushes a torque
+    row at its bound further out or ``e_j`` pushes its own acceleration bound.
+    A row counts as bound within ``tol`` = (abs, rel) of the bound (OSQP meets
+    them to its tolerance only).
+    """
+    z, e, qdd = ca.SX.sym("z", n), ca.SX.sym("e", n), ca.SX.sym("qdd", n)
+    M, l, u = ca.SX.sym("M", n, n), ca.SX.sym("l", 2 * n), ca.SX.sym("u", 2 * n)
+    s_tau = _near(ca.mtimes(M, qdd), l[:n], u[:n], tol)
+    s_box = _near(qdd, l[n:], u[n:], tol)
+    z_next, allow = _windup_update(z, e, dt, s_tau, M, s_box)
+    return ca.Function("joint_qp_windup", [z, e, qdd, M, l, u], [z_next, allow])
+
+
+def task_qp_windup_law(n: int, m: int, dt: float, tol: tuple[float, float]) -> ca.Function:
+    """``(z, err, qdd, M, l, u) -> (z_next, allow)``: ``TaskQP``'s conditional integration.
+
+    ``z`` (m,) stacks the posture integral (n,) and the task integral (6,);
+    ``err`` (m,) the matching errors. In ``TaskQP`` every integral moves the
+    solution through the QP's full Hessian ``J^T W J + w I``, which couples each
+    task axis to every joint: no per-axis sign test says which way a bound row
+    moves without the active set's sensitivity, so here every integrator
+    stops while any row (torque or acceleration bound) is at its bound; that
+    never pushes a bound further.
+    """
+    z, err, qdd = ca.SX.sym("z", m), ca.SX.sym("err", m), ca.SX.sym("qdd", n)
+    M, l, u = ca.SX.sym("M", n, n), ca.SX.sym("l", 2 * n), ca.SX.sym("u", 2 * n)
+    s = ca.vertcat(_near(ca.mtimes(M, qdd), l[:n], u[:n], tol), _near(qdd, l[n:], u[n:], tol))
+    busy = ca.mmax(ca.fabs(s)) > 0
+    allow = (1 - busy) * ca.DM.ones(m)
+    return ca.Function("task_qp_windup", [z, err, qdd, M, l, u], [z + dt * allow * err, allow])
 
 
 def _rotvec(R: ca.SX) -> ca.SX:
@@ -135,10 +240,17 @@ def task_qp_law(
     Kd_task,
     weight,
     w_posture: float,
+    integ: dict | None = None,
 ) -> ca.Function:
-    """``x -> (Px, c, Ax, l, u, M, h, qdd_post)`` of ``TaskQP``'s QP (Px: upper triangle, CSC)."""
+    """``x -> (Px, c, Ax, l, u, M, h, qdd_post)`` of ``TaskQP``'s QP (Px: upper triangle, CSC).
+
+    With ``integ`` (``Ki``: (n + 6,), posture then task axes) the last block of
+    ``x`` is ``z = [z_posture (n), z_task (6)]``: ``qdd_post`` gains
+    ``Ki[:n] z_posture``, ``xdd_des`` gains ``Ki[n:] z_task``, and the errors
+    ``[e; err_task]`` (n + 6,) are appended (for ``task_qp_windup_law``).
+    """
     n = robot.n
-    x, (q, qd, qr, qdr, qddr) = _split(n)
+    x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
     M, h0 = _dyn(robot, q, qd)
     e = qr - q
     h = h0 + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
@@ -150,9 +262,14 @@ def task_qp_law(
     ar = ca.mtimes(Jr, qddr) + ca.jtimes(vr, qr, qdr)
     err = ca.vertcat(pr - p, _rotvec(ca.mtimes(Rr, R.T)))
     xdd_des = ar + _c(Kd_task) * (vr - ca.mtimes(J, qd)) + _c(Kp_task) * err
+    if integ is not None:
+        Ki = np.asarray(integ["Ki"], dtype=float)
+        qdd_post = qdd_post + _c(Ki[:n]) * z[:n]
+        xdd_des = xdd_des + _c(Ki[n:]) * z[n:]
     WJ = ca.mtimes(ca.diag(_c(weight)), J)
     P = ca.mtimes(J.T, WJ) + (w_posture + reg) * ca.DM.eye(n)
     c = -(ca.mtimes(WJ.T, xdd_des - jdqd) + w_posture * qdd_post)
     Px = ca.vertcat(*[P[: j + 1, j] for j in range(n)])
     lo, hi = _bounds(q, qd, h, lim)
-    return _fn("task_qp_law", x, [Px, c, _ax(M, n), lo, hi, M, h, qdd_post])
+    out = [Px, c, _ax(M, n), lo, hi, M, h, qdd_post]
+    return _fn("task_qp_law", x, out + [ca.vertcat(e, err)] if integ is not None else out)

@@ -10,6 +10,24 @@ Each call records where its time went: ``last_dyn_ns`` (the one compiled
 evaluation of the model and the control law, including the QP's data) and
 ``last_qp_ns`` (OSQP update, solve and the torque from its solution; 0 for the
 non-QP controllers).
+
+Integral action (``Ki`` > 0 on any joint, or task axis for ``TaskQP``): the
+controller keeps ``integral`` (the integral of the position error, rad s,
+forward Euler over the control period ``dt``), adds ``Ki * integral`` to its
+law and updates it after each command by conditional integration
+(``controllers._laws``): an integrator stops for the period in which its
+increment would push a saturated torque or a bound QP limit further out.
+``integral_active`` says which integrated in the last period; ``reset()``
+zeroes the integral.
+
+Why conditional integration and not back-calculation: back-calculation feeds
+``(tau_applied - tau_cmd) / Tt`` back into the integrator, which needs a
+tracking time constant ``Tt`` per joint (one more gain to tune) and a scalar
+"unsaturated minus saturated" per joint, which a QP that trades all joints'
+accelerations against coupled torque rows does not have. Conditional
+integration needs only the sign of each increment's effect on each bound row
+(exact for the linear laws here), adds no gain, and gives the guarantee
+directly: the integral never moves in a saturated direction.
 """
 
 from __future__ import annotations
@@ -77,6 +95,9 @@ class Controller:
     Kp: np.ndarray
     Kd: np.ndarray
     tau_max: np.ndarray
+    Ki: np.ndarray
+    integral: np.ndarray
+    integral_active: np.ndarray
 
     def __init__(self, robot: Robot, Kp: Any, Kd: Any, tau_max: Any = None) -> None:
         self.robot = check_robot(robot)
@@ -90,11 +111,25 @@ class Controller:
         self.last_qp_ns = 0
         self.fallbacks = 0
         self.last_status = "ok"
+        self._set_integral(None, 0, None)
+
+    def _set_integral(self, Ki: Any, m: int, dt: Any) -> None:
+        """``Ki`` (m,) non-negative (None: no integral action), state zeroed."""
+        self.Ki = np.zeros(m) if Ki is None else per_joint(Ki, m, "Ki", positive=False)
+        if np.any(self.Ki < 0):
+            raise ValueError(f"Ki: expected non-negative gains, got {self.Ki.tolist()}")
+        self.has_integral = bool(np.any(self.Ki > 0))
+        if self.has_integral and dt is None:
+            raise ValueError("dt: the control period (s) is needed with integral action (Ki)")
+        self.integral = np.zeros(m if self.has_integral else 0)
+        self.integral_active = np.ones(self.integral.size, bool)
 
     def reset(self) -> None:
-        """Forget the state kept between periods (counters, warm starts)."""
+        """Forget the state kept between periods (counters, warm starts, the integral)."""
         self.fallbacks = 0
         self.last_status = "ok"
+        self.integral[:] = 0.0
+        self.integral_active[:] = True
 
     def __call__(self, q: Any, qd: Any, q_ref: Any, qd_ref: Any, qdd_ref: Any) -> np.ndarray:
         """Torque command (n,) for the measured ``q``, ``qd`` and the reference at this time.

@@ -38,6 +38,14 @@ controller returns the saturated computed-torque command
 ``clip(M qdd_des + h, -tau_max, tau_max)``, counts it in ``fallbacks``,
 keeps the status in ``last_status`` and re-seeds the warm start; it never
 raises inside the loop.
+
+Integral action (``Ki``): the integral enters the QP's target (``qdd_des``,
+or for ``TaskQP`` the posture and task targets), and after the solve a second
+small compiled function (``_laws.joint_qp_windup_law`` / ``task_qp_windup_law``)
+reads the applied acceleration and the period's bounds from the same buffers
+(no copies) and advances the integral by conditional integration: nothing
+integrates in a direction that pushes a bound row (torque or acceleration
+bound, to OSQP's tolerance) further out, the fallback's command included.
 """
 
 from __future__ import annotations
@@ -50,11 +58,24 @@ import osqp
 import scipy.sparse as sp
 
 from controllers import _laws
-from controllers.base import clock, gain_vector, limit_vector, positive
+from controllers.base import clock, gain_vector, limit_vector, per_joint, positive
 from controllers.torque import _LawController, friction_mode
 from trajdyn.robot import Robot
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+
+
+def _bind(fn: Any, inputs: list[np.ndarray]) -> tuple[Any, list[np.ndarray], Any]:
+    """``fn``'s buffer call reading ``inputs`` in place (contiguous float arrays of the
+    right sizes, kept alive by the caller): (trigger, output arrays, the buffer)."""
+    buf, trigger = fn.buffer()
+    for i, a in enumerate(inputs):
+        assert a.flags.c_contiguous and a.size == fn.nnz_in(i)
+        buf.set_arg(i, memoryview(a.reshape(-1)))
+    outs = [np.zeros(fn.nnz_out(j)) for j in range(fn.n_out())]
+    for j, r in enumerate(outs):
+        buf.set_res(j, memoryview(r))
+    return trigger, outs, buf
 
 
 def _settings(eps_abs: float, eps_rel: float, max_iter: int) -> dict:
@@ -107,6 +128,7 @@ class _QPController(_LawController):
         eps_rel: float = 1e-6,
         max_iter: int = 400,
         jit: bool = False,
+        Ki: Any = None,
     ) -> None:
         super().__init__(robot, Kp, Kd, tau_max)
         n = self.n
@@ -142,6 +164,22 @@ class _QPController(_LawController):
         self._neg_tau_max = -self.tau_max
         self.last_qdd = np.zeros(n)
         self.qp_solves = 0
+        self._ki_arg = Ki
+        # a bound row within this of its bound counts as binding (OSQP's tolerance, x10)
+        self._bound_tol = (10 * self._settings["eps_abs"], 10 * self._settings["eps_rel"])
+
+    def _set_windup(self, fn: Any, err: np.ndarray, M: np.ndarray, l, u) -> None:
+        """Bind the integral's update ``fn(z, err, qdd, M, l, u)`` to the law's outputs."""
+        self._w_qdd = np.zeros(self.n)
+        self._w_trigger, self._w_out, self._w_buf = _bind(
+            fn, [self.integral, err, self._w_qdd, M, l, u]
+        )
+
+    def _windup(self) -> None:
+        np.copyto(self._w_qdd, self.last_qdd)
+        self._w_trigger()
+        np.copyto(self.integral, self._w_out[0])
+        np.greater(self._w_out[1], 0.5, out=self.integral_active)
 
     def _setup(self, P: sp.csc_matrix) -> None:
         n = self.n
@@ -237,16 +275,29 @@ class JointQP(_QPController):
     ``friction``: as for ``ComputedTorque``; ``eps_abs``, ``eps_rel``,
     ``max_iter``: OSQP settings; ``jit``: compile the per-period
     arithmetic (model, bounds, QP data) to machine code (``torque.jit_compile``).
+
+    ``Ki`` (1/s^3, scalar or (n,); default none): integral action,
+    ``qdd_des += Ki z`` with ``z`` the integral of ``e`` (error dynamics
+    ``e''' + Kd e'' + Kp e' + Ki e = 0`` while no limit binds). Joint j's
+    integral stops for a period in which ``M[:, j] e_j`` pushes a torque row at
+    its limit further out or ``e_j`` pushes its own acceleration bound
+    (``_laws.joint_qp_windup_law``).
     """
 
     def __init__(self, robot: Robot, Kp: Any, Kd: Any, dt: float, **kwargs: Any) -> None:
         super().__init__(robot, Kp, Kd, dt, **kwargs)
         n = self.n
+        self._set_integral(self._ki_arg, n, self.dt)
+        integ = {"Ki": self.Ki, "dt": self.dt} if self.has_integral else None
         self._set_law(
-            _laws.joint_qp_law(robot, self.Kp, self.Kd, self.friction, self._lim, self.reg),
+            _laws.joint_qp_law(robot, self.Kp, self.Kd, self.friction, self._lim, self.reg, integ),
             symmetric=(4,),  # M
             jit=self._jit,
         )
+        if self.has_integral:
+            o = self._out
+            fn = _laws.joint_qp_windup_law(n, self.dt, self._bound_tol)
+            self._set_windup(fn, o[7], o[4], o[2], o[3])
         P = sp.csc_matrix(
             (np.full(n, 1.0 + self.reg), np.arange(n), np.arange(n + 1)), shape=(n, n)
         )
@@ -254,9 +305,11 @@ class JointQP(_QPController):
 
     def compute(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
         t0 = clock()
-        Ax, c, l, u, M, h, qdd_des = self._eval(q, qd, q_ref, qd_ref, qdd_ref)
+        Ax, c, l, u, M, h, qdd_des = self._eval(q, qd, q_ref, qd_ref, qdd_ref)[:7]
         t1 = clock()
         tau = self._solve(None, c, Ax, l, u, M, h, qdd_des)
+        if self.has_integral:
+            self._windup()
         self.last_dyn_ns = t1 - t0
         self.last_qp_ns = clock() - t1
         return tau
@@ -278,6 +331,13 @@ class TaskQP(_QPController):
     scalar or (6,) (0 on a row drops that direction, e.g. orientation);
     ``w_posture``: weight of the posture task. Other arguments as ``JointQP``.
     Fallback: the saturated computed-torque command of the posture target.
+
+    Integral action: ``Ki_task`` (1/s^3, scalar or (6,)) on the task axes,
+    ``xdd_des += Ki_task z_task`` with ``z_task`` the integral of the pose
+    error, and ``Ki`` (n,) on the posture target as in ``JointQP`` (both
+    default none). Every integral stops while any QP row is at its bound
+    (``_laws.task_qp_windup_law`` says why not per axis). ``integral`` is
+    ``[z_posture (n), z_task (6)]``.
     """
 
     def __init__(
@@ -291,10 +351,17 @@ class TaskQP(_QPController):
         Kd_task: Any = 40.0,
         task_weight: Any = 1.0,
         w_posture: float = 1e-2,
+        Ki_task: Any = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(robot, Kp, Kd, dt, **kwargs)
         n = self.n
+        ki = np.zeros(n) if self._ki_arg is None else per_joint(self._ki_arg, n, "Ki", False)
+        kt = np.zeros(6) if Ki_task is None else per_joint(Ki_task, 6, "Ki_task", False)
+        if np.any(kt < 0):
+            raise ValueError(f"Ki_task: expected non-negative gains, got {kt.tolist()}")
+        self._set_integral(np.concatenate([ki, kt]), n + 6, self.dt)
+        self.Ki_task = kt
         self.Kp_task = gain_vector(Kp_task, 6, "Kp_task")
         self.Kd_task = gain_vector(Kd_task, 6, "Kd_task")
         w = np.broadcast_to(np.asarray(task_weight, dtype=float), (6,)).copy()
@@ -314,19 +381,26 @@ class TaskQP(_QPController):
                 self.Kd_task,
                 self.task_weight,
                 self.w_posture,
+                {"Ki": self.Ki, "dt": self.dt} if self.has_integral else None,
             ),
             symmetric=(5,),  # M
             jit=self._jit,
         )
+        if self.has_integral:
+            o = self._out
+            fn = _laws.task_qp_windup_law(n, n + 6, self.dt, self._bound_tol)
+            self._set_windup(fn, o[8], o[5], o[3], o[4])
         P, tri = upper_pattern(n)
         P.data[:] = np.where(tri % (n + 1) == 0, 1.0, 0.0)  # identity, full upper pattern
         self._setup(P)
 
     def compute(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
         t0 = clock()
-        Px, c, Ax, l, u, M, h, qdd_post = self._eval(q, qd, q_ref, qd_ref, qdd_ref)
+        Px, c, Ax, l, u, M, h, qdd_post = self._eval(q, qd, q_ref, qd_ref, qdd_ref)[:8]
         t1 = clock()
         tau = self._solve(Px, c, Ax, l, u, M, h, qdd_post)
+        if self.has_integral:
+            self._windup()
         self.last_dyn_ns = t1 - t0
         self.last_qp_ns = clock() - t1
         return tau

@@ -71,7 +71,8 @@ def simulate(
 
     ``trajectory``: anything with ``duration`` and ``sample(t) -> (q, qd, qdd, ...)``
     (a ``planners.Trajectory``); after its end the reference holds its final
-    state. ``dt``: control period (s); ``t_final``: simulated time (default the
+    position at rest (velocity and acceleration zero), whatever ``sample``
+    returns there. ``dt``: control period (s); ``t_final``: simulated time (default the
     trajectory's duration). ``q0``, ``qd0``: initial plant state (default the
     reference at t = 0). ``noise``: standard deviation of the measurement noise,
     a scalar or (n,) on q, or a pair ``(sigma_q, sigma_qd)``. ``disturbance``:
@@ -112,9 +113,10 @@ def simulate(
         raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
     t = np.arange(K + 1) * dt
     ref = trajectory.sample(t)
-    q_ref, qd_ref, qdd_ref = (np.asarray(ref[i], dtype=float) for i in range(3))
+    q_ref, qd_ref, qdd_ref = (np.array(ref[i], dtype=float) for i in range(3))
     if q_ref.shape != (K + 1, n):
         raise ValueError(f"trajectory: samples have shape {q_ref.shape[1:]}, the plant has {n}")
+    _hold_after(trajectory, t, q_ref, qd_ref, qdd_ref)
     for name, arr in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref)):
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"trajectory: {name} contains NaN or infinite values")
@@ -210,6 +212,21 @@ def _stats(res: SimResult, lim: np.ndarray, diverged: bool, done: int) -> dict:
         "qp_us_median": float(np.median(res.qp_ns[:done]) / 1e3) if done else 0.0,
         "diverged": bool(diverged),
     }
+
+
+def _hold_after(trajectory: Any, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray):
+    """In place on (K + 1, n) reference samples: after the end, the end position at rest.
+
+    ``planners.Trajectory.sample`` already holds; this makes any object with
+    ``duration`` and ``sample`` behave the same (one that clips t would hand
+    the controller its last acceleration, a phantom the plant cannot follow).
+    """
+    T = float(trajectory.duration)
+    after = t > T
+    if after.any():
+        q[after] = np.asarray(trajectory.sample(T)[0], dtype=float)
+        qd[after] = 0.0
+        qdd[after] = 0.0
 
 
 def _vec(value: Any, n: int, name: str, default: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 
 from controllers import _laws
 from controllers._model import Evaluator
-from controllers.base import Controller, clock
+from controllers.base import Controller, clock, positive
 from trajdyn.robot import Robot
 
 FRICTION_MODES = ("reference", "measured", "none")
@@ -76,16 +76,37 @@ class _LawController(Controller):
         self._out = self._ev.outputs
 
     def _eval(self, q, qd, q_ref, qd_ref, qdd_ref) -> list:
-        np.concatenate((q, qd, q_ref, qd_ref, qdd_ref), out=self._x)
+        if self.has_integral:
+            np.concatenate((q, qd, q_ref, qd_ref, qdd_ref, self.integral), out=self._x)
+        else:
+            np.concatenate((q, qd, q_ref, qd_ref, qdd_ref), out=self._x)
         return self._ev()
+
+    def _integ(self) -> dict | None:
+        """The integral's constants for ``controllers._laws`` (None without integral action)."""
+        return {"Ki": self.Ki, "dt": self.dt} if self.has_integral else None
+
+    def _torque_law_step(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
+        """One period of a PD / computed-torque law: the command, then the integral's update."""
+        t0 = clock()
+        out = self._eval(q, qd, q_ref, qd_ref, qdd_ref)
+        if self.has_integral:
+            np.copyto(self.integral, out[1])
+            np.greater(out[2], 0.5, out=self.integral_active)
+        self.last_dyn_ns = clock() - t0
+        return out[0].copy()
 
 
 class PDGravity(_LawController):
-    """``tau = Kp e + Kd ed + G(q)`` with ``e = q_ref - q``, ``ed = qd_ref - qd``.
+    """``tau = Kp e + Kd ed + Ki z + G(q)`` with ``e = q_ref - q``, ``ed = qd_ref - qd``,
+    ``z`` the integral of ``e`` (PID plus gravity).
 
-    ``Kp`` (N m/rad) and ``Kd`` (N m s/rad) are *torque* gains, scalar or (n,)
-    (``controllers.tune.Gains.torque_gains`` converts error-dynamics gains);
-    ``G`` is the model's gravity torque. ``saturate=True`` clips the command to
+    ``Kp`` (N m/rad), ``Kd`` (N m s/rad) and ``Ki`` (N m/(rad s)) are *torque*
+    gains, scalar or (n,) (``controllers.tune.Gains.torque_gains`` converts
+    error-dynamics gains); ``G`` is the model's gravity torque. ``Ki`` (default
+    none) needs ``dt``, the control period (s); the integral stops on a joint
+    whose unsaturated torque is at ``tau_max`` in the direction its error
+    pushes (see ``controllers.base``). ``saturate=True`` clips the command to
     ``tau_max`` (default the model's limits). ``jit``: compile the law to
     machine code (see ``jit_compile``).
     """
@@ -96,20 +117,21 @@ class PDGravity(_LawController):
         Kp: Any,
         Kd: Any,
         *,
+        Ki: Any = None,
+        dt: float | None = None,
         tau_max: Any = None,
         saturate: bool = False,
         jit: bool = False,
     ) -> None:
         super().__init__(robot, Kp, Kd, tau_max)
+        self.dt = None if dt is None else positive(dt, "dt")
+        self._set_integral(Ki, self.n, self.dt)
         self.saturate = bool(saturate)
-        law = _laws.pd_law(robot, self.Kp, self.Kd, self.tau_max, self.saturate)
+        law = _laws.pd_law(robot, self.Kp, self.Kd, self.tau_max, self.saturate, self._integ())
         self._set_law(law, jit=jit)
 
     def compute(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
-        t0 = clock()
-        (tau,) = self._eval(q, qd, q_ref, qd_ref, qdd_ref)
-        self.last_dyn_ns = clock() - t0
-        return tau.copy()
+        return self._torque_law_step(q, qd, q_ref, qd_ref, qdd_ref)
 
 
 class ComputedTorque(_LawController):
@@ -126,6 +148,13 @@ class ComputedTorque(_LawController):
     ``rne(q, qd, qdd_des)``); ``"none"`` (or False) leaves friction out.
     ``saturate=True`` clips the command to ``tau_max``. The whole law is one
     model evaluation per period; ``jit=True`` compiles it to machine code.
+
+    ``Ki`` (1/s^3, scalar or (n,); default none) adds ``Ki z`` to the
+    acceleration, ``z`` the integral of ``e``: the error dynamics become
+    ``e''' + Kd e'' + Kp e' + Ki e = 0`` (``controllers.tune.gains(...,
+    integral=True)`` places the third pole). It needs ``dt`` (s); joint j's
+    integral stops while ``M[:, j] e_j`` would push a torque at ``tau_max``
+    further out (``controllers.base``).
     """
 
     def __init__(
@@ -134,19 +163,22 @@ class ComputedTorque(_LawController):
         Kp: Any,
         Kd: Any,
         *,
+        Ki: Any = None,
+        dt: float | None = None,
         friction: Any = "reference",
         tau_max: Any = None,
         saturate: bool = False,
         jit: bool = False,
     ) -> None:
         super().__init__(robot, Kp, Kd, tau_max)
+        self.dt = None if dt is None else positive(dt, "dt")
+        self._set_integral(Ki, self.n, self.dt)
         self.friction = friction_mode(friction)
         self.saturate = bool(saturate)
-        law = _laws.ct_law(robot, self.Kp, self.Kd, self.friction, self.tau_max, self.saturate)
+        law = _laws.ct_law(
+            robot, self.Kp, self.Kd, self.friction, self.tau_max, self.saturate, self._integ()
+        )
         self._set_law(law, jit=jit)
 
     def compute(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
-        t0 = clock()
-        (tau,) = self._eval(q, qd, q_ref, qd_ref, qdd_ref)
-        self.last_dyn_ns = clock() - t0
-        return tau.copy()
+        return self._torque_law_step(q, qd, q_ref, qd_ref, qdd_ref)

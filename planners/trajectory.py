@@ -89,8 +89,12 @@ class Trajectory:
     def sample(self, t: Any) -> Sample:
         """Positions, velocities, accelerations, jerks at times ``t`` (scalar or (T,)).
 
-        Times are clipped to [0, duration]; jerk is zero where the pieces are
-        cubic or lower.
+        Outside [0, duration] the trajectory holds its end state: after the end
+        the final position with velocity, acceleration and jerk zero, before 0
+        the start position likewise (a controller tracking a held reference
+        must not see the last piece's acceleration). At t = 0 and t = duration
+        themselves the values are the exact one-sided ones of the first and
+        last piece. Jerk is zero where the pieces are cubic or lower.
         """
         t_arr = np.asarray(t, dtype=float)
         if not np.all(np.isfinite(t_arr)):
@@ -99,6 +103,10 @@ class Trajectory:
         d1, d2, d3 = self.derivatives()
         q, qd, qdd = self.pp(tc), d1(tc), d2(tc)
         jerk = d3(tc) if d3 is not None else np.zeros_like(q)
+        held = (t_arr < 0.0) | (t_arr > self.duration)
+        if np.any(held):
+            for x in (qd, qdd, jerk):
+                x[held] = 0.0
         return Sample(q, qd, qdd, jerk)
 
     def at_time(self, t: float) -> Sample:
