@@ -175,7 +175,7 @@ def joint_qp_law(
         qdd_des = qdd_des + _c(integ["Ki"]) * z
     lo, hi = _bounds(q, qd, h, lim)
     out = [_ax(M, n), -qdd_des, lo, hi, M, h, qdd_des]
-    return _fn("joint_qp_law", x, out + [e] if integ is not None else out)
+    return _fn("joint_qp_law", x, [*out, e] if integ is not None else out)
 
 
 def _near(value: ca.SX, lo: ca.SX, hi: ca.SX, tol: tuple[float, float]) -> ca.SX:
@@ -272,4 +272,4 @@ def task_qp_law(
     Px = ca.vertcat(*[P[: j + 1, j] for j in range(n)])
     lo, hi = _bounds(q, qd, h, lim)
     out = [Px, c, _ax(M, n), lo, hi, M, h, qdd_post]
-    return _fn("task_qp_law", x, out + [ca.vertcat(e, err)] if integ is not None else out)
+    return _fn("task_qp_law", x, [*out, ca.vertcat(e, err)] if integ is not None else out)

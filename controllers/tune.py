@@ -14,6 +14,15 @@ loop ``L(s) = (Kd s + Kp) / s^2`` gives the margins.
   per-joint report from python-control beside the analytic values;
 - ``discrete(Kp, Kd, dt)`` and ``max_stable_wn(zeta, dt)``: the sampled loop
   at control period dt (zero-order hold, optionally a delay of whole periods);
+- integral action (``gains(..., integral=True)``): PID error dynamics
+  ``e'' + Kd e' + Kp e + Ki z = 0``, ``z' = e``, with the poles of
+  ``(s + p)(s^2 + 2 zeta wn s + wn^2)``, i.e. ``Kd = 2 zeta wn + p``,
+  ``Kp = wn^2 + 2 zeta wn p``, ``Ki = p wn^2`` (``control.acker`` on the
+  integrator-augmented double integrator); an initial error then decays as
+  ``s (s + Kd) / (s^3 + Kd s^2 + Kp s + Ki)`` and a constant load leaves no
+  steady-state error (it decays with the slowest pole). The loop
+  ``L(s) = (Kd s^2 + Kp s + Ki) / s^3`` gives the margins; ``discrete`` and
+  ``max_stable_wn`` take the integrator too;
 - ``plant_variations(robot, ...)`` and ``robust(model, trajectory, candidates,
   ...)``: simulate the planned trajectory on each plant variant under each
   candidate and pick the gains with the smallest worst-case tracking error that
@@ -124,7 +133,9 @@ class Gains:
     ``overshoot`` in percent, ``peak_time``), the ``analytic`` values, the
     ``margins`` of L(s) = (Kd s + Kp)/s^2 (gain margin, phase margin in
     degrees, crossover frequency) and, with ``dt``, the ``discrete`` view.
-    Iterating gives ``Kp, Kd`` (``ComputedTorque(robot, *gains)``).
+    Iterating gives ``Kp, Kd`` (``ComputedTorque(robot, *gains)``). With
+    integral action ``Ki`` (1/s^3, (n,)) and ``integral_pole`` (p, rad/s)
+    are set (``ComputedTorque(robot, *gains, Ki=gains.Ki, dt=dt)``); else None.
     """
 
     Kp: np.ndarray
@@ -134,6 +145,13 @@ class Gains:
     method: str = "place"
     report: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    Ki: np.ndarray | None = None
+    integral_pole: np.ndarray | None = None
+
+    @property
+    def integral(self) -> bool:
+        """Whether these gains have integral action."""
+        return self.Ki is not None and bool(np.any(self.Ki > 0))
 
     def __iter__(self) -> Iterator[np.ndarray]:
         yield self.Kp
@@ -147,6 +165,8 @@ class Gains:
         )
         sub = f"{'':>38}| {'meas.':>7} {'exact':>7} | {'meas.':>8} {'exact':>8} "
         lines = [head, sub + f"| {'meas.':>8} {'exact':>8} |"]
+        if self.integral:
+            lines[0] += f" {'Ki':>9} {'p':>6}"
         for j, r in enumerate(self.report):
             a = r["analytic"]
             line = (
@@ -156,6 +176,8 @@ class Gains:
                 f"| {r['rise_time']:>8.4f} {a['rise_time']:>8.4f} "
                 f"| {r['margins']['phase_margin_deg']:>6.1f}"
             )
+            if self.integral:
+                line += f" {self.Ki[j]:>9.4g} {self.integral_pole[j]:>6.3g}"
             if "discrete" in r:
                 d = r["discrete"]
                 ok = "stable" if d["stable"][0] else "UNSTABLE"
@@ -165,7 +187,8 @@ class Gains:
         return "\n".join(lines)
 
     def torque_gains(self, inertia: Any) -> tuple[np.ndarray, np.ndarray]:
-        """``PDGravity`` gains for these error dynamics: Kp, Kd times the joint inertia.
+        """``PDGravity`` gains for these error dynamics: Kp, Kd times the joint inertia
+        (``Ki`` likewise: ``m * gains.Ki``).
 
         ``inertia``: (n,) effective joint inertias (e.g. ``diag M(q)`` at a typical q).
         """
@@ -218,8 +241,10 @@ def gains(
     delay: int = 0,
     threshold: float = 0.02,
     report: bool = True,
+    integral: bool = False,
+    integral_pole: Any = None,
 ) -> Gains:
-    """Kp, Kd for ``n`` joints from a specification (see ``spec``) and python-control's check.
+    """Kp, Kd (and Ki) for ``n`` joints from a specification (see ``spec``), checked.
 
     ``method="place"``: pole placement on the double integrator (``control.place``
     with the poles of ``s^2 + 2 zeta wn s + wn^2``); ``"lqr"``: ``control.lqr``
@@ -227,6 +252,12 @@ def gains(
     same gains; LQR cannot give zeta < 1/sqrt(2) on a double integrator, so there
     the velocity weight is 0 and the achieved zeta (0.707) is reported in
     ``notes``. ``dt``: also report the sampled loop (``discrete``).
+
+    ``integral=True``: PID, a third real pole at ``-integral_pole`` (rad/s,
+    scalar or (n,); default ``wn / 2``: a load is gone within ~4 / p while Kp
+    and Kd grow only by ``1 + zeta``, ``1 + 1 / (4 zeta)``); Kp, Kd, Ki from
+    ``control.acker`` on ``[z, e, e']`` (module docstring; ``method="place"``
+    only).
     """
     wn_, z = spec(
         n,
@@ -237,6 +268,8 @@ def gains(
         overshoot=overshoot,
         threshold=threshold,
     )
+    if integral:
+        return _pid_gains(n, wn_, z, integral_pole, dt, delay, threshold, report)
     Kp, Kd = np.zeros(n), np.zeros(n)
     notes = []
     for j in range(n):
@@ -263,13 +296,95 @@ def gains(
     return g
 
 
+def _pid_gains(
+    n: int,
+    wn_: np.ndarray,
+    z: np.ndarray,
+    pole: Any,
+    dt: float | None,
+    delay: int,
+    threshold: float,
+    report: bool,
+) -> Gains:
+    """``gains(..., integral=True)``: pole placement on the integrator-augmented loop."""
+    p = 0.5 * wn_ if pole is None else per_joint(pole, n, "integral_pole")
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])  # [z, e, e']
+    B = np.array([[0.0], [0.0], [1.0]])
+    Kp, Kd, Ki = np.zeros(n), np.zeros(n), np.zeros(n)
+    for j in range(n):
+        poles = np.concatenate([np.roots([1.0, 2 * z[j] * wn_[j], wn_[j] ** 2]), [-p[j]]])
+        K = np.asarray(control.acker(A, B, poles)).ravel()  # Ackermann: repeated poles allowed
+        Ki[j], Kp[j], Kd[j] = (float(x) for x in K.real)
+    g = Gains(Kp=Kp, Kd=Kd, wn=wn_.copy(), zeta=z.copy(), method="place", Ki=Ki, integral_pole=p)
+    if report:
+        g.report = [
+            check(Kp[j], Kd[j], dt=dt, delay=delay, threshold=threshold, Ki=Ki[j]) for j in range(n)
+        ]
+        for j, r in enumerate(g.report):  # the spec's quadratic factor, not sqrt(Kp)
+            r["wn"], r["zeta"], r["integral_pole"] = float(wn_[j]), float(z[j]), float(p[j])
+    return g
+
+
+def _pid_step(Kp: float, Kd: float, Ki: float, threshold: float) -> dict:
+    """Exact figures of ``y = 1 - e(t)/e(0)`` for the PID error dynamics (module docstring),
+    from the matrix exponential of ``[z, e, e']`` (exact to round-off), for ``check``."""
+    from scipy.linalg import expm
+
+    Acl = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-Ki, -Kp, -Kd]])
+    slow = float(np.min(-np.linalg.eigvals(Acl).real))
+    if not slow > 0:
+        raise ValueError(f"Kp, Kd, Ki: the loop is unstable ({Kp}, {Kd}, {Ki})")
+    x0 = np.array([0.0, 1.0, 0.0])
+    y = lambda t: 1.0 - float((expm(Acl * t) @ x0)[1])  # noqa: E731
+    t_end = -math.log(threshold / 100) / slow
+    N = 20001
+    Phi = expm(Acl * (t_end / (N - 1)))
+    X = np.empty((N, 3))
+    X[0] = x0
+    for k in range(1, N):
+        X[k] = Phi @ X[k - 1]
+    t = np.linspace(0.0, t_end, N)
+    yy = 1.0 - X[:, 1]
+    k = int(np.argmax(yy))
+    f = np.abs(yy - 1.0) - threshold
+    last = int(np.flatnonzero(f > 0)[-1])
+    g = lambda x: abs(y(x) - 1.0) - threshold  # noqa: E731
+    ts = brentq(g, t[last], t[last + 1], xtol=1e-14)
+
+    def crossing(level: float) -> float:
+        j = int(np.argmax(yy >= level))
+        return brentq(lambda x: y(x) - level, t[j - 1], t[j], xtol=1e-14)
+
+    return {
+        "overshoot": max(0.0, 100.0 * (yy[k] - 1.0)),
+        "peak_time": float(t[k]) if yy[k] > 1.0 else math.inf,
+        "settling_time": float(ts),
+        "rise_time": crossing(0.9) - crossing(0.1),
+        "slowest_pole_rad_s": slow,
+    }
+
+
 def check(
-    Kp: float, Kd: float, *, dt: float | None = None, delay: int = 0, threshold: float = 0.02
+    Kp: float,
+    Kd: float,
+    *,
+    dt: float | None = None,
+    delay: int = 0,
+    threshold: float = 0.02,
+    Ki: float = 0.0,
 ) -> dict:
-    """python-control's view of one joint's loop, beside the analytic values."""
-    Kp, Kd = float(Kp), float(Kd)
+    """python-control's view of one joint's loop, beside the analytic values.
+
+    ``Ki`` > 0: the PID loop (module docstring); the "analytic" figures are then
+    from the matrix exponential, and ``margins`` those of ``(Kd s^2 + Kp s + Ki)/s^3``.
+    """
+    Kp, Kd, Ki = float(Kp), float(Kd), float(Ki)
     if not (Kp > 0 and Kd > 0 and math.isfinite(Kp) and math.isfinite(Kd)):
         raise ValueError(f"Kp, Kd: expected positive gains, got {Kp}, {Kd}")
+    if not (Ki >= 0 and math.isfinite(Ki)):
+        raise ValueError(f"Ki: expected a non-negative gain, got {Ki}")
+    if Ki > 0:
+        return _check_pid(Kp, Kd, Ki, dt, delay, threshold)
     wn, zeta = math.sqrt(Kp), Kd / (2 * math.sqrt(Kp))
     ana = analytic_step(wn, zeta, threshold)
     T = np.linspace(0.0, 2.0 * ana["settling_time"], 10001)
@@ -294,6 +409,35 @@ def check(
     return out
 
 
+def _check_pid(
+    Kp: float, Kd: float, Ki: float, dt: float | None, delay: int, threshold: float
+) -> dict:
+    ana = _pid_step(Kp, Kd, Ki, threshold)
+    T = np.linspace(0.0, 2.0 * ana["settling_time"], 10001)
+    den = [1.0, Kd, Kp, Ki]
+    info = control.step_info(control.tf([Kp, Ki], den), T, SettlingTimeThreshold=threshold)
+    gm, pm, _, _, wgc, _ = control.stability_margins(control.tf([Kd, Kp, Ki], [1.0, 0, 0, 0]))
+    out = {
+        "wn": math.sqrt(Kp),
+        "zeta": Kd / (2 * math.sqrt(Kp)),
+        "Ki": Ki,
+        "poles": np.roots(den).tolist(),
+        "rise_time": float(info["RiseTime"]),
+        "settling_time": float(info["SettlingTime"]),
+        "overshoot": float(info["Overshoot"]),
+        "peak_time": float(info["PeakTime"]),
+        "analytic": ana,
+        "margins": {
+            "gain_margin": float(gm),
+            "phase_margin_deg": float(pm),
+            "crossover_rad_s": float(wgc),
+        },
+    }
+    if dt is not None:
+        out["discrete"] = discrete(Kp, Kd, dt, delay=delay, Ki=Ki)
+    return out
+
+
 # ---------------------------------------------------------------- discrete-time view
 
 
@@ -304,9 +448,28 @@ def _zoh(dt: float) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(sysd.A), np.asarray(sysd.B)
 
 
-def _sampled_loop(Kp: float, Kd: float, dt: float, delay: int) -> np.ndarray:
-    """The closed-loop matrix of the double integrator under sampled PD, ZOH, delayed."""
+def _sampled_loop(Kp: float, Kd: float, dt: float, delay: int, Ki: float = 0.0) -> np.ndarray:
+    """The closed-loop matrix of the double integrator under sampled PD, ZOH, delayed.
+
+    ``Ki`` > 0: PID with the controllers' integral, ``z_{k+1} = z_k + dt e_k``
+    (the command of period k uses ``z_k``), the state gaining ``z``.
+    """
     Ad, Bd = _zoh(float(dt))
+    if Ki > 0:
+        # state [x (2); z; u_{k-d} .. u_{k-1}]: u_k = -(Kp x1 + Kd x2 + Ki z)
+        N = 3 + delay
+        Acl = np.zeros((N, N))
+        Acl[:2, :2] = Ad
+        Acl[2, 0], Acl[2, 2] = dt, 1.0
+        K = np.array([Kp, Kd, Ki])
+        if delay == 0:
+            Acl[:2, :3] -= Bd @ K[None, :]
+            return Acl
+        Acl[:2, 3:4] = Bd
+        for i in range(3, N - 1):
+            Acl[i, i + 1] = 1.0
+        Acl[N - 1, :3] = -K
+        return Acl
     K = np.array([[Kp, Kd]])
     if delay == 0:
         return Ad - Bd @ K
@@ -321,8 +484,9 @@ def _sampled_loop(Kp: float, Kd: float, dt: float, delay: int) -> np.ndarray:
     return Acl
 
 
-def discrete(Kp: Any, Kd: Any, dt: float, delay: int = 0) -> dict:
-    """The sampled loop at control period ``dt`` (s), ZOH, ``delay`` whole periods.
+def discrete(Kp: Any, Kd: Any, dt: float, delay: int = 0, Ki: Any = 0.0) -> dict:
+    """The sampled loop at control period ``dt`` (s), ZOH, ``delay`` whole periods
+    (``Ki``: with the integral, as the controllers update it).
 
     Returns ``spectral_radius`` and ``stable`` per joint (lists), and the
     equivalent continuous ``wn``/``zeta`` of the dominant discrete poles.
@@ -333,10 +497,10 @@ def discrete(Kp: Any, Kd: Any, dt: float, delay: int = 0) -> dict:
     if int(delay) < 0:
         raise ValueError("delay: expected a non-negative number of periods")
     Kp_, Kd_ = np.atleast_1d(np.asarray(Kp, float)), np.atleast_1d(np.asarray(Kd, float))
-    Kp_, Kd_ = np.broadcast_arrays(Kp_, Kd_)
+    Kp_, Kd_, Ki_ = np.broadcast_arrays(Kp_, Kd_, np.atleast_1d(np.asarray(Ki, float)))
     rho, wn_eq, z_eq = [], [], []
-    for kp, kd in zip(Kp_, Kd_, strict=True):
-        eig = np.linalg.eigvals(_sampled_loop(kp, kd, dt, int(delay)))
+    for kp, kd, ki in zip(Kp_, Kd_, Ki_, strict=True):
+        eig = np.linalg.eigvals(_sampled_loop(kp, kd, dt, int(delay), float(ki)))
         r = float(np.abs(eig).max())
         rho.append(r)
         lam = eig[np.argmax(np.abs(eig))]
@@ -353,13 +517,24 @@ def discrete(Kp: Any, Kd: Any, dt: float, delay: int = 0) -> dict:
     }
 
 
-def max_stable_wn(zeta: float, dt: float, delay: int = 0) -> float:
-    """The largest wn (rad/s) with ``Kp = wn^2``, ``Kd = 2 zeta wn`` stable at period dt."""
+def max_stable_wn(
+    zeta: float, dt: float, delay: int = 0, integral_ratio: float | None = None
+) -> float:
+    """The largest wn (rad/s) with ``Kp = wn^2``, ``Kd = 2 zeta wn`` stable at period dt.
+
+    ``integral_ratio`` r: the PID gains of ``gains(..., integral=True)`` with
+    the third pole at ``p = r wn``.
+    """
     if not zeta > 0:
         raise ValueError(f"zeta: expected a positive damping ratio, got {zeta!r}")
+    r = 0.0 if integral_ratio is None else float(integral_ratio)
+    if not r >= 0:
+        raise ValueError(f"integral_ratio: expected a non-negative ratio, got {integral_ratio!r}")
 
     def rho(w: float) -> float:
-        return float(np.abs(np.linalg.eigvals(_sampled_loop(w * w, 2 * zeta * w, dt, delay))).max())
+        p = r * w
+        A = _sampled_loop(w * w + 2 * zeta * w * p, 2 * zeta * w + p, dt, delay, p * w * w)
+        return float(np.abs(np.linalg.eigvals(A)).max())
 
     lo, hi = 1e-3 / dt, 1e-3 / dt
     while rho(hi) < 1.0:
@@ -452,6 +627,22 @@ def candidates(n: int, wn: Sequence[float], zeta: Sequence[float] = (1.0,)) -> l
     return [gains(n, wn=w, zeta=z, report=False) for w in wn for z in zeta]
 
 
+def integral_twins(cands: Sequence[Gains], ratio: float = 0.5) -> list[Gains]:
+    """For each candidate without integral action, its PID twin: the same ``wn`` and
+    ``zeta`` with a third pole at ``ratio * wn`` (``gains(..., integral=True)``);
+    candidates that already have one are kept as they are."""
+    if not (math.isfinite(ratio) and ratio > 0):
+        raise ValueError(f"ratio: expected a positive number, got {ratio!r}")
+    return [
+        c
+        if c.integral
+        else gains(
+            c.Kp.size, wn=c.wn, zeta=c.zeta, integral=True, integral_pole=ratio * c.wn, report=False
+        )
+        for c in cands
+    ]
+
+
 @dataclass
 class RobustResult:
     """The table of a robust tuning run and its pick.
@@ -459,11 +650,15 @@ class RobustResult:
     ``rows``: one dict per (candidate, variant): ``candidate``, ``wn``, ``zeta``
     (first joint's, for uniform candidates), ``variant``, ``max_error``,
     ``rms_error`` (rad, all joints), ``peak_torque_utilisation``,
-    ``saturated_periods``, ``fallbacks``, ``diverged``. ``summary``: per
+    ``saturated_periods``, ``fallbacks``, ``diverged``, ``integral`` (the
+    candidate has integral action), ``end_error`` (rad, all joints, at the
+    last period). ``summary``: per
     candidate, the worst case over the variants and ``feasible`` (no variant
     diverged or exceeded a torque limit). ``best``: the index of the pick
     (smallest worst-case max error among the feasible; the least saturated if
-    none is), ``gains``: its ``Gains``.
+    none is), ``gains``: its ``Gains``. ``integral``: whether the pick has
+    integral action; ``integral_note``: with ``robust(..., integral="auto")``,
+    which of PD and PID won and by how much, else "".
     """
 
     rows: list
@@ -471,26 +666,38 @@ class RobustResult:
     best: int
     gains: Gains
     feasible: bool
+    integral: bool = False
+    integral_note: str = ""
 
     def table(self) -> str:
-        head = f"{'cand':>4} {'wn':>7} {'zeta':>5}  {'variant':<28} {'max err':>9} "
-        head += f"{'rms err':>9} {'util':>5} {'sat':>4}"
+        head = f"{'cand':>4} {'wn':>7} {'zeta':>5} {'I':>1}  {'variant':<28} {'max err':>9} "
+        head += f"{'end err':>9} {'rms err':>9} {'util':>5} {'sat':>4}"
         lines = [head]
         for r in self.rows:
             lines.append(
-                f"{r['candidate']:>4} {r['wn']:>7.3g} {r['zeta']:>5.2f}  {r['variant']:<28.28} "
-                f"{r['max_error']:>9.2e} {r['rms_error']:>9.2e} "
+                f"{r['candidate']:>4} {r['wn']:>7.3g} {r['zeta']:>5.2f} "
+                f"{'I' if r.get('integral') else '-':>1}  {r['variant']:<28.28} "
+                f"{r['max_error']:>9.2e} {r.get('end_error', math.nan):>9.2e} "
+                f"{r['rms_error']:>9.2e} "
                 f"{r['peak_torque_utilisation']:>5.2f} {r['saturated_periods']:>4}"
             )
         lines.append("")
-        lines.append(f"{'cand':>4} {'wn':>7} {'zeta':>5}  worst max err  worst util  feasible")
+        lines.append(
+            f"{'cand':>4} {'wn':>7} {'zeta':>5} {'I':>1}  worst max err  worst end err  "
+            "worst util  feasible"
+        )
         for s in self.summary:
             mark = "  <- best" if s["candidate"] == self.best else ""
             lines.append(
-                f"{s['candidate']:>4} {s['wn']:>7.3g} {s['zeta']:>5.2f}  "
-                f"{s['worst_max_error']:>13.2e}  {s['worst_utilisation']:>10.2f}  "
+                f"{s['candidate']:>4} {s['wn']:>7.3g} {s['zeta']:>5.2f} "
+                f"{'I' if s.get('integral') else '-':>1}  "
+                f"{s['worst_max_error']:>13.2e}  {s.get('worst_end_error', math.nan):>13.2e}  "
+                f"{s['worst_utilisation']:>10.2f}  "
                 f"{s['feasible']!s:>8}{mark}"
             )
+        lines.append("(I: integral action)")
+        if self.integral_note:
+            lines.append(self.integral_note)
         return "\n".join(lines)
 
 
@@ -510,6 +717,8 @@ def robust(
     noise: Any = None,
     disturbance: Any = None,
     seed: int | None = 0,
+    integral: bool | str = False,
+    integral_ratio: float = 0.5,
 ) -> RobustResult:
     """Pick the gains with the smallest worst-case tracking error inside the torque limits.
 
@@ -521,6 +730,12 @@ def robust(
     ``tau_max``: the actuators' limits (default each plant's); ``noise``,
     ``disturbance``, ``seed``: as for ``simulate`` (the same noise sequence for
     every run). Each candidate runs ``simulate`` on each variant.
+
+    ``integral``: ``False`` (default) runs the candidates as given (a ``Gains``
+    with ``Ki`` has integral action); ``True`` replaces each PD candidate by its
+    PID twin (``integral_twins`` with ``integral_ratio``); ``"auto"`` runs both, so the pick says
+    whether integral action wins on this plant set. A factory is called
+    ``f(model, Kp, Kd, Ki)`` for a candidate with integral action.
     """
     from controllers.qp import JointQP
     from controllers.simulate import simulate
@@ -534,14 +749,18 @@ def robust(
     if callable(controller):
         factory = controller
     elif controller == "computed_torque":
-        factory = lambda m, kp, kd: ComputedTorque(m, kp, kd, tau_max=tau_max)  # noqa: E731
+        factory = lambda m, kp, kd, ki=None: ComputedTorque(  # noqa: E731
+            m, kp, kd, Ki=ki, dt=dt, tau_max=tau_max
+        )
     elif controller == "joint_qp":
-        factory = lambda m, kp, kd: JointQP(m, kp, kd, dt, tau_max=tau_max)  # noqa: E731
+        factory = lambda m, kp, kd, ki=None: JointQP(m, kp, kd, dt, Ki=ki, tau_max=tau_max)  # noqa: E731
     elif controller == "pd_gravity":
         from trajdyn.dynamics import inertia
 
         Mdiag = np.diag(inertia(model, trajectory.sample(0.0)[0]))
-        factory = lambda m, kp, kd: PDGravity(m, Mdiag * kp, Mdiag * kd)  # noqa: E731
+        factory = lambda m, kp, kd, ki=None: PDGravity(  # noqa: E731
+            m, Mdiag * kp, Mdiag * kd, Ki=None if ki is None else Mdiag * ki, dt=dt
+        )
     else:
         raise ValueError(f"controller: unknown {controller!r}")
     cands = []
@@ -553,13 +772,20 @@ def robust(
             kp = np.broadcast_to(np.asarray(kp, float), (model.n,)).copy()
             kd = np.broadcast_to(np.asarray(kd, float), (model.n,)).copy()
             cands.append(Gains(kp, kd, np.sqrt(np.abs(kp)), kd / (2 * np.sqrt(np.abs(kp)))))
+    if integral not in (False, True, "auto"):
+        raise ValueError(f"integral: expected False, True or 'auto', got {integral!r}")
+    if integral is True:
+        cands = integral_twins(cands, integral_ratio)
+    elif integral == "auto":
+        twins = integral_twins(cands, integral_ratio)
+        cands = cands + [c for c in twins if not any(c is d for d in cands)]
     rows, summary = [], []
     for i, g in enumerate(cands):
         worst_err, worst_util, ok = 0.0, 0.0, True
         for name, plant in variants.items():
             res = simulate(
                 plant,
-                factory(model, g.Kp, g.Kd),
+                factory(model, g.Kp, g.Kd, g.Ki) if g.integral else factory(model, g.Kp, g.Kd),
                 trajectory,
                 dt,
                 t_final=t_final,
@@ -583,6 +809,10 @@ def robust(
                     "saturated_periods": s["saturated_periods"],
                     "fallbacks": s["fallbacks"],
                     "diverged": s["diverged"],
+                    "integral": g.integral,
+                    "end_error": float(np.abs(res.error[-1]).max())
+                    if not s["diverged"]
+                    else math.inf,
                 }
             )
             worst_err = max(worst_err, rows[-1]["max_error"])
@@ -599,6 +829,8 @@ def robust(
                     r["saturated_periods"] for r in rows if r["candidate"] == i
                 ),
                 "feasible": ok,
+                "integral": g.integral,
+                "worst_end_error": max(r["end_error"] for r in rows if r["candidate"] == i),
             }
         )
     feasible = [s for s in summary if s["feasible"]]
@@ -609,5 +841,31 @@ def robust(
             "candidate"
         ]
     return RobustResult(
-        rows=rows, summary=summary, best=best, gains=cands[best], feasible=bool(feasible)
+        rows=rows,
+        summary=summary,
+        best=best,
+        gains=cands[best],
+        feasible=bool(feasible),
+        integral=cands[best].integral,
+        integral_note=_integral_note(summary, best) if integral == "auto" else "",
+    )
+
+
+def _integral_note(summary: list, best: int) -> str:
+    """Which of PD and PID won a ``robust(..., integral="auto")`` run, in one line."""
+
+    def top(flag: bool) -> dict | None:
+        rows = [s for s in summary if s["integral"] == flag]
+        ok = [s for s in rows if s["feasible"]] or rows
+        return min(ok, key=lambda s: s["worst_max_error"]) if ok else None
+
+    pid, pd = top(True), top(False)
+    on = summary[best]["integral"]
+    head = f"integral action: {'on' if on else 'off'}"
+    if pid is None or pd is None:
+        return head
+    return (
+        f"{head} ({'PID' if on else 'PD'} won on this plant set: best PID worst max error "
+        f"{pid['worst_max_error']:.3e} rad, worst end error {pid['worst_end_error']:.3e}; "
+        f"best PD {pd['worst_max_error']:.3e}, {pd['worst_end_error']:.3e})"
     )

@@ -91,6 +91,20 @@ def add_parser(sub: Any) -> None:
         "--combine", action="store_true", help="every combination of the variations (18 plants)"
     )
     t.add_argument(
+        "--integral",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="integral action with anti-windup (PID: a third pole at --integral-pole x wn); "
+        "default: each candidate with and without it, keep the winner",
+    )
+    t.add_argument(
+        "--integral-pole",
+        type=float,
+        default=0.5,
+        metavar="R",
+        help="the integral's pole as a fraction of wn (default %(default)s)",
+    )
+    t.add_argument(
         "--hold",
         type=float,
         default=0.2,
@@ -179,6 +193,9 @@ def run(args: Any) -> int:
         v = getattr(args, name)
         if not (math.isfinite(v) and v >= 0) or (name != "payload" and v >= 1):
             raise c.UserError(f"--{name}: out of range: {v}")
+    if not (math.isfinite(args.integral_pole) and args.integral_pole > 0):
+        raise c.UserError(f"--integral-pole: expected a positive ratio, got {args.integral_pole}")
+    integral = "auto" if args.integral is None else bool(args.integral)
     out = c.out_dir(args.out)
     variants_n = 18 if args.combine else None
     with c.progress(2, "trajdyn tune", args.quiet) as bar:
@@ -200,20 +217,22 @@ def run(args: Any) -> int:
         )
         variants_n = len(variants)
         cands = [tune.gains(n, wn=g0.wn * k, zeta=g0.zeta, report=False) for k in scales]
-        bar.reset(total=1 + len(cands) * variants_n + 1)
+        n_runs = len(cands) * (2 if integral == "auto" else 1)
+        bar.reset(total=1 + n_runs * variants_n + 1)
         bar.update()
         Mdiag = np.diag(trajdyn.inertia(robot, traj.sample(0.0).q))
         fin = np.where(np.isfinite(tau_max), tau_max, np.inf)
 
-        def factory(model: Any, kp: np.ndarray, kd: np.ndarray) -> Any:
+        def factory(model: Any, kp: np.ndarray, kd: np.ndarray, ki: Any = None) -> Any:
             bar.update()
             if args.controller == "joint-qp":
-                return JointQP(model, kp, kd, args.dt, tau_max=fin)
+                return JointQP(model, kp, kd, args.dt, Ki=ki, tau_max=fin)
             if args.controller == "computed-torque":
-                return ComputedTorque(model, kp, kd, tau_max=fin)
-            return PDGravity(model, Mdiag * kp, Mdiag * kd, tau_max=fin)
+                return ComputedTorque(model, kp, kd, Ki=ki, dt=args.dt, tau_max=fin)
+            ki_t = None if ki is None else Mdiag * ki
+            return PDGravity(model, Mdiag * kp, Mdiag * kd, Ki=ki_t, dt=args.dt, tau_max=fin)
 
-        bar.set_postfix_str(f"{len(cands)} candidates x {variants_n} plants")
+        bar.set_postfix_str(f"{n_runs} candidates x {variants_n} plants")
         t_final = traj.duration + args.hold
         result = tune.robust(
             robot,
@@ -224,6 +243,8 @@ def run(args: Any) -> int:
             dt=args.dt,
             tau_max=fin,
             t_final=t_final,
+            integral=integral,
+            integral_ratio=args.integral_pole,
         )
         best = result.best
         rows = [r for r in result.rows if r["candidate"] == best]
@@ -231,15 +252,26 @@ def run(args: Any) -> int:
         bar.set_postfix_str("worst case")
         plant = variants[worst["variant"]]
         g = result.gains
-        sim = simulate(
-            plant, factory(robot, g.Kp, g.Kd), traj, args.dt, t_final=t_final, tau_max=fin
-        )
-    chosen = tune.gains(n, wn=g.wn, zeta=g.zeta, dt=args.dt)
+        ctrl = factory(robot, g.Kp, g.Kd, g.Ki) if g.integral else factory(robot, g.Kp, g.Kd)
+        sim = simulate(plant, ctrl, traj, args.dt, t_final=t_final, tau_max=fin)
+    chosen = tune.gains(
+        n,
+        wn=g.wn,
+        zeta=g.zeta,
+        dt=args.dt,
+        integral=g.integral,
+        integral_pole=g.integral_pole if g.integral else None,
+    )
+    scale_of = scales * (len(result.summary) // len(scales))
     print(f"robot {robot.name}, reference {source}, controller {args.controller}, dt {args.dt:g} s")
     print("spec: " + ", ".join(f"{k} {v:g}" for k, v in spec.items()))
     print("\nclosed-loop runs (errors in rad, util = peak |torque| / limit):")
     print(result.table())
-    print(f"\npicked candidate {best} (wn x{scales[best]:g}); its gains and step figures:")
+    print(result.integral_note or _integral_line(integral, g.integral))
+    print(
+        f"\npicked candidate {best} (wn x{scale_of[best]:g}, "
+        f"{'PID' if g.integral else 'PD'}); its gains and step figures:"
+    )
     print(chosen.table())
     print(
         f"worst case for it: {worst['variant']}, max error {worst['max_error']:.3e} rad, "
@@ -260,11 +292,15 @@ def run(args: Any) -> int:
         "feasible": result.feasible,
         "Kp": chosen.Kp.tolist(),
         "Kd": chosen.Kd.tolist(),
+        "Ki": chosen.Ki.tolist() if chosen.integral else None,
+        "integral": chosen.integral,
+        "integral_choice": integral,
         "wn": chosen.wn.tolist(),
         "zeta": chosen.zeta.tolist(),
         "pd_gravity_gains": {
             "Kp": (Mdiag * chosen.Kp).tolist(),
             "Kd": (Mdiag * chosen.Kd).tolist(),
+            "Ki": (Mdiag * chosen.Ki).tolist() if chosen.integral else None,
         }
         if args.controller == "pd-gravity"
         else None,
@@ -288,6 +324,10 @@ def run(args: Any) -> int:
         )
     print("wrote " + ", ".join(paths.values()))
     return 0
+
+
+def _integral_line(choice: Any, on: bool) -> str:
+    return f"integral action: {'on' if on else 'off'} (--{'' if choice else 'no-'}integral)"
 
 
 def _finite(x: Any) -> Any:
