@@ -7,11 +7,19 @@ call is timed. Beside ``JointQP`` (OSQP set up once, values updated each
 period, warm-started) runs the naive peer: the same QP handed to a fresh OSQP
 set-up every period, as a generic QP wrapper (qpsolvers' ``solve_qp``) does.
 
-    python -m benchmarks.control [--quick] [--periods N] [--no-jit] [--accuracy] [--out FILE]
+    python -m benchmarks.control [--quick] [--periods N] [--no-jit] [--accuracy]
+                                 [--payload-case] [--out FILE]
 
 Goals (issue 5): ``JointQP`` median <= 100 us per period on the 7-joint arm,
-``ComputedTorque`` <= 30 us. The ``[jit]`` rows run the same laws compiled to
-machine code (``jit=True``; needs a C compiler).
+``ComputedTorque`` <= 30 us; (issue 12) the same with integral action, the
+``+I`` rows (the PID gains of ``tune.gains(..., integral=True)``, anti-windup
+included). The ``[jit]`` rows run the same laws compiled to machine code
+(``jit=True``; needs a C compiler).
+
+``--payload-case``: issue 12's closed-loop case (``payload_case``): the Panda,
+a time-optimal reference at 70 % of its torque limits and 40 rad/s^2, held
+1 s after its end; each law with PD (Kp = 400, Kd = 40) and with PID, on the
+exact model and with an unknown 2 kg payload at the tool point.
 """
 
 from __future__ import annotations
@@ -28,10 +36,15 @@ import osqp
 import scipy.sparse as sp
 
 import trajdyn
-from controllers import ComputedTorque, JointQP, PDGravity, TaskQP, _model, qp, testing
+from controllers import ComputedTorque, JointQP, PDGravity, TaskQP, _model, qp, testing, tune
 from trajdyn import models
 
-GOALS_US = {"JointQP": 100.0, "ComputedTorque": 30.0}
+GOALS_US = {
+    "JointQP": 100.0,
+    "ComputedTorque": 30.0,
+    "JointQP+I": 100.0,
+    "ComputedTorque+I": 30.0,
+}
 
 
 class NaiveJointQP(JointQP):
@@ -160,12 +173,20 @@ def run(quick: bool = False, periods: int | None = None, seed: int = 0, jit: boo
         states = _states(robot, max(n_per, n_naive), seed)
         Mdiag = np.diag(trajdyn.inertia(robot, states[2][0]))
         task = {"Kp_task": wn**2, "Kd_task": 2 * wn}
+        # integral action: PID with the same wn, third pole at wn / 2 (tune.gains)
+        pid = tune.gains(n, wn=wn, zeta=1.0, integral=True, report=False)
+        Kp, Kd, Ki = pid.Kp, pid.Kd, pid.Ki
+        task_i = {"Kp_task": Kp[0], "Kd_task": Kd[0], "Ki_task": Ki[0]}
         ctrls = {
             "PDGravity": PDGravity(robot, Mdiag * wn**2, Mdiag * 2 * wn),
             "ComputedTorque": ComputedTorque(robot, wn**2, 2 * wn),
             "JointQP": JointQP(robot, wn**2, 2 * wn, dt),
             "TaskQP": TaskQP(robot, wn**2, 2 * wn, dt, **task),
             "JointQP_naive_fresh_setup": NaiveJointQP(robot, wn**2, 2 * wn, dt),
+            "PDGravity+I": PDGravity(robot, Mdiag * Kp, Mdiag * Kd, Ki=Mdiag * Ki, dt=dt),
+            "ComputedTorque+I": ComputedTorque(robot, Kp, Kd, Ki=Ki, dt=dt),
+            "JointQP+I": JointQP(robot, Kp, Kd, dt, Ki=Ki),
+            "TaskQP+I": TaskQP(robot, Kp, Kd, dt, Ki=Ki, **task_i),
         }
         if jit:  # the same laws compiled to machine code (about 1 s each to build)
             ctrls["ComputedTorque[jit]"] = ComputedTorque(robot, wn**2, 2 * wn, jit=True)
@@ -174,6 +195,8 @@ def run(quick: bool = False, periods: int | None = None, seed: int = 0, jit: boo
             ctrls["JointQP_naive_fresh_setup[jit]"] = NaiveJointQP(
                 robot, wn**2, 2 * wn, dt, jit=True
             )
+            ctrls["ComputedTorque+I[jit]"] = ComputedTorque(robot, Kp, Kd, Ki=Ki, dt=dt, jit=True)
+            ctrls["JointQP+I[jit]"] = JointQP(robot, Kp, Kd, dt, Ki=Ki, jit=True)
         arm: dict[str, Any] = {"n": n, "controllers": {}}
         taus = {}
         for cname, c in ctrls.items():
@@ -258,6 +281,94 @@ def accuracy() -> dict:
     return out
 
 
+def payload_case(
+    laws: tuple[str, ...] = ("PDGravity", "ComputedTorque", "JointQP", "TaskQP"),
+    hold: float = 1.0,
+    payload: float = 2.0,
+) -> dict:
+    """Issue 12's case: error after the held end with an unknown payload, PD and PID.
+
+    The Panda (``trajdyn.models.panda``), ``cli._common.default_waypoints``'s
+    tour, ``planners.time_optimal`` at 70 % of the arm's torque limits and
+    40 rad/s^2 (the actuators keep the full limits: the 30 % is the controller's
+    margin), 1 kHz, the reference held ``hold`` s after its end. PD: Kp = 400,
+    Kd = 40 (wn = 20, zeta = 1); PID: ``tune.gains(7, wn=20, zeta=1,
+    integral=True)`` (third pole at 10 rad/s: Kp = 800, Kd = 50, Ki = 4000).
+    PDGravity's gains are those times diag M at the start. Per law, gains and
+    plant (``exact``; ``payload``: ``payload`` kg at the tool point, unknown
+    to the controller): ``end_error`` (max |e| over the joints at the last
+    period, rad), ``max_error_motion`` (up to the reference's end),
+    ``max_error`` (whole run), ``max_torque_utilisation`` (<= 1: inside the
+    limits every period), ``fallbacks``, ``diverged``, ``ctrl_us_median``.
+    """
+    import planners
+    from controllers import simulate
+    from trajdyn.cli import _common as common
+
+    robot = models.panda()
+    tau = np.asarray(robot.tau_max, dtype=float)
+    lim = planners.Limits(velocity=robot.qd_max, acceleration=np.full(7, 40.0), torque=0.7 * tau)
+    traj = planners.time_optimal(robot, common.default_waypoints(robot, "panda").q, lim)
+    dt, T = 1e-3, traj.duration + hold
+    k_end = round(traj.duration / dt)
+    Md = np.diag(trajdyn.inertia(robot, traj.sample(0.0).q))
+    pid = tune.gains(7, wn=20.0, zeta=1.0, integral=True, report=False)
+    gains = {"PD": (np.full(7, 400.0), np.full(7, 40.0), None), "PID": (pid.Kp, pid.Kd, pid.Ki)}
+
+    def make(law: str, kp: Any, kd: Any, ki: Any) -> Any:
+        if law == "PDGravity":
+            kit = None if ki is None else Md * ki
+            return PDGravity(robot, Md * kp, Md * kd, Ki=kit, dt=dt, tau_max=tau, saturate=True)
+        if law == "ComputedTorque":
+            return ComputedTorque(robot, kp, kd, Ki=ki, dt=dt, tau_max=tau, saturate=True)
+        if law == "JointQP":
+            return JointQP(robot, kp, kd, dt, Ki=ki, tau_max=tau)
+        ki_task = None if ki is None else ki[0]
+        return TaskQP(
+            robot, kp, kd, dt, Kp_task=kp[0], Kd_task=kd[0], Ki=ki, Ki_task=ki_task, tau_max=tau
+        )
+
+    plants = {"exact": robot, f"payload {payload:g} kg": tune.with_payload(robot, payload)}
+    out: dict[str, Any] = {
+        "robot": robot.name,
+        "duration_s": traj.duration,
+        "hold_s": hold,
+        "gains": {k: [None if x is None else float(x[0]) for x in v] for k, v in gains.items()},
+        "runs": {},
+    }
+    for law in laws:
+        for gname, (kp, kd, ki) in gains.items():
+            for pname, plant in plants.items():
+                r = simulate(plant, make(law, kp, kd, ki), traj, dt, t_final=T, tau_max=tau)
+                s = r.stats
+                out["runs"][f"{law} {gname} {pname}"] = {
+                    "end_error": float(np.abs(r.error[-1]).max()),
+                    "max_error_motion": float(np.abs(r.error[: k_end + 1]).max()),
+                    "max_error": s["max_error_all"],
+                    "max_torque_utilisation": s["max_torque_utilisation"],
+                    "fallbacks": s["fallbacks"],
+                    "diverged": s["diverged"],
+                    "ctrl_us_median": s["ctrl_us_median"],
+                }
+    return out
+
+
+def payload_table(res: dict) -> str:
+    lines = [
+        f"{res['robot']}: reference {res['duration_s']:.3f} s, held {res['hold_s']:g} s; "
+        f"gains (Kp, Kd, Ki) PD {res['gains']['PD']}, PID {res['gains']['PID']}",
+        f"{'law gains plant':<36} {'end err':>9} {'max motion':>10} {'max err':>9} "
+        f"{'util':>5} {'fallb':>5} {'us med':>7}",
+    ]
+    for name, r in res["runs"].items():
+        lines.append(
+            f"{name:<36} {r['end_error']:>9.2e} {r['max_error_motion']:>10.4f} "
+            f"{r['max_error']:>9.4f} {r['max_torque_utilisation']:>5.3f} {r['fallbacks']:>5} "
+            f"{r['ctrl_us_median']:>7.1f}"
+        )
+    return "\n".join(lines)
+
+
 def table(results: dict) -> str:
     lines = [
         f"{'arm':<8} {'n':>2} {'controller':<31} {'median':>8} {'p99':>8} "
@@ -285,6 +396,14 @@ def table(results: dict) -> str:
             f" trajdyn.rne {mc['trajdyn_rne_us']:.1f} us, trajdyn.inertia "
             f"{mc['trajdyn_inertia_us']:.1f} us (single state)"
         )
+        pairs = [(c, c + "+I") for c in ("PDGravity", "ComputedTorque", "JointQP", "TaskQP")]
+        for a, b in pairs + [(a + "[jit]", b + "[jit]") for a, b in pairs]:
+            ctl = arm["controllers"]
+            if a in ctl and b in ctl:
+                lines.append(
+                    f"{name:<8}    {b} / {a}: {ctl[b]['median_us'] / ctl[a]['median_us']:.2f}x "
+                    "per period (integral action and its anti-windup)"
+                )
         for c, g in arm.get("goals", {}).items():
             ok = "met" if g["met"] else "NOT met"
             lines.append(
@@ -302,6 +421,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--accuracy", action="store_true", help="also the closed-loop tracking figures (~5 s)"
     )
+    p.add_argument(
+        "--payload-case",
+        action="store_true",
+        help="also issue 12's held-reference / unknown-payload case, PD vs PID (~1 min)",
+    )
     p.add_argument("--out", default=None, help="write the results as JSON to this file")
     args = p.parse_args(argv)
     if args.periods is not None and args.periods < 1:
@@ -311,6 +435,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.accuracy:
         res["accuracy"] = accuracy()
         print(json.dumps(res["accuracy"], indent=2))
+    if args.payload_case:
+        res["payload_case"] = payload_case()
+        print(payload_table(res["payload_case"]))
     if args.out:
         with open(args.out, "w") as f:
             json.dump(res, f, indent=2)

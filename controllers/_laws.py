@@ -89,7 +89,9 @@ def _dyn(robot: Robot, q: ca.SX, qd: ca.SX) -> tuple[ca.SX, ca.SX]:
 
 
 def _fn(name: str, x: ca.SX, outs: list) -> ca.Function:
-    return ca.Function(name, [x], [ca.cse(ca.densify(o)) for o in outs])
+    # one cse over all outputs: M, h and the bounds feed several outputs, and a cse per
+    # output would rebuild them in each (the function then evaluates them twice)
+    return ca.Function(name, [x], ca.cse([ca.densify(o) for o in outs]))
 
 
 def pd_law(robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = None) -> ca.Function:

@@ -59,7 +59,7 @@ import scipy.sparse as sp
 
 from controllers import _laws
 from controllers.base import clock, gain_vector, limit_vector, per_joint, positive
-from controllers.torque import _LawController, friction_mode
+from controllers.torque import _LawController, friction_mode, jit_compile
 from trajdyn.robot import Robot
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
@@ -169,7 +169,13 @@ class _QPController(_LawController):
         self._bound_tol = (10 * self._settings["eps_abs"], 10 * self._settings["eps_rel"])
 
     def _set_windup(self, fn: Any, err: np.ndarray, M: np.ndarray, l, u) -> None:
-        """Bind the integral's update ``fn(z, err, qdd, M, l, u)`` to the law's outputs."""
+        """Bind the integral's update ``fn(z, err, qdd, M, l, u)`` to the law's outputs
+        (compiled like the law when the law was)."""
+        if self.jit:
+            try:
+                fn = jit_compile(fn)
+            except Exception:  # noqa: S110 - the law compiled, so this will; else keep the VM
+                pass
         self._w_qdd = np.zeros(self.n)
         self._w_trigger, self._w_out, self._w_buf = _bind(
             fn, [self.integral, err, self._w_qdd, M, l, u]

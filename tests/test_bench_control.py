@@ -17,6 +17,10 @@ def test_run_tiny_and_cli(tmp_path, capsys):
             "JointQP",
             "TaskQP",
             "JointQP_naive_fresh_setup",
+            "PDGravity+I",
+            "ComputedTorque+I",
+            "JointQP+I",
+            "TaskQP+I",
         }
         for r in arm["controllers"].values():
             assert r["periods"] == 30
@@ -30,6 +34,7 @@ def test_run_tiny_and_cli(tmp_path, capsys):
     assert control.main(["--quick", "--periods", "20", "--no-jit", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "JointQP" in printed and "naive / JointQP" in printed
+    assert "JointQP+I / JointQP" in printed
     data = json.loads(out.read_text())
     assert data["benchmark"] == "control" and data["arms"]["puma560"]["n"] == 6
 
@@ -41,3 +46,16 @@ def test_accuracy_figures():
     assert acc["mass_mismatch"]["pd_over_ct_rms"] > 3
     assert acc["torque_limited"]["jointqp_max_utilisation"] <= 1 + 1e-12
     assert max(acc["torque_limited"]["ct_peak_utilisation"]) > 1
+
+
+def test_payload_case_tiny():
+    res = control.payload_case(laws=("ComputedTorque",), hold=0.05)
+    assert set(res["runs"]) == {
+        f"ComputedTorque {g} {p}" for g in ("PD", "PID") for p in ("exact", "payload 2 kg")
+    }
+    assert res["gains"]["PID"] == [800.0, 50.0, 4000.0]
+    for r in res["runs"].values():
+        assert not r["diverged"] and r["max_torque_utilisation"] <= 1 + 1e-12
+    # the exact model tracks the time-optimal reference to ~1e-3 rad with either
+    assert res["runs"]["ComputedTorque PD exact"]["max_error_motion"] < 5e-3
+    assert "payload 2 kg" in control.payload_table(res)

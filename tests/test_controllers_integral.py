@@ -328,3 +328,41 @@ def test_property_limits_windup_and_steady_state(
         assert np.abs(res.error[-1]).max() < 1e-4
     else:  # PD + gravity with diagonal gains at q_star: slower, coupled; still no offset
         assert np.abs(res.error[-1]).max() < 1e-3
+
+
+def test_task_qp_integral_removes_the_tool_error_and_stops_at_a_limit():
+    model = models.planar2r()
+    plant = tune.with_payload(model, 1.0)
+    q_star = np.array([0.7, -0.4])
+    p_star = trajdyn.fkine(model, q_star)[:3, 3]
+    need = np.abs(trajdyn.gravload(plant, q_star + np.linspace(0, 0.4, 21)[:, None])).max(0)
+    tau_max = 1.5 * need + 1.0
+    g = tune.gains(6, wn=20.0, zeta=1.0, integral=True, report=False)
+    w = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0]  # the plane's x, y
+
+    def run(ki):
+        c = TaskQP(
+            model,
+            400.0,
+            40.0,
+            DT,
+            Kp_task=g.Kp,
+            Kd_task=g.Kd,
+            Ki_task=ki,
+            task_weight=w,
+            tau_max=tau_max,
+        )
+        rec = _Recorder(c)
+        res = simulate(plant, rec, still(2, q_star, 3.0), DT, q0=q_star + 0.4, tau_max=tau_max)
+        p_end = trajdyn.fkine(plant, res.q[-1])[:3, 3]
+        return c, rec, np.linalg.norm((p_end - p_star)[:2])
+
+    c, rec, err = run(g.Ki)
+    _, _, err_pd = run(None)
+    assert err < 1e-5 < 1e-3 < err_pd
+    tau, z = np.array(rec.tau), np.array(rec.z)
+    at_limit = np.any(np.abs(tau) >= tau_max - 1e-5, axis=1)[:-1]
+    assert at_limit[:5].all()  # the 0.4 rad start saturates
+    # TaskQP's rule: nothing integrates while any row is at its bound
+    assert np.all(np.diff(z, axis=0)[at_limit] == 0.0)
+    assert c.integral.shape == (8,)
