@@ -201,7 +201,7 @@ def test_tune_reads_what_plan_wrote(planned, tmp_path):
     res = trajdyn(
         "tune", "--trajectory", str(planned["out"] / "trajectory.json"), "--wn", "25",
         "--scales", "0.8,1.6", "--dt", "0.002", "--payload", "0.5", "--mass", "0",
-        "--friction", "0", "--hold", "0.05", "--out", str(tmp_path),
+        "--friction", "0", "--hold", "0.05", "--no-integral", "--out", str(tmp_path),
     )  # fmt: skip
     out = ok(res)
     doc = json.loads((tmp_path / "gains.json").read_text())
@@ -230,7 +230,7 @@ def test_tune_reads_a_plain_ros_joint_trajectory(planned, tmp_path):
     res = trajdyn(
         "tune", "--trajectory", str(path), "--robot", "puma560", "--scales", "1",
         "--payload", "0", "--mass", "0", "--friction", "0", "--dt", "0.002", "--no-plot",
-        "-q", "--out", str(tmp_path),
+        "--no-integral", "-q", "--out", str(tmp_path),
     )  # fmt: skip
     ok(res)
     gains = json.loads((tmp_path / "gains.json").read_text())

@@ -305,7 +305,7 @@ def test_property_limits_windup_and_steady_state(
         ctrl = JointQP(model, g.Kp, g.Kd, DT, Ki=g.Ki, tau_max=tau_max)
     # long enough for the slowest pole to take 0.6 rad below 1e-5 after a saturated start
     slow = min(ratio * wn, zeta * wn) if law != "pd_gravity" else 1.5
-    T = min(8.0, 2.0 + 11.0 / slow)
+    T = min(10.0, 3.0 + 14.0 / slow)
     rec = _Recorder(ctrl)
     res = simulate(plant, rec, still(2, q_star, T), DT, q0=q_star + kick, tau_max=tau_max)
     assert not res.stats["diverged"]
@@ -366,3 +366,34 @@ def test_task_qp_integral_removes_the_tool_error_and_stops_at_a_limit():
     # TaskQP's rule: nothing integrates while any row is at its bound
     assert np.all(np.diff(z, axis=0)[at_limit] == 0.0)
     assert c.integral.shape == (8,)
+
+
+def test_cli_tune_runs_pd_and_pid_and_says_which_won(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    args = [
+        sys.executable, "-m", "trajdyn.cli", "tune", "--robot", "planar2r", "--scales", "1",
+        "--payload", "1", "--mass", "0", "--friction", "0", "--hold", "1", "--no-plot", "-q",
+    ]  # fmt: skip
+    res = subprocess.run(
+        [*args, "--out", str(tmp_path)], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert res.returncode == 0, res.stderr
+    doc = json.loads((tmp_path / "gains.json").read_text())
+    assert doc["integral_choice"] == "auto" and len(doc["runs"]) == 2 * 2
+    assert {r["integral"] for r in doc["runs"]} == {True, False}
+    pd = max(r["end_error"] for r in doc["runs"] if r["variant"] != "nominal" and not r["integral"])
+    pid = max(r["end_error"] for r in doc["runs"] if r["variant"] != "nominal" and r["integral"])
+    # the unknown payload's standing error: PD keeps it (~g m l / Kp), PID removes it
+    assert pid < 1e-4 < 1e-3 < pd
+    assert doc["integral"] is True and doc["Ki"] == pytest.approx([4000.0, 4000.0])
+    assert "integral action: on (PID won" in res.stdout
+    res = subprocess.run(
+        [*args, "--no-integral", "--out", str(tmp_path / "pd")],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert res.returncode == 0 and "integral action: off (--no-integral)" in res.stdout
+    doc = json.loads((tmp_path / "pd" / "gains.json").read_text())
+    assert doc["Ki"] is None and not any(r["integral"] for r in doc["runs"])

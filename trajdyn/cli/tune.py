@@ -267,7 +267,8 @@ def run(args: Any) -> int:
     print("spec: " + ", ".join(f"{k} {v:g}" for k, v in spec.items()))
     print("\nclosed-loop runs (errors in rad, util = peak |torque| / limit):")
     print(result.table())
-    print(result.integral_note or _integral_line(integral, g.integral))
+    if not result.integral_note:  # with "auto" the table ends with which won
+        print(_integral_line(integral, g.integral))
     print(
         f"\npicked candidate {best} (wn x{scale_of[best]:g}, "
         f"{'PID' if g.integral else 'PD'}); its gains and step figures:"
