@@ -4,12 +4,16 @@ One interface (``controllers.Controller``): built once for a robot model and
 gains, then called each control period as
 ``controller(q, qd, q_ref, qd_ref, qdd_ref) -> tau``.
 
-- ``PDGravity``: ``Kp e + Kd ed + G(q)``.
-- ``ComputedTorque``: ``M(q) (qdd_ref + Kd ed + Kp e) + h(q, qd)``.
+- ``PDGravity``: ``Kp e + Kd ed + G(q)`` (``+ Ki z``: PID).
+- ``ComputedTorque``: ``M(q) (qdd_ref + Kd ed + Kp e) + h(q, qd)`` (``+ M Ki z``).
 - ``JointQP``: the closest torque-feasible acceleration to the computed-torque
   one, a QP solved by OSQP each period.
 - ``TaskQP``: end-effector pose task plus a posture task, the same QP.
-- ``simulate``: closed loop against a plant model (``SimResult``).
+- Integral action (``Ki``, every law): ``z`` the integral of the position
+  error, kept in the controller (``integral``, zeroed by ``reset()``), with
+  conditional-integration anti-windup (``controllers.base``).
+- ``simulate``: closed loop against a plant model (``SimResult``); after the
+  reference's end it holds the end position at rest.
 - ``controllers.tune``: gains from specifications with python-control, the
   discrete-time view, and robust tuning over plant variations.
 """
