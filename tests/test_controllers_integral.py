@@ -303,9 +303,10 @@ def test_property_limits_windup_and_steady_state(
         ctrl = ComputedTorque(model, g.Kp, g.Kd, Ki=g.Ki, dt=DT, tau_max=tau_max, saturate=True)
     else:
         ctrl = JointQP(model, g.Kp, g.Kd, DT, Ki=g.Ki, tau_max=tau_max)
-    # long enough for the slowest pole to take 0.6 rad below 1e-5 after a saturated start
+    # long enough for a saturated start (high gains swing the arm against its limits for
+    # up to ~2 s) and then the slowest pole to take 0.6 rad below 1e-5
     slow = min(ratio * wn, zeta * wn) if law != "pd_gravity" else 1.5
-    T = min(10.0, 3.0 + 14.0 / slow)
+    T = min(12.0, 5.0 + 14.0 / slow)
     rec = _Recorder(ctrl)
     res = simulate(plant, rec, still(2, q_star, T), DT, q0=q_star + kick, tau_max=tau_max)
     assert not res.stats["diverged"]
