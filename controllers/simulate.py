@@ -79,7 +79,8 @@ def simulate(
     an external joint torque added to the applied torque, (n,) constant or a
     function of time. ``saturate``: clip the command at the actuator limits,
     ``tau_max`` (default the plant's; inf where none). ``substeps``: RK4 steps
-    per period.
+    per period. The controller is ``reset()`` first (integral, warm start,
+    counters), so runs with the same controller do not carry state over.
 
     ``stats``: ``rms_error`` and ``max_error`` per joint (rad), ``max_error_all``,
     ``peak_torque_utilisation`` per joint (max |applied| / tau_max, NaN where no
@@ -142,6 +143,7 @@ def simulate(
     ctrl_ns, dyn_ns, qp_ns = (np.zeros(K, np.int64) for _ in range(3))
     diverged = False
     done = K
+    controller.reset()  # a run starts from the controller's initial state (integral zero)
     for k in range(K):
         qm, qdm = q, qd
         if sig_q is not None:

@@ -31,6 +31,7 @@ loop ``L(s) = (Kd s + Kp) / s^2`` gives the margins.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import itertools
@@ -410,6 +411,14 @@ def check(
 
 
 def _check_pid(
+    Kp: float, Kd: float, Ki: float, dt: float | None, delay: int, threshold: float
+) -> dict:
+    # uniform gains repeat per joint: compute each distinct loop once
+    return copy.deepcopy(_check_pid_cached(Kp, Kd, Ki, dt, delay, threshold))
+
+
+@functools.lru_cache(maxsize=64)
+def _check_pid_cached(
     Kp: float, Kd: float, Ki: float, dt: float | None, delay: int, threshold: float
 ) -> dict:
     ana = _pid_step(Kp, Kd, Ki, threshold)

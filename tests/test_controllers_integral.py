@@ -187,6 +187,9 @@ def test_integral_removes_a_constant_load_at_the_third_poles_rate(law):
     assert ctrl.integral[0] * Ki == pytest.approx(-d / m, rel=1e-3)
     ctrl.reset()
     assert np.all(ctrl.integral == 0.0) and np.all(ctrl.integral_active)
+    # simulate resets the controller: the same run again gives the same errors
+    again = simulate(robot, ctrl, still(1, np.zeros(1), T), DT, disturbance=np.array([d]))
+    np.testing.assert_allclose(again.error, res.error, rtol=0, atol=tol)  # OSQP's warm start
 
 
 def test_pd_without_integral_keeps_the_load_error():
@@ -243,6 +246,9 @@ class _Recorder(Controller):
         self.robot, self.n, self.dt = inner.robot, inner.n, getattr(inner, "dt", None)
         self.tau, self.z, self.q = [], [], []
         self.fallbacks, self.last_dyn_ns, self.last_qp_ns = 0, 0, 0
+
+    def reset(self) -> None:
+        self.inner.reset()
 
     def compute(self, q, qd, q_ref, qd_ref, qdd_ref):
         self.z.append(self.inner.integral.copy())
