@@ -204,7 +204,7 @@ def test_pd_without_integral_keeps_the_load_error():
     assert res.error[-1, 0] == pytest.approx(-3.0 / (2.0 * 400.0), rel=1e-6)
 
 
-@pytest.mark.parametrize("law", ["computed_torque", "joint_qp", "pd_gravity"])
+@pytest.mark.parametrize("law", ["computed_torque", "joint_qp", "joint_qp_fallback", "pd_gravity"])
 def test_saturated_integral_does_not_grow(law):
     # a 1 rad step with 20 N m of torque: saturated for a long while; the integral may
     # not grow in the saturated direction (e > 0 and tau at +limit: z must not increase)
@@ -214,6 +214,9 @@ def test_saturated_integral_does_not_grow(law):
         ctrl = ComputedTorque(robot, Kp, Kd, Ki=Ki, dt=DT, saturate=True)
     elif law == "joint_qp":
         ctrl = JointQP(robot, Kp, Kd, DT, Ki=Ki)
+    elif law == "joint_qp_fallback":  # one ADMM iteration: OSQP never solves, the
+        # saturated computed-torque fallback runs every period, anti-windup with it
+        ctrl = JointQP(robot, Kp, Kd, DT, Ki=Ki, max_iter=1)
     else:
         ctrl = PDGravity(robot, 2 * Kp, 2 * Kd, Ki=2 * Ki, dt=DT, saturate=True)
     rec = _Recorder(ctrl)
@@ -222,6 +225,8 @@ def test_saturated_integral_does_not_grow(law):
     # OSQP meets a bound to its tolerance (here ~6e-6 N m inside): within 1e-4 N m
     # counts as at the limit (the controller's own test: 1e-5 + 1e-5 |bound| = 2.1e-4)
     sat = np.abs(tau) >= 20.0 - (1e-4 if law == "joint_qp" else 1e-12)
+    if law == "joint_qp_fallback":
+        assert res.fallback[:50].all()  # the saturated start runs on the fallback
     assert sat[:50].all()  # saturated from the start
     dz = np.diff(z)
     assert np.all(np.sign(tau[:-1][sat[:-1]]) * dz[sat[:-1]] <= 0.0)
@@ -232,6 +237,7 @@ def test_saturated_integral_does_not_grow(law):
     pd = {
         "computed_torque": lambda: ComputedTorque(robot, Kp, Kd, saturate=True),
         "joint_qp": lambda: JointQP(robot, Kp, Kd, DT),
+        "joint_qp_fallback": lambda: JointQP(robot, Kp, Kd, DT, max_iter=1),
         "pd_gravity": lambda: PDGravity(robot, 2 * Kp, 2 * Kd, saturate=True),
     }[law]()
     ref = simulate(robot, pd, still(1, np.ones(1), 3.0), DT, q0=np.zeros(1))
