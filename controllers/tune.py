@@ -270,6 +270,8 @@ def gains(
         threshold=threshold,
     )
     if integral:
+        if method != "place":
+            raise ValueError(f"method: integral action is placed with 'place', got {method!r}")
         return _pid_gains(n, wn_, z, integral_pole, dt, delay, threshold, report)
     Kp, Kd = np.zeros(n), np.zeros(n)
     notes = []

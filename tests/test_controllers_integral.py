@@ -89,19 +89,39 @@ class _Clipping:
 
 
 def test_held_reference_has_no_phantom_acceleration():
-    # a reference that ends with acceleration 2 rad/s^2: q = t^2 on [0, 0.5]
+    # a reference that comes to rest still decelerating: q = t - t^2 on [0, 0.5]
+    # (q = 0.25, qd = 0, qdd = -2 rad/s^2 at the end)
     robot = one_joint()
     c = np.zeros((3, 1, 1))
-    c[0, 0, 0] = 1.0
+    c[:2, 0, 0] = [-1.0, 1.0]
     tr = Trajectory(PPoly(c, np.array([0.0, 0.5])), ("j1",))
     for ref in (tr, _Clipping(tr)):
         res = simulate(robot, ComputedTorque(robot, 400.0, 40.0), ref, DT, t_final=1.5)
         k = round(0.5 / DT)
         assert np.all(res.qd_ref[k + 1 :] == 0.0)
         np.testing.assert_allclose(res.q_ref[k + 1 :, 0], 0.25, rtol=1e-15)
-        # exact model: 1 s after the end the error has gone (with the phantom 2 rad/s^2
+        # exact model: 1 s after the end the error has gone (with the phantom -2 rad/s^2
         # tracked, it would stand at qdd / Kp = 5e-3 rad)
-        assert abs(res.error[-1, 0]) < 1e-6
+        assert abs(res.error[-1, 0]) < 1e-6 and np.abs(res.error).max() < 1e-3
+
+
+def test_robust_reports_the_controllers_error_not_the_references():
+    # the reference comes to rest still decelerating (q = t - t^2 on [0, 0.5]: qd = 0,
+    # qdd = -2 at the end); tune.robust holds past the end: with the exact model the only
+    # error left is the controller's (none), not qdd_end / Kp = 5e-3 rad
+    robot = one_joint()
+    c = np.zeros((3, 1, 1))
+    c[:2, 0, 0] = [-1.0, 1.0]
+    tr = Trajectory(PPoly(c, np.array([0.0, 0.5])), ("j1",))
+    rr = tune.robust(robot, tr, [(400.0, 40.0)], variants={"nominal": robot}, t_final=1.5)
+    assert rr.rows[0]["end_error"] < 1e-6 and rr.rows[0]["max_error"] < 1e-3
+    rr = tune.robust(
+        robot, tr, [(400.0, 40.0)], variants={"nominal": robot}, t_final=1.5, integral="auto"
+    )
+    assert [r["integral"] for r in rr.rows] == [False, True]
+    assert "integral action:" in rr.integral_note and "integral action:" in rr.table()
+    with pytest.raises(ValueError, match="integral"):
+        tune.robust(robot, tr, [(400.0, 40.0)], variants={"nominal": robot}, integral="yes")
 
 
 # ---------------------------------------------------------------- 2. gains
@@ -125,6 +145,8 @@ def test_pid_gains_are_the_third_pole_placement():
     assert "Ki" in g.table()
     with pytest.raises(ValueError, match="integral_pole"):
         tune.gains(1, wn=10.0, zeta=1.0, integral=True, integral_pole=-1.0)
+    with pytest.raises(ValueError, match="method"):
+        tune.gains(1, wn=10.0, zeta=1.0, integral=True, method="lqr")
 
 
 def test_max_stable_wn_with_integral_is_below_pd():
