@@ -166,7 +166,8 @@ def joint_qp_law(
     robot: Robot, Kp, Kd, mode: str, lim: dict, reg: float, integ: dict | None = None
 ) -> ca.Function:
     """``x -> (Ax, c, l, u, M, h, qdd_des)`` of ``JointQP``'s QP (P = (1 + reg) I is constant);
-    with ``integ``, ``qdd_des`` has ``+ Ki z`` and ``e`` is appended (for ``qp_windup_law``)."""
+    with ``integ``, ``qdd_des`` has ``+ Ki z`` and ``e`` is appended (read by
+    ``joint_qp_windup_law``)."""
     n = robot.n
     x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
     M, h0 = _dyn(robot, q, qd)

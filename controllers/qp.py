@@ -342,8 +342,8 @@ class TaskQP(_QPController):
     ``xdd_des += Ki_task z_task`` with ``z_task`` the integral of the pose
     error, and ``Ki`` (n,) on the posture target as in ``JointQP`` (both
     default none). Every integral stops while any QP row is at its bound
-    (``_laws.task_qp_windup_law`` says why not per axis). ``integral`` is
-    ``[z_posture (n), z_task (6)]``.
+    (``_laws.task_qp_windup_law`` says why not per axis). ``integral`` and
+    ``Ki`` are stacked the same way, ``[posture (n), task (6)]``.
     """
 
     def __init__(
