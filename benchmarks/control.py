@@ -281,6 +281,16 @@ def accuracy() -> dict:
     return out
 
 
+def _tour(robot: Any) -> np.ndarray:
+    """``trajdyn plan``'s built-in waypoints for an arm with finite joint limits (4, n):
+    mid-range -0.3, +0.3, +0.1, -0.3 of the half range, the sign alternating per joint
+    (the command line's ``default_waypoints``; nothing outside the command line imports it)."""
+    ql = np.asarray(robot.qlim, dtype=float)
+    mid, half = ql.mean(axis=1), np.minimum((ql[:, 1] - ql[:, 0]) / 2, np.pi)
+    alt = np.where(np.arange(robot.n) % 2 == 0, 1.0, -1.0)
+    return np.array([mid + f * alt * half for f in (-0.3, 0.3, 0.1, -0.3)])
+
+
 def payload_case(
     laws: tuple[str, ...] = ("PDGravity", "ComputedTorque", "JointQP", "TaskQP"),
     hold: float = 1.0,
@@ -288,8 +298,8 @@ def payload_case(
 ) -> dict:
     """Issue 12's case: error after the held end with an unknown payload, PD and PID.
 
-    The Panda (``trajdyn.models.panda``), ``cli._common.default_waypoints``'s
-    tour, ``planners.time_optimal`` at 70 % of the arm's torque limits and
+    The Panda (``trajdyn.models.panda``), ``trajdyn plan``'s built-in
+    tour (``_tour``), ``planners.time_optimal`` at 70 % of the arm's torque limits and
     40 rad/s^2 (the actuators keep the full limits: the 30 % is the controller's
     margin), 1 kHz, the reference held ``hold`` s after its end. PD: Kp = 400,
     Kd = 40 (wn = 20, zeta = 1); PID: ``tune.gains(7, wn=20, zeta=1,
@@ -303,12 +313,11 @@ def payload_case(
     """
     import planners
     from controllers import simulate
-    from trajdyn.cli import _common as common
 
     robot = models.panda()
     tau = np.asarray(robot.tau_max, dtype=float)
     lim = planners.Limits(velocity=robot.qd_max, acceleration=np.full(7, 40.0), torque=0.7 * tau)
-    traj = planners.time_optimal(robot, common.default_waypoints(robot, "panda").q, lim)
+    traj = planners.time_optimal(robot, _tour(robot), lim)
     dt, T = 1e-3, traj.duration + hold
     k_end = round(traj.duration / dt)
     Md = np.diag(trajdyn.inertia(robot, traj.sample(0.0).q))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 from benchmarks import control
 
 
@@ -59,3 +61,10 @@ def test_payload_case_tiny():
     # the exact model tracks the time-optimal reference to ~1e-3 rad with either
     assert res["runs"]["ComputedTorque PD exact"]["max_error_motion"] < 5e-3
     assert "payload 2 kg" in control.payload_table(res)
+    # the case's waypoints are `trajdyn plan`'s for the Panda (the benchmark may not import
+    # the CLI, so it builds them itself)
+    from trajdyn import models
+    from trajdyn.cli import _common
+
+    panda = models.panda()
+    assert np.array_equal(control._tour(panda), _common.default_waypoints(panda, "panda").q)
