@@ -68,3 +68,17 @@ def test_payload_case_tiny():
 
     panda = models.panda()
     assert np.array_equal(control._tour(panda), _common.default_waypoints(panda, "panda").q)
+
+
+def test_issue_12_goals_on_jointqp():
+    """Issue 12's case (the Panda, unknown 2 kg at the tool, reference held 1 s)."""
+    res = control.payload_case(laws=("JointQP",))
+    run = res["runs"]
+    pid, pd = run["JointQP PID payload 2 kg"], run["JointQP PD payload 2 kg"]
+    assert pid["end_error"] < 5e-3 < pd["end_error"]  # PD: 5.9e-2; PID: 1.4e-4
+    assert pid["max_error_motion"] <= pd["max_error_motion"]  # 0.177 vs 0.196 rad
+    assert run["JointQP PID exact"]["end_error"] < 1e-4  # 2e-7
+    assert run["JointQP PD exact"]["end_error"] < 1e-4  # the held reference: 1e-10
+    for r in run.values():
+        assert r["max_torque_utilisation"] <= 1 + 1e-12 and r["fallbacks"] == 0
+        assert not r["diverged"]
