@@ -248,6 +248,8 @@ def time_optimal(
     if path.dof != n:
         raise ValueError(f"path has {path.dof} joints, robot {n}")
     gp = make_gridpoints(path, gridpoints)
+    if limits.jerk is not None:  # third order: planners.topp3
+        return _third_order(robot, path, gp, limits, sd_start, sd_end, verify)
     timings: dict[str, float] = {}
 
     tb = limits.bounds("torque", n)
@@ -318,6 +320,17 @@ def time_optimal(
         timings["verify_s"] = time.perf_counter() - t0
     traj.info["timings"] = {**timings, "total_s": time.perf_counter() - t_start}
     return traj
+
+
+def _third_order(robot, path, gp, limits, sd_start, sd_end, verify) -> Trajectory:
+    from planners.topp3 import time_optimal_jerk
+
+    if sd_start or sd_end:
+        raise ValueError("sd_start, sd_end: with a jerk limit the motion is rest to rest (0, 0)")
+    if limits.given() == ["jerk"]:
+        raise ValueError("limits: give at least one of velocity, acceleration, torque")
+    names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(path.dof)]))
+    return time_optimal_jerk(robot, path, gp, limits, names=names, verify=verify)
 
 
 def _solve(
