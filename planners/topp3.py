@@ -151,6 +151,7 @@ def time_optimal_jerk(
         k = _scale_needed(robot, traj, limits)
         if k > 1.0:
             traj = traj.scaled(k)
+            traj.info["t_gridpoints"] = (k * t_nodes).tolist()
         traj.info["sampled_peaks"] = {
             kind: float(np.max(v)) for kind, v in check(robot, traj, limits).utilisation.items()
         }
@@ -498,6 +499,7 @@ def _compose(pp: PPoly, gp: np.ndarray, x: np.ndarray, u: np.ndarray, rest: np.n
     gridpoint times (N + 1,)."""
     from planners.time_optimal import _polymul, _taylor
 
+    gp_in = gp
     gp, x, u, rest = _subdivide(gp, x, u, rest)
     sd = np.sqrt(x)
     h = np.diff(gp)
@@ -539,7 +541,8 @@ def _compose(pp: PPoly, gp: np.ndarray, x: np.ndarray, u: np.ndarray, rest: np.n
         if k < deg:
             power = _polymul(power, step)
     out = np.matmul(powers, taylor)  # (P, 5 deg + 1, n)
-    return PPoly(np.ascontiguousarray(out[:, ::-1, :].transpose(1, 0, 2)), t), t
+    t_in = t[np.searchsorted(gp, gp_in)]  # at the LP's gridpoints
+    return PPoly(np.ascontiguousarray(out[:, ::-1, :].transpose(1, 0, 2)), t), t_in
 
 
 def _subdivide(gp, x, u, rest, ratio: float = 1.05, most: int = 32):
@@ -567,7 +570,7 @@ def _subdivide(gp, x, u, rest, ratio: float = 1.05, most: int = 32):
     return gp2, x2, u2, rest2
 
 
-def _scale_needed(robot: Any, traj: Trajectory, limits: Limits, margin: float = 1e-6) -> float:
+def _scale_needed(robot: Any, traj: Trajectory, limits: Limits, margin: float = 1e-4) -> float:
     """The time scale k >= 1 that brings every dense sample of ``check`` within the limits."""
     from planners.time_optimal import measure
 
