@@ -109,7 +109,7 @@ def time_optimal_jerk(
     _check_segments(gp, rest)
 
     t0 = time.perf_counter()
-    second = to.time_optimal(robot, path, second_limits, gridpoints=gp, verify=False)
+    second = to.time_optimal(robot, path, second_limits, gridpoints=gp)
     timings["second_order_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     d2, d3 = pp.derivative(2), pp.derivative(3)
@@ -139,7 +139,7 @@ def time_optimal_jerk(
         "t_gridpoints": t_nodes.tolist(),
         "rest_points": gp[rest].tolist(),
         "topp_duration": float(ppt.x[-1]),
-        "second_order_duration": float(second.info["topp_duration"]),
+        "second_order_duration": second.duration,  # verified, as time_optimal returns it
         "slp_durations": history,
         "lp_count": len(history),
         "time_scale": 1.0,

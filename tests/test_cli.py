@@ -126,9 +126,10 @@ def test_plan_time_optimal_yaml_degrees(tmp_path):
         "--gridpoints", "40", "--torque-scale", "0.5", "--no-plot", "-q", "--out", str(tmp_path),
     )  # fmt: skip
     out = ok(res)
-    assert "method time_optimal" in out and "all limits hold" in out
+    assert "method time_optimal (jerk-limited, third order" in out and "all limits hold" in out
     table = _table(out)
-    assert table["shoulder_pan_joint"][2] is None  # jerk: not limited by time-optimal
+    # the default limits have jerk: time-optimal then limits it along the path (issue 14)
+    assert 0.5 < table["shoulder_pan_joint"][2] <= 1.0 + 1e-6
     doc = json.loads((tmp_path / "trajectory.json").read_text())
     q0 = doc["points"][0]["positions"]
     assert q0 == pytest.approx(np.deg2rad([0, -90, 90, -90, -90, 0]).tolist(), abs=1e-9)

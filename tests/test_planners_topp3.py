@@ -54,18 +54,19 @@ def test_single_joint_straight_line_matches_ruckig(d, v, a, j):
     assert tr.info["order"] == 3
 
 
-def _project(path, q, s_grid):
-    """The path position nearest each q (T, n): dense grid, then Newton on p'.(p - q)."""
-    P = path(s_grid)
-    k = np.argmin(((P[None, :, :] - q[:, None, :]) ** 2).sum(axis=2), axis=1)
-    s = s_grid[k]
-    lo, hi = path.path_interval
+def _project(path, q, s_lo, s_hi):
+    """The path position nearest each q (T, n) within [s_lo, s_hi] (T,): a local grid,
+    then Newton on p'.(p - q); returns it and the largest distance |p(s) - q|."""
+    frac = np.linspace(0.0, 1.0, 41)
+    S = s_lo[:, None] + (s_hi - s_lo)[:, None] * frac
+    P = path(S.reshape(-1)).reshape((*S.shape, q.shape[1]))
+    s = S[np.arange(q.shape[0]), np.argmin(((P - q[:, None, :]) ** 2).sum(axis=2), axis=1)]
     for _ in range(8):
         r = path(s) - q
         d1, d2 = path(s, 1), path(s, 2)
         f = (d1 * r).sum(axis=1)
         df = (d2 * r).sum(axis=1) + (d1 * d1).sum(axis=1)
-        s = np.clip(s - f / df, lo, hi)
+        s = np.clip(s - f / df, s_lo, s_hi)
     return s, np.abs(path(s) - q).max()
 
 
@@ -143,8 +144,12 @@ def test_random_paths_stay_on_the_path_within_limits(name, seed, k, jerk_scale, 
     assert u["jerk"] <= 1 + 1e-6, u["jerk"]
     assert u["accel_jump"] <= 1e-6 * 10.0
     # on the path: every sample projects onto p(s) to round-off
+    # (s is increasing in t: the sample between the times of gridpoints k and k + 1
+    # lies between them on the path)
     t = np.linspace(0, tr.duration, 500)
-    _, dist = _project(path, tr.sample(t).q, np.linspace(*path.path_interval, 4000))
+    tg, sg = np.array(tr.info["t_gridpoints"]), np.array(tr.info["gridpoints"])
+    k = np.clip(np.searchsorted(tg, t) - 1, 0, sg.size - 2)
+    _, dist = _project(path, tr.sample(t).q, sg[k], sg[k + 1])
     assert dist < 1e-9
     ends = tr.sample([0.0, tr.duration])
     np.testing.assert_allclose(ends.q, W[[0, -1]], atol=1e-12)

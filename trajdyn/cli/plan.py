@@ -72,10 +72,11 @@ def add_plan_options(p: Any) -> None:
         "--method",
         choices=METHODS,
         default="jerk",
-        help="jerk: jerk- and torque-limited (ruckig); time-optimal: torque-limited, "
-        "fastest along the path (TOPP-RA); optimal: minimum time of the dynamics, "
-        "waypoints at evenly spaced nodes (CasADi/IPOPT; slow, minutes, and it may "
-        "not converge: then exit 2 with IPOPT's status) (default %(default)s)",
+        help="jerk: jerk- and torque-limited (ruckig); time-optimal: fastest along the "
+        "path (TOPP-RA; with a jerk limit, jerk-limited third-order TOPP); optimal: "
+        "minimum time of the dynamics, waypoints at evenly spaced nodes (CasADi/IPOPT; "
+        "slow, minutes, and it may not converge: then exit 2 with IPOPT's status) "
+        "(default %(default)s)",
     )
     p.add_argument(
         "--gridpoints",
@@ -115,7 +116,8 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     method = args.method
     enforced = {
         "jerk": ("velocity", "acceleration", "jerk", "torque"),
-        "time-optimal": ("velocity", "acceleration", "torque"),
+        # with a jerk limit, third order (planners.topp3): jerk-limited along the path
+        "time-optimal": ("velocity", "acceleration", "jerk", "torque"),
         "optimal": ("velocity", "acceleration", "torque"),
     }[method]
     enforced = tuple(k for k in enforced if k in lim)
@@ -187,6 +189,13 @@ def waypoint_times(traj: Any) -> list[float] | None:
     return None
 
 
+def _order_note(traj: Any) -> str:
+    if traj.info.get("order") != 3:
+        return ""
+    second = traj.info["second_order_duration"]
+    return f" (jerk-limited, third order; without the jerk limit {second:.4f} s)"
+
+
 def table(plan: dict) -> str:
     """The printed table: method, duration, peak utilisation per joint and limit."""
     robot, traj, rep = plan["robot"], plan["traj"], plan["report"]
@@ -194,7 +203,7 @@ def table(plan: dict) -> str:
     w = max(12, *(len(x) + 2 for x in robot.joint_names))
     lines = [
         f"robot {robot.name} ({robot.n} joints), {len(wp.q)} waypoints ({wp.source}, {wp.units})",
-        f"method {traj.method}, duration {traj.duration:.4f} s"
+        f"method {traj.method}{_order_note(traj)}, duration {traj.duration:.4f} s"
         + (
             f" (time-optimal along the same path: {traj.info['time_optimal_duration']:.4f} s)"
             if "time_optimal_duration" in traj.info
