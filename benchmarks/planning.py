@@ -314,6 +314,178 @@ def table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def third_order_reference(robot: Any, path: Any, limits: Limits, gridpoints: int) -> dict:
+    """The jerk-limited path-constrained problem solved by IPOPT (CasADi) on ``gridpoints``:
+    the same variables (x = sd^2, u = sdd at the gridpoints, the rest intervals as
+    constant-jerk starts) with the jerk rows sqrt(x) g exact (not linearised), the
+    viscous torque beta sqrt(x) exact and the duration itself as the objective; started
+    from the second-order profile. Returns its duration, wall time and IPOPT's status."""
+    import casadi as ca
+
+    from planners import topp3
+
+    n = robot.n
+    prob, gp = topp3.build_problem(robot, path, limits, gridpoints)
+    second = time_optimal(
+        robot,
+        path,
+        Limits(velocity=limits.velocity, acceleration=limits.acceleration, torque=limits.torque),
+        gridpoints=gp,
+    )
+    M = gp.size
+    x0 = np.where(prob.rest, 0.0, np.asarray(second.info["sd"]) ** 2)
+    x = ca.MX.sym("x", M)
+    u = ca.MX.sym("u", M)
+    z = ca.vertcat(x, u)
+    r = ca.sqrt(x + 1e-14)
+    g = []
+    lbg, ubg = [], []
+    g.append(ca.mtimes(ca.DM(prob.A_eq), z))
+    lbg.append(np.zeros(prob.N)), ubg.append(np.zeros(prob.N))
+    jk = prob.jk.tolist()
+    gj = (
+        prob.jcx * x[jk]
+        + prob.jc0 * u[(prob.ju0 - M).tolist()]
+        + prob.jc1 * u[(prob.ju1 - M).tolist()]
+    )
+    g.append(r[jk] * gj)
+    lbg.append(prob.jlo), ubg.append(prob.jhi)
+    mv = prob.mv.tolist()
+    for j in range(prob.g_a.shape[1]):
+        g.append(prob.g_a[:, j] * u[mv] + prob.g_b[:, j] * x[mv])
+        lbg.append(prob.g_lo[:, j]), ubg.append(prob.g_hi[:, j])
+    if prob.tb is not None:
+        c = prob.coef
+        lo, hi = prob.tb
+        for j in range(n):
+            tau = (
+                c["a"][prob.mv, j] * u[mv]
+                + c["b"][prob.mv, j] * x[mv]
+                + c["c"][prob.mv, j]
+                + c["beta"][prob.mv, j] * r[mv]
+            )
+            g.append(tau)
+            lbg.append(np.full(len(mv), lo[j])), ubg.append(np.full(len(mv), hi[j]))
+    h = prob.h
+    rl, rr = prob.rest[:-1], prob.rest[1:]
+    ra, rb = r[: M - 1], r[1:]
+    T = ca.sum1(ca.if_else(rl, 3 * h / rb, ca.if_else(rr, 3 * h / ra, 2 * h / (ra + rb))))
+    ub_x = np.where(prob.rest, 0.0, np.minimum(prob.xmax, 1e6))
+    lbz = np.concatenate([np.zeros(M), np.where(prob.rest, 0.0, -1e6)])
+    ubz = np.concatenate([ub_x, np.where(prob.rest, 0.0, 1e6)])
+    nlp = {"x": z, "f": T, "g": ca.vertcat(*g)}
+    solver = ca.nlpsol(
+        "topp3",
+        "ipopt",
+        nlp,
+        {"ipopt": {"print_level": 0, "tol": 1e-9, "max_iter": 3000}, "print_time": False},
+    )
+    xi = 0.9 * x0
+    ui = np.zeros(M)
+    t0 = time.perf_counter()
+    sol = solver(
+        x0=np.concatenate([xi, ui]),
+        lbx=lbz,
+        ubx=ubz,
+        lbg=np.concatenate(lbg),
+        ubg=np.concatenate(ubg),
+    )
+    wall = time.perf_counter() - t0
+    stats = solver.stats()
+    return {
+        "duration": float(sol["f"]),
+        "wall_s": wall,
+        "status": stats["return_status"],
+        "gridpoints": int(M),
+    }
+
+
+def third_order(
+    quick: bool = False,
+    gridpoints: int = 400,
+    repeats: int | None = None,
+    reference_gridpoints: int | None = 1600,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict]:
+    """Jerk-limited ``time_optimal`` (third order, ``planners.topp3``) on each arm with
+    its jerk limit, beside the second-order ``time_optimal`` (same grid, interleaved
+    repeats: the wall-time ratio is the median within a repeat) and ``jerk_limited``
+    (ruckig between waypoints: not on the path); with ``reference_gridpoints``, the
+    NLP reference (``third_order_reference``, IPOPT, slow) on that finer grid."""
+    from planners import check
+
+    repeats = repeats or (2 if quick else 5)
+    rows = []
+    for name, case in cases().items():
+        robot, W, lim = case["robot"], case["waypoints"], case["limits"]
+        n = robot.n
+        jl = Limits(
+            velocity=lim.velocity,
+            acceleration=lim.acceleration,
+            jerk=np.full(n, case["jerk"]),
+            torque=lim.torque,
+        )
+        path = JointPath(W)
+        gp = make_gridpoints(path, gridpoints)
+        if progress:
+            progress(f"third-order time_optimal {name} gridpoints={gridpoints}")
+        (t2, t3), (tr2, tr3), times = _interleaved(
+            [
+                lambda: time_optimal(robot, path, lim, gridpoints=gp),  # noqa: B023
+                lambda: time_optimal(robot, path, jl, gridpoints=gp),  # noqa: B023
+            ],
+            repeats,
+        )
+        t_jl, trj = _best(lambda: jerk_limited(W, jl, robot=robot), repeats)  # noqa: B023
+        row = {
+            "robot": name,
+            "n": n,
+            "gridpoints": int(gp.size),
+            "jerk": case["jerk"],
+            "second_order_s": t2,
+            "third_order_s": t3,
+            "wall_ratio": float(np.median(times[:, 1] / times[:, 0])),
+            "second_order_duration": tr2.duration,
+            "third_order_duration": tr3.duration,
+            "duration_ratio": tr3.duration / tr2.duration,
+            "lp_count": tr3.info["lp_count"],
+            "time_scale": tr3.info["time_scale"],
+            "check_ok": bool(check(robot, tr3, jl).ok),
+            "jerk_limited_s": t_jl,
+            "jerk_limited_duration": trj.duration,
+            "breakdown_s": tr3.info["timings"],
+        }
+        if reference_gridpoints:
+            if progress:
+                progress(f"third-order NLP reference {name} gridpoints={reference_gridpoints}")
+            ref = third_order_reference(robot, path, jl, reference_gridpoints)
+            row["reference"] = ref
+            row["vs_reference"] = tr3.duration / ref["duration"] - 1.0
+        rows.append(row)
+    return rows
+
+
+def third_order_table(rows: list[dict]) -> str:
+    """The third-order rows as a Markdown table."""
+    lines = [
+        "| robot | gridpoints | second order ms (s) | third order ms (s) | wall ratio "
+        "| duration ratio | NLP reference s (grid, wall s) | vs reference | jerk_limited ms (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        ref = r.get("reference")
+        refs = f"{ref['duration']:.4f} ({ref['gridpoints']}, {ref['wall_s']:.1f})" if ref else "-"
+        vs = f"{r['vs_reference']:+.2%}" if ref else "-"
+        lines.append(
+            f"| {r['robot']} | {r['gridpoints']} "
+            f"| {r['second_order_s'] * 1e3:.1f} ({r['second_order_duration']:.4f}) "
+            f"| {r['third_order_s'] * 1e3:.1f} ({r['third_order_duration']:.4f}) "
+            f"| {r['wall_ratio']:.1f} | {r['duration_ratio']:.3f} | {refs} | {vs} "
+            f"| {r['jerk_limited_s'] * 1e3:.1f} ({r['jerk_limited_duration']:.4f}) |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.planning", description=__doc__.split("\n")[0]
@@ -323,7 +495,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--gridpoints", type=int, nargs="+", help="gridpoint counts")
     parser.add_argument("--repeats", type=int, help="timing repeats (best of)")
     parser.add_argument("--no-others", action="store_true", help="time_optimal only")
+    parser.add_argument(
+        "--third-order", action="store_true", help="only the jerk-limited rows (third_order)"
+    )
     args = parser.parse_args(argv)
+    if args.third_order:  # issue 14: its own table, the NLP reference included
+        rows = third_order(quick=args.quick, repeats=args.repeats, progress=print)
+        print(third_order_table(rows))
+        return 0
     result = run(
         quick=args.quick,
         gridpoints=tuple(args.gridpoints) if args.gridpoints else None,
@@ -340,3 +519,4 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+

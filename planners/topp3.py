@@ -91,37 +91,16 @@ def time_optimal_jerk(
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     n = len(names)
-    jb = limits.bounds("jerk", n)
     second_limits = Limits(
         velocity=limits.velocity, acceleration=limits.acceleration, torque=limits.torque
     )
-    pp = as_ppoly(path)
-    if pp is None:
-        fine = np.interp(np.linspace(0, gp.size - 1, 4 * (gp.size - 1) + 1), np.arange(gp.size), gp)
-        pp = hermite_resample(path, fine)
-    d1 = pp.derivative(1)
-    stops = _stops(pp, gp)
-    gp = np.union1d(gp, stops)
-    gp = np.union1d(gp, _inner_breaks(pp, gp))
-    gp = _ramp_gridpoints(gp, np.concatenate([[gp[0]], stops, [gp[-1]]]), d1, limits, n)
-    rest = np.isin(gp, stops)
-    rest[[0, -1]] = True
-    _check_segments(gp, rest)
-
+    t0 = time.perf_counter()
+    pp, gp, prob = _setup(robot, path, gp, limits, n)
+    rest = prob.rest
+    timings["setup_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     second = to.time_optimal(robot, path, second_limits, gridpoints=gp)
     timings["second_order_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    d2, d3 = pp.derivative(2), pp.derivative(3)
-    ps, pss, psss = d1(gp), d2(gp), d3(gp)
-    tb = limits.bounds("torque", n)
-    coef = None
-    if tb is not None:
-        coef = to.torque_coefficients(robot, path, gp)
-        coef["ps"], coef["pss"] = ps, pss
-    xmax = to._xmax(ps, limits.bounds("velocity", n))
-    prob = _Problem(gp, rest, ps, pss, psss, limits.bounds("acceleration", n), tb, jb, coef, xmax)
-    timings["setup_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     x0 = np.asarray(second.info["sd"], dtype=float) ** 2
@@ -158,6 +137,43 @@ def time_optimal_jerk(
         timings["verify_s"] = time.perf_counter() - t0
     traj.info["timings"] = {**timings, "total_s": time.perf_counter() - t_start}
     return traj
+
+
+def build_problem(robot: Any, path: Any, limits: Limits, gridpoints: Any) -> tuple:
+    """The LP data (``_Problem``) and final gridpoints (rest and ramp points added) for
+    ``gridpoints`` (a count or an array), as ``time_optimal_jerk`` builds them; for the
+    benchmark's NLP reference."""
+    to = importlib.import_module("planners.time_optimal")
+    gp = to.make_gridpoints(path, gridpoints)
+    _, gp, prob = _setup(robot, path, gp, limits, path.dof)
+    return prob, gp
+
+
+def _setup(robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int) -> tuple:
+    to = importlib.import_module("planners.time_optimal")
+    pp = as_ppoly(path)
+    if pp is None:
+        fine = np.interp(np.linspace(0, gp.size - 1, 4 * (gp.size - 1) + 1), np.arange(gp.size), gp)
+        pp = hermite_resample(path, fine)
+    d1 = pp.derivative(1)
+    stops = _stops(pp, gp)
+    gp = np.union1d(gp, stops)
+    gp = np.union1d(gp, _inner_breaks(pp, gp))
+    gp = _ramp_gridpoints(gp, np.concatenate([[gp[0]], stops, [gp[-1]]]), d1, limits, n)
+    rest = np.isin(gp, stops)
+    rest[[0, -1]] = True
+    _check_segments(gp, rest)
+    d2, d3 = pp.derivative(2), pp.derivative(3)
+    ps, pss, psss = d1(gp), d2(gp), d3(gp)
+    tb = limits.bounds("torque", n)
+    coef = None
+    if tb is not None:
+        coef = to.torque_coefficients(robot, path, gp)
+        coef["ps"], coef["pss"] = ps, pss
+    xmax = to._xmax(ps, limits.bounds("velocity", n))
+    jb = limits.bounds("jerk", n)
+    ab = limits.bounds("acceleration", n)
+    return pp, gp, _Problem(gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax)
 
 
 def _ramp_gridpoints(

@@ -18,3 +18,17 @@ def test_planning_benchmark_tiny(tmp_path):
         bench.main(["--gridpoints", "50", "--repeats", "1", "--no-others", "--out", str(out)]) == 0
     )
     assert json.loads(out.read_text())["time_optimal"][0]["robot"] == "puma560"
+
+
+def test_third_order_rows_tiny():
+    # jerk-limited time_optimal beside the second order, jerk_limited and the IPOPT
+    # reference on the same small grid
+    rows = bench.third_order(gridpoints=60, repeats=1, reference_gridpoints=60)
+    assert {r["robot"] for r in rows} == {"puma560", "ur5", "panda"}
+    for r in rows:
+        assert r["check_ok"] and r["duration_ratio"] >= 1.0 - 2e-3
+        assert r["reference"]["status"] == "Solve_Succeeded"
+        # at 60 gridpoints the slow-down for overshoots between gridpoints costs up to
+        # 1.5 % (measured); at 400 against 800 it is 0.1-0.5 % (README)
+        assert abs(r["vs_reference"]) < 3e-2, r
+    assert "| panda |" in bench.third_order_table(rows)
