@@ -34,7 +34,7 @@ rows, satisfies the tangent rows at itself, so the iterates stay feasible and
 the duration never increases after the first LP. Viscous friction beta sd is
 bounded as in ``planners.time_optimal`` (tangent above, chord below, both in
 x). The objective is the duration sum_i h_i / sd_mid linearised at the iterate,
-with a trust region on x; 3 to 8 LPs (scipy's HiGHS, sparse) converge.
+with a trust region on x; 2 to 4 LPs (scipy's HiGHS, sparse) reach rtol = 1e-3.
 
 Output: the time law s(t) is the C2 quintic Hermite interpolant of (s, sd, sdd)
 at the gridpoint times (which makes the constant-jerk rest intervals exact
