@@ -53,10 +53,10 @@ import importlib
 import time
 from typing import Any
 
+import highspy
 import numpy as np
 import scipy.sparse as sp
 from scipy.interpolate import PPoly
-from scipy.optimize import linprog
 
 from planners.check import check
 from planners.limits import InfeasibleError, Limits
@@ -64,6 +64,7 @@ from planners.path import as_ppoly, hermite_resample
 from planners.trajectory import Trajectory
 
 _GAUSS = np.polynomial.legendre.leggauss(6)
+COARSE_STEP = 4  # the coarse pre-solve keeps every 4th gridpoint
 
 
 def time_optimal_jerk(
@@ -99,13 +100,24 @@ def time_optimal_jerk(
     rest = prob.rest
     timings["setup_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    second = to.time_optimal(robot, path, second_limits, gridpoints=gp)
+    second = to.time_optimal(robot, path, second_limits, gridpoints=gp, verify=False)
     timings["second_order_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     x0 = np.asarray(second.info["sd"], dtype=float) ** 2
     x0 = np.where(rest, 0.0, x0)
-    x, u, history = prob.slp(x0, iterations, rtol)
+    x_start = x0
+    coarse = prob.coarse(COARSE_STEP) if COARSE_STEP > 1 else None
+    if coarse is not None:
+        # the same LP on a coarser grid first: its solution, interpolated, is a
+        # jerk-aware guess that starts the fine LP's basis and linearisation
+        cprob, idx = coarse
+        xc, uc, _ = cprob.slp(x0[idx], 1, rtol)
+        x_start = np.where(rest, 0.0, np.minimum(_profile_at(gp[idx], xc, uc, gp)[0], prob.xmax))
+        timings["coarse_s"] = time.perf_counter() - t0
+    # the fine LP's starting basis from the second-order profile (its tightest rows
+    # match the fine LP's better than the interpolated coarse profile's, measured)
+    x, u, history = prob.slp(x_start, iterations, rtol, x_guess=x0)
     timings["slp_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     ppt, t_nodes = _compose(pp, gp, x, u, rest)
@@ -118,22 +130,22 @@ def time_optimal_jerk(
         "t_gridpoints": t_nodes.tolist(),
         "rest_points": gp[rest].tolist(),
         "topp_duration": float(ppt.x[-1]),
-        "second_order_duration": second.duration,  # verified, as time_optimal returns it
+        "second_order_duration": second.duration,  # its TOPP-RA duration (unverified)
         "slp_durations": history,
         "lp_count": len(history),
+        "lp_stats": prob.stats,
+        "coarse_lp_stats": None if coarse is None else coarse[0].stats,
         "time_scale": 1.0,
     }
     traj = Trajectory(ppt, names, "time_optimal", info)
     timings["parametrize_s"] = time.perf_counter() - t0
     if verify:
         t0 = time.perf_counter()
-        k = _scale_needed(robot, traj, limits)
+        k, peaks = _scale_needed(robot, traj, limits)
         if k > 1.0:
             traj = traj.scaled(k)
             traj.info["t_gridpoints"] = (k * t_nodes).tolist()
-        traj.info["sampled_peaks"] = {
-            kind: float(np.max(v)) for kind, v in check(robot, traj, limits).utilisation.items()
-        }
+        traj.info["sampled_peaks"] = peaks  # before the time scale, as the second order
         timings["verify_s"] = time.perf_counter() - t0
     traj.info["timings"] = {**timings, "total_s": time.perf_counter() - t_start}
     return traj
@@ -264,6 +276,7 @@ class _Problem:
     """The LP data that do not change between iterations, and the SLP loop."""
 
     def __init__(self, gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax):
+        self._args = (gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax)
         self.gp, self.rest = gp, rest
         M = gp.size
         N = M - 1
@@ -341,6 +354,26 @@ class _Problem:
         self.g_hi = np.concatenate(hi, axis=1) if hi else np.zeros((mv.size, 0))
         self.viscous = coef is not None and bool(np.any(coef["beta"] != 0))
 
+    def coarse(self, step: int) -> tuple[_Problem, np.ndarray] | None:
+        """The same problem on every ``step``-th gridpoint (the rest points and their
+        neighbours kept), and the indices kept; None where that leaves fewer than
+        3 intervals between rest points or not fewer gridpoints."""
+        gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax = self._args
+        keep = np.zeros(self.M, dtype=bool)
+        keep[::step] = True
+        r = np.flatnonzero(rest)
+        keep[np.clip(np.concatenate([r - 1, r, r + 1]), 0, self.M - 1)] = True
+        keep[-1] = True
+        idx = np.flatnonzero(keep)
+        if idx.size >= 0.8 * self.M or np.any(np.diff(np.flatnonzero(rest[idx])) < 3):
+            return None
+        sub = None if coef is None else {k: v[idx] for k, v in coef.items()}
+        xm = None if xmax is None else xmax[idx]
+        return (
+            _Problem(gp[idx], rest[idx], ps[idx], pss[idx], psss[idx], ab, tb, jb, sub, xm),
+            idx,
+        )
+
     def duration(self, x: np.ndarray) -> float:
         r = np.sqrt(np.maximum(x, 0.0))
         return float(np.sum(self._interval_times(r)))
@@ -369,30 +402,31 @@ class _Problem:
         g[self.rest] = 0.0
         return g
 
-    def lp(
-        self, x0: np.ndarray, xcap: np.ndarray, z_guess: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        M, mv = self.M, self.mv
-        floor = 1e-9 * max(float(np.max(x0)), 1e-12)
-        xr = np.maximum(x0, floor)
+    def rows(self, x0: np.ndarray) -> tuple[sp.csr_matrix, np.ndarray]:
+        """The inequality rows A_ub z <= b_ub (z = (x, u)) linearised at ``x0``: the
+        jerk rows' tangents and the acceleration and torque rows at the moving
+        gridpoints. The same rows, with the same sparsity, in the same order at every
+        ``x0``; only the jerk rows' (and viscous torque rows') x coefficient and
+        right-hand side change. Also sets ``owner`` (the gridpoint of each row),
+        ``group`` (the rows of one kind at one place, one per joint; sorted) and
+        ``grip`` (how strongly each row holds u, relative to its bound)."""
+        M, mv, n = self.M, self.mv, self.n
+        xr = np.maximum(x0, 1e-9 * max(float(np.max(x0)), 1e-12))
         # jerk rows: g + (J / (2 r0^3)) x_k <= 1.5 J / r0 and the lower one
         r0 = np.sqrt(xr[self.jk])
         nj = self.jk.size
-        slope_hi = self.jhi / (2 * r0**3)
-        slope_lo = self.jlo / (2 * r0**3)
-        rows = np.arange(nj)
-        A_j_cols = np.concatenate([self.jk, self.ju0, self.ju1])
-        A_j_rows = np.tile(rows, 3)
-        A_hi = sp.csr_matrix(
-            (np.concatenate([self.jcx + slope_hi, self.jc0, self.jc1]), (A_j_rows, A_j_cols)),
-            shape=(nj, 2 * M),
-        )
-        A_lo = sp.csr_matrix(
-            (-np.concatenate([self.jcx + slope_lo, self.jc0, self.jc1]), (A_j_rows, A_j_cols)),
-            shape=(nj, 2 * M),
-        )
-        b_hi, b_lo = 1.5 * self.jhi / r0, -1.5 * self.jlo / r0
-        blocks, rhs = [A_hi, A_lo], [b_hi, b_lo]
+        j_cols = np.stack([self.jk, self.ju0, self.ju1], axis=1)
+        data = [
+            np.stack([self.jcx + self.jhi / (2 * r0**3), self.jc0, self.jc1], axis=1),
+            -np.stack([self.jcx + self.jlo / (2 * r0**3), self.jc0, self.jc1], axis=1),
+        ]
+        cols = [j_cols, j_cols]
+        rhs = [1.5 * self.jhi / r0, -1.5 * self.jlo / r0]
+        owners = [self.jk, self.jk]
+        jg = np.arange(nj) // n
+        groups = [jg, nj // n + jg]
+        ju = np.abs(self.jc0) + np.abs(self.jc1)
+        grip = [ju / np.abs(self.jhi), ju / np.abs(self.jlo)]
         # gridpoint rows: lo <= a u + b x <= hi
         ga, gb, glo, ghi = [self.g_a], [self.g_b], [self.g_lo], [self.g_hi]
         gb_lo = [self.g_b]
@@ -417,32 +451,51 @@ class _Problem:
             ghi.append(hi - c_up)
             glo.append(lo - c_dn)
         A_, B_up, B_dn = (np.concatenate(v, axis=1) for v in (ga, gb, gb_lo))
-        HI, LO = np.concatenate(ghi, axis=1), np.concatenate(glo, axis=1)
+        HI, LO = np.concatenate(ghi, axis=1).reshape(-1), np.concatenate(glo, axis=1).reshape(-1)
         m = A_.shape[1]
         if m:
-            gr = np.arange(mv.size * m)
             colx = np.repeat(mv, m)
-            colu = M + colx
-            up = sp.csr_matrix(
-                (
-                    np.concatenate([B_up.reshape(-1), A_.reshape(-1)]),
-                    (np.tile(gr, 2), np.concatenate([colx, colu])),
-                ),
-                shape=(gr.size, 2 * M),
-            )
-            dn = sp.csr_matrix(
-                (
-                    -np.concatenate([B_dn.reshape(-1), A_.reshape(-1)]),
-                    (np.tile(gr, 2), np.concatenate([colx, colu])),
-                ),
-                shape=(gr.size, 2 * M),
-            )
-            fin_hi, fin_lo = np.isfinite(HI.reshape(-1)), np.isfinite(LO.reshape(-1))
-            blocks += [up[fin_hi], dn[fin_lo]]
-            rhs += [HI.reshape(-1)[fin_hi], -LO.reshape(-1)[fin_lo]]
-        A_ub = sp.vstack(blocks, format="csr")
-        b_ub = np.concatenate(rhs)
-        self._last_rows = (A_ub, b_ub)
+            g_cols = np.stack([colx, M + colx], axis=1)
+            fin_hi, fin_lo = np.isfinite(HI), np.isfinite(LO)
+            Af = A_.reshape(-1)
+            data += [
+                np.stack([B_up.reshape(-1), Af], axis=1)[fin_hi],
+                -np.stack([B_dn.reshape(-1), Af], axis=1)[fin_lo],
+            ]
+            cols += [g_cols[fin_hi], g_cols[fin_lo]]
+            rhs += [HI[fin_hi], -LO[fin_lo]]
+            owners += [colx[fin_hi], colx[fin_lo]]
+            gg = 2 * np.repeat(np.arange(mv.size), m) + (np.tile(np.arange(m), mv.size) >= n)
+            base = 2 * (nj // n)
+            groups += [base + gg[fin_hi], base + 2 * mv.size + gg[fin_lo]]
+            with np.errstate(divide="ignore"):
+                grip += [np.abs(Af[fin_hi] / HI[fin_hi]), np.abs(Af[fin_lo] / LO[fin_lo])]
+        self.owner = np.concatenate(owners)
+        self.group = np.concatenate(groups)
+        # rows whose x coefficient depends on x0: the jerk rows, viscous torque rows
+        self.varying = np.zeros(self.owner.size, dtype=bool)
+        self.varying[: 2 * nj] = True
+        if m and self.viscous:
+            torque = np.tile(np.arange(m), mv.size) >= self.g_a.shape[1]
+            self.varying[2 * nj :] = np.concatenate([torque[fin_hi], torque[fin_lo]])
+        self.grip = np.concatenate(grip)
+        widths = np.concatenate([np.full(d.shape[0], d.shape[1]) for d in data])
+        indptr = np.concatenate([[0], np.cumsum(widths)])
+        A = sp.csr_matrix(
+            (
+                np.concatenate([d.reshape(-1) for d in data]),
+                np.concatenate([c.reshape(-1) for c in cols]),
+                indptr,
+            ),
+            shape=(widths.size, 2 * M),
+        )
+        A.has_sorted_indices = True
+        return A, np.concatenate(rhs)
+
+    def objective(self, x0: np.ndarray, xcap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The LP's cost (the duration's gradient at ``x0``, scaled) and column bounds (2 M, 2)."""
+        M = self.M
+        xr = np.maximum(x0, 1e-9 * max(float(np.max(x0)), 1e-12))
         cost = np.concatenate([self._gradient(xr), np.zeros(M)])
         cost /= np.max(np.abs(cost))
         ub_x = np.minimum(self.xmax, xcap)
@@ -451,48 +504,25 @@ class _Problem:
         bounds[:M, 1] = ub_x
         bounds[M:, 0], bounds[M:, 1] = -np.inf, np.inf
         bounds[M + np.flatnonzero(self.rest)] = 0.0
-        # row generation: most of the ~4n rows per gridpoint never bind, so the LP
-        # starts with those near binding at the guess z_guess and adds every row the
-        # solution violates until none does (the same optimum as with all rows)
-        scale = np.abs(b_ub) + 1e-12
-        if z_guess is None:
-            sel = np.ones(b_ub.size, dtype=bool)
-        else:
-            sel = A_ub @ z_guess >= b_ub - 0.5 * scale
-        tol = 1e-9 * scale
-        for _ in range(20):
-            res = linprog(
-                cost,
-                A_ub=A_ub[sel],
-                b_ub=b_ub[sel],
-                A_eq=self.A_eq,
-                b_eq=self.b_eq,
-                bounds=bounds,
-                method="highs",
-            )
-            if res.status != 0 or res.x is None:
-                raise InfeasibleError(
-                    f"jerk-limited TOPP: the linear program failed ({res.message})"
-                )
-            z = res.x
-            viol = (A_ub @ z > b_ub + tol) & ~sel
-            self.rounds += 1
-            if not viol.any():
-                break
-            sel |= A_ub @ z >= b_ub - 0.5 * scale
-        return np.maximum(z[:M], 0.0), z[M:]
+        return cost, bounds
 
-    def slp(self, x_init: np.ndarray, iterations: int, rtol: float):
+    def slp(
+        self, x_init: np.ndarray, iterations: int, rtol: float, x_guess: np.ndarray | None = None
+    ):
+        """LPs linearised first at ``x_init``, then at each solution, until the duration
+        changes by less than ``rtol``; ``x_guess`` (default ``x_init``) picks the rows
+        and the starting basis of the first LP. Returns x, u and the durations."""
         x_lin = x_init.copy()
         cap = np.full(self.M, np.inf)
         best = None
         history = []
         rho = 0.5
-        self.rounds = 0
-        z_guess = None  # the first LP with every row: the second-order profile is no guide
+        model = _Model(self)
         for _ in range(iterations):
-            x, u = self.lp(x_lin, cap, z_guess)
-            z_guess = np.concatenate([x, u])
+            A_ub, b_ub = self.rows(x_lin)
+            cost, bounds = self.objective(x_lin, cap)
+            z = model.solve(cost, bounds, A_ub, b_ub, x_lin if x_guess is None else x_guess)
+            x, u = np.maximum(z[: self.M], 0.0), z[self.M :]
             T = self.duration(x)
             history.append(T)
             if best is not None and T > best[0] * (1 + 1e-12):
@@ -507,7 +537,166 @@ class _Problem:
                 break
             x_lin = x
             cap = x * (1 + rho) + 1e-9 * np.max(x)
+        self.stats = model.stats
         return best[1], best[2], history
+
+
+class _Model:
+    """One HiGHS LP kept across the SLP iterations and the row generation.
+
+    Most of the ~4 n rows per gridpoint never bind, so the model holds only the
+    rows near binding (at the first guess, then at each solution), and every
+    solution is checked against all rows: a violated row is added (``addRows``,
+    the basis kept) and the LP solved again, so each LP's optimum is that of all
+    rows. The first solve starts from a crash basis (per gridpoint the tightest
+    row, or the velocity bound, at the second-order profile); the later ones from
+    the previous basis after changing the linearised coefficients in place.
+    """
+
+    SEED = 0.0  # the rows violated at the guess start in the model (besides the gripping ones)
+
+    def __init__(self, prob: _Problem) -> None:
+        self.prob = prob
+        self.h = highspy._Highs()  # the binding without highspy.Highs' callback layer
+        self.h.setOptionValue("output_flag", False)
+        self.h.setOptionValue("presolve", "off")  # warm starts; presolve would undo them
+        # Devex pricing: dual steepest edge re-initialises its weights after each change
+        # (rows added, coefficients changed), which cost more than it saved here
+        self.h.setOptionValue("simplex_dual_edge_weight_strategy", 1)
+        self.sel = None  # indices (into all rows) of the model's rows after the equalities
+        self.stats = {"lp_iterations": 0, "solves": 0, "rows": 0}
+
+    def _guess(self, x0: np.ndarray) -> np.ndarray:
+        prob = self.prob
+        d = np.diff(x0) / (2 * prob.h)
+        u0 = np.zeros(prob.M)
+        u0[1:-1] = 0.5 * (d[1:] + d[:-1])
+        return np.concatenate([x0, u0])
+
+    def solve(
+        self, cost: np.ndarray, bounds: np.ndarray, A_ub: sp.csr_matrix, b_ub: np.ndarray,
+        x0: np.ndarray,
+    ) -> np.ndarray:
+        """The LP's optimum over all rows A_ub z <= b_ub (and the equalities): the model's
+        rows solved, every row checked, the violated ones added, until none is."""
+        prob, h = self.prob, self.h
+        M = prob.M
+        scale = np.abs(b_ub) + 1e-12
+        if self.sel is None:
+            val = (A_ub @ self._guess(x0) - b_ub) / scale
+            in_model = val >= -self.SEED
+            in_model[_tightest(prob.grip, prob.group)] = True
+            basis = self._crash(val, bounds, x0)
+            in_model[basis[1]] = True
+            self.sel = np.flatnonzero(in_model)
+            A = sp.vstack([prob.A_eq, A_ub[self.sel]], format="csr")
+            lp = highspy.HighsLp()
+            lp.num_col_, lp.num_row_ = 2 * M, A.shape[0]
+            lp.col_cost_, lp.col_lower_, lp.col_upper_ = cost, bounds[:, 0], bounds[:, 1]
+            lp.row_lower_ = np.concatenate([prob.b_eq, np.full(self.sel.size, -np.inf)])
+            lp.row_upper_ = np.concatenate([prob.b_eq, b_ub[self.sel]])
+            lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+            lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = 2 * M, A.shape[0]
+            lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = (
+                A.indptr, A.indices, A.data
+            )
+            h.passModel(lp)
+            self._set_crash(basis)
+        else:
+            cols = np.arange(2 * M, dtype=np.int32)
+            h.changeColsCost(2 * M, cols, cost)
+            h.changeColsBounds(2 * M, cols, bounds[:, 0], bounds[:, 1])
+            # the linearised x coefficients: each varying row's first entry (``rows``)
+            off = prob.N
+            pos = np.flatnonzero(prob.varying[self.sel])
+            first = A_ub.indptr[self.sel[pos]]
+            c, v = A_ub.indices[first], A_ub.data[first]
+            for i, j, w in zip((pos + off).tolist(), c.tolist(), v.tolist(), strict=True):
+                h.changeCoeff(i, j, w)
+            k = self.sel.size
+            idx = np.arange(off, off + k, dtype=np.int32)
+            h.changeRowsBounds(k, idx, np.full(k, -np.inf), b_ub[self.sel])
+        tol = 1e-9 * scale
+        while True:
+            h.run()
+            self.stats["solves"] += 1
+            self.stats["lp_iterations"] += h.getInfo().simplex_iteration_count
+            if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+                raise InfeasibleError(
+                    "jerk-limited TOPP: the linear program failed "
+                    f"({h.modelStatusToString(h.getModelStatus())})"
+                )
+            z = np.asarray(h.getSolution().col_value)
+            act = A_ub @ z
+            out = np.ones(b_ub.size, dtype=bool)
+            out[self.sel] = False
+            viol = out & (act > b_ub + tol)
+            if not viol.any():
+                break
+            add = np.flatnonzero(viol)
+            A = A_ub[add]
+            h.addRows(
+                add.size, np.full(add.size, -np.inf), b_ub[add], A.nnz,
+                A.indptr[:-1].astype(np.int32), A.indices.astype(np.int32), A.data,
+            )
+            self.sel = np.concatenate([self.sel, add])
+        self.stats["rows"] = int(self.sel.size)
+        return z
+
+    def _crash(self, val: np.ndarray, bounds: np.ndarray, x0: np.ndarray):
+        """A starting basis from the guess: per moving gridpoint, the velocity bound
+        where x0 is on it, else its tightest row, nonbasic; the rest basic."""
+        prob = self.prob
+        M = prob.M
+        owner = prob.owner
+        tight = _tightest(val, owner)  # the tightest row of each gridpoint that owns rows
+        at_vel = x0 >= (1 - 1e-3) * bounds[:M, 1]
+        fixed = bounds[:, 0] == bounds[:, 1]
+        moving = ~fixed[:M] & ~at_vel
+        chosen = tight[moving[owner[tight]]]
+        return at_vel & ~fixed[:M], chosen, fixed
+
+    def _set_crash(self, basis) -> None:
+        at_vel, chosen, fixed = basis
+        M = self.prob.M
+        S = highspy.HighsBasisStatus
+        cs = np.full(2 * M, 0, dtype=int)  # 0 basic, 1 lower, 2 upper
+        cs[fixed] = 1
+        cs[:M][at_vel] = 2
+        rs = np.zeros(self.sel.size, dtype=int)
+        rs[np.isin(self.sel, chosen)] = 2
+        names = (S.kBasic, S.kLower, S.kUpper)
+        b = highspy.HighsBasis()
+        b.alien = True  # HiGHS completes or repairs a basis with the wrong count
+        b.col_status = [names[k] for k in cs.tolist()]
+        row_status = [S.kUpper] * self.prob.N + [S.kBasic] * rs.size
+        for k in (self.prob.N + np.flatnonzero(rs)).tolist():
+            row_status[k] = S.kUpper
+        b.row_status = row_status
+        self.h.setBasis(b)
+
+
+def _profile_at(gp: np.ndarray, x: np.ndarray, u: np.ndarray, s: np.ndarray):
+    """x and u of the profile on ``gp`` (x the C1 quadratic, u linear in s in each
+    interval) at the points ``s`` (the constant-jerk rest intervals approximately)."""
+    i = np.clip(np.searchsorted(gp, s, side="right") - 1, 0, gp.size - 2)
+    sig = s - gp[i]
+    w = (u[i + 1] - u[i]) / (gp[i + 1] - gp[i])
+    return np.maximum(x[i] + 2 * u[i] * sig + w * sig**2, 0.0), u[i] + w * sig
+
+
+def _tightest(val: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """The index of the largest ``val`` for each distinct ``key`` (a key sorted
+    ascending takes the fast path)."""
+    if key.size and np.all(key[1:] >= key[:-1]):
+        starts = np.r_[0, np.flatnonzero(key[1:] != key[:-1]) + 1]
+        top = np.maximum.reduceat(val, starts)
+        hit = np.flatnonzero(val >= np.repeat(top, np.diff(np.r_[starts, val.size])))
+        first = np.r_[True, key[hit[1:]] != key[hit[:-1]]]
+        return hit[first]
+    order = np.lexsort((val, key))
+    last = np.r_[np.flatnonzero(np.diff(key[order])), order.size - 1]
+    return order[last]
 
 
 def _compose(pp: PPoly, gp: np.ndarray, x: np.ndarray, u: np.ndarray, rest: np.ndarray):
@@ -586,21 +775,28 @@ def _subdivide(gp, x, u, rest, ratio: float = 1.05, most: int = 32):
     return gp2, x2, u2, rest2
 
 
-def _scale_needed(robot: Any, traj: Trajectory, limits: Limits, margin: float = 1e-4) -> float:
-    """The time scale k >= 1 that brings every dense sample of ``check`` within the limits."""
+def _scale_needed(
+    robot: Any, traj: Trajectory, limits: Limits, margin: float = 1e-4
+) -> tuple[float, dict[str, float]]:
+    """The time scale k >= 1 that brings every dense sample of ``check`` within the
+    limits (velocity 1/k, acceleration 1/k^2, jerk 1/k^3; the torque through
+    ``measure``'s static + dynamic / k^2 split, only where it is over), and the
+    sampled peak utilisations before scaling. One dense pass unless the torque
+    (or a position) is over."""
     from planners.time_optimal import measure
 
     rep = check(robot, traj, limits)
-    k = 1.0
+    peaks = {kd: float(np.max(v)) for kd, v in rep.utilisation.items()}
     target = 1.0 - margin
-    jerk = float(np.max(rep.utilisation["jerk"]))
-    if not np.isfinite(jerk):
+    if not np.isfinite(peaks["jerk"]):
         raise InfeasibleError(
             "jerk-limited TOPP: the output has an acceleration jump", limit="jerk"
         )
-    k = max(k, (jerk / target) ** (1 / 3))
-    kinds = [kd for kd in ("velocity", "acceleration", "torque") if kd in rep.utilisation]
-    if any(float(np.max(rep.utilisation[kd])) > target for kd in kinds):
-        k2, _ = measure(robot, traj, limits, margin=margin)
+    k = 1.0
+    for kd, power in (("velocity", 1.0), ("acceleration", 2.0), ("jerk", 3.0)):
+        if kd in peaks:
+            k = max(k, (peaks[kd] / target) ** (1.0 / power))
+    if peaks.get("torque", 0.0) > target or peaks.get("position", 0.0) > 1.0 + 1e-9:
+        k2, _ = measure(robot, traj, limits, margin=margin)  # raises for a position
         k = max(k, k2)
-    return k
+    return k, peaks
