@@ -1,0 +1,72 @@
+"""time_optimal on a velocity-limited cruise: the limit held with zero acceleration
+(issue 15 point 6: no zig-zag of the acceleration around zero at the velocity limit)."""
+
+import numpy as np
+import pytest
+
+from planners import JointPath, Limits, check, time_optimal
+from planners.time_optimal import parametrize
+from planners.trajectory import Trajectory
+from trajdyn import models
+
+# a long curved move (a cubic spline through three waypoints): joint 1 cruises at its limit
+W = np.array(
+    [
+        [0.0, -1.2, 1.0, -0.5, 0.3, 0.0],
+        [1.5, -0.4, 0.5, -0.9, 0.8, 0.4],
+        [3.0, -0.8, -0.4, -1.4, 1.2, 1.0],
+    ]
+)
+KIN = Limits(velocity=np.array([0.6, 0.6, 0.7, 0.9, 0.9, 0.9]), acceleration=np.full(6, 3.0))
+
+
+def cruise_stats(traj, limits, k=1.0, samples=40001):
+    """The limiting joint's acceleration on the samples where it is at its velocity
+    limit (within 1e-6, the verification's time scale k taken out): the fraction of
+    the motion they cover, max |qdd| and the sign changes of qdd there."""
+    t = np.linspace(0.0, traj.duration, samples)
+    smp = traj.sample(t)
+    vb = limits.bounds("velocity", traj.n)[1]
+    on = np.abs(smp.qd) >= (1 - 1e-6) * vb / k
+    j = int(np.argmax(on.sum(axis=0)))
+    a = smp.qdd[on[:, j], j]
+    s = np.sign(a[np.abs(a) > 1e-10])
+    return on[:, j].mean(), float(np.max(np.abs(a))), int(np.sum(s[1:] != s[:-1]))
+
+
+@pytest.mark.parametrize("grid", [100, 400])
+def test_cruise_holds_the_velocity_limit_with_zero_acceleration(grid):
+    path = JointPath(W)
+    tr = time_optimal(None, path, KIN, gridpoints=grid)
+    k = tr.info["time_scale"]
+    frac, amax, changes = cruise_stats(tr, KIN, k)
+    assert frac > 0.5  # the case is a cruise
+    assert amax < 1e-9 * 3.0
+    assert changes <= 2
+    rep = check(None, tr, KIN, samples=50 * grid)
+    assert rep.ok, str(rep)
+    assert tr.info["sampled_peaks"]["velocity"] <= 1.0 + 1e-12
+    # the constant-acceleration pieces on the same profile (the old output) zig-zag,
+    # and the cruise time law changes the duration by far less than the verification margin
+    gp, sd = np.array(tr.info["gridpoints"]), np.array(tr.info["sd"])
+    pp = parametrize(path, gp, sd)
+    old = Trajectory(pp, tr.joint_names, "time_optimal", {})
+    _, amax_old, changes_old = cruise_stats(old, KIN)
+    assert changes_old > 50 and amax_old > 100 * amax
+    assert tr.duration / k == pytest.approx(old.duration, rel=1e-6)
+
+
+def test_cruise_with_robot_torques():
+    """UR5 with its own velocity and (halved) torque limits: the same on a real arm."""
+    r = models.ur5()
+    lim = Limits.from_robot(
+        r, acceleration=np.full(6, 8.0), scale={"torque": 0.5, "velocity": 0.2}
+    )
+    tr = time_optimal(r, W, lim, gridpoints=200)
+    k = tr.info["time_scale"]
+    frac, amax, changes = cruise_stats(tr, lim, k)
+    assert frac > 0.3
+    assert amax < 1e-8 * 8.0
+    assert changes <= 2
+    rep = check(r, tr, lim)
+    assert rep.ok, str(rep)
