@@ -34,7 +34,33 @@ rows, satisfies the tangent rows at itself, so the iterates stay feasible and
 the duration never increases after the first LP. Viscous friction beta sd is
 bounded as in ``planners.time_optimal`` (tangent above, chord below, both in
 x). The objective is the duration sum_i h_i / sd_mid linearised at the iterate,
-with a trust region on x; 2 to 4 LPs (scipy's HiGHS, sparse) reach rtol = 1e-3.
+with a trust region on x; 2 to 3 LPs reach rtol = 1e-3.
+
+The LPs (``_Model``): one HiGHS model (``highspy``) kept across all of them.
+Of the ~20 000 rows at 400 gridpoints (4 per joint and gridpoint) ~200 bind,
+so the model starts with the rows violated at the second-order profile plus,
+for each place and kind (an interval end's jerk, a gridpoint's acceleration or
+torque), the joint's row that holds u most tightly (~3 500 rows); every
+solution is checked against all rows and the violated ones added
+(``addRows``, basis kept) until none is, so each optimum is that of all rows.
+The first solve starts from a crash basis (per gridpoint the velocity bound or
+its tightest row at the second-order profile); later LPs change the jerk rows'
+x coefficients in place and restart from the previous basis (0-25 simplex
+iterations). A coarse pre-solve on every 4th gridpoint gives the fine LP's
+first linearisation point, which saves one fine LP.
+
+Measured on the benchmark arms at 400 gridpoints (CPU time, this machine;
+``python -m benchmarks.planning --third-order`` for the wall ratios): scipy's
+``linprog`` per LP, cold, all rows: 1 200-1 500 dual simplex iterations, 100-400
+ms, 3 per plan (24-44x the second order). Kept model + warm starts: later LPs
+0-25 iterations. Crash basis: the first LP 1 500-1 900 -> 140-550 iterations.
+Seeding with near-binding rows only: 20-36 row-generation rounds (a missing
+jerk row lets u jump, which violates the next gridpoint's, one per round); the
+gripping rows bring it to 1-5. Devex pricing instead of dual steepest edge (its
+weights are re-initialised after each change). Tried and dropped: HiGHS's
+interior point (slower), presolve (undoes warm starts), the crash from the
+coarse solution interpolated (480-920 iterations: its rows tie), shrinking the
+crash's velocity-limited stretches by a_max / j_max (worse, 440-1 070).
 
 Output: the time law s(t) is the C2 quintic Hermite interpolant of (s, sd, sdd)
 at the gridpoint times (which makes the constant-jerk rest intervals exact
@@ -42,9 +68,10 @@ cubics), and each piece is the path's polynomial composed with it, so the
 returned ``Trajectory`` is exactly q(t) = p(s(t)) with a continuous
 acceleration and a finite jerk. The constraints are enforced at the
 gridpoints; the result is checked densely with ``planners.check`` (jerk
-included) and, where a sample exceeds a limit, slowed down uniformly by the
-smallest factor that brings it back (velocity 1/k, acceleration 1/k^2, jerk
-1/k^3, torque static + dynamic / k^2), which keeps the ends at rest.
+included; one dense pass, ``measure`` only where the torque is over) and, where
+a sample exceeds a limit, slowed down uniformly by the smallest factor that
+brings it back (velocity 1/k, acceleration 1/k^2, jerk 1/k^3, torque static +
+dynamic / k^2), which keeps the ends at rest.
 """
 
 from __future__ import annotations
