@@ -194,3 +194,55 @@ def test_without_jerk_the_second_order_result_is_unchanged():
     assert "order" not in a.info and b.info["order"] == 3
     assert b.info["second_order_duration"] == pytest.approx(a.info["topp_duration"], rel=1e-3)
     assert b.duration > a.duration
+
+
+@pytest.mark.parametrize("name", ["puma", "ur5"])
+def test_row_generation_lp_is_the_all_rows_lp(name):
+    """The kept HiGHS model (seeded rows, crash basis, rows added when violated, warm
+    restarts) has the optimum of the LP with every row, solved cold by scipy's linprog:
+    at the first linearisation and at the second (after the in-place update)."""
+    from scipy.optimize import linprog
+
+    from planners import topp3
+
+    if name == "puma":
+        robot = models.puma560()  # viscous friction: the torque rows change too
+        W = np.array([[0.0, 0.3, -0.5, 0.0, 0.2, 0.0], [0.8, 0.9, -1.2, 0.5, -0.4, 1.0]])
+        lim = Limits(
+            velocity=np.full(6, 4.0),
+            acceleration=np.full(6, 60.0),
+            jerk=np.full(6, 600.0),
+            torque=np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3]),
+        )
+    else:
+        robot = models.ur5()
+        W = np.array([[0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [1.2, -0.6, 0.3, 0.4, -0.5, 1.0]])
+        lim = Limits.from_robot(
+            robot, acceleration=np.full(6, 40.0), jerk=np.full(6, 800.0), scale={"torque": 0.5}
+        )
+    path = JointPath(W)
+    prob, gp = topp3.build_problem(robot, path, lim, 80)
+    second = time_optimal(
+        robot,
+        path,
+        Limits(velocity=lim.velocity, acceleration=lim.acceleration, torque=lim.torque),
+        gridpoints=gp,
+        verify=False,
+    )
+    x_lin = np.where(prob.rest, 0.0, np.asarray(second.info["sd"]) ** 2)
+    model = topp3._Model(prob)
+    cap = np.full(prob.M, np.inf)
+    for _ in range(2):
+        A, b = prob.rows(x_lin)
+        cost, bounds = prob.objective(x_lin, cap)
+        z = model.solve(cost, bounds, A, b, x_lin)
+        ref = linprog(
+            cost, A_ub=A, b_ub=b, A_eq=prob.A_eq, b_eq=prob.b_eq, bounds=bounds, method="highs"
+        )
+        assert ref.status == 0
+        assert cost @ z == pytest.approx(ref.fun, rel=1e-7, abs=1e-9)
+        assert np.all(A @ z <= b + 1e-7 * (np.abs(b) + 1))  # every row, not only the model's
+        assert model.prob.varying.any()
+        x_lin = np.maximum(z[: prob.M], 0.0)
+        cap = x_lin * 1.5 + 1e-9 * x_lin.max()
+    assert model.stats["rows"] < 0.6 * b.size  # the point: most rows never enter
