@@ -590,6 +590,7 @@ class _Model:
         # Devex pricing: dual steepest edge re-initialises its weights after each change
         # (rows added, coefficients changed), which cost more than it saved here
         self.h.setOptionValue("simplex_dual_edge_weight_strategy", 1)
+        self.h.setOptionValue("simplex_strategy", 1)  # serial dual: it keeps a given basis
         self.sel = None  # indices (into all rows) of the model's rows after the equalities
         self.stats = {"lp_iterations": 0, "solves": 0, "rows": 0}
 
