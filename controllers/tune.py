@@ -392,10 +392,18 @@ def check(
     ana = analytic_step(wn, zeta, threshold)
     T = np.linspace(0.0, 2.0 * ana["settling_time"], 10001)
     info = control.step_info(control.tf([Kp], [1.0, Kd, Kp]), T, SettlingTimeThreshold=threshold)
-    gm, pm, _, _, wgc, _ = control.stability_margins(control.tf([Kd, Kp], [1.0, 0.0, 0.0]))
-    out = {
-        "wn": wn,
-        "zeta": zeta,
+    loop = control.tf([Kd, Kp], [1.0, 0.0, 0.0])
+    out = {"wn": wn, "zeta": zeta, **_figures(info, ana, loop)}
+    if dt is not None:
+        out["discrete"] = discrete(Kp, Kd, dt, delay=delay)
+    return out
+
+
+def _figures(info: dict, ana: dict, loop: Any) -> dict:
+    """python-control's step figures (``info``), the analytic ones and the margins of
+    the open ``loop``, as ``check`` reports them."""
+    gm, pm, _, _, wgc, _ = control.stability_margins(loop)
+    return {
         "rise_time": float(info["RiseTime"]),
         "settling_time": float(info["SettlingTime"]),
         "overshoot": float(info["Overshoot"]),
@@ -407,9 +415,6 @@ def check(
             "crossover_rad_s": float(wgc),
         },
     }
-    if dt is not None:
-        out["discrete"] = discrete(Kp, Kd, dt, delay=delay)
-    return out
 
 
 def _check_pid(
@@ -427,22 +432,12 @@ def _check_pid_cached(
     T = np.linspace(0.0, 2.0 * ana["settling_time"], 10001)
     den = [1.0, Kd, Kp, Ki]
     info = control.step_info(control.tf([Kp, Ki], den), T, SettlingTimeThreshold=threshold)
-    gm, pm, _, _, wgc, _ = control.stability_margins(control.tf([Kd, Kp, Ki], [1.0, 0, 0, 0]))
     out = {
         "wn": math.sqrt(Kp),
         "zeta": Kd / (2 * math.sqrt(Kp)),
         "Ki": Ki,
         "poles": np.roots(den).tolist(),
-        "rise_time": float(info["RiseTime"]),
-        "settling_time": float(info["SettlingTime"]),
-        "overshoot": float(info["Overshoot"]),
-        "peak_time": float(info["PeakTime"]),
-        "analytic": ana,
-        "margins": {
-            "gain_margin": float(gm),
-            "phase_margin_deg": float(pm),
-            "crossover_rad_s": float(wgc),
-        },
+        **_figures(info, ana, control.tf([Kd, Kp, Ki], [1.0, 0, 0, 0])),
     }
     if dt is not None:
         out["discrete"] = discrete(Kp, Kd, dt, delay=delay, Ki=Ki)
