@@ -335,9 +335,10 @@ def time_optimal(
         return coef
 
     def topp_sd(gp: np.ndarray, coef: dict | None) -> np.ndarray:
-        visc = coef is not None and bool(np.any(coef["beta"] != 0))
+        # the first pass alone (no viscous tangent pass): where the grid loses
+        # time is what the estimate needs
         return _solve(
-            path, gp, limits, coef, visc, sd_start, sd_end, discretization, viscous_passes, solver
+            path, gp, limits, coef, False, sd_start, sd_end, discretization, 0, solver
         )[0]
 
     if isinstance(gridpoints, str):
