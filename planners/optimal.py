@@ -1,63 +1,37 @@
-"""Optimal control of the arm's dynamics with CasADi (Opti, IPOPT): minimum time or effort.
+"""Optimal control of the arm's dynamics with CasADi and IPOPT: minimum time or effort.
 
-Direct multiple shooting on the symbolic forward dynamics of ``trajdyn.symbolic``
-(traced from the same RNE source as the numeric dynamics, friction and motor
-inertia included):
+``optimal(robot, start, goal, limits, ...)`` plans through optional waypoints,
+at rest at both ends (or from and to given velocities), under the velocity,
+acceleration, jerk and torque limits and the robot's position limits, with
+friction and motor inertia. It reads as four modules:
 
-- ``intervals`` N equal intervals of length h = T / N; states x_k = (q_k, qd_k)
-  at the N + 1 nodes; torque tau_k constant on each interval (the control);
-- x_{k+1} = RK4(x_k, tau_k, h) with ``substeps`` Runge-Kutta steps per interval;
-- bounds: the robot's position limits at every node, the velocity limits at
-  every sub-step end (``stage_velocity=True`` adds the Runge-Kutta stages: less
-  overshoot between nodes, a shorter result, but a harder NLP: on the UR5 test
-  case 618 IPOPT iterations instead of ~130),
-  the torque limits on every tau_k, and optional acceleration limits at both
-  ends of every interval; each shrunk by ``margin`` (relative) so that the
-  returned trajectory, which interpolates the integrator's states, still holds
-  the limits between the nodes;
-- ``objective="time"``: minimise T (free); ``"effort"``: T = ``duration`` fixed,
-  minimise the integrated squared torque h sum_k |tau_k|^2;
-- optional intermediate ``waypoints`` (M, n): q at nodes evenly spaced in k.
+- ``planners.ocp_transcription``: the NLP. The motion is piecewise polynomial
+  (accelerations as controls, or jerks when ``limits.jerk`` is given, with the
+  accelerations as states), integrated exactly; the torque is the inverse
+  dynamics ``rne`` at sample points, bounded as a path constraint; one stage
+  function mapped over the intervals, its exact Hessian, one cached solver per
+  robot and layout;
+- ``planners.ocp_phases``: one phase per segment between waypoints, each with
+  its own duration and intervals (the optimiser moves time between segments;
+  the waypoint velocities and accelerations are free), and the bounds;
+- ``planners.ocp_warmstart``: the start point, ``time_optimal`` along a spline
+  (or ``jerk_limited`` when jerk is limited), feasible already;
+- ``planners.ocp_verify``: the dense check on the exact model, the repair of a
+  limit crossed between samples (tighten there, re-solve), and the smallest
+  uniform slow-down for what is left.
 
-The initial guess comes from ``time_optimal`` along a spline through start,
-waypoints and goal (time-scaled to ``duration`` for "effort"), sampled at the
-nodes (states) and interval midpoints (torques); every Runge-Kutta stage
-acceleration starts at the forward dynamics of its own stage (explicit RK4 on
-the guess), so the RNE residuals start at zero.
+The returned trajectory is exactly the NLP's polynomial (``Trajectory`` of
+``info["grid"]`` pieces), verified; it is never longer than its warm start:
+should the optimised motion come out longer after verification (it has not in
+the benchmarks), the warm start's plan is returned under its own method, with
+``info["optimal"]`` saying why.
 
-The NLP is scaled so that IPOPT sees O(1) unknowns and constraints: T = T_ref s
-(T_ref the guess's duration), torques over their limits, velocities over their
-limits, stage accelerations over their limits (or the guess's peaks), RNE
-residuals over the torque limits. Unscaled, the benchmark's Puma 560 and UR5
-min-time cases hit the 1000-iteration limit at 20 intervals; scaled they take
-~50-100 iterations at 50. IPOPT stops at ``tol`` or after 10 acceptable
-iterations in a row (scaled error 1e-5, constraints 1e-6: at 50 intervals the
-duration is then within ~2e-4 of where hundreds more iterations creep to);
-``info["status"]`` says which (``Solve_Succeeded``, ``Solved_To_Acceptable_Level``).
-
-Coulomb friction enters ``rne`` through sign(qd), which IPOPT sees as piecewise
-constant (zero derivative; the Puma 560 with friction hit the iteration limit
-at 50 intervals). ``friction_eps="auto"`` (the default) replaces it inside the
-NLP by tanh(qd / 0.05) for a robot with Coulomb friction; a number, or a list
-(solved in turn, each warm-started from the last; ``None`` is the exact sign),
-chooses the smoothing. The returned trajectory is always rebuilt and verified
-on the exact model, so the smoothing shows up as ``info["time_scale"]`` > 1
-(the exact friction needs more torque near rest and at velocity reversals).
-
-The Runge-Kutta stages are implicit in the accelerations: each stage's
-acceleration is a decision variable with the residual rne(q, qd, a) - tau = 0,
-so no mass matrix is inverted symbolically (the explicit forward dynamics
-make IPOPT's derivatives several times dearer). ``expand`` turns the problem
-into SX (cheaper iterations, dearer set-up).
-
-The returned ``Trajectory`` is piecewise quintic on the Runge-Kutta sub-steps:
-on each sub-step it matches the integrator's positions and velocities at both
-ends and the accelerations of the forward dynamics with that interval's
-torque, so its inverse-dynamics torques at the sub-step nodes equal tau_k.
-For a rest-to-rest motion it is then re-sampled densely and, where the
-interpolated motion exceeds a limit between nodes (a velocity limit is held
-only at the sub-step ends), slowed down uniformly by the smallest factor that
-holds every limit (``info["time_scale"]``).
+Failures: a start, goal or waypoint outside the position limits, or gravity
+that the torque limits cannot hold at a rest end, raises ``InfeasibleError``
+naming the limit; IPOPT proving the NLP infeasible raises ``InfeasibleError``
+(with its status); IPOPT stopping otherwise (iteration limit, restoration
+failure) raises ``ConvergenceError`` with IPOPT's status. Nothing unconverged
+or unverified is returned.
 """
 
 from __future__ import annotations
@@ -65,33 +39,17 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import casadi as ca
 import numpy as np
 from scipy.interpolate import PPoly
 
 import trajdyn
-import trajdyn.symbolic as tsym
+from planners import ocp_phases, ocp_transcription, ocp_verify, ocp_warmstart
 from planners.limits import InfeasibleError, Limits
-from planners.path import JointPath
 from planners.trajectory import Trajectory
 from trajdyn.chain import chain
 
 OBJECTIVES = ("time", "effort")
-
-
-def _rne_function(robot: Any, friction_eps: float | None) -> ca.Function:
-    """rne(q, qd, a, g), with Coulomb friction's sign(qd) replaced by tanh(qd / eps)
-    when ``friction_eps`` is given and the robot has Coulomb friction."""
-    ch = chain(robot)
-    if friction_eps is None or not np.any(ch.Tc):
-        return tsym.rne(robot)
-    n = robot.n
-    base = tsym.rne(robot.without_friction())
-    q, qd, a, g = (ca.SX.sym(s, k) for s, k in (("q", n), ("qd", n), ("a", n), ("g", 3)))
-    sgn = ca.tanh(qd / friction_eps)
-    hd, hs = 0.5 * (ch.Tc[:, 0] - ch.Tc[:, 1]), 0.5 * (ch.Tc[:, 0] + ch.Tc[:, 1])
-    F = ca.DM(ch.B_visc) * qd + ca.DM(hd) * sgn + ca.DM(hs) * sgn * sgn
-    return ca.Function("rne_smooth", [q, qd, a, g], [base(q, qd, a, g) + F])
+_AUTO_EPS = 0.05  # rad/s (m/s): the Coulomb smoothing of "auto"
 
 
 class ConvergenceError(RuntimeError):
@@ -99,7 +57,7 @@ class ConvergenceError(RuntimeError):
     (iteration limit, failed restoration, ...): the motion may well exist.
 
     Attributes: ``status`` (IPOPT's return status), ``solves`` (one dict per
-    NLP solved: friction smoothing, status, iterations). Also reachable as
+    NLP solved: status, iterations). Also reachable as
     ``planners.optimal.ConvergenceError``.
     """
 
@@ -109,8 +67,8 @@ class ConvergenceError(RuntimeError):
         self.solves = solves or []
 
 
-# IPOPT statuses that mean the constraints admit no point (locally)
 _INFEASIBLE = ("Infeasible_Problem_Detected",)
+_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 def _failure(status: str, objective: str, runs: list) -> Exception:
@@ -124,125 +82,12 @@ def _failure(status: str, objective: str, runs: list) -> Exception:
     its = sum(r["iterations"] for r in runs)
     return ConvergenceError(
         f"optimal: IPOPT did not converge ({status}, {its} iterations); the problem may "
-        "still be feasible: try fewer intervals (e.g. 20), substeps=1, a larger max_iter, "
+        "still be feasible: try another number of intervals, a larger max_iter, "
         "friction_eps for a robot with Coulomb friction, or ipopt_options "
-        '(e.g. {"mu_strategy": "adaptive"})',
+        '(e.g. {"mu_strategy": "monotone"})',
         status=status,
         solves=runs,
     )
-
-
-def _friction_schedule(robot: Any, friction_eps: Any) -> list:
-    """The Coulomb smoothings to solve in turn (None: the exact sign(qd))."""
-    has = bool(np.any(chain(robot).Tc))
-    if isinstance(friction_eps, str):
-        if friction_eps != "auto":
-            raise ValueError(
-                f'friction_eps: expected "auto", a number or a list, got {friction_eps!r}'
-            )
-        return list(_AUTO_EPS) if has else [None]
-    if friction_eps is None:
-        return [None]
-    eps = [
-        None if e is None else float(e)
-        for e in np.atleast_1d(np.asarray(friction_eps, dtype=object))
-    ]
-    for e in eps:
-        if e is not None and not (np.isfinite(e) and e > 0):
-            raise ValueError(f"friction_eps: expected positive numbers, got {friction_eps!r}")
-    return eps if has else [None]
-
-
-_AUTO_EPS = (0.05,)
-
-
-def _implicit_rk4(
-    robot: Any,
-    substeps: int,
-    tau_scale: np.ndarray,
-    acc_scale: np.ndarray,
-    friction_eps: Any = "auto",
-) -> ca.Function:
-    """(x, tau, h, A) -> (substep end states (2n, substeps), stage residuals (n, 4 substeps),
-    stage velocities (n, 3 substeps)).
-
-    A (n, 4 substeps) holds the stage accelerations, divided by ``acc_scale``,
-    as unknowns; a residual is (rne(q, qd, a) - tau) / tau_scale at a stage's
-    state, so no mass matrix is inverted symbolically (cheap derivatives; the
-    stage accelerations are the forward dynamics once the residuals vanish).
-    """
-    n = robot.n
-    rne = _rne_function(robot, friction_eps)
-    g = ca.DM(np.asarray(robot.gravity, dtype=float))
-    ts, acs = ca.DM(tau_scale), ca.DM(acc_scale)
-    x, u, h = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n), ca.SX.sym("h")
-    A = ca.SX.sym("A", n, 4 * substeps)
-    dt = h / substeps
-    z = x
-    ends, res, vel = [], [], []
-    for i in range(substeps):
-        a = [A[:, 4 * i + j] * acs for j in range(4)]
-        stages = [z]
-        k = []
-        for j in range(4):
-            zj = stages[j]
-            res.append((rne(zj[:n], zj[n:], a[j], g) - u) / ts)
-            k.append(ca.vertcat(zj[n:], a[j]))
-            if j < 3:
-                stages.append(z + (dt / 2 if j < 2 else dt) * k[j])
-                vel.append(stages[-1][n:])
-        z = z + dt / 6 * (k[0] + 2 * k[1] + 2 * k[2] + k[3])
-        ends.append(z)
-    return ca.Function(
-        "irk4", [x, u, h, A], [ca.horzcat(*ends), ca.horzcat(*res), ca.horzcat(*vel)]
-    )
-
-
-def _stage_accels(robot: Any, X: np.ndarray, U: np.ndarray, h: float, substeps: int) -> np.ndarray:
-    """The explicit RK4 stage accelerations from every node with its torque, laid out
-    as the implicit scheme's unknowns: (n, 4 substeps N)."""
-    n = robot.n
-    N = U.shape[1]
-    tau = U.T
-    dt = h / substeps
-    z = X[:, :-1].T.copy()
-    out = np.zeros((N, substeps, 4, n))
-
-    def acc(zz: np.ndarray) -> np.ndarray:
-        return trajdyn.accel(robot, zz[:, :n], zz[:, n:], tau)
-
-    for i in range(substeps):
-        ks = []
-        zj = z
-        for j in range(4):
-            a = acc(zj)
-            out[:, i, j] = a
-            ks.append(np.hstack([zj[:, n:], a]))
-            if j < 3:
-                zj = z + (dt / 2 if j < 2 else dt) * ks[j]
-        z = z + dt / 6 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
-    return out.reshape(N, 4 * substeps, n).transpose(2, 0, 1).reshape(n, -1)
-
-
-def _rk4_numeric(robot: Any, X: np.ndarray, U: np.ndarray, h: float, substeps: int) -> np.ndarray:
-    """Explicit RK4 with trajdyn.accel from every node: sub-step states (N, substeps + 1, 2n)."""
-    n = robot.n
-    tau = U.T
-    dt = h / substeps
-    z = X[:, :-1].T.copy()
-    out = [z]
-
-    def f(zz: np.ndarray) -> np.ndarray:
-        return np.hstack([zz[:, n:], trajdyn.accel(robot, zz[:, :n], zz[:, n:], tau)])
-
-    for _ in range(substeps):
-        k1 = f(z)
-        k2 = f(z + dt / 2 * k1)
-        k3 = f(z + dt / 2 * k2)
-        k4 = f(z + dt * k3)
-        z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out.append(z)
-    return np.stack(out, axis=1)
 
 
 def _vector(value: Any, n: int, name: str) -> np.ndarray:
@@ -253,6 +98,59 @@ def _vector(value: Any, n: int, name: str) -> np.ndarray:
     if v.shape != (n,) or not np.all(np.isfinite(v)):
         raise ValueError(f"{name}: expected a finite array of shape ({n},), got {v.shape}")
     return v
+
+
+def _friction_eps(robot: Any, friction_eps: Any) -> float | None:
+    has = bool(np.any(chain(robot).Tc))
+    if isinstance(friction_eps, str):
+        if friction_eps != "auto":
+            raise ValueError(
+                f'friction_eps: expected "auto", a number or None, got {friction_eps!r}'
+            )
+        return _AUTO_EPS if has else None
+    if friction_eps is None:
+        return None
+    try:
+        e = float(friction_eps)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"friction_eps: expected a positive number, got {friction_eps!r}"
+        ) from None
+    if not (np.isfinite(e) and e > 0):
+        raise ValueError(f"friction_eps: expected a positive number, got {friction_eps!r}")
+    return e if has else None
+
+
+def _check_inputs(
+    robot: Any, points: np.ndarray, v0: np.ndarray, v1: np.ndarray, tb: tuple
+) -> None:
+    """Positions inside the limits; gravity holdable at the rest ends (else InfeasibleError)."""
+    ql = np.asarray(robot.qlim, dtype=float)
+    names = ["start", *(f"waypoints[{i}]" for i in range(len(points) - 2)), "goal"]
+    for name, q in zip(names, points, strict=True):
+        bad = np.flatnonzero((q < ql[:, 0]) | (q > ql[:, 1]))
+        if bad.size:
+            j = int(bad[0])
+            raise InfeasibleError(
+                f"{name}: joint {j} ({robot.joint_names[j]}) at {q[j]:.6g} is outside its "
+                f"position limits {ql[j].tolist()}",
+                limit="position",
+                joint=j,
+                where=name,
+            )
+    for name, q, v in (("start", points[0], v0), ("goal", points[-1], v1)):
+        if not np.any(v):
+            G = trajdyn.gravload(robot, q)
+            over = np.flatnonzero((G > tb[1]) | (G < tb[0]))
+            if over.size:
+                j = int(over[0])
+                raise InfeasibleError(
+                    f"{name}: joint {j} ({robot.joint_names[j]}) needs {G[j]:.6g} N m to hold "
+                    f"against gravity; its torque limit is {tb[1][j]:.6g} N m",
+                    limit="torque",
+                    joint=j,
+                    where=name,
+                )
 
 
 def optimal(
@@ -267,45 +165,47 @@ def optimal(
     waypoints: Any = None,
     start_velocity: Any = None,
     goal_velocity: Any = None,
-    substeps: int = 1,
-    margin: float = 2e-3,
+    margin: float = 1e-3,
     warm_start: bool = True,
-    expand: bool = True,
-    stage_velocity: bool = False,
     verify: bool = True,
+    repairs: int = 4,
     max_iter: int = 1000,
-    tol: float = 1e-8,
+    tol: float = 1e-6,
     verbose: bool = False,
     friction_eps: Any = "auto",
+    hessian: str = "limited-memory",
+    expand: bool = False,
     ipopt_options: dict | None = None,
 ) -> Trajectory:
     """The minimum-time (or minimum-effort) motion of ``robot`` from ``start`` to ``goal``.
 
     ``start``, ``goal``: joint positions (n,); ``start_velocity``,
-    ``goal_velocity``: (n,), default rest. ``limits``: ``planners.Limits`` with
-    a torque limit (required) and optional velocity and acceleration limits
-    (jerk is not limited: torque is piecewise constant). ``objective``:
-    ``"time"`` (free final time) or ``"effort"`` (``duration`` required).
-    ``intervals``: shooting intervals N; ``substeps``: RK4 steps per interval
-    (default 1: at 50 intervals 2 substeps cost 2-5x the time and the Puma 560
-    with friction no longer converged; 2 holds the velocity limits more tightly
-    between nodes on coarse grids).
-    ``waypoints``: (M, n) positions to pass, at evenly spaced nodes.
+    ``goal_velocity``: (n,), default rest. ``waypoints``: (M, n) positions to
+    pass in order, each segment with its own free duration (velocities there
+    free). ``limits``: ``planners.Limits`` with a torque limit (required) and
+    optional velocity, acceleration and jerk limits (with jerk the motion is
+    piecewise cubic with continuous acceleration, else piecewise quadratic).
+    ``objective``: ``"time"`` (minimise the duration) or ``"effort"`` (the
+    integrated squared torque over the fixed ``duration``, s).
+    ``intervals``: in all, spread over the segments by the warm start's
+    segment durations (at least 4 each). ``margin``: relative back-off of the
+    torque limits at the NLP's samples. ``repairs``: re-solves that tighten
+    where the dense check finds a limit exceeded between samples.
+    ``friction_eps``: the Coulomb smoothing tanh(qd / eps) inside the NLP
+    (``"auto"``: 0.05 rad/s for a robot with Coulomb friction; ``None``: the
+    exact sign); the result is always verified on the exact model.
+    ``ipopt_options``: extra IPOPT options (override the defaults).
 
-    Returns a ``Trajectory`` (method ``"optimal"``); ``info`` has the node
-    times, states and torques, the objective, IPOPT's status and iteration
-    count (``info["solves"]``: one entry per NLP), and the warm start's
-    duration. ``friction_eps``: see the module docstring; ``ipopt_options``:
-    extra IPOPT options (they override the defaults, e.g. ``{"mu_strategy":
-    "adaptive"}``).
+    Returns a ``Trajectory`` (method ``"optimal"``); ``info``: node and
+    waypoint times, the objective, IPOPT's status and iterations per solve
+    (``solves``), the warm start's method and duration, ``time_scale`` (the
+    final slow-down, 1 when the repairs sufficed), the timings and the check.
 
-    Raises ``InfeasibleError`` (a ``ValueError``) when a start, goal or
-    waypoint is outside the limits or IPOPT proves the NLP infeasible
-    (``Infeasible_Problem_Detected``, e.g. a too short ``duration``), and
-    ``ConvergenceError`` (a ``RuntimeError``, also ``optimal.ConvergenceError``)
-    when IPOPT stops otherwise (iteration limit, failed restoration): the
-    motion may exist; the message says what to try. Never returns an
-    unconverged trajectory.
+    Raises ``ValueError`` for bad arguments, ``InfeasibleError`` (a
+    ``ValueError``) when a start, goal or waypoint is outside the position
+    limits, gravity exceeds the torque limits at a rest end, or IPOPT proves the
+    NLP infeasible, and ``ConvergenceError`` (a ``RuntimeError``, also
+    ``optimal.ConvergenceError``) when IPOPT stops without a verdict.
     """
     t_start = time.perf_counter()
     n = robot.n
@@ -316,7 +216,7 @@ def optimal(
     limits.check_n(n)
     tb = limits.bounds("torque", n)
     if tb is None:
-        raise ValueError("limits: optimal needs a torque limit (torque is the control)")
+        raise ValueError("limits: optimal needs a torque limit (the torque is what it bounds)")
     N = int(intervals)
     if N < 2:
         raise ValueError(f"intervals: expected at least 2, got {intervals}")
@@ -326,305 +226,224 @@ def optimal(
         duration = float(duration)
         if not np.isfinite(duration) or duration <= 0:
             raise ValueError(f"duration: expected a positive number, got {duration}")
+    elif duration is not None:
+        raise ValueError('duration: only for objective="effort" (minimum time chooses it)')
+    if not (0 <= margin < 0.5):
+        raise ValueError(f"margin: expected a number in [0, 0.5), got {margin}")
     q0, q1 = _vector(start, n, "start"), _vector(goal, n, "goal")
     v0 = np.zeros(n) if start_velocity is None else _vector(start_velocity, n, "start_velocity")
     v1 = np.zeros(n) if goal_velocity is None else _vector(goal_velocity, n, "goal_velocity")
     W = np.zeros((0, n))
     if waypoints is not None:
-        W = np.asarray(waypoints, dtype=float).reshape(-1, n)
+        W = np.asarray(waypoints, dtype=float)
+        if W.size and (W.ndim != 2 or W.shape[1] != n):
+            raise ValueError(f"waypoints: expected shape (M, {n}), got {W.shape}")
+        W = W.reshape(-1, n)
         if not np.all(np.isfinite(W)):
             raise ValueError("waypoints: contains NaN or infinite values")
-    nodes = [round((i + 1) * N / (len(W) + 1)) for i in range(len(W))]
-    ql = np.asarray(robot.qlim, dtype=float)
-    for name, q in (
-        ("start", q0),
-        ("goal", q1),
-        *((f"waypoints[{i}]", w) for i, w in enumerate(W)),
-    ):
-        bad = np.flatnonzero((q < ql[:, 0]) | (q > ql[:, 1]))
-        if bad.size:
-            j = int(bad[0])
-            raise InfeasibleError(
-                f"{name}: joint {j} at {q[j]:.6g} is outside its limits {ql[j].tolist()}",
-                limit="position",
-                joint=j,
-                where=name,
-            )
-    # gravity must be holdable at the rest states
-    for name, q, v in (("start", q0, v0), ("goal", q1, v1)):
-        if not np.any(v):
-            G = trajdyn.gravload(robot, q)
-            over = np.flatnonzero((G > tb[1]) | (G < tb[0]))
-            if over.size:
-                j = int(over[0])
-                raise InfeasibleError(
-                    f"{name}: joint {j} needs {G[j]:.6g} N m to hold against gravity; "
-                    f"its limit is {tb[1][j]:.6g} N m",
-                    limit="torque",
-                    joint=j,
-                    where=name,
-                )
-
-    shrink = 1.0 - margin
-    lo_t, hi_t = tb[0] * shrink, tb[1] * shrink
-    vb = limits.bounds("velocity", n)
-    ab = limits.bounds("acceleration", n)
+    points = np.vstack([q0, W, q1])
+    if np.any(np.linalg.norm(np.diff(points, axis=0), axis=1) <= 1e-12):
+        raise ValueError("waypoints: two consecutive points (start, waypoints, goal) coincide")
+    _check_inputs(robot, points, v0, v1, tb)
+    eps = _friction_eps(robot, friction_eps)
+    jerk = limits.jerk is not None
+    order = 3 if jerk else 2
+    P = len(points) - 1
+    if N < 2 * P:
+        raise ValueError(f"intervals: expected at least {2 * P} for {P} segments, got {N}")
+    rest = not np.any(v0) and not np.any(v1)
 
     # warm start
     t0 = time.perf_counter()
-    guess = _guess(robot, q0, q1, W, limits, N, duration, warm_start, v0, v1)
+    base, base_err = None, None
+    if warm_start and rest:
+        try:
+            base, tw = ocp_warmstart.plan(robot, points, limits, jerk)
+        except InfeasibleError as exc:
+            base_err = str(exc)
+    if base is not None:
+        seg = np.diff(tw)
+        ivs = ocp_phases.allocate(seg, N, minimum=max(2, min(4, N // P)))
+        Tg = base.duration
+        src = base if objective == "time" else base.scaled(duration / Tg)
+        tw_use = tw if objective == "time" else tw * duration / Tg
+        tn = ocp_warmstart.node_times(ivs, tw_use)
+        guess = ocp_warmstart.sample(src, tn, order)
+    else:
+        if P > 1 and not rest:
+            raise ValueError("waypoints with moving ends: give start and goal at rest")
+        Tg = duration if duration is not None else 1.0
+        ivs = ocp_phases.allocate(np.ones(P), N)
+        K = int(sum(ivs))
+        guess = ocp_warmstart.straight(q0, q1, v0, v1, Tg, K)
+        if P > 1:  # a straight guess through the waypoints would need times: spread evenly
+            guess["q"][ocp_transcription.Layout(n, order, ivs, objective, eps).node_offsets()] = (
+                points
+            )
+        tn = guess["t"]
+        h = np.diff(tn)[:, None]
+        guess["u"] = np.diff(guess["qd" if order == 2 else "qdd"], axis=0) / h
+        tw_use = tn[np.concatenate([[0], np.cumsum(ivs)])]
     t_guess = time.perf_counter() - t0
 
-    # Scaling: IPOPT sees O(1) unknowns and constraints. T = T_ref s (s ~ 1),
-    # torques over their limits, velocities over their limits (or the guess's
-    # peak), stage accelerations over their limits (or the guess's peak), the
-    # RNE residuals in units of the torque limits.
-    tsc = np.maximum(np.abs(tb[0]), np.abs(tb[1]))
-    qd_peak = np.max(np.abs(guess["X"][n:]), axis=1)
-    vsc = np.maximum(vb[1], -vb[0]) if vb is not None else np.maximum(qd_peak, 1e-2 + 0 * qd_peak)
-    vsc = np.maximum(vsc, 1e-3)
-    h_guess = (guess["T"] if objective == "time" else duration) / N
-    A0 = _stage_accels(robot, guess["X"], guess["U"], h_guess, substeps)
-    if ab is not None:
-        asc = np.maximum(ab[1], -ab[0])
-    else:
-        asc = np.maximum(np.max(np.abs(A0), axis=1), 1.0)
-    Tref = float(guess["T"]) if objective == "time" else float(duration)
-    sx = np.concatenate([np.ones(n), vsc])
-
-    def solve(init: dict, eps: float | None, iters: int) -> dict:
-        opti = ca.Opti()
-        Xs_ = opti.variable(2 * n, N + 1)
-        Us_ = opti.variable(n, N)
-        As_ = opti.variable(n, 4 * substeps * N)
-        X = ca.diag(ca.DM(sx)) @ Xs_
-        U = ca.diag(ca.DM(tsc)) @ Us_
-        if objective == "time":
-            S = opti.variable()
-            opti.subject_to(opti.bounded(1e-3 / Tref, S, 1e3 / Tref))
-            opti.set_initial(S, init["T"] / Tref)
-            T = Tref * S
-            opti.minimize(S)
-        else:
-            T = duration
-        h = T / N
-        step = _implicit_rk4(robot, substeps, tsc, asc, eps)
-        F = step.map(N, "serial")
-        ends, res, svel = F(X[:, :N], U, h, As_)
-        opti.subject_to(ca.vec(res) == 0)
-        isx = ca.DM(1.0 / sx)
-        opti.subject_to(Xs_[:, 1:] == ca.diag(isx) @ ends[:, substeps - 1 :: substeps])
-        opti.subject_to(Xs_[:n, 0] == q0)
-        opti.subject_to(Xs_[n:, 0] == v0 / vsc)
-        opti.subject_to(Xs_[:n, N] == q1)
-        opti.subject_to(Xs_[n:, N] == v1 / vsc)
-        for k, w in zip(nodes, W, strict=True):
-            opti.subject_to(Xs_[:n, k] == w)
-        opti.subject_to(opti.bounded(ca.repmat(lo_t / tsc, 1, N), Us_, ca.repmat(hi_t / tsc, 1, N)))
-        finite = np.isfinite(ql).all(axis=1)
-        if finite.any():
-            idx = np.flatnonzero(finite).tolist()
-            opti.subject_to(
-                opti.bounded(
-                    ca.repmat(ql[idx, 0], 1, N + 1), Xs_[idx, :], ca.repmat(ql[idx, 1], 1, N + 1)
-                )
-            )
-        if vb is not None:
-            # at the sub-step ends, and optionally at the Runge-Kutta stages (mid-step)
-            vel = ca.horzcat(ends[n:, :], svel) if stage_velocity else ends[n:, :]
-            m = (4 if stage_velocity else 1) * N * substeps
-            ivs = ca.diag(ca.DM(1.0 / vsc))
-            opti.subject_to(
-                opti.bounded(
-                    ca.repmat(vb[0] * shrink / vsc, 1, m),
-                    ivs @ vel,
-                    ca.repmat(vb[1] * shrink / vsc, 1, m),
-                )
-            )
-        if ab is not None:
-            m = 4 * substeps * N
-            opti.subject_to(
-                opti.bounded(
-                    ca.repmat(ab[0] * shrink / asc, 1, m),
-                    As_,
-                    ca.repmat(ab[1] * shrink / asc, 1, m),
-                )
-            )
-        if objective == "effort":
-            opti.minimize(h * ca.sumsqr(U) / float(np.sum(tsc**2)))
-        opti.set_initial(Xs_, init["X"] / sx[:, None])
-        opti.set_initial(Us_, init["U"] / tsc[:, None])
-        opti.set_initial(As_, init["A"] / asc[:, None])
-        ipopt = {
-            "print_level": 5 if verbose else 0,
-            "max_iter": int(iters),
-            "tol": tol,
-            "constr_viol_tol": 1e-9,
-            # at 50 intervals IPOPT reaches the optimum to ~1e-4 in T within ~100
-            # iterations, then creeps (dual infeasibility ~5e-6, negative curvature)
-            # for hundreds more: stop at 10 acceptable iterations in a row
-            "acceptable_tol": 1e-5,
-            "acceptable_iter": 10,
-            "acceptable_constr_viol_tol": 1e-6,
-        }
-        ipopt.update(ipopt_options or {})
-        opti.solver(
-            "ipopt", {"print_time": verbose, "ipopt.sb": "yes", "expand": bool(expand)}, ipopt
-        )
-        try:
-            sol = opti.solve()
-            get = sol.value
-            ok = True
-        except RuntimeError:
-            get = opti.debug.value
-            ok = False
-        stats = opti.stats()
-        out = {
-            "ok": ok,
-            "status": stats.get("return_status", ""),
-            "iterations": int(stats.get("iter_count", -1)),
-            "X": np.asarray(get(X)).reshape(2 * n, N + 1),
-            "U": np.asarray(get(U)).reshape(n, N),
-            "A": np.asarray(get(As_)).reshape(n, -1) * asc[:, None],
-            "T": float(get(T)) if objective == "time" else float(duration),
-        }
-        out["objective_value"] = out["T"] if objective == "time" else float(get(h * ca.sumsqr(U)))
-        return out
-
-    eps_list = _friction_schedule(robot, friction_eps)
-    init = {"T": Tref, "X": guess["X"], "U": guess["U"], "A": A0}
-    t0 = time.perf_counter()
-    runs = []
-    for eps in eps_list:
-        r = solve(init, eps, int(max_iter))
-        runs.append({"friction_eps": eps, "status": r["status"], "iterations": r["iterations"]})
-        if not r["ok"]:
-            raise _failure(r["status"], objective, runs)
-        init = r
-    t_solve = time.perf_counter() - t0
-    status = r["status"]
-    Xs, Us, Tv, obj_value = r["X"], r["U"], r["T"], r["objective_value"]
-    Xs[:n, N], Xs[n:, N] = q1, v1
-    pp = _ppoly(robot, Xs, Us, Tv, substeps)
-    info = {
-        "time_scale": 1.0,
-        "grid": N * substeps,
-        "objective": objective,
-        "objective_value": obj_value,
-        "status": status,
-        "iterations": sum(x["iterations"] for x in runs),
-        "solves": runs,
-        "node_times": (np.arange(N + 1) * Tv / N).tolist(),
-        "torques": Us.T.tolist(),
-        "warm_start_duration": guess.get("T0"),
-        "margin": margin,
-        "timings": {
-            "warm_start_s": t_guess,
-            "solve_s": t_solve,
-            "total_s": time.perf_counter() - t_start,
-        },
+    layout = ocp_transcription.Layout(n, order, ivs, objective, eps)
+    tref = np.diff(tw_use)
+    p, sc = ocp_phases.scales(layout, limits, guess, tref)
+    ipopt = {
+        "print_time": bool(verbose),
+        "ipopt.print_level": 5 if verbose else 0,
+        "ipopt.sb": "yes",
+        "expand": bool(expand),
+        "ipopt.max_iter": int(max_iter),
+        "ipopt.tol": float(tol),
+        "ipopt.constr_viol_tol": 1e-8,
+        "ipopt.acceptable_tol": 1e-4,
+        "ipopt.acceptable_iter": 5,
+        "ipopt.acceptable_constr_viol_tol": 1e-7,
+        "ipopt.bound_relax_factor": 0.0,
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.hessian_approximation": hessian,
     }
-    traj = Trajectory(pp, tuple(robot.joint_names), "optimal", info)
-    if verify and not np.any(v0) and not np.any(v1):
-        # rest to rest: slow down uniformly where the interpolated motion exceeds a
-        # limit between the nodes (velocity overshoot within an interval)
-        from planners.time_optimal import measure
+    ipopt.update(
+        {
+            f"ipopt.{k}" if not k.startswith("ipopt.") else k: v
+            for k, v in (ipopt_options or {}).items()
+        }
+    )
+    t0 = time.perf_counter()
+    prob = ocp_transcription.solver(robot, layout, ipopt)
+    # the repairs re-solve from the last solution and its multipliers
+    warm = {
+        **ipopt,
+        "ipopt.warm_start_init_point": "yes",
+        "ipopt.warm_start_bound_push": 1e-9,
+        "ipopt.warm_start_slack_bound_push": 1e-9,
+        "ipopt.warm_start_mult_bound_push": 1e-9,
+        "ipopt.mu_init": 1e-6,
+    }
+    t_setup = time.perf_counter() - t0
 
-        k, peaks = measure(robot, traj, limits)
-        traj.info["sampled_peaks"] = peaks
-        if k > 1.0:
-            traj = traj.scaled(k)
+    Z0 = [guess["q"].T, (guess["qd"] / sc["vsc"]).T]
+    if order == 3:
+        Z0.append((guess["qdd"] / sc["asc"]).T)
+    x0 = ocp_transcription.pack(np.vstack(Z0), (guess["u"] / sc["csc"]).T, np.ones(P))
+    if objective == "effort":
+        x0[-P:] = 1.0
+    tight = ocp_phases.Tightening(layout)
+    runs: list[dict] = []
+    lam: dict = {}
+    t0 = time.perf_counter()
+    traj, report = None, None
+    for attempt in range(int(repairs) + 1):
+        bnd = ocp_phases.bounds(
+            layout, robot, limits, points, v0, v1, sc, tref, duration, margin, tight
+        )
+        x0 = np.clip(x0, bnd["lbx"], bnd["ubx"])
+        solver = (
+            prob.solver if attempt == 0 else ocp_transcription.solver(robot, layout, warm).solver
+        )
+        sol = solver(x0=x0, p=p, **bnd, **lam)
+        st = solver.stats()
+        status = st.get("return_status", "")
+        runs.append(
+            {"status": status, "iterations": int(st.get("iter_count", -1)), "repair": attempt}
+        )
+        if status not in _OK:
+            raise _failure(status, objective, runs)
+        x0 = np.asarray(sol["x"]).reshape(-1)
+        lam = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
+        traj = _trajectory(robot, layout, x0, p, sc)
+        if not verify:
+            break
+        peaks = ocp_verify.interval_peaks(robot, traj, limits)
+        if not ocp_verify.repair(tight, peaks, margin) or attempt == repairs:
+            break
+    t_solve = time.perf_counter() - t0
+
+    _, _, S = ocp_transcription.unpack(layout, x0)
+    T_ph = S * tref
+    info = {
+        "grid": layout.K,
+        "order": order,
+        "objective": objective,
+        "status": runs[-1]["status"],
+        "iterations": sum(r["iterations"] for r in runs),
+        "solves": runs,
+        "intervals": list(ivs),
+        "segment_durations": T_ph.tolist(),
+        "node_times": np.asarray(traj.pp.x).tolist(),
+        "waypoint_times": np.concatenate([[0.0], np.cumsum(T_ph)]).tolist(),
+        "warm_start_method": base.method if base is not None else "straight line",
+        "warm_start_duration": base.duration if base is not None else None,
+        "friction_eps": eps,
+        "margin": margin,
+        "time_scale": 1.0,
+    }
+    if base_err:
+        info["warm_start_error"] = base_err
+    # minimum time: the duration (s); effort: the integrated squared torque (N^2 m^2 s)
+    info["objective_value"] = traj.duration if objective == "time" else _effort(robot, traj)
+    traj = Trajectory(traj.pp, tuple(robot.joint_names), "optimal", info)
+    if verify:
+        t0 = time.perf_counter()
+        if rest:
+            traj, report = ocp_verify.slow_down(robot, traj, limits)
+        else:
+            report = ocp_verify.verify(robot, traj, limits)
+        traj.info["verify_s"] = time.perf_counter() - t0
+        if not report.ok:
+            raise ConvergenceError(
+                f"optimal: the solution still exceeds a limit after {repairs} repairs and the "
+                f"slow-down: {report.worst()}; try more intervals",
+                status="verification",
+                solves=runs,
+            )
+        traj.info["check"] = report.summary()["utilisation"]
+    traj.info["timings"] = {
+        "warm_start_s": t_guess,
+        "setup_s": t_setup,
+        "solve_s": t_solve,
+        "total_s": time.perf_counter() - t_start,
+    }
+    if objective == "time" and base is not None and traj.duration > base.duration:
+        # never longer than the plan we had: return that one, under its own name
+        info = dict(base.info)
+        info["optimal"] = {
+            "reason": f"the optimised motion took {traj.duration:.6g} s after verification, "
+            f"longer than this warm start's {base.duration:.6g} s: the warm start is returned",
+            "duration": traj.duration,
+            "solves": runs,
+            "timings": traj.info["timings"],
+        }
+        return Trajectory(base.pp, base.joint_names, base.method, info)
     return traj
 
 
-def _guess(
-    robot: Any,
-    q0: np.ndarray,
-    q1: np.ndarray,
-    W: np.ndarray,
-    limits: Limits,
-    N: int,
-    duration: float | None,
-    warm_start: bool,
-    v0: np.ndarray,
-    v1: np.ndarray,
-) -> dict:
-    n = robot.n
-    pts = np.vstack([q0, W, q1])
-    tr = None
-    if warm_start and not np.any(v0) and not np.any(v1):
-        kin = Limits(
-            velocity=limits.velocity, acceleration=limits.acceleration, torque=limits.torque
-        )
-        try:
-            tr = _time_optimal(robot, pts, kin)
-        except (InfeasibleError, ValueError):
-            tr = None
-    if tr is not None:
-        T0 = tr.duration
-        T = T0 if duration is None else duration
-        s = tr.scaled(T / T0)
-        t = np.linspace(0, T, N + 1)
-        smp = s.sample(t)
-        tm = (t[:-1] + t[1:]) / 2
-        m = s.sample(tm)
-        tau = trajdyn.rne(robot, m.q, m.qd, m.qdd)
-        lo, hi = limits.bounds("torque", n)
-        X = np.vstack([smp.q.T, smp.qd.T])
-        return {"T": T, "T0": T0, "X": X, "U": np.clip(tau, lo, hi).T}
-    T = duration if duration is not None else 1.0
-    lam = np.linspace(0, 1, N + 1)
-    q = q0[:, None] + (q1 - q0)[:, None] * lam[None, :]
-    qd = np.tile((q1 - q0)[:, None] / T, (1, N + 1))
-    G = trajdyn.gravload(robot, q.T[:-1])
-    return {"T": T, "T0": None, "X": np.vstack([q, qd]), "U": G.T}
+def _trajectory(
+    robot: Any, layout: ocp_transcription.Layout, x: np.ndarray, p: np.ndarray, sc: dict
+) -> Trajectory:
+    """The NLP's piecewise polynomial: per interval the Taylor polynomial of its node state."""
+    n, order = layout.n, layout.order
+    Z, U, S = ocp_transcription.unpack(layout, x)
+    tref = p[: layout.P]
+    h = np.repeat(S * tref / np.asarray(layout.intervals), layout.intervals)
+    t = np.concatenate([[0.0], np.cumsum(h)])
+    q = Z[:n, :-1].T
+    qd = (Z[n : 2 * n, :-1] * sc["vsc"][:, None]).T
+    u = (U * sc["csc"][:, None]).T
+    if order == 2:
+        c = np.stack([u / 2, qd, q])
+    else:
+        a = (Z[2 * n :, :-1] * sc["asc"][:, None]).T
+        c = np.stack([u / 6, a / 2, qd, q])
+    return Trajectory(PPoly(c, t), tuple(robot.joint_names), "optimal")
 
 
-def _time_optimal(robot: Any, pts: np.ndarray, lim: Limits) -> Trajectory:
-    from planners.time_optimal import time_optimal
-
-    kinds = ("cubic", "pchip")
-    for kind in kinds:
-        try:
-            return time_optimal(robot, JointPath(pts, kind=kind, qlim=None), lim, gridpoints=100)
-        except InfeasibleError:
-            if kind == kinds[-1]:
-                raise
-    raise AssertionError("unreachable")
-
-
-def _ppoly(robot: Any, X: np.ndarray, U: np.ndarray, T: float, substeps: int) -> PPoly:
-    """Quintic Hermite pieces on the RK4 sub-steps (positions, velocities from the
-    integrator, accelerations from the forward dynamics with the interval's torque)."""
-    n = robot.n
-    N = U.shape[1]
-    h = T / N
-    dt = h / substeps
-    # states at every sub-step start and end: (N, substeps + 1, 2n)
-    Z = _rk4_numeric(robot, X, U, h, substeps)
-    Z[:, -1, :] = X[:, 1:].T  # the solver's nodes (continuity to its tolerance)
-    q, qd = Z[..., :n].reshape(-1, n), Z[..., n:].reshape(-1, n)
-    tau = np.repeat(U.T, substeps + 1, axis=0)
-    # Coulomb friction switches with sign(qd), nothing at qd = 0: where a joint is at
-    # rest (the rest states), take the one-sided limit in the direction it moves on
-    # that sub-step, so the interpolant's acceleration is the one the motor sees
-    # just after (before) it, not the frictionless one at the instant itself.
-    Q = Z[..., :n]
-    step = np.concatenate([Q[:, 1:] - Q[:, :-1], Q[:, -1:] - Q[:, -2:-1]], axis=1)
-    rest = (np.abs(qd) < 1e-12) & (step.reshape(-1, n) != 0)
-    qd_eval = np.where(rest, 1e-12 * np.sign(step.reshape(-1, n)), qd)
-    qdd = trajdyn.accel(robot, q, qd_eval, tau)
-    q, qd, qdd = (a.reshape(N, substeps + 1, n) for a in (q, qd, qdd))
-    y0, y1 = q[:, :-1].reshape(-1, n), q[:, 1:].reshape(-1, n)
-    v0, v1 = qd[:, :-1].reshape(-1, n) * dt, qd[:, 1:].reshape(-1, n) * dt
-    a0, a1 = qdd[:, :-1].reshape(-1, n) * dt**2, qdd[:, 1:].reshape(-1, n) * dt**2
-    c3 = 10 * (y1 - y0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
-    c4 = -15 * (y1 - y0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
-    c5 = 6 * (y1 - y0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
-    coefs = np.stack([c5 / dt**5, c4 / dt**4, c3 / dt**3, a0 / 2 / dt**2, v0 / dt, y0])
-    x = np.arange(N * substeps + 1) * dt
-    x[-1] = T
-    return PPoly(coefs, x)
+def _effort(robot: Any, traj: Trajectory, samples: int = 2001) -> float:
+    """The integrated squared torque (N^2 m^2 s), trapezoidal over ``samples`` times."""
+    t = np.linspace(0.0, traj.duration, samples)
+    tau = traj.torques(robot, t)
+    return float(np.trapezoid(np.sum(tau**2, axis=1), t))
 
 
 optimal.ConvergenceError = ConvergenceError  # type: ignore[attr-defined]
