@@ -77,7 +77,8 @@ def repair(tight: Tightening, peaks: dict[str, np.ndarray], margin: float) -> bo
     anything was tightened."""
     L = tight.layout
     K, n, m = L.K, L.n, len(L.torque_thetas)
-    target = 1.0 - margin
+    # some headroom, so that the next solve does not land on the same peak again
+    target = 1.0 - max(margin, 1e-4)
     changed = False
     tq = peaks.get("torque")
     if tq is not None:

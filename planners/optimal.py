@@ -165,15 +165,16 @@ def optimal(
     waypoints: Any = None,
     start_velocity: Any = None,
     goal_velocity: Any = None,
-    margin: float = 1e-3,
+    margin: float = 1e-5,
     warm_start: bool = True,
     verify: bool = True,
     repairs: int = 4,
+    fallback: bool = True,
     max_iter: int = 1000,
     tol: float = 1e-6,
     verbose: bool = False,
     friction_eps: Any = "auto",
-    hessian: str = "limited-memory",
+    hessian: str = "auto",
     expand: bool = False,
     ipopt_options: dict | None = None,
 ) -> Trajectory:
@@ -191,6 +192,10 @@ def optimal(
     segment durations (at least 4 each). ``margin``: relative back-off of the
     torque limits at the NLP's samples. ``repairs``: re-solves that tighten
     where the dense check finds a limit exceeded between samples.
+    ``fallback``: return the warm start's plan (under its own method) when it
+    is shorter than the optimised one (by the discretization: 50 intervals
+    place bang-bang switches on nodes only); ``False`` returns the optimised
+    one regardless.
     ``friction_eps``: the Coulomb smoothing tanh(qd / eps) inside the NLP
     (``"auto"``: 0.05 rad/s for a robot with Coulomb friction; ``None``: the
     exact sign); the result is always verified on the exact model.
@@ -289,46 +294,52 @@ def optimal(
     layout = ocp_transcription.Layout(n, order, ivs, objective, eps)
     tref = np.diff(tw_use)
     p, sc = ocp_phases.scales(layout, limits, guess, tref)
-    ipopt = {
+    base_opts = {
         "print_time": bool(verbose),
         "ipopt.print_level": 5 if verbose else 0,
         "ipopt.sb": "yes",
         "expand": bool(expand),
-        "ipopt.max_iter": int(max_iter),
         "ipopt.tol": float(tol),
         "ipopt.constr_viol_tol": 1e-8,
         "ipopt.acceptable_tol": 1e-4,
         "ipopt.acceptable_iter": 5,
         "ipopt.acceptable_constr_viol_tol": 1e-7,
         "ipopt.bound_relax_factor": 0.0,
-        "ipopt.mu_strategy": "adaptive",
-        "ipopt.hessian_approximation": hessian,
     }
-    ipopt.update(
-        {
-            f"ipopt.{k}" if not k.startswith("ipopt.") else k: v
-            for k, v in (ipopt_options or {}).items()
+    user = {
+        f"ipopt.{k}" if not k.startswith("ipopt.") else k: v
+        for k, v in (ipopt_options or {}).items()
+    }
+
+    def options(hess: str, mu: str, iters: int, warm: bool = False) -> dict:
+        o = {
+            **base_opts,
+            "ipopt.hessian_approximation": hess,
+            "ipopt.mu_strategy": mu,
+            "ipopt.max_iter": int(iters),
         }
-    )
+        if warm:
+            # a repair re-solves from the last solution and its multipliers
+            o.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-9,
+                    "ipopt.warm_start_slack_bound_push": 1e-9,
+                    "ipopt.warm_start_mult_bound_push": 1e-9,
+                    "ipopt.mu_init": 1e-6,
+                }
+            )
+        return {**o, **user}
+
+    chain_ = _strategies(hessian, int(max_iter))
     t0 = time.perf_counter()
-    prob = ocp_transcription.solver(robot, layout, ipopt)
-    # the repairs re-solve from the last solution and its multipliers
-    warm = {
-        **ipopt,
-        "ipopt.warm_start_init_point": "yes",
-        "ipopt.warm_start_bound_push": 1e-9,
-        "ipopt.warm_start_slack_bound_push": 1e-9,
-        "ipopt.warm_start_mult_bound_push": 1e-9,
-        "ipopt.mu_init": 1e-6,
-    }
+    ocp_transcription.solver(robot, layout, options(*chain_[0]))
     t_setup = time.perf_counter() - t0
 
     Z0 = [guess["q"].T, (guess["qd"] / sc["vsc"]).T]
     if order == 3:
         Z0.append((guess["qdd"] / sc["asc"]).T)
     x0 = ocp_transcription.pack(np.vstack(Z0), (guess["u"] / sc["csc"]).T, np.ones(P))
-    if objective == "effort":
-        x0[-P:] = 1.0
     tight = ocp_phases.Tightening(layout)
     runs: list[dict] = []
     lam: dict = {}
@@ -339,15 +350,24 @@ def optimal(
             layout, robot, limits, points, v0, v1, sc, tref, duration, margin, tight
         )
         x0 = np.clip(x0, bnd["lbx"], bnd["ubx"])
-        solver = (
-            prob.solver if attempt == 0 else ocp_transcription.solver(robot, layout, warm).solver
-        )
-        sol = solver(x0=x0, p=p, **bnd, **lam)
-        st = solver.stats()
-        status = st.get("return_status", "")
-        runs.append(
-            {"status": status, "iterations": int(st.get("iter_count", -1)), "repair": attempt}
-        )
+        # the strategies in turn until one converges: a repair first warm-started
+        tries = ([(*chain_[0], True)] if attempt else []) + [(*c, False) for c in chain_]
+        for hess, mu, iters, warm in tries:
+            solver = ocp_transcription.solver(robot, layout, options(hess, mu, iters, warm)).solver
+            sol = solver(x0=x0, p=p, **bnd, **(lam if warm else {}))
+            st = solver.stats()
+            status = st.get("return_status", "")
+            runs.append(
+                {
+                    "status": status,
+                    "iterations": int(st.get("iter_count", -1)),
+                    "repair": attempt,
+                    "hessian": hess,
+                    "mu_strategy": mu,
+                }
+            )
+            if status in _OK or status in _INFEASIBLE:
+                break
         if status not in _OK:
             raise _failure(status, objective, runs)
         x0 = np.asarray(sol["x"]).reshape(-1)
@@ -405,7 +425,7 @@ def optimal(
         "solve_s": t_solve,
         "total_s": time.perf_counter() - t_start,
     }
-    if objective == "time" and base is not None and traj.duration > base.duration:
+    if fallback and objective == "time" and base is not None and traj.duration > base.duration:
         # never longer than the plan we had: return that one, under its own name
         info = dict(base.info)
         info["optimal"] = {
@@ -417,6 +437,24 @@ def optimal(
         }
         return Trajectory(base.pp, base.joint_names, base.method, info)
     return traj
+
+
+# IPOPT set-ups tried in turn (Hessian, barrier strategy, iteration cap): the
+# quasi-Newton Hessian is the fastest on the 6-joint arms (a few ms per
+# iteration; the exact Hessian of 100 RNE samples costs ~10 ms in CasADi's
+# virtual machine), the adaptive barrier the fewest iterations there; the
+# monotone barrier and then the exact Hessian converge where it stalls (the
+# planar 2R arm, for one)
+_STRATEGIES = (("limited-memory", "adaptive", 150), ("limited-memory", "monotone", 500))
+
+
+def _strategies(hessian: str, max_iter: int) -> list[tuple[str, str, int]]:
+    if hessian == "auto":
+        out = [(h, mu, min(cap, max_iter)) for h, mu, cap in _STRATEGIES]
+        return [*out, ("exact", "monotone", max_iter)]
+    if hessian not in ("exact", "limited-memory"):
+        raise ValueError(f'hessian: expected "auto", "exact" or "limited-memory", got {hessian!r}')
+    return [(hessian, "adaptive", max_iter)]
 
 
 def _trajectory(
