@@ -181,6 +181,154 @@ def _interleaved(
     return times.min(axis=0).tolist(), outs, times
 
 
+ROCKIT_MISSING = "rockit-meco is not installed (pip install '.[bench]'): the rockit peer is skipped"
+
+
+def rockit_min_time(
+    robot: Any, q0: np.ndarray, q1: np.ndarray, limits: Limits, N: int, guess: Any
+) -> tuple[float, dict]:
+    """The rest-to-rest minimum-time problem as a rockit user writes it: states (q, qd),
+    the torque as the control, explicit forward dynamics ``trajdyn.symbolic.accel``,
+    the velocity, acceleration and torque limits as path constraints,
+    ``MultipleShooting(N, M=1, intg="rk")``, IPOPT with ``expand``; initial guess: the
+    states of ``guess`` (a ``Trajectory``, its duration the initial T) at the nodes.
+    Returns (T, IPOPT's stats). Raises ImportError without rockit-meco."""
+    from rockit import FreeTime, MultipleShooting, Ocp
+
+    import trajdyn.symbolic as tsym
+
+    n = robot.n
+    ocp = Ocp(T=FreeTime(guess.duration))
+    q, qd, tau = ocp.state(n), ocp.state(n), ocp.control(n)
+    qdd = tsym.accel(robot)(q, qd, tau, np.asarray(robot.gravity, dtype=float))
+    ocp.set_der(q, qd)
+    ocp.set_der(qd, qdd)
+    lo, hi = limits.bounds("torque", n)
+    ocp.subject_to(lo <= (tau <= hi))
+    for kind, expr in (("velocity", qd), ("acceleration", qdd)):
+        b = limits.bounds(kind, n)
+        if b is not None:
+            ocp.subject_to(b[0] <= (expr <= b[1]))
+    ocp.subject_to(ocp.at_t0(q) == q0)
+    ocp.subject_to(ocp.at_t0(qd) == 0)
+    ocp.subject_to(ocp.at_tf(q) == q1)
+    ocp.subject_to(ocp.at_tf(qd) == 0)
+    ocp.add_objective(ocp.T)
+    s = guess.sample(np.linspace(0.0, guess.duration, N + 1))
+    ocp.set_initial(q, s.q.T)
+    ocp.set_initial(qd, s.qd.T)
+    opts = {"expand": True, "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+    ocp.solver("ipopt", opts)
+    ocp.method(MultipleShooting(N=N, M=1, intg="rk"))
+    sol = ocp.solve()
+    return float(sol.value(ocp.T)), dict(sol.stats)
+
+
+def _clocked(f: Callable[[], Any]) -> tuple[float, float, Any]:
+    """(wall s, CPU s of this process, result) of one call."""
+    w, c = time.perf_counter(), time.process_time()
+    out = f()
+    return time.perf_counter() - w, time.process_time() - c, out
+
+
+def optimal_rows(
+    quick: bool = False, rockit: bool | None = None, progress: Callable[[str], None] | None = None
+) -> list[dict]:
+    """``optimal`` on the 6-joint arms: rest to rest (first call, with every cache
+    cleared, and a second, cached call), beside the rockit formulation in the same run
+    (``rockit``: default on, off with ``quick``, skipped with a note when rockit-meco is
+    absent); and through the waypoints, beside ``time_optimal`` along the spline and
+    ``jerk_limited``, with and without the jerk limit. Wall and CPU seconds: the shared
+    machine's wall time drifts with its load."""
+    from planners import ocp_transcription
+
+    N = 12 if quick else 50
+    if rockit is None:
+        rockit = not quick
+    rows = []
+    for name, case in cases().items():
+        robot, W, lim = case["robot"], case["waypoints"], case["limits"]
+        n = robot.n
+        if n != 6:
+            continue
+        if progress:
+            progress(f"optimal {name}")
+        row: dict = {"robot": name, "intervals": N}
+        ocp_transcription.clear_caches()
+        try:
+            w1, c1, oc = _clocked(lambda: optimal(robot, W[0], W[-1], lim, intervals=N))  # noqa: B023
+            w2, c2, oc = _clocked(lambda: optimal(robot, W[0], W[-1], lim, intervals=N))  # noqa: B023
+        except (InfeasibleError, ConvergenceError) as exc:
+            row["optimal_error"] = str(exc)
+        else:
+            info = oc.info.get("optimal", oc.info)  # the NLP's own numbers on a fallback
+            row.update(
+                optimal_first_s=w1,
+                optimal_first_cpu_s=c1,
+                optimal_s=w2,
+                optimal_cpu_s=c2,
+                optimal_duration=oc.duration,
+                optimal_method=oc.method,
+                optimal_nlp_duration=info.get("duration", oc.duration),
+                optimal_iterations=sum(r["iterations"] for r in info["solves"]),
+            )
+        straight = time_optimal(robot, np.stack([W[0], W[-1]]), lim)
+        row["straight_time_optimal_duration"] = straight.duration
+        if rockit:
+            if progress:
+                progress(f"rockit {name} (slow)")
+            try:
+                wr, cr, (T, stats) = _clocked(
+                    lambda: rockit_min_time(robot, W[0], W[-1], lim, N, straight)  # noqa: B023
+                )
+            except ImportError:
+                row["rockit_skipped"] = ROCKIT_MISSING
+            else:
+                row.update(
+                    rockit_s=wr,
+                    rockit_cpu_s=cr,
+                    rockit_duration=T,
+                    rockit_iterations=int(stats.get("iter_count", -1)),
+                    rockit_status=stats.get("return_status", ""),
+                )
+                if "optimal_first_s" in row:
+                    row["ratio_first"] = row["optimal_first_s"] / wr
+                    row["ratio_cached"] = row["optimal_s"] / wr
+        else:
+            row["rockit_skipped"] = "skipped in --quick (the rockit formulation takes 15-60 s)"
+        # through the waypoints, each segment its own time
+        jl = Limits(
+            velocity=lim.velocity,
+            acceleration=lim.acceleration,
+            jerk=np.full(n, case["jerk"]),
+            torque=lim.torque,
+        )
+        along = time_optimal(robot, W, lim)
+        jerk = jerk_limited(W, jl, robot=robot)
+        row["waypoints_time_optimal_duration"] = along.duration
+        row["waypoints_jerk_limited_duration"] = jerk.duration
+        for key, L in (("waypoints_optimal", lim), ("waypoints_optimal_jerk", jl)):
+            try:
+                w, c, tr = _clocked(
+                    lambda: optimal(robot, W[0], W[-1], L, waypoints=W[1:-1], intervals=N)  # noqa: B023
+                )
+            except (InfeasibleError, ConvergenceError) as exc:
+                row[key + "_error"] = str(exc)
+            else:
+                row.update(
+                    {
+                        f"{key}_s": w,
+                        f"{key}_cpu_s": c,
+                        f"{key}_duration": tr.duration,
+                        f"{key}_method": tr.method,
+                    }
+                )
+        if "waypoints_optimal_jerk_duration" in row:
+            row["jerk_vs_jerk_limited"] = row["waypoints_optimal_jerk_duration"] / jerk.duration
+        rows.append(row)
+    return rows
+
+
 def run(
     quick: bool = False,
     gridpoints: tuple[int, ...] | None = None,
@@ -257,22 +405,9 @@ def run(
             "jerk_limited_torque_duration": tt.duration,
             "jerk_limited_torque_vs_time_optimal": tt.info.get("vs_time_optimal"),
         }
-        if n == 6:
-            N_ocp = 12 if quick else 50
-            straight = time_optimal(robot, np.stack([W[0], W[-1]]), lim, gridpoints=200)
-            row["optimal_intervals"] = N_ocp
-            row["straight_time_optimal_duration"] = straight.duration
-            t0 = time.perf_counter()
-            try:
-                oc = optimal(robot, W[0], W[-1], lim, intervals=N_ocp, substeps=1)
-            except (InfeasibleError, ConvergenceError) as exc:
-                row["optimal_error"] = str(exc)
-            else:
-                row["optimal_s"] = time.perf_counter() - t0
-                row["optimal_duration"] = oc.duration
-                row["optimal_iterations"] = oc.info["iterations"]
-                row["optimal_status"] = oc.info["status"]
         out["others"].append(row)
+    if others:
+        out["optimal"] = optimal_rows(quick, progress=progress)
     return out
 
 
@@ -294,23 +429,70 @@ def table(result: dict) -> str:
     if result["others"]:
         lines += [
             "",
-            "| robot | jerk_limited ms (duration s) | + torque ms (duration s, vs time_optimal) "
-            "| optimal s (duration s, straight-path time_optimal s) |",
-            "|---|---:|---:|---:|",
+            "| robot | jerk_limited ms (duration s) | + torque ms (duration s, vs time_optimal) |",
+            "|---|---:|---:|",
         ]
         for r in result["others"]:
-            ocp = "-"
-            if "optimal_s" in r:
-                ocp = (
-                    f"{r['optimal_s']:.2f} ({r['optimal_duration']:.4f}, "
-                    f"{r['straight_time_optimal_duration']:.4f})"
-                )
-            elif "optimal_error" in r:
-                ocp = "failed: " + r["optimal_error"].split(";")[0]
             vs = r["jerk_limited_torque_vs_time_optimal"]
             kin = f"{r['jerk_limited_s'] * 1e3:.1f} ({r['jerk_limited_duration']:.4f})"
             tq = f"{r['jerk_limited_torque_s'] * 1e3:.1f} ({r['jerk_limited_torque_duration']:.4f}"
-            lines.append(f"| {r['robot']} | {kin} | {tq}, x{vs:.3f}) | {ocp} |")
+            lines.append(f"| {r['robot']} | {kin} | {tq}, x{vs:.3f}) |")
+    if result.get("optimal"):
+        lines += ["", optimal_table(result["optimal"])]
+    return "\n".join(lines)
+
+
+def optimal_table(rows: list[dict]) -> str:
+    """The ``optimal_rows`` as two Markdown tables (rest to rest; through the waypoints)."""
+
+    def sec(r: dict, k: str) -> str:
+        return f"{r[k + '_s']:.2f} / {r[k + '_cpu_s']:.2f}" if k + "_s" in r else "-"
+
+    lines = [
+        "| robot | intervals | optimal first call s (wall / CPU) | cached call s | duration s "
+        "| rockit s (wall / CPU) | rockit duration s | ratio first / cached |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        dur = f"{r['optimal_duration']:.4f}" if "optimal_duration" in r else "failed"
+        if r.get("optimal_method", "optimal") != "optimal":
+            dur += f" ({r['optimal_method']}; NLP {r['optimal_nlp_duration']:.4f})"
+        if "rockit_s" in r:
+            rk = f"{r['rockit_s']:.2f} / {r['rockit_cpu_s']:.2f}"
+            rd = f"{r['rockit_duration']:.4f}"
+            nan = float("nan")
+            ratio = f"{r.get('ratio_first', nan):.3f} / {r.get('ratio_cached', nan):.3f}"
+        else:
+            rk, rd, ratio = r.get("rockit_skipped", "-"), "-", "-"
+        first = (
+            f"{r['optimal_first_s']:.2f} / {r['optimal_first_cpu_s']:.2f}"
+            if "optimal_first_s" in r
+            else "-"
+        )
+        lines.append(
+            f"| {r['robot']} | {r['intervals']} | {first} | {sec(r, 'optimal')} | {dur} | {rk} "
+            f"| {rd} | {ratio} |"
+        )
+    lines += [
+        "",
+        "| robot | time_optimal along the spline s | jerk_limited s | optimal s (wall / CPU), "
+        "duration | optimal with jerk s (wall / CPU), duration, vs jerk_limited |",
+        "|---|---:|---:|---:|---:|",
+    ]
+
+    def cell(r: dict, k: str) -> str:
+        if k + "_duration" not in r:
+            return "failed: " + r.get(k + "_error", "?").split(";")[0]
+        m = r.get(k + "_method", "optimal")
+        return f"{sec(r, k)}, {r[k + '_duration']:.4f}" + ("" if m == "optimal" else f" ({m})")
+
+    for r in rows:
+        jr = r.get("jerk_vs_jerk_limited")
+        lines.append(
+            f"| {r['robot']} | {r['waypoints_time_optimal_duration']:.4f} "
+            f"| {r['waypoints_jerk_limited_duration']:.4f} | {cell(r, 'waypoints_optimal')} "
+            f"| {cell(r, 'waypoints_optimal_jerk')}" + (f", x{jr:.3f} |" if jr else " |")
+        )
     return "\n".join(lines)
 
 
@@ -323,7 +505,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--gridpoints", type=int, nargs="+", help="gridpoint counts")
     parser.add_argument("--repeats", type=int, help="timing repeats (best of)")
     parser.add_argument("--no-others", action="store_true", help="time_optimal only")
+    parser.add_argument(
+        "--optimal-only", action="store_true", help="the optimal rows only (with the rockit peer)"
+    )
     args = parser.parse_args(argv)
+    if args.optimal_only:
+        rows = optimal_rows(
+            quick=args.quick, rockit=True, progress=lambda s: print(s, file=sys.stderr, flush=True)
+        )
+        print(optimal_table(rows))
+        if args.out:
+            with open(args.out, "w") as f:
+                json.dump({"benchmark": "planning", "optimal": rows}, f, indent=1)
+        return 0
     result = run(
         quick=args.quick,
         gridpoints=tuple(args.gridpoints) if args.gridpoints else None,

@@ -283,3 +283,10 @@ def solver(robot: Any, layout: Layout, ipopt: dict) -> Problem:
             _CACHE.pop(next(iter(_CACHE)))
         prob = _CACHE[key] = build(robot, layout, ipopt)
     return prob
+
+
+def clear_caches() -> None:
+    """Forget every built stage function and solver (a benchmark's first call)."""
+    _CACHE.clear()
+    stage_function.cache_clear()
+    _end_torque.cache_clear()
