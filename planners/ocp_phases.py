@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from planners.limits import Limits
-from planners.ocp_transcription import Layout
+from planners.ocp_transcription import KIN_THETAS, Layout
 
 # relative back-off of the limits that the transcription holds exactly (node
 # bounds): IPOPT's bound_relax_factor is set to 0, this keeps round-off inside
@@ -178,18 +178,20 @@ def bounds(
     shrink = (1.0 - margin) * tight.tau
     tlo = np.tile(tb[0] / sc["tsc"], n_tau // n) * shrink
     thi = np.tile(tb[1] / sc["tsc"], n_tau // n) * shrink
-    klo = [(qlo + tight.q_mid).reshape(-1)]
-    khi = [(qhi - tight.q_mid).reshape(-1)]
+    m_in = len(KIN_THETAS)
+    # per interval: positions at the inner thetas, then (order 3) velocities there
+    qlo_k = np.tile(qlo + tight.q_mid, (1, m_in))
+    qhi_k = np.tile(qhi - tight.q_mid, (1, m_in))
+    klo, khi = [qlo_k], [qhi_k]
     if order == 3:
         if vb is not None:
-            klo.append(vb[0] * kin * tight.qd_mid / sc["vsc"])
-            khi.append(vb[1] * kin * tight.qd_mid / sc["vsc"])
+            klo.append(np.tile(vb[0] * kin * tight.qd_mid / sc["vsc"], (1, m_in)))
+            khi.append(np.tile(vb[1] * kin * tight.qd_mid / sc["vsc"], (1, m_in)))
         else:
-            klo.append(np.full((K, n), -inf))
-            khi.append(np.full((K, n), inf))
-        # interleave per interval: kin output is (q_mid, qd_mid) stacked per interval
-        klo = [np.hstack([klo[0].reshape(K, n), klo[1].reshape(K, n)])]
-        khi = [np.hstack([khi[0].reshape(K, n), khi[1].reshape(K, n)])]
+            klo.append(np.full((K, m_in * n), -inf))
+            khi.append(np.full((K, m_in * n), inf))
+    klo = [np.hstack(klo)]
+    khi = [np.hstack(khi)]
     extra = [float(duration)] if (duration is not None and P > 1) else []
     zeros = np.zeros(L.ns * K)
     lbg = np.concatenate([zeros, tlo, klo[0].reshape(-1), extra])

@@ -23,8 +23,8 @@ Runge-Kutta stage) is several times that, and so are its derivatives.
 Samples per interval (theta: fraction of the interval): ``order=2`` takes the
 torque at theta = 0 and 1 (the acceleration jumps at the nodes: both sides
 are bounded); ``order=3`` at 0 and 1/2, and once more at the final node. Both
-take the position at 1/2 and ``order=3`` the velocity at 1/2 (there the
-velocity is quadratic in t). Node states carry the position, velocity and
+bound the position at 1/4, 1/2 and 3/4 and ``order=3`` the velocity there
+(it is quadratic in t). Node states carry the position, velocity and
 acceleration bounds directly (``lbx``/``ubx``), and the control the
 acceleration (order 2) or jerk (order 3) bound, exactly. What the samples
 miss between them (a torque, position or velocity peak inside an interval)
@@ -66,6 +66,8 @@ from trajdyn.chain import chain
 
 # the friction sign is read this fraction of the interval inside it
 _SIGN_SHIFT = 0.02
+# where inside an interval positions (and, for order 3, velocities) are bounded too
+KIN_THETAS = (0.25, 0.5, 0.75)
 
 
 @dataclass(frozen=True)
@@ -171,8 +173,8 @@ def stage_function(robot: Any, order: int, eps: float | None) -> ca.Function:
         shifted = min(max(th, _SIGN_SHIFT), 1.0 - _SIGN_SHIFT)
         vs = _taylor(x0, U, shifted * h, order)[1]
         taus.append(rne(at[0], at[1], acc, vs) / tsc)
-    mid = _taylor(x0, U, 0.5 * h, order)
-    kin = [mid[0]] + ([mid[1] / vsc] if order == 3 else [])
+    inner = [_taylor(x0, U, th * h, order) for th in KIN_THETAS]
+    kin = [m[0] for m in inner] + ([m[1] / vsc for m in inner] if order == 3 else [])
     return ca.Function(
         "stage",
         [z0, z1, u, h, sc],

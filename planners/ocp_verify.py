@@ -84,7 +84,9 @@ def repair(tight: Tightening, peaks: dict[str, np.ndarray], margin: float) -> bo
     if tq is not None:
         over = tq > _EXCEEDED
         if np.any(over):
-            f = np.where(over, target / np.maximum(tq, 1e-12), 1.0)  # (K, n)
+            # twice the excess: the peak moves when the bounds move, and halving
+            # it per re-solve would take many
+            f = np.where(over, target / (2.0 * np.maximum(tq, 1e-12) - 1.0), 1.0)  # (K, n)
             # this interval's samples and, for order 3, the node it ends on
             t = tight.tau[: n * m * K].reshape(K, m, n)
             t *= f[:, None, :]
@@ -93,21 +95,21 @@ def repair(tight: Tightening, peaks: dict[str, np.ndarray], margin: float) -> bo
             changed = True
     pos = peaks["position"]
     if np.any(pos > 0):
-        add = np.where(pos > 0, pos * 1.5 + 1e-4, 0.0)
+        add = np.where(pos > 0, pos * 3.0 + 1e-5, 0.0)
         tight.q[:-1] += add
         tight.q[1:] += add
         tight.q_mid += add
         changed = True
     v = peaks.get("velocity")
     if v is not None and np.any(v > _EXCEEDED):
-        f = np.where(v > _EXCEEDED, target / v, 1.0)
+        f = np.where(v > _EXCEEDED, target / (2.0 * v - 1.0), 1.0)
         tight.qd[:-1] *= f
         tight.qd[1:] *= f
         tight.qd_mid *= f
         changed = True
     a = peaks.get("acceleration")
     if a is not None and np.any(a > _EXCEEDED):
-        f = np.where(a > _EXCEEDED, target / a, 1.0)
+        f = np.where(a > _EXCEEDED, target / (2.0 * a - 1.0), 1.0)
         if L.order == 3:
             tight.acc[:-1] *= f
             tight.acc[1:] *= f

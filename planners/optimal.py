@@ -412,12 +412,15 @@ def optimal(
             report = ocp_verify.verify(robot, traj, limits)
         traj.info["verify_s"] = time.perf_counter() - t0
         if not report.ok:
-            raise ConvergenceError(
+            failed = (
                 f"optimal: the solution still exceeds a limit after {repairs} repairs and the "
-                f"slow-down: {report.worst()}; try more intervals",
-                status="verification",
-                solves=runs,
+                f"slow-down: {report.worst()}"
             )
+            if not (fallback and objective == "time" and base is not None):
+                raise ConvergenceError(
+                    failed + "; try more intervals", status="verification", solves=runs
+                )
+            return _warm_start_result(base, failed + ": the warm start is returned", runs, None)
         traj.info["check"] = report.summary()["utilisation"]
     traj.info["timings"] = {
         "warm_start_s": t_guess,
@@ -427,16 +430,23 @@ def optimal(
     }
     if fallback and objective == "time" and base is not None and traj.duration > base.duration:
         # never longer than the plan we had: return that one, under its own name
-        info = dict(base.info)
-        info["optimal"] = {
-            "reason": f"the optimised motion took {traj.duration:.6g} s after verification, "
-            f"longer than this warm start's {base.duration:.6g} s: the warm start is returned",
-            "duration": traj.duration,
-            "solves": runs,
-            "timings": traj.info["timings"],
-        }
-        return Trajectory(base.pp, base.joint_names, base.method, info)
+        reason = (
+            f"the optimised motion took {traj.duration:.6g} s after verification, longer than "
+            f"this warm start's {base.duration:.6g} s: the warm start is returned"
+        )
+        return _warm_start_result(base, reason, runs, traj)
     return traj
+
+
+def _warm_start_result(
+    base: Trajectory, reason: str, runs: list, traj: Trajectory | None
+) -> Trajectory:
+    """The warm start's plan (verified by its own planner), saying why in ``info["optimal"]``."""
+    info = dict(base.info)
+    info["optimal"] = {"reason": reason, "solves": runs}
+    if traj is not None:
+        info["optimal"].update(duration=traj.duration, timings=traj.info["timings"])
+    return Trajectory(base.pp, base.joint_names, base.method, info)
 
 
 # IPOPT set-ups tried in turn (Hessian, barrier strategy, iteration cap): the
