@@ -36,7 +36,10 @@ see ``planners.time_optimal._torque_samples``). toppra's passes alone, with
 its Cython LP per stage, take 10-18 ms; the Pinocchio callbacks 3-4 ms. The
 verification is what the peer does not do: its output is not checked.
 It also times ``jerk_limited`` (kinematic, and with torque limits and a
-robot) and ``optimal`` (minimum time, 6 joints) on the same arms.
+robot) and ``optimal`` (minimum time, 6 joints: ``optimal_rows``) on the same
+arms, the latter rest to rest beside the rockit formulation a CasADi user
+would write (``rockit_min_time``; ``--optimal-only`` runs just these rows) and
+through the waypoints beside ``time_optimal`` and ``jerk_limited``.
 """
 
 from __future__ import annotations

@@ -138,6 +138,10 @@ def bounds(
 
     lz = np.full((K + 1, L.ns), -inf)
     uz = np.full((K + 1, L.ns), inf)
+    # a back-off never closes the range (at most 45 % of it from each side)
+    room = np.where(np.isfinite(qhi - qlo), 0.45 * (qhi - qlo), np.inf)
+    tight.q = np.minimum(tight.q, room)
+    tight.q_mid = np.minimum(tight.q_mid, room)
     lz[:, :n] = qlo + tight.q
     uz[:, :n] = qhi - tight.q
     if vb is not None:

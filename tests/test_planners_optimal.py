@@ -143,6 +143,13 @@ def test_effort_fixed_time_and_waypoint(min_time_2r):
     assert tr.duration == pytest.approx(T)
     assert np.allclose(tr.sample(tr.info["waypoint_times"][1]).q, w[0], atol=1e-8)
     assert check(r, tr, LIM_2R).ok
+    # and jerk limited: piecewise cubic, the check counts acceleration jumps
+    jl = Limits(
+        torque=TAU_2R, velocity=[20.0, 20.0], acceleration=[100.0, 100.0], jerk=[2000.0, 2000.0]
+    )
+    tj = optimal(r, Q0, Q1, jl, objective="effort", duration=T, intervals=20, waypoints=w)
+    assert tj.info["order"] == 3 and tj.duration == pytest.approx(T)
+    assert check(r, tj, jl).ok
 
 
 def test_bad_arguments_and_infeasible():
