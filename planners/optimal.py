@@ -199,6 +199,10 @@ def optimal(
     ``friction_eps``: the Coulomb smoothing tanh(qd / eps) inside the NLP
     (``"auto"``: 0.05 rad/s for a robot with Coulomb friction; ``None``: the
     exact sign); the result is always verified on the exact model.
+    ``hessian``: ``"auto"`` (IPOPT's quasi-Newton Hessian with the adaptive,
+    then the monotone barrier, then the exact Hessian, until one converges),
+    ``"exact"`` or ``"limited-memory"``; ``expand``: expand the NLP into SX
+    (faster iterations, a set-up of seconds per new layout).
     ``ipopt_options``: extra IPOPT options (override the defaults).
 
     Returns a ``Trajectory`` (method ``"optimal"``); ``info``: node and
