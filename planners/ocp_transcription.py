@@ -260,7 +260,12 @@ def build(robot: Any, layout: Layout, ipopt: dict) -> Problem:
     extra = [Ttot] if layout.objective == "effort" and layout.P > 1 else []
     g = ca.vertcat(ca.vec(defect), tau_all, ca.vec(kin), *extra)
     nlp = {"x": x, "p": p, "f": f, "g": g}
-    solver = ca.nlpsol("ocp", "ipopt", nlp, ipopt)
+    opts = dict(ipopt)
+    if not opts.get("expand", False):
+        rest = ca.vertcat(*([tau_end] if order == 3 else []), *extra)
+        J = _stage_jacobian(robot, layout, x, Z, U, H, sc, Tref, rest)
+        opts["jac_g"] = ca.Function("jac_g", [x, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+    solver = ca.nlpsol("ocp", "ipopt", nlp, opts)
     outputs = ca.Function("outputs", [x, p], [tau_all, effort])
     return Problem(
         layout,
@@ -271,6 +276,97 @@ def build(robot: Any, layout: Layout, ipopt: dict) -> Problem:
         n_extra=len(extra),
         outputs=outputs,
     )
+
+
+@functools.lru_cache(maxsize=32)
+def stage_jacobian(robot: Any, order: int, eps: float | None) -> ca.Function:
+    """(z0, z1, u, h, scales) -> d(defect, tau, kin) / d(z0, z1, u, h), symbolic (SX)."""
+    f = stage_function(robot, order, eps)
+    args = f.sx_in()
+    out = ca.vertcat(*f(*args))
+    v = ca.vertcat(*args[:4])
+    return ca.Function("stage_jac", args, [ca.jacobian(out, v)])
+
+
+def _stage_jacobian(
+    robot: Any,
+    layout: Layout,
+    x: ca.MX,
+    Z: ca.MX,
+    U: ca.MX,
+    H: ca.MX,
+    sc: ca.MX,
+    Tref: ca.MX,
+    rest: ca.MX,
+) -> ca.MX:
+    """The constraint Jacobian assembled from the mapped per-stage Jacobians (an SX
+    function each: cheaper than CasADi's directional derivatives of the map), plus
+    CasADi's Jacobian of the few rows outside the stages (``rest``, the last rows of g).
+
+    Each g row belongs to one stage, so the global nonzeros are a permutation of the
+    stages' ones; the h column goes to the phase's duration S_p times Tref_p / N_p.
+    """
+    K, n, ns, order = layout.K, layout.n, layout.ns, layout.order
+    Js = stage_jacobian(robot, order, layout.friction_eps)
+    sp = Js.sparsity_out(0)
+    rb, cb = (np.asarray(a) for a in sp.get_triplet())
+    n_def = ns
+    n_tau_s = n * len(layout.torque_thetas)
+    n_kin_s = n * len(KIN_THETAS) * (2 if order == 3 else 1)
+    n_tau = n_tau_s * K + (n if order == 3 else 0)
+    nv = 2 * ns + n + 1
+    k = np.arange(K)[:, None]
+    # stage rows -> g rows
+    grow = np.where(
+        rb < n_def,
+        k * n_def + rb,
+        np.where(
+            rb < n_def + n_tau_s,
+            K * n_def + k * n_tau_s + (rb - n_def),
+            K * n_def + n_tau + k * n_kin_s + (rb - n_def - n_tau_s),
+        ),
+    )
+    # stage columns -> x columns
+    phase = layout.phase_of_interval()[:, None]
+    gcol = np.where(
+        cb < ns,
+        k * ns + cb,
+        np.where(
+            cb < 2 * ns,
+            (k + 1) * ns + (cb - ns),
+            np.where(
+                cb < 2 * ns + n,
+                ns * (K + 1) + k * n + (cb - 2 * ns),
+                ns * (K + 1) + n * K + phase,
+            ),
+        ),
+    )
+    ng = K * n_def + n_tau + K * n_kin_s + (rest.numel() - (n if order == 3 else 0))
+    nx = x.numel()
+    vals = Js.map(K, "serial")(Z[:, :-1], Z[:, 1:], U, H, sc)
+    v = vals.nz[:]  # block k's nonzeros contiguous, in the stage sparsity's order
+    # the h column: times dh/dS_p = Tref_p / N_p
+    weight = ca.vertcat(1.0, Tref / ca.DM(list(layout.intervals)))
+    widx = np.where(cb[None, :] == nv - 1, 1 + phase, 0).reshape(-1)
+    v = v * weight[widx.tolist()]
+    # the nonzeros in the global sparsity's order: mapping[j] = the triplet of nonzero j
+    SP, order_nz = ca.Sparsity.triplet(
+        ng, nx, grow.reshape(-1).tolist(), gcol.reshape(-1).tolist(), False
+    )
+    J = ca.MX(SP, v[list(order_nz)])
+    if rest.numel():
+        # the end torque sits between the stages' torque rows and the kinematic rows
+        Jr = ca.jacobian(rest, x)
+        rows_end = [K * n_def + n_tau_s * K + i for i in range(n if order == 3 else 0)]
+        rows_extra = [
+            ng - (rest.numel() - len(rows_end)) + i for i in range(rest.numel() - len(rows_end))
+        ]
+        P = ca.DM(
+            ca.Sparsity.triplet(ng, rest.numel(), rows_end + rows_extra, list(range(rest.numel()))),
+            1.0,
+        )
+        J = J + ca.mtimes(P, Jr)
+    return J
 
 
 _CACHE: dict = {}
@@ -291,4 +387,5 @@ def clear_caches() -> None:
     """Forget every built stage function and solver (a benchmark's first call)."""
     _CACHE.clear()
     stage_function.cache_clear()
+    stage_jacobian.cache_clear()
     _end_torque.cache_clear()

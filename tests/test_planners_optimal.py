@@ -298,3 +298,26 @@ def test_a_position_limit_crossed_between_nodes_is_repaired_not_reported():
     assert rep.ok, str(rep)
     t = np.linspace(0.0, tr.duration, 20001)
     assert np.max(tr.sample(t).q[:, 0]) <= 1.01
+
+
+@pytest.mark.parametrize(
+    "order, intervals, objective", [(2, (3,), "time"), (3, (2, 3), "time"), (3, (2, 2), "effort")]
+)
+def test_assembled_constraint_jacobian_is_casadis(order, intervals, objective):
+    # the per-stage Jacobians placed into the NLP's against CasADi's own AD of g
+    import casadi as ca
+
+    from planners import ocp_transcription as T
+
+    r = models.puma560()
+    L = T.Layout(6, order, intervals, objective, 0.05)
+    x, p, Z, U, S, Tref, sc, H = T._symbols(L)
+    defect, tau, kin = T.stage_function(r, order, 0.05).map(L.K)(Z[:, :-1], Z[:, 1:], U, H, sc)
+    rest = [T._end_torque(r, 0.05)(Z[:, -1], U[:, -1], H[-1], sc)] if order == 3 else []
+    extra = [ca.sum1(S * Tref)] if objective == "effort" and L.P > 1 else []
+    g = ca.vertcat(ca.vec(defect), ca.vec(tau), *rest, ca.vec(kin), *extra)
+    J = T._stage_jacobian(r, L, x, Z, U, H, sc, Tref, ca.vertcat(*rest, *extra))
+    f = ca.Function("f", [x, p], [J, ca.jacobian(g, x)])
+    rng = np.random.default_rng(1)
+    mine, ref = (np.array(ca.densify(v)) for v in f(rng.random(L.nx), rng.random(L.n_params) + 0.5))
+    assert np.allclose(mine, ref, rtol=0, atol=1e-12 * max(1.0, np.abs(ref).max()))
