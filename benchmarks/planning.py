@@ -298,7 +298,10 @@ def optimal_rows(
                     row["ratio_first"] = row["optimal_first_s"] / wr
                     row["ratio_cached"] = row["optimal_s"] / wr
         else:
-            row["rockit_skipped"] = "skipped in --quick (the rockit formulation takes 15-60 s)"
+            row["rockit_skipped"] = (
+                f"skipped ({'--quick' if quick else 'rockit=False'}; the rockit formulation "
+                "takes minutes here)"
+            )
         # through the waypoints, each segment its own time
         jl = Limits(
             velocity=lim.velocity,
