@@ -81,9 +81,9 @@ def add_plan_options(p: Any) -> None:
         default="jerk",
         help="jerk: jerk- and torque-limited (ruckig); time-optimal: fastest along the "
         "path (TOPP-RA; with a jerk limit, jerk-limited third-order TOPP); optimal: "
-        "minimum time of the dynamics, waypoints at evenly spaced nodes (CasADi/IPOPT; "
-        "slow, minutes, and it may not converge: then exit 2 with IPOPT's status) "
-        "(default %(default)s)",
+        "minimum time of the dynamics through the waypoints, each segment its own duration, "
+        "jerk-limited when a jerk limit is given (CasADi/IPOPT, seconds; if IPOPT gives no "
+        "verdict: exit 2 with its status) (default %(default)s)",
     )
     p.add_argument(
         "--gridpoints",
@@ -96,9 +96,9 @@ def add_plan_options(p: Any) -> None:
     p.add_argument(
         "--intervals",
         type=int,
-        default=20,
+        default=50,
         metavar="N",
-        help="shooting intervals of --method optimal (default %(default)s)",
+        help="intervals of --method optimal, spread over the segments (default %(default)s)",
     )
     c.add_limit_options(p)
 
@@ -138,7 +138,7 @@ def make_plan(args: Any, bar: Any = None) -> dict:
         "jerk": ("velocity", "acceleration", "jerk", "torque"),
         # with a jerk limit, third order (planners.topp3): jerk-limited along the path
         "time-optimal": ("velocity", "acceleration", "jerk", "torque"),
-        "optimal": ("velocity", "acceleration", "torque"),
+        "optimal": ("velocity", "acceleration", "jerk", "torque"),
     }[method]
     enforced = tuple(k for k in enforced if k in lim)
     if method == "jerk":
@@ -265,6 +265,8 @@ def drive_terms_text(robot: Any) -> list[str]:
 def _order_note(traj: Any) -> str:
     if traj.info.get("order") != 3:
         return ""
+    if traj.method != "time_optimal":
+        return " (jerk-limited)"
     second = traj.info["second_order_duration"]
     return f" (jerk-limited, third order; without the jerk limit {second:.4f} s)"
 
