@@ -10,11 +10,13 @@ import numpy as np
 
 from planners.limits import KINDS, Limits, unit
 from planners.trajectory import Trajectory
+from planners.verify import KIN_RTOL, TORQUE_RTOL, joint_label
 
 
 @dataclass(frozen=True)
 class Violation:
-    """One limit exceeded: ``kind`` (``"torque"``, ...), ``joint`` index, the ``time``
+    """One limit exceeded: ``kind`` (``"torque"``, ...), ``joint`` index (from 0; the
+    message counts from 1 and names the joint: ``joint_name``), the ``time``
     (s) of the worst sample, its ``value``, the ``limit`` it crossed and the
     ``utilisation`` (value / limit, > 1)."""
 
@@ -24,11 +26,12 @@ class Violation:
     value: float
     limit: float
     utilisation: float
+    joint_name: str = ""
 
     def __str__(self) -> str:
         return (
-            f"{self.kind} of joint {self.joint} reaches {self.value:.6g} {unit(self.kind)} "
-            f"at t = {self.time:.6g} s, limit {self.limit:.6g} ({self.utilisation:.4%})"
+            f"{self.kind} of {joint_label(self.joint, self.joint_name)} reaches "
+            f"{self.value:.6g} {unit(self.kind)} at t = {self.time:.6g} s, limit {self.limit:.6g} ({self.utilisation:.4%})"
         )
 
 
@@ -100,17 +103,21 @@ def check(
     trajectory: Trajectory,
     limits: Limits,
     samples: int | None = None,
-    rtol: float = 1e-6,
+    rtol: float = TORQUE_RTOL,
+    kin_rtol: float = KIN_RTOL,
 ) -> CheckReport:
-    """Re-sample ``trajectory`` densely and measure it against ``limits``.
+    """Measure ``trajectory`` against ``limits`` with ``planners.verify``.
 
-    ``samples``: about how many times to evaluate (default ``default_samples``:
-    at least 10x the planner's grid); they are spread over the polynomial
-    pieces, each piece evaluated at both of its ends with its own coefficients,
-    so one-sided values at breakpoints count. Torques come from ``trajdyn.rne``
-    on ``robot`` (friction and motor inertia included); ``robot`` may be
-    ``None`` when ``limits`` has no torque limit. Jerk is the pieces' own third
-    derivative; with a jerk limit, an acceleration jump at a breakpoint counts
+    Position (the robot's ``qlim``, where finite), velocity, acceleration and
+    jerk: the exact extremes of every polynomial piece (from the roots of its
+    derivative), violated above ``1 + kin_rtol``. Torque (``trajdyn.rne`` on
+    ``robot``, friction and motor inertia included; ``robot`` may be ``None``
+    when ``limits`` has no torque limit): about ``samples`` evaluations (default
+    ``default_samples``: at least 10x the planner's grid) spread over the
+    pieces, split where a joint velocity changes sign and evaluated with the
+    one-sided friction of the motion there, with an error bound between
+    samples; violated where the sampled torque or the bound exceeds
+    ``1 + rtol``. With a jerk limit, an acceleration jump at a breakpoint counts
     as an infinite jerk. Returns a ``CheckReport``.
     """
     n = trajectory.n
@@ -126,54 +133,36 @@ def check(
     samples = int(samples)
     if samples < 2:
         raise ValueError(f"samples: expected at least 2, got {samples}")
-    t, smp = trajectory.piece_samples(per_piece(trajectory, samples))
-    values: dict[str, np.ndarray] = {
-        "velocity": smp.qd,
-        "acceleration": smp.qdd,
-        "jerk": smp.jerk,
-    }
-    bounds: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for kind in KINDS:
-        b = limits.bounds(kind, n)
-        if b is not None:
-            bounds[kind] = b
-    if "torque" in bounds:
-        values["torque"] = robot_torques(robot, smp)
-    if robot is not None:
-        ql = np.asarray(robot.qlim, dtype=float)
-        if np.all(np.isfinite(ql)):
-            bounds = {"position": (ql[:, 0], ql[:, 1]), **bounds}
-            values["position"] = smp.q
-    util: dict[str, np.ndarray] = {}
-    peak_t: dict[str, np.ndarray] = {}
+    from planners.verify import verify
+
+    ver = verify(robot, trajectory, limits, per_piece=per_piece(trajectory, samples))
     violations: list[Violation] = []
     extra: dict = {}
-    for kind, (lo, hi) in bounds.items():
-        v = values[kind]
-        if kind == "position":
-            # 0 at mid-range, 1 at either limit
-            mid, half = (hi + lo) / 2, np.maximum((hi - lo) / 2, 1e-12)
-            r = np.abs(v - mid) / half
-        else:
-            r = np.maximum(v / hi, v / lo)
-        idx = np.argmax(r, axis=0)
-        u = r[idx, np.arange(n)]
-        if kind == "jerk":
-            jump, jt = _accel_jumps(trajectory)
-            extra["accel_jump"] = jump
-            big = jump > 1e-9 * np.maximum(1.0, np.abs(hi))
-            u = np.where(big, np.inf, u)
-            tt = np.where(big, jt, t[idx])
-        else:
-            tt = t[idx]
-        util[kind], peak_t[kind] = u, tt
-        for j in np.flatnonzero(u > 1.0 + rtol):
-            val = v[idx[j], j] if np.isfinite(u[j]) else np.inf
-            lim = hi[j] if val >= 0 else lo[j]
+    names = tuple(trajectory.joint_names)
+    for kind in ("position", *KINDS):
+        if kind not in ver.util:
+            continue
+        u = ver.util[kind]
+        tol = rtol if kind == "torque" else kin_rtol
+        for j in np.flatnonzero(u > 1.0 + tol):
+            val = float(ver.value[kind][j])
+            if kind == "position":
+                ql = np.asarray(robot.qlim, dtype=float)[j]
+                lim = ql[1] if val >= ql.mean() else ql[0]
+            else:
+                lo, hi = limits.bounds(kind, n)
+                lim = hi[j] if val >= 0 else lo[j]
             violations.append(
-                Violation(kind, int(j), float(tt[j]), float(val), float(lim), float(u[j]))
+                Violation(
+                    kind, int(j), float(ver.time[kind][j]), val, float(lim), float(u[j]), names[j]
+                )
             )
-    return CheckReport(util, peak_t, violations, int(t.size), rtol, extra)
+    if "jerk" in ver.util:
+        extra["accel_jump"] = _accel_jumps(trajectory)[0]
+    util = {k: ver.util[k] for k in ("position", *KINDS) if k in ver.util}
+    peak_t = {k: ver.time[k] for k in util}
+    count = ver.samples or 2 * (len(trajectory.pp.x) - 1)
+    return CheckReport(util, peak_t, violations, int(count), rtol, extra)
 
 
 def robot_torques(robot: Any, smp: Any) -> np.ndarray:

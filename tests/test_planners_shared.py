@@ -201,7 +201,7 @@ def test_check_reports_utilisation_and_violations():
     assert not rep.ok
     (v,) = rep.violations
     assert v.kind == "velocity" and v.joint == 1 and v.utilisation == pytest.approx(1.25, rel=1e-3)
-    assert "velocity of joint 1" in str(v)
+    assert "velocity of joint 2 (b)" in str(v)  # joints counted from 1, named
     with pytest.raises(ValueError, match="robot"):
         check(None, tr, Limits(torque=[1.0, 1.0]))
     # torque via trajdyn.rne on the robot

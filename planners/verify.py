@@ -1,0 +1,508 @@
+"""Exact verification of piecewise-polynomial trajectories against joint limits.
+
+Every planner returns a ``Trajectory``: a scipy ``PPoly`` whose pieces are
+polynomials in time. Kinematic limits are checked exactly, the torque densely
+with an error bound:
+
+- **Position, velocity, acceleration, jerk.** On each piece (local time
+  tau = h theta, theta in [0, 1]) the r-th derivative is a polynomial g(theta).
+  Its Bernstein coefficients on [0, 1] bound its range (the convex-hull
+  property), so most pieces are cleared by one batched matrix product; on the
+  others the extremes are the values at the ends and at the real roots of g'
+  in (0, 1), found as the eigenvalues of the companion matrices (batched by
+  degree). The peaks are exact to round-off, not sampled.
+- **Torque.** The torque is ``trajdyn.rne`` along the motion, smooth inside a
+  piece except where a joint velocity changes sign (Coulomb friction jumps).
+  Each piece is split at the velocity roots of every joint (from the same
+  batched roots), each part is sampled at its ends and inside, and friction
+  is evaluated one-sided: with the sign of the motion inside the part, so the
+  torque just after a crossing (and on leaving rest) counts with the friction
+  that must be overcome there. Between two samples the torque can exceed the
+  larger of them by at most delta^2 max|tau''| / 8; with tau'' estimated from
+  the samples' second differences this gives an upper bound per gap, and a
+  part whose bound crosses the limit where its samples do not is re-sampled
+  twice as densely (up to ``refinements`` times).
+- **Friction at rest.** A joint at rest (zero velocity over a whole part)
+  needs gravity only (no Coulomb friction, as ``trajdyn.rne`` at qd = 0);
+  leaving rest needs the friction of the motion that follows, the one-sided
+  limit.
+
+``planners.check`` reports from here; every planner calls ``verify`` before
+returning (``time_optimal`` also uses the per-piece utilisations to slow
+down only where needed).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planners.limits import InfeasibleError, Limits
+from planners.trajectory import Trajectory
+
+KIN_RTOL = 1e-9  # relative tolerance on position, velocity, acceleration and jerk
+TORQUE_RTOL = 1e-6  # relative tolerance on torque
+_ORDER = {"position": 0, "velocity": 1, "acceleration": 2, "jerk": 3}
+
+
+def joint_label(j: int, names: Any = None) -> str:
+    """``"joint 2 (shoulder)"``: joint index ``j`` (from 0) counted from 1, with its name
+    where ``names`` (all joints' names, or this joint's as a str) gives one."""
+    name = None
+    if isinstance(names, str):
+        name = names
+    elif names is not None and 0 <= j < len(names):
+        name = str(names[j])
+    return f"joint {j + 1} ({name})" if name and name != f"joint{j + 1}" else f"joint {j + 1}"
+
+
+# ---------------------------------------------------------------- polynomial pieces
+
+
+def theta_coefficients(pp: Any, order: int) -> np.ndarray:
+    """Ascending coefficients in theta = tau / h of the ``order``-th time derivative of
+    each piece: (P, n, deg + 1 - order) (at least one column)."""
+    c = np.asarray(pp.c, dtype=float)
+    h = np.diff(np.asarray(pp.x, dtype=float))
+    deg = c.shape[0] - 1
+    a = c[::-1].transpose(1, 2, 0)  # (P, n, deg+1) ascending in tau
+    if order > deg:
+        return np.zeros((*a.shape[:2], 1))
+    m = np.arange(order, deg + 1)
+    perm = np.array([math.perm(int(k), order) for k in m], dtype=float)
+    i = m - order
+    return a[:, :, order:] * perm * h[:, None, None] ** i
+
+
+@functools.lru_cache(maxsize=16)
+def _bernstein_matrix(d: int) -> np.ndarray:
+    """(d+1, d+1): ascending monomial coefficients on [0, 1] to Bernstein coefficients."""
+    B = np.zeros((d + 1, d + 1))
+    for i in range(d + 1):
+        for k in range(i, d + 1):
+            B[i, k] = math.comb(k, i) / math.comb(d, i)
+    return B
+
+
+def bernstein_range(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds of polynomials ``g`` (..., d+1) (ascending, theta in
+    [0, 1]) over [0, 1]: the extreme Bernstein coefficients."""
+    b = g @ _bernstein_matrix(g.shape[-1] - 1)
+    return b.min(axis=-1), b.max(axis=-1)
+
+
+def _polyval(g: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """g (M, d+1) ascending at theta (M, r): (M, r), Horner."""
+    out = np.zeros(theta.shape)
+    for i in range(g.shape[1] - 1, -1, -1):
+        out = out * theta + g[:, i : i + 1]
+    return out
+
+
+def unit_roots(g: np.ndarray, rel: float = 1e-13) -> np.ndarray:
+    """Real roots in [0, 1] of polynomials ``g`` (M, d+1) (ascending): (M, d) with NaN
+    where a polynomial has fewer. Leading coefficients below ``rel`` of the largest
+    are dropped; companion-matrix eigenvalues, batched by degree, then two Newton
+    steps."""
+    M, k = g.shape
+    d = k - 1
+    out = np.full((M, max(d, 1)), np.nan)
+    if d < 1 or M == 0:
+        return out
+    scale = np.max(np.abs(g), axis=1)
+    big = np.abs(g) > rel * scale[:, None]
+    eff = np.where(big.any(axis=1), d - np.argmax(big[:, ::-1], axis=1), 0)
+    for e in np.unique(eff):
+        e = int(e)
+        if e < 1:
+            continue
+        rows = np.flatnonzero(eff == e)
+        p = g[rows, : e + 1]
+        if e == 1:
+            r = (-p[:, 0] / p[:, 1])[:, None].astype(complex)
+        else:
+            C = np.zeros((rows.size, e, e))
+            C[:, np.arange(1, e), np.arange(e - 1)] = 1.0
+            C[:, :, -1] = -p[:, :e] / p[:, e : e + 1]
+            r = np.linalg.eigvals(C)
+        re = r.real
+        ok = (np.abs(r.imag) <= 1e-6 * (1 + np.abs(re))) & (re > -1e-9) & (re < 1 + 1e-9)
+        x = np.where(ok, np.clip(re, 0.0, 1.0), np.nan)
+        dp = p[:, 1:] * np.arange(1, e + 1)
+        for _ in range(2):  # Newton polish on the polynomial itself
+            xv = np.nan_to_num(x, nan=0.5)
+            f, df = _polyval(p, xv), _polyval(dp, xv)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = np.where(np.abs(df) > 0, f / df, 0.0)
+            x = np.where(np.isfinite(x), np.clip(x - np.clip(step, -1e-3, 1e-3), 0.0, 1.0), np.nan)
+        out[rows, :e] = x
+    return out
+
+
+@dataclass(frozen=True)
+class PieceRange:
+    """Per piece and joint (P, n): the largest and smallest value of one derivative and
+    their times (s). Exact (ends and interior extremes) wherever the Bernstein
+    bounds reach the thresholds given to ``piece_range``; elsewhere the larger
+    (smaller) end value, and the Bernstein bounds say how far it can be off."""
+
+    vmax: np.ndarray
+    tmax: np.ndarray
+    vmin: np.ndarray
+    tmin: np.ndarray
+    bmax: np.ndarray
+    bmin: np.ndarray
+
+
+def piece_range(
+    pp: Any, order: int, hi_thr: Any = None, lo_thr: Any = None, *, g: np.ndarray | None = None
+) -> PieceRange:
+    """Extremes of the ``order``-th time derivative of each piece of ``pp``.
+
+    ``hi_thr``, ``lo_thr``: (n,) thresholds: pieces whose Bernstein upper bound
+    exceeds ``hi_thr`` (lower bound below ``lo_thr``) get their exact interior
+    maximum (minimum); default: each joint's largest (smallest) end value over
+    all pieces, which makes the per-joint peak exact.
+    """
+    if g is None:
+        g = theta_coefficients(pp, order)
+    _P, _n, k = g.shape
+    x = np.asarray(pp.x, dtype=float)
+    h = np.diff(x)
+    v0, v1 = g[:, :, 0], g.sum(axis=2)
+    bmin, bmax = bernstein_range(g)
+    vmax, vmin = np.maximum(v0, v1), np.minimum(v0, v1)
+    thmax = np.where(v1 > v0, 1.0, 0.0)
+    thmin = np.where(v1 < v0, 1.0, 0.0)
+    if hi_thr is None:
+        hi_thr = vmax.max(axis=0)
+    if lo_thr is None:
+        lo_thr = vmin.min(axis=0)
+    need_hi = (bmax > np.asarray(hi_thr)) & (bmax > vmax)
+    need_lo = (bmin < np.asarray(lo_thr)) & (bmin < vmin)
+    need = need_hi | need_lo
+    if k > 2 and need.any():
+        pi, ji = np.nonzero(need)
+        gs = g[pi, ji]
+        dg = gs[:, 1:] * np.arange(1, k)
+        th = unit_roots(dg)
+        val = _polyval(gs, np.nan_to_num(th, nan=0.0))
+        val_hi = np.where(np.isfinite(th), val, -np.inf)
+        val_lo = np.where(np.isfinite(th), val, np.inf)
+        ih, il = np.argmax(val_hi, axis=1), np.argmin(val_lo, axis=1)
+        r = np.arange(pi.size)
+        mh, ml = val_hi[r, ih], val_lo[r, il]
+        up = need_hi[pi, ji] & (mh > vmax[pi, ji])
+        dn = need_lo[pi, ji] & (ml < vmin[pi, ji])
+        vmax[pi[up], ji[up]] = mh[up]
+        thmax[pi[up], ji[up]] = th[r, ih][up]
+        vmin[pi[dn], ji[dn]] = ml[dn]
+        thmin[pi[dn], ji[dn]] = th[r, il][dn]
+    t0 = x[:-1, None]
+    return PieceRange(vmax, t0 + thmax * h[:, None], vmin, t0 + thmin * h[:, None], bmax, bmin)
+
+
+def velocity_roots(pp: Any, rest_tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """Where a joint velocity changes sign inside a piece: piece indices and theta
+    (both (R,)), every joint's crossings together. Ends of pieces are excluded
+    (a piece's end is its own sample)."""
+    g = theta_coefficients(pp, 1)
+    _P, _n, _ = g.shape
+    bmin, bmax = bernstein_range(g)
+    scale = np.max(np.abs(g), axis=(0, 2)) + 1e-300
+    cand = (bmin < 0) & (bmax > 0) & (np.max(np.abs(g), axis=2) > rest_tol * scale)
+    if not cand.any():
+        return np.zeros(0, dtype=int), np.zeros(0)
+    pi, ji = np.nonzero(cand)
+    th = unit_roots(g[pi, ji])
+    keep = np.isfinite(th) & (th > 1e-12) & (th < 1 - 1e-12)
+    pieces = np.broadcast_to(pi[:, None], th.shape)[keep]
+    return pieces, th[keep]
+
+
+# ---------------------------------------------------------------- torque
+
+
+def _pieces_eval(pp: Any, piece: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:
+    """q, qd, qdd, each (n, S, k), of pieces ``piece`` (S,) at local theta (S, k)."""
+    from planners.trajectory import _poly_eval_orders
+
+    c = np.asarray(pp.c, dtype=float)[:, piece, :]  # (deg+1, S, n)
+    h = np.diff(np.asarray(pp.x, dtype=float))[piece]
+    vals = _poly_eval_orders(c, theta * h[:, None], 3)  # (3, n, S, k)
+    return vals[0], vals[1], vals[2]
+
+
+@dataclass(frozen=True)
+class TorqueCheck:
+    """What ``torque_check`` found. Per piece and joint (P, n): ``util`` the largest
+    sampled utilisation, ``bound`` the upper bound between samples (>= util);
+    per joint (n,): ``peak`` the sampled torque of largest utilisation, its
+    ``time`` and utilisation ``peak_util``; ``samples`` the number evaluated."""
+
+    util: np.ndarray
+    bound: np.ndarray
+    peak: np.ndarray
+    time: np.ndarray
+    peak_util: np.ndarray
+    samples: int
+
+
+def torque_check(
+    robot: Any,
+    traj: Trajectory,
+    bounds: tuple[np.ndarray, np.ndarray],
+    per_piece: int = 11,
+    *,
+    refinements: int = 6,
+    rtol: float = TORQUE_RTOL,
+    target: float = 1.0,
+) -> TorqueCheck:
+    """Torque utilisation of ``traj`` on ``robot`` against ``bounds`` (lower, upper) (n,).
+
+    See the module docstring: pieces split at velocity zero crossings, one-sided
+    friction, ``per_piece`` (odd, >= 3) samples per part and a second-difference
+    error bound, refined where the bound crosses ``target (1 + rtol)`` but the
+    samples do not.
+    """
+    import trajdyn
+
+    lo, hi = (np.asarray(b, dtype=float) for b in bounds)
+    pp = traj.pp
+    x = np.asarray(pp.x, dtype=float)
+    P, n = x.size - 1, traj.n
+    k = max(3, int(per_piece) | 1)
+    rp, rth = velocity_roots(pp)
+    # parts: (piece, theta0, theta1) between consecutive cuts of each piece
+    cut_p = np.concatenate([np.arange(P), np.arange(P), rp])
+    cut_t = np.concatenate([np.zeros(P), np.ones(P), rth])
+    order = np.lexsort((cut_t, cut_p))
+    cut_p, cut_t = cut_p[order], cut_t[order]
+    same = cut_p[1:] == cut_p[:-1]
+    part_p = cut_p[:-1][same]
+    th0, th1 = cut_t[:-1][same], cut_t[1:][same]
+    wide = th1 - th0 > 1e-14
+    part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
+    # joint velocity scale for "at rest"
+    vscale = np.max(np.abs(theta_coefficients(pp, 1)), axis=(0, 2)) / np.maximum(
+        np.diff(x).max(), 1e-300
+    )
+    nparts = part_p.size
+    util_store = np.full((nparts, n), -np.inf)
+    bound_store = np.full((nparts, n), np.inf)
+    peak_u = np.full(n, -np.inf)
+    peak = np.zeros(n)
+    peak_t = np.zeros(n)
+    samples = 0
+    lim = target * (1.0 + rtol)
+    todo = np.arange(nparts)
+    kk = k
+    for _ in range(refinements + 1):
+        if todo.size == 0:
+            break
+        pidx, a0, a1 = part_p[todo], th0[todo], th1[todo]
+        theta = a0[:, None] + (a1 - a0)[:, None] * np.linspace(0.0, 1.0, kk)[None, :]
+        q, qd, qdd = _pieces_eval(pp, pidx, theta)  # (n, S, kk)
+        # the sign of the motion inside the part (its middle sample); rest where ~0
+        mid = qd[:, :, kk // 2]  # (n, S)
+        s = np.where(np.abs(mid) > 1e-12 * vscale[:, None], np.sign(mid), 0.0)[:, :, None]
+        qd_f = np.where(np.sign(qd) == s, qd, s * 1e-300)
+        S = pidx.size
+        tau = trajdyn.rne(
+            robot, q.reshape(n, -1).T, qd_f.reshape(n, -1).T, qdd.reshape(n, -1).T
+        )
+        tau = tau.reshape(S, kk, n)
+        samples += S * kk
+        r = np.maximum(tau / hi, tau / lo)  # (S, kk, n)
+        # between samples: at most the larger neighbour + delta^2 max|tau''| / 8
+        d2 = np.abs(tau[:, 2:] - 2 * tau[:, 1:-1] + tau[:, :-2])  # (S, kk-2, n)
+        d2n = np.concatenate([d2[:, :1], d2, d2[:, -1:]], axis=1)  # per node
+        gap = np.maximum(d2n[:, 1:], d2n[:, :-1]) / 8.0
+        up = np.maximum(tau[:, 1:], tau[:, :-1]) + gap
+        dn = np.minimum(tau[:, 1:], tau[:, :-1]) - gap
+        ru = r.max(axis=1)
+        rb = np.maximum(np.maximum(up / hi, dn / lo).max(axis=1), ru)
+        util_store[todo] = np.maximum(util_store[todo], ru)
+        bound_store[todo] = np.maximum(np.minimum(bound_store[todo], rb), util_store[todo])
+        flat = r.reshape(-1, n)
+        i = np.argmax(flat, axis=0)
+        best = flat[i, np.arange(n)]
+        better = best > peak_u
+        if better.any():
+            si, ki = np.divmod(i, kk)
+            tt = x[pidx[si]] + theta[si, ki] * np.diff(x)[pidx[si]]
+            peak_u = np.where(better, best, peak_u)
+            peak = np.where(better, tau.reshape(-1, n)[i, np.arange(n)], peak)
+            peak_t = np.where(better, tt, peak_t)
+        again = np.any((bound_store[todo] > lim) & (util_store[todo] <= lim), axis=1)
+        todo = todo[again]
+        kk = 2 * kk - 1
+    util = np.zeros((P, n))
+    bound = np.zeros((P, n))
+    np.maximum.at(util, part_p, util_store)
+    np.maximum.at(bound, part_p, bound_store)
+    return TorqueCheck(util, bound, peak, peak_t, peak_u, samples)
+
+
+# ---------------------------------------------------------------- the verifier
+
+
+@dataclass(frozen=True)
+class Verification:
+    """What ``verify`` found, per limit kind (``"position"``, ``"velocity"``, ...):
+
+    ``piece_util[kind]``: (P, n) utilisation of each piece (exact for the
+    kinematic kinds wherever it can matter, the error bound for torque);
+    ``util[kind]``: (n,) peak utilisation per joint; ``time[kind]``: (n,) when;
+    ``value[kind]``: (n,) the value there; ``tol[kind]``: the relative
+    tolerance; ``samples``: torque samples evaluated. For position, the
+    utilisation is 0 at mid-range and 1 at either joint limit.
+    """
+
+    piece_util: dict
+    util: dict
+    time: dict
+    value: dict
+    tol: dict
+    samples: int
+    names: tuple
+
+    def violations(self) -> list[tuple[str, int]]:
+        """(kind, joint) pairs above 1 + their tolerance."""
+        out = []
+        for kind, u in self.util.items():
+            for j in np.flatnonzero(u > 1.0 + self.tol[kind]):
+                out.append((kind, int(j)))
+        return out
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations()
+
+    def message(self) -> str:
+        """One line per violation, joints counted from 1 and named."""
+        lines = []
+        for kind, j in self.violations():
+            lines.append(
+                f"{kind} of {joint_label(j, self.names)} reaches {self.value[kind][j]:.6g} at "
+                f"t = {self.time[kind][j]:.6g} s ({self.util[kind][j]:.4%} of its limit)"
+            )
+        return "; ".join(lines)
+
+
+def _kin_util(rng: PieceRange, lo: np.ndarray, hi: np.ndarray, position: bool) -> tuple:
+    """(P, n) utilisation from a PieceRange, and per-piece value/time at the worst side."""
+    if position:
+        mid, half = (hi + lo) / 2, np.maximum((hi - lo) / 2, 1e-300)
+        u_hi, u_lo = (rng.vmax - mid) / half, (mid - rng.vmin) / half
+    else:
+        u_hi, u_lo = rng.vmax / hi, rng.vmin / lo
+    top = u_hi >= u_lo
+    return (
+        np.where(top, u_hi, u_lo),
+        np.where(top, rng.vmax, rng.vmin),
+        np.where(top, rng.tmax, rng.tmin),
+    )
+
+
+def verify(
+    robot: Any,
+    traj: Trajectory,
+    limits: Limits,
+    *,
+    per_piece: int | None = None,
+    position: bool = True,
+    target: float = 1.0,
+    kinds: tuple | None = None,
+) -> Verification:
+    """Verify ``traj`` against ``limits`` and (with ``robot``, where finite) the robot's
+    joint position limits. See the module docstring.
+
+    ``per_piece``: torque samples per piece part (default from ``check``'s
+    density). ``target``: the utilisation below which a piece needs no exact
+    treatment beyond the per-joint peak (planners pass their margin, so every
+    piece above it is exact). ``kinds``: restrict to these limit kinds.
+    Jerk: an acceleration jump at a breakpoint is an infinite jerk.
+    """
+    from planners.check import per_piece as _per_piece
+
+    n = traj.n
+    pp = traj.pp
+    piece_util: dict = {}
+    util: dict = {}
+    when: dict = {}
+    value: dict = {}
+    tol: dict = {}
+    todo: list = []
+    if position and robot is not None:
+        ql = np.asarray(robot.qlim, dtype=float)
+        if np.all(np.isfinite(ql)):
+            todo.append(("position", ql[:, 0], ql[:, 1]))
+    for kind in ("velocity", "acceleration", "jerk"):
+        b = limits.bounds(kind, n)
+        if b is not None:
+            todo.append((kind, b[0], b[1]))
+    for kind, lo, hi in todo:
+        if kinds is not None and kind not in kinds:
+            continue
+        order = _ORDER[kind]
+        g = theta_coefficients(pp, order)
+        ends = np.concatenate([g[:, :, 0], g.sum(axis=2)])
+        if kind == "position":
+            hthr = np.minimum(ends.max(axis=0), lo + target * (hi - lo))
+            lthr = np.maximum(ends.min(axis=0), hi - target * (hi - lo))
+        else:
+            hthr = np.minimum(ends.max(axis=0), target * hi)
+            lthr = np.maximum(ends.min(axis=0), target * lo)
+        rng = piece_range(pp, order, hthr, lthr, g=g)
+        u, v, t = _kin_util(rng, lo, hi, kind == "position")
+        if kind == "jerk":
+            from planners.check import _accel_jumps
+
+            jump, jt = _accel_jumps(traj)
+            big = jump > 1e-9 * np.maximum(1.0, np.abs(hi))
+            j_idx = np.argmax(u, axis=0)
+            uj = u[j_idx, np.arange(n)]
+            util[kind] = np.where(big, np.inf, uj)
+            when[kind] = np.where(big, jt, t[j_idx, np.arange(n)])
+            value[kind] = np.where(big, np.inf, v[j_idx, np.arange(n)])
+        else:
+            j_idx = np.argmax(u, axis=0)
+            util[kind] = u[j_idx, np.arange(n)]
+            when[kind] = t[j_idx, np.arange(n)]
+            value[kind] = v[j_idx, np.arange(n)]
+        piece_util[kind] = u
+        tol[kind] = KIN_RTOL
+    samples = 0
+    tb = limits.bounds("torque", n)
+    if tb is not None and (kinds is None or "torque" in kinds):
+        if robot is None:
+            raise ValueError("robot: needed to check torque limits")
+        per = per_piece if per_piece is not None else _per_piece(traj)
+        tc = torque_check(robot, traj, tb, per, target=target)
+        piece_util["torque"] = tc.bound
+        util["torque"] = np.maximum(tc.peak_util, tc.bound.max(axis=0))
+        when["torque"] = tc.time
+        value["torque"] = tc.peak
+        tol["torque"] = TORQUE_RTOL
+        samples = tc.samples
+    return Verification(piece_util, util, when, value, tol, samples, tuple(traj.joint_names))
+
+
+def require(robot: Any, traj: Trajectory, limits: Limits, planner: str) -> Verification:
+    """``verify`` and raise ``InfeasibleError`` naming what a returned plan would break."""
+    ver = verify(robot, traj, limits)
+    if not ver.ok:
+        kind, j = ver.violations()[0]
+        raise InfeasibleError(
+            f"{planner}: the planned motion breaks its limits: {ver.message()}",
+            limit=kind,
+            joint=j,
+            where=float(ver.time[kind][j]),
+        )
+    traj.info["verified"] = {k: v.tolist() for k, v in ver.util.items()}
+    return ver
