@@ -31,7 +31,8 @@ class Violation:
     def __str__(self) -> str:
         return (
             f"{self.kind} of {joint_label(self.joint, self.joint_name)} reaches "
-            f"{self.value:.6g} {unit(self.kind)} at t = {self.time:.6g} s, limit {self.limit:.6g} ({self.utilisation:.4%})"
+            f"{self.value:.6g} {unit(self.kind)} at t = {self.time:.6g} s, "
+            f"limit {self.limit:.6g} ({self.utilisation:.4%})"
         )
 
 
