@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -48,7 +49,8 @@ from scipy.interpolate import PPoly
 import trajdyn
 from planners.limits import InfeasibleError, Limits
 from planners.path import JointPath, waypoint_array
-from planners.trajectory import Trajectory
+from planners.trajectory import Trajectory, exact_rest
+from planners.verify import joint_label, verify
 
 
 def _vscale(lam: float) -> float:
@@ -104,16 +106,38 @@ class _Planner:
             res = self.otg.calculate(inp, traj)
         except (ruckig.RuckigError, RuntimeError):
             return None
-        return traj if res in _OK else None
+        if res not in _OK:
+            return None
+        if self.qlim is not None:
+            # ruckig's free version accepts min/max_position but does not enforce them
+            # (issue 16 G): its exact per-joint extremes decide
+            ext = traj.position_extrema
+            lo = np.array([e.min for e in ext])
+            hi = np.array([e.max for e in ext])
+            span = self.qlim[:, 1] - self.qlim[:, 0]
+            if np.any(lo < self.qlim[:, 0] - 1e-9 * span) or np.any(
+                hi > self.qlim[:, 1] + 1e-9 * span
+            ):
+                return None
+        return traj
 
     def clip_state(self, v: np.ndarray, a: np.ndarray, lam: float) -> tuple:
-        """(v, a) scaled (as one vector, keeping its direction) to fit limits scaled by lam."""
+        """(v, a) scaled (as one vector, keeping its direction) to fit limits scaled by lam,
+        then each joint's acceleration reduced until the state is jointly stoppable
+        (issue 16 H): with jerk j the velocity still changes by a^2 / (2 j) before the
+        acceleration reaches zero, on leaving the waypoint (v + a^2 / 2j <= vmax when
+        a pushes up) and, looking back, on arriving there (v - a^2 / 2j >= vmin when
+        it pushed up before), so a^2 <= 2 j min(vmax - v, v - vmin)."""
         sv = _vscale(lam) * 0.999
         rv = max(1.0, float(np.max(np.maximum(v / (self.v[1] * sv), v / (self.v[0] * sv)))))
         v = v / rv
         sa = lam * 0.999
         ra = max(1.0, float(np.max(np.maximum(a / (self.a[1] * sa), a / (self.a[0] * sa)))))
-        return v, a / ra
+        a = a / ra
+        jm = np.minimum(self.j[1], -self.j[0]) * lam**1.5
+        room = np.maximum(np.minimum(self.v[1] * sv - v, v - self.v[0] * sv), 0.0)
+        amax = np.sqrt(2.0 * jm * room) * 0.999
+        return v, np.clip(a, -amax, amax)
 
 
 def jerk_limited(
@@ -170,8 +194,8 @@ def jerk_limited(
             if bad.size:
                 k, j = bad[0]
                 raise InfeasibleError(
-                    f"waypoint {k}: joint {j} at {W[k, j]:.6g} is outside its limits "
-                    f"{ql[j].tolist()}",
+                    f"waypoint {k + 1}: {joint_label(int(j), robot.joint_names)} at "
+                    f"{W[k, j]:.6g} is outside its limits {ql[j].tolist()}",
                     limit="position",
                     joint=int(j),
                     where=int(k),
@@ -192,12 +216,22 @@ def jerk_limited(
             acceleration=limits.acceleration,
             torque=limits.torque if torque else None,
         )
-        try:
-            topt = time_optimal(robot, JointPath(W, kind=path_kind), kin, gridpoints=gridpoints)
-        except InfeasibleError:
-            if torque:
-                raise
-            topt = time_optimal(robot, JointPath(W, kind="pchip"), kin, gridpoints=gridpoints)
+        # the seed only gives waypoint states: where the spline through the waypoints
+        # is itself infeasible (a cubic overshoots where gravity needs more than the
+        # limit, issue 16 I), try a shape-preserving path, then kinematic limits only,
+        # then rest at every waypoint; the torque scaling below holds the limits
+        kin_only = Limits(velocity=limits.velocity, acceleration=limits.acceleration)
+        for kind, lim_seed in ((path_kind, kin), ("pchip", kin), ("pchip", kin_only)):
+            try:
+                topt = time_optimal(
+                    robot if lim_seed.torque is not None else None,
+                    JointPath(W, kind=kind),
+                    lim_seed,
+                    gridpoints=gridpoints,
+                )
+                break
+            except InfeasibleError:
+                continue
     t_seed = time.perf_counter() - t0
     V = np.zeros((K, n))
     A = np.zeros((K, n))
@@ -262,8 +296,8 @@ def jerk_limited(
             if tr is None:
                 if alpha[k] == 0 and alpha[k + 1] == 0:
                     raise InfeasibleError(
-                        f"ruckig finds no motion from waypoint {k} to {k + 1} within the limits "
-                        "(even from rest to rest)",
+                        f"ruckig finds no motion from waypoint {k + 1} to {k + 2} within the "
+                        "limits (even from rest to rest, inside the position limits)",
                         where=k,
                     )
                 # stop at this segment's ends and plan again
@@ -288,7 +322,27 @@ def jerk_limited(
                 lam[k] *= max(f, 0.05)
     if torque and refine > 0:
         pieces = _refine(pl, W, lam, states, robot, limits, margin, samples_per_segment, refine)
-    pp = _join(pieces)
+    pp = exact_rest(_join(pieces))
+    check_lim = limits if torque else replace(limits, torque=None)
+    ver = verify(robot, Trajectory(pp, names), check_lim)
+    if not ver.ok and K > 2:
+        # a waypoint state that ruckig planned through a limit: stop at every waypoint
+        # (rest-to-rest segments, each verified by ruckig and by its extremes)
+        alpha[:] = 0.0
+        st = states()
+        rest = _plan_pieces(pl, W, lam, st, range(K - 1))
+        if rest:
+            pieces = [rest[k] for k in range(K - 1)]
+            pp = exact_rest(_join(pieces))
+            ver = verify(robot, Trajectory(pp, names), check_lim)
+    if not ver.ok:
+        kind, j = ver.violations()[0]
+        raise InfeasibleError(
+            f"jerk_limited: the planned motion breaks its limits: {ver.message()}",
+            limit=kind,
+            joint=j,
+            where=float(ver.time[kind][j]),
+        )
     info: dict = {
         "grid": int(sum(len(p.x) - 1 for p in pieces)),
         "segment_durations": [float(p.x[-1]) for p in pieces],
@@ -298,6 +352,7 @@ def jerk_limited(
         "iterations": iterations,
         "ruckig_calls": pl.calls,
         "torque": bool(torque),
+        "verified": {k: v.tolist() for k, v in ver.util.items()},
     }
     if topt is not None:
         info["time_optimal_duration"] = topt.duration
@@ -457,29 +512,42 @@ def _join(pieces: list[PPoly]) -> PPoly:
 
 
 def _torque_factor(robot: Any, pp: PPoly, limits: Limits, margin: float, samples: int) -> float:
-    """The factor for a segment's lambda that brings its torques within limits (>= 1: holds)."""
-    T = float(pp.x[-1])
-    per = max(4, math.ceil(samples / (len(pp.x) - 1)) + 1)
-    tr = Trajectory(pp, tuple(f"j{k}" for k in range(pp.c.shape[2])))
+    """The factor for a segment's lambda that brings its torques within limits (>= 1: holds).
+
+    Whether it holds is ``planners.verify.torque_check``'s: velocity crossings
+    with one-sided friction and an error bound between samples, refined where
+    needed (issue 16 F: a fixed count per piece missed peaks on long cruises).
+    The factor: with the static part s (gravity and Coulomb friction; viscous
+    friction falls with the speed, so it counts as dynamic, issue 16 E) and the
+    dynamic part d of the worst samples, (limit - s) / d.
+    """
+    from planners.verify import joint_label, torque_check
+
+    n = pp.c.shape[2]
+    tr = Trajectory(pp, tuple(f"joint{k + 1}" for k in range(n)))
+    lo, hi = limits.bounds("torque", robot.n)
+    per = max(5, math.ceil(samples / (len(pp.x) - 1)) + 1)
+    tc = torque_check(robot, tr, (lo, hi), per)
+    worst = float(tc.bound.max())
+    if worst <= 1.0:
+        return 1.0
     _, smp = tr.piece_samples(per, orders=3)
     tau = trajdyn.rne(robot, smp.q, smp.qd, smp.qdd)
-    static = trajdyn.gravload(robot, smp.q) + trajdyn.friction(robot, smp.qd)
+    static = trajdyn.gravload(robot, smp.q) + trajdyn.friction(robot, np.sign(smp.qd) * 1e-300)
     dyn = tau - static
-    lo, hi = limits.bounds("torque", robot.n)
     target = 1.0 - margin
-    over = np.maximum(tau / hi, tau / lo)
-    if np.max(over) <= 1.0:
-        return 1.0
     room_hi, room_lo = hi * target - static, lo * target - static
     if np.any(room_hi <= 0) or np.any(room_lo >= 0):
         i, j = np.argwhere((room_hi <= 0) | (room_lo >= 0))[0]
         raise InfeasibleError(
-            f"torque: joint {j} needs {static[i, j]:.6g} N m against gravity and friction at "
-            f"q = {np.round(smp.q[i], 4).tolist()}; its limit is {hi[j]:.6g} N m",
+            f"torque: {joint_label(int(j), getattr(robot, 'joint_names', None))} needs "
+            f"{static[i, j]:.6g} N m against gravity and Coulomb friction at "
+            f"q = {np.round(smp.q[i], 4).tolist()}, moving however slowly; its limit is "
+            f"{hi[j]:.6g} N m",
             limit="torque",
             joint=int(j),
         )
     with np.errstate(divide="ignore", invalid="ignore"):
         f = np.where(dyn > 0, room_hi / dyn, np.where(dyn < 0, room_lo / dyn, np.inf))
-    del T
-    return float(min(np.min(f), 0.999))
+    # samples within the limits but the bound between them not: shrink by the bound
+    return float(min(np.min(f), target / worst, 0.999))

@@ -65,9 +65,10 @@ from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 import trajdyn
 from planners import reachability
 from planners.check import per_piece
-from planners.limits import InfeasibleError, Limits
+from planners.limits import KINDS, InfeasibleError, Limits
 from planners.path import JointPath, as_ppoly, hermite_resample
-from planners.trajectory import Trajectory
+from planners.trajectory import Trajectory, exact_rest
+from planners.verify import joint_label
 
 SOLVERS = ("trajdyn", "seidel", "hotqpoases", "qpoases", "ecos", "cvxpy")  # ours, then toppra's
 _DISCRETIZATION = {
@@ -128,6 +129,20 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
         F1, F2 = F[:N1], F[N1:]
         beta = F2 - F1  # B p'
         coulomb = F1 - beta
+    c = G + coulomb
+    c_hi, c_lo = c, c
+    if robot.without_friction() is not robot:
+        # where p'_j changes sign (a joint velocity crosses zero, gridpoints added by
+        # _with_crossings) or vanishes, Coulomb friction takes either sign on the two
+        # sides: both rows take the worse one (one-sided limits of the motion)
+        scale = np.max(np.abs(ps), axis=0) + 1e-300
+        flip = np.abs(ps) <= 1e-9 * scale
+        flip[1:] |= np.sign(ps[1:]) * np.sign(ps[:-1]) < 0
+        if np.any(flip):
+            tiny = np.full(ps.shape[1], 1e-300)
+            c_pos, c_neg = trajdyn.friction(robot, tiny), trajdyn.friction(robot, -tiny)
+            c_hi = np.where(flip, G + np.maximum(c_pos, c_neg), c)
+            c_lo = np.where(flip, G + np.minimum(c_pos, c_neg), c)
     return {
         "p": p,
         "ps": ps,
@@ -135,9 +150,35 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
         "a": a,
         "b": b,
         "G": G,
-        "c": G + coulomb,
+        "c": c,
+        "c_hi": c_hi,
+        "c_lo": c_lo,
         "beta": beta,
     }
+
+
+def with_crossings(path: Any, gp: np.ndarray) -> np.ndarray:
+    """``gp`` with the path positions where some p'_j(s) changes sign added (there a joint
+    velocity crosses zero and its Coulomb friction flips; issue 16 C)."""
+    from planners.verify import velocity_roots
+
+    pp = as_ppoly(path)
+    if pp is None:
+        return gp
+    pi, th = velocity_roots(pp)
+    if pi.size == 0:
+        return gp
+    x = np.asarray(pp.x, dtype=float)
+    s = x[pi] + th * np.diff(x)[pi]
+    s = s[(s > gp[0]) & (s < gp[-1])]
+    if s.size == 0:
+        return gp
+    out = np.union1d(gp, s)
+    keep = np.concatenate([[True], np.diff(out) > 1e-9 * (gp[-1] - gp[0])])
+    keep[-1] = True
+    out = out[keep]
+    out[0], out[-1] = gp[0], gp[-1]
+    return out
 
 
 def _as_path(robot: Any, waypoints_or_path: Any, path_kind: str) -> Any:
@@ -248,6 +289,10 @@ def time_optimal(
     if path.dof != n:
         raise ValueError(f"path has {path.dof} joints, robot {n}")
     gp = make_gridpoints(path, gridpoints)
+    names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
+    tb = limits.bounds("torque", n)
+    if tb is not None and robot.without_friction() is not robot and np.ndim(gridpoints) == 0:
+        gp = with_crossings(path, gp)
     timings: dict[str, float] = {}
 
     tb = limits.bounds("torque", n)
@@ -257,21 +302,19 @@ def time_optimal(
         t0 = time.perf_counter()
         coef = torque_coefficients(robot, path, gp)
         timings["coefficients_s"] = time.perf_counter() - t0
-        _static_check(path, gp, coef, tb)
+        _static_check(path, gp, coef, tb, names)
         viscous = bool(np.any(coef["beta"] != 0))
     if not limits.given() or limits.given() == ["jerk"]:
         raise ValueError("limits: give at least one of velocity, acceleration, torque")
-    names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
     timings["solve_s"] = 0.0
 
-    def plan(lim: Limits) -> Trajectory:
-        t0 = time.perf_counter()
-        sd, passes = _solve(
-            path, gp, lim, coef, viscous, sd_start, sd_end, discretization, viscous_passes, solver
-        )
-        timings["solve_s"] += time.perf_counter() - t0
+    state: dict = {}
+
+    def build(sd: np.ndarray, passes: list, lim: Limits) -> Trajectory:
         t0 = time.perf_counter()
         pp = parametrize(path, gp, sd)
+        if sd_start == 0 or sd_end == 0:
+            pp = exact_rest(pp, start=sd_start == 0, end=sd_end == 0)
         info = {
             "grid": int(gp.size),
             "gridpoints": gp.tolist(),
@@ -285,39 +328,165 @@ def time_optimal(
         timings["parametrize_s"] = timings.get("parametrize_s", 0.0) + time.perf_counter() - t0
         return Trajectory(pp, names, "time_optimal", info)
 
-    def verified(traj: Trajectory) -> tuple[float, dict]:
-        t, smp = dense_samples(traj)
-        tau = None
-        if coef is not None and limits.torque is not None:
-            tau = _torque_samples(robot, traj, gp, coef, limits, smp)
-        return measure(robot, traj, limits, sampled=(t, smp, tau))
+    def plan(lim: Limits) -> Trajectory:
+        t0 = time.perf_counter()
+        sd, passes, x0, solve = _solve(
+            path, gp, lim, coef, viscous, sd_start, sd_end, discretization, viscous_passes, solver
+        )
+        state.update(sd=sd, x0=x0, solve=solve, passes=passes)
+        timings["solve_s"] += time.perf_counter() - t0
+        return build(sd, passes, lim)
 
+    state["replan"] = plan
     traj = plan(limits)
     if verify:
         t0 = time.perf_counter()
-        k, peaks = verified(traj)
-        if k > 1.0 and sd_start == 0 and sd_end == 0:
-            traj = traj.scaled(k)
-        elif k > 1.0:
-            # moving ends: a time scale would change the end velocities, so re-solve
-            # with the exceeded limits tightened by what the samples exceeded them by
-            lim = limits
-            for attempt in range(6):
-                target = 1.0 - 1e-4 * (attempt + 1)
-                lim = lim.scaled(**{kd: target / pk for kd, pk in peaks.items() if pk > target})
-                traj = plan(lim)
-                k, peaks = verified(traj)
-                if k <= 1.0:
-                    break
-            else:
-                raise InfeasibleError(
-                    "could not bring the trajectory within its limits with these end velocities"
-                )
-            traj.info["tightened_limits"] = lim.to_dict()
-        traj.info["sampled_peaks"] = peaks
+        traj = _repair(robot, traj, limits, gp, state, build, sd_start, sd_end, solver)
         timings["verify_s"] = time.perf_counter() - t0
     traj.info["timings"] = {**timings, "total_s": time.perf_counter() - t_start}
     return traj
+
+
+_MARGIN = 1e-4  # repairs aim this far below a limit
+
+
+def _grid_interval(traj: Trajectory, gp: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """The grid interval (P,) of each piece of a ``parametrize`` output."""
+    dt = 2 * np.diff(gp) / (sd[:-1] + sd[1:])
+    tg = np.concatenate([[0.0], np.cumsum(dt)])
+    x = np.asarray(traj.pp.x, dtype=float)
+    mid = (x[:-1] + x[1:]) / 2
+    return np.clip(np.searchsorted(tg, mid, side="right") - 1, 0, gp.size - 2)
+
+
+def _repair(
+    robot: Any,
+    traj: Trajectory,
+    limits: Limits,
+    gp: np.ndarray,
+    state: dict,
+    build: Callable,
+    sd_start: float,
+    sd_end: float,
+    solver: str,
+) -> Trajectory:
+    """Verify (``planners.verify``) and, where a piece exceeds a limit, slow down only
+    there: the exceeded limit is tightened at the two gridpoints of that interval
+    by the factor the piece exceeded it by, and TOPP-RA re-solves a window of
+    gridpoints around it with the profile outside kept (both ends of the window
+    fixed; the window widens when they cannot be joined). Repeats until every
+    piece holds; a last resort for toppra's solvers (or if that does not
+    converge) is a uniform time scale (rest-to-rest) or tightened limits
+    everywhere (moving ends). Returns a trajectory that passes the verifier,
+    else raises ``InfeasibleError``.
+    """
+    from planners.verify import joint_label, verify
+
+    n = traj.n
+    N = gp.size - 1
+    sd = state["sd"]
+    tight: dict[str, np.ndarray] = {}
+    target = 1.0 - _MARGIN
+    windows = 0
+    for _ in range(12):
+        ver = verify(robot, traj, limits, target=target)
+        if "position" in ver.util and ver.util["position"].max() > 1 + ver.tol["position"]:
+            j = int(np.argmax(ver.util["position"]))
+            raise InfeasibleError(
+                f"position: {joint_label(j, traj.joint_names)} reaches "
+                f"{ver.value['position'][j]:.6g} at t = {ver.time['position'][j]:.6g} s, "
+                f"outside its limits {np.asarray(robot.qlim)[j].tolist()} (the path leaves them)",
+                limit="position",
+                joint=j,
+                where=float(ver.time["position"][j]),
+            )
+        over = {
+            k: u > 1.0 + ver.tol[k] for k, u in ver.piece_util.items() if k != "position"
+        }
+        if not any(o.any() for o in over.values()):
+            break
+        if solver != "trajdyn" or windows >= 10:
+            return _uniform(robot, traj, limits, ver, state, build, sd_start, sd_end)
+        iv = _grid_interval(traj, gp, sd)
+        bad = np.zeros(N, dtype=bool)
+        for kind, o in over.items():
+            p, j = np.nonzero(o)
+            if p.size == 0:
+                continue
+            f = tight.setdefault(kind, np.ones((N + 1, n)))
+            fac = target / ver.piece_util[kind][p, j]
+            np.minimum.at(f, (iv[p], j), f[iv[p], j] * fac)
+            np.minimum.at(f, (iv[p] + 1, j), f[iv[p] + 1, j] * fac)
+            bad[iv[p]] = True
+        x = sd**2
+        idx = np.flatnonzero(bad)
+        # clusters of bad intervals closer than a window apart
+        w0 = 8
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(idx) > 2 * w0) + 1])
+        stops = np.concatenate([starts[1:], [idx.size]])
+        solve = state["solve"]
+        for a_, b_ in zip(starts, stops, strict=True):
+            i0, i1, w = int(idx[a_]), int(idx[b_ - 1]) + 1, w0
+            while True:
+                lo_, hi_ = max(0, i0 - w), min(N, i1 + w)
+                try:
+                    x[lo_ : hi_ + 1] = solve(state["x0"], tight, (lo_, hi_), (x[lo_], x[hi_]))
+                    break
+                except InfeasibleError:
+                    if lo_ == 0 and hi_ == N:
+                        raise
+                    w *= 4
+        windows += 1
+        sd = np.sqrt(np.maximum(x, 0.0))
+        traj = build(sd, state["passes"], limits)
+    else:
+        return _uniform(robot, traj, limits, ver, state, build, sd_start, sd_end)
+    traj.info["verified"] = {k: v.tolist() for k, v in ver.util.items()}
+    traj.info["repairs"] = windows
+    traj.info["sd"] = sd.tolist()
+    if tight:
+        traj.info["tightened"] = {k: int(np.sum(f < 1)) for k, f in tight.items()}
+    return traj
+
+
+def _uniform(
+    robot: Any,
+    traj: Trajectory,
+    limits: Limits,
+    ver: Any,
+    state: dict,
+    build: Callable,
+    sd_start: float,
+    sd_end: float,
+) -> Trajectory:
+    """Last resort: a uniform time scale (rest-to-rest) or limits tightened everywhere
+    (moving ends), verified again; raises ``InfeasibleError`` if neither holds."""
+    from planners.verify import verify
+
+    target = 1.0 - _MARGIN
+    for attempt in range(6):
+        if sd_start == 0 and sd_end == 0:
+            k = 1.0
+            for kind, power in (("velocity", 1.0), ("acceleration", 2.0)):
+                if kind in ver.util:
+                    k = max(k, (float(ver.util[kind].max()) / target) ** (1 / power))
+            if "torque" in ver.util:
+                k = max(k, measure(robot, traj, limits, margin=_MARGIN * (attempt + 1))[0])
+                k = max(k, 1.0 + _MARGIN * (attempt + 1))
+            traj = traj.scaled(k)
+        else:
+            peaks = {kd: float(u.max()) for kd, u in ver.util.items() if kd != "position"}
+            lim = limits.scaled(
+                **{kd: target / pk for kd, pk in peaks.items() if pk > target and kd in KINDS}
+            )
+            traj = state["replan"](lim)
+        ver = verify(robot, traj, limits, target=target)
+        if ver.ok:
+            traj.info["verified"] = {k: v.tolist() for k, v in ver.util.items()}
+            return traj
+    raise InfeasibleError(
+        f"time_optimal: could not bring the trajectory within its limits: {ver.message()}"
+    )
 
 
 def _solve(
@@ -331,28 +500,53 @@ def _solve(
     discretization: str,
     viscous_passes: int,
     solver: str,
-) -> tuple[np.ndarray, list[float]]:
-    """Path velocities at the gridpoints, (N + 1,), and the duration of each pass.
+) -> tuple[np.ndarray, list[float], np.ndarray | None, Callable]:
+    """Path velocities at the gridpoints, (N + 1,), the duration of each pass, the
+    viscous tangent point of the last pass (``None`` without viscous friction)
+    and the pass function (for ``_repair``'s windowed re-solves).
 
     The first pass leaves viscous friction out; each further pass bounds it by
-    tangents at the previous pass's x (module docstring).
+    tangents at the previous pass's x (module docstring). Tangents at a profile
+    that is too fast can exclude every speed somewhere (their offset
+    beta sqrt(x0) / 2 at small x; issue 16 A): the tangent points are then
+    lowered tenfold until the pass succeeds (as x0 -> 0 the rows tend to the
+    static load, which ``_static_check`` has admitted), and the passes that
+    follow take their tangents at that feasible profile, which stays feasible
+    for them (the tangent is exact at its point), so they only get faster.
     """
     n = path.dof
     tb = limits.bounds("torque", n)
     vb = limits.bounds("velocity", n)
     torque = coef is not None and tb is not None
     xmax = _xmax(coef["ps"] if coef is not None else path(gp, 1), vb)
+    if xmax is not None and gp.size > 2:
+        # the velocity limit holds at the gridpoints only; between them p' turns and
+        # the joint velocity can exceed it (issue 16 D): bound x at each gridpoint
+        # also by the limit at the neighbouring interval midpoints, which removes most
+        # of those overshoots before verification has to repair them
+        xm_mid = _xmax(path((gp[1:] + gp[:-1]) / 2, 1), vb)
+        xmax = xmax.copy()
+        xmax[:-1] = np.minimum(xmax[:-1], xm_mid)
+        xmax[1:] = np.minimum(xmax[1:], xm_mid)
     problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization)
     solve = _own_pass(problem) if solver == "trajdyn" else _toppra_pass(problem, solver)
     passes = []
     sd = solve(None)
+    x0 = None
     if viscous and torque:
         for _ in range(max(1, int(viscous_passes))):
             passes.append(_duration(gp, sd))
             x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
-            sd = solve(x0)
+            for attempt in range(9):
+                try:
+                    sd = solve(x0)
+                    break
+                except InfeasibleError:
+                    if attempt == 8:
+                        raise
+                    x0 = x0 * 0.1
     passes.append(_duration(gp, sd))
-    return sd, passes
+    return sd, passes, x0, solve
 
 
 class _Problem(NamedTuple):
@@ -368,7 +562,7 @@ class _Problem(NamedTuple):
     discretization: str
 
 
-def _toppra_pass(problem: _Problem, solver: str) -> Callable[[np.ndarray | None], np.ndarray]:
+def _toppra_pass(problem: _Problem, solver: str) -> Callable:
     """One pass through toppra's ``TOPPRA`` (``solver`` names its solver wrapper)."""
     path, gp, limits, coef, xmax, sd_start, sd_end, discretization = problem
     n = path.dof
@@ -385,7 +579,9 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable[[np.ndarray | None]
         )
     tb = limits.bounds("torque", n)
 
-    def solve(x0: np.ndarray | None) -> np.ndarray:
+    def solve(x0: np.ndarray | None, tight: Any = None, *_: Any) -> np.ndarray:
+        if tight:
+            raise ValueError("local tightening needs solver='trajdyn'")
         cons = list(constraints)
         if coef is not None and tb is not None:
             cons.append(_split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization))
@@ -399,48 +595,73 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable[[np.ndarray | None]
     return solve
 
 
-def _own_pass(problem: _Problem) -> Callable[[np.ndarray | None], np.ndarray]:
-    """One pass through ``planners.reachability`` on the same constraints."""
+def _own_pass(problem: _Problem) -> Callable:
+    """One pass through ``planners.reachability`` on the same constraints.
+
+    The returned ``solve(x0, tight=None, window=None, ends=None)``: ``x0`` the
+    viscous tangent point (``None``: first pass); ``tight`` per kind (N + 1, n)
+    factors (<= 1) on the limits at each gridpoint; ``window`` (i0, i1) solves
+    only gridpoints i0..i1 from x = ``ends[0]`` to ``ends[1]`` (and returns x
+    there); without it the whole path, returning sd.
+    """
     path, gp, limits, coef, xmax, sd_start, sd_end, discretization = problem
     n = path.dof
     ps = coef["ps"] if coef is not None else path(gp, 1)
     pss = coef["pss"] if coef is not None else path(gp, 2)
-    rows_a, rows_b, rows_lo, rows_hi = [], [], [], []
     ab = limits.bounds("acceleration", n)
-    if ab is not None:  # qdd = p' u + p'' x
-        rows_a.append(ps)
-        rows_b.append(pss)
-        rows_lo.append(np.broadcast_to(ab[0], ps.shape))
-        rows_hi.append(np.broadcast_to(ab[1], ps.shape))
+    vb = limits.bounds("velocity", n)
     x_max = np.full(gp.size, np.inf) if xmax is None else xmax
     tb = limits.bounds("torque", n)
 
-    def solve(x0: np.ndarray | None) -> np.ndarray:
-        a, b, lo, hi = list(rows_a), list(rows_b), list(rows_lo), list(rows_hi)
-        if coef is not None and tb is not None and x0 is None:  # one two-sided row per joint
-            a.append(coef["a"])
-            b.append(coef["b"])
-            lo.append(tb[0] - coef["c"])
-            hi.append(tb[1] - coef["c"])
-        elif coef is not None and tb is not None:  # viscous: upper and lower rows differ
-            tq = _split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization)
-            inf = np.full((gp.size, n), np.inf)
-            a += [tq.a[:, :n], tq.a[:, n:]]
-            b += [tq.b[:, :n], tq.b[:, n:]]
-            lo += [-inf, tb[0] - tq.c[:, n:]]
-            hi += [tb[1] - tq.c[:, :n], inf]
+    def solve(
+        x0: np.ndarray | None,
+        tight: dict | None = None,
+        window: tuple | None = None,
+        ends: tuple | None = None,
+    ) -> np.ndarray:
+        tight = tight or {}
+        a, b, lo, hi = [], [], [], []
+        if ab is not None:  # qdd = p' u + p'' x
+            f = tight.get("acceleration", 1.0)
+            a.append(ps)
+            b.append(pss)
+            lo.append(np.broadcast_to(ab[0] * f, ps.shape))
+            hi.append(np.broadcast_to(ab[1] * f, ps.shape))
+        xm = x_max
+        if "velocity" in tight and vb is not None:
+            f = tight["velocity"]
+            xm = np.minimum(x_max, _xmax(ps, (vb[0] * f, vb[1] * f)))
+        if coef is not None and tb is not None:
+            f = tight.get("torque", 1.0)
+            tlo, thi = tb[0] * f, tb[1] * f
+            if x0 is None:  # one two-sided row per joint
+                a.append(coef["a"])
+                b.append(coef["b"])
+                lo.append(tlo - coef["c_lo"])
+                hi.append(thi - coef["c_hi"])
+            else:  # viscous: upper and lower rows differ
+                tq = _split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization)
+                inf = np.full((gp.size, n), np.inf)
+                a += [tq.a[:, :n], tq.a[:, n:]]
+                b += [tq.b[:, :n], tq.b[:, n:]]
+                lo += [-inf, tlo - tq.c[:, n:]]
+                hi += [thi - tq.c[:, :n], inf]
         empty = [np.zeros((gp.size, 0))]
+        rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi)]
+        if window is None:
+            sl, xs, xe = slice(None), sd_start**2, sd_end**2
+        else:
+            sl, (xs, xe) = slice(window[0], window[1] + 1), ends
         x, _ = reachability.solve(
-            gp,
-            np.concatenate(a or empty, axis=1),
-            np.concatenate(b or empty, axis=1),
-            np.concatenate(lo or empty, axis=1),
-            np.concatenate(hi or empty, axis=1),
-            x_max,
-            sd_start**2,
-            sd_end**2,
+            gp[sl],
+            *(r[sl] for r in rows),
+            xm[sl],
+            float(xs),
+            float(xe),
             interpolation=discretization == "interpolation",
         )
+        if window is not None:
+            return x
         return np.sqrt(np.maximum(x, 0.0))
 
     return solve
@@ -477,9 +698,10 @@ def _split_torque(
     upper bound uses an over-estimate of beta sd, the lower bound an
     under-estimate (module docstring); the constraint vector is (2n,).
     """
-    a, b, c, beta = coef["a"], coef["b"], coef["c"], coef["beta"]
+    a, b, beta = coef["a"], coef["b"], coef["beta"]
     n = a.shape[1]
-    b_up, c_up, b_lo, c_lo = b.copy(), c.copy(), b.copy(), c.copy()
+    b_up, c_up = b.copy(), coef.get("c_hi", coef["c"]).copy()
+    b_lo, c_lo = b.copy(), coef.get("c_lo", coef["c"]).copy()
     if x0 is not None:
         r0 = np.sqrt(x0)[:, None]
         tan_b, tan_c = beta / (2 * r0), beta * r0 / 2  # beta * tangent
@@ -503,11 +725,16 @@ def _split_torque(
     return TorqueCoefficients(gp, A, B, C, F, g, discretization)
 
 
-def _static_check(path: Any, gp: np.ndarray, coef: dict, tb: tuple) -> None:
-    """Gravity and Coulomb friction alone must fit the torque limits everywhere."""
+def _static_check(
+    path: Any, gp: np.ndarray, coef: dict, tb: tuple, names: Any = None
+) -> None:
+    """Gravity and Coulomb friction alone must fit the torque limits everywhere on the
+    path: moving however slowly, the drive needs them (leaving a rest waypoint
+    included: the one-sided limit of the motion that follows; at rest itself
+    gravity alone, which the moving limit covers)."""
     lo, hi = tb
-    c = coef["c"]
-    over = np.maximum((c - hi) / hi, (lo - c) / -lo)
+    c_hi, c_lo = coef.get("c_hi", coef["c"]), coef.get("c_lo", coef["c"])
+    over = np.maximum((c_hi - hi) / hi, (lo - c_lo) / -lo)
     if np.all(over <= 0):
         return
     i, j = np.unravel_index(int(np.argmax(over)), over.shape)
@@ -517,11 +744,12 @@ def _static_check(path: Any, gp: np.ndarray, coef: dict, tb: tuple) -> None:
     if ss_w is not None:
         k = int(np.argmin(np.abs(np.asarray(ss_w) - s)))
         if abs(ss_w[k] - s) < 1e-9:
-            where = f"at waypoint {k} (s = {s:.6g})"
-    lim = hi[j] if c[i, j] > 0 else lo[j]
+            where = f"at waypoint {k + 1} (s = {s:.6g})"
+    up = (c_hi[i, j] - hi[j]) / hi[j] >= (lo[j] - c_lo[i, j]) / -lo[j]
+    need, lim = (c_hi[i, j], hi[j]) if up else (c_lo[i, j], lo[j])
     raise InfeasibleError(
-        f"torque: joint {j} needs {c[i, j]:.6g} N m just to hold still against gravity "
-        f"(and Coulomb friction) {where}; its limit is {lim:.6g} N m",
+        f"torque: {joint_label(int(j), names)} needs {need:.6g} N m against gravity "
+        f"and Coulomb friction to move however slowly {where}; its limit is {lim:.6g} N m",
         limit="torque",
         joint=int(j),
         where=s,
@@ -654,13 +882,13 @@ def measure(
 
     The samples are those of ``check`` at its default density. For a time scale
     k (t -> k t) velocities scale as 1/k, accelerations as 1/k^2 and the torque
-    as static + dynamic / k^2 with the static part (gravity, friction at the
-    sampled velocity, which only falls as k grows) held fixed, so one
-    evaluation gives the k that brings the worst sample of every limit to
-    ``1 - margin`` of it. Jerk is not limited here. A path position outside
-    the robot's joint limits raises ``InfeasibleError``. ``sampled``: ``(t, smp,
-    tau)`` from ``dense_samples`` when the caller has them, ``tau`` the torques
-    at those samples or ``None`` for ``rne``.
+    as static + viscous / k + dynamic / k^2 with the static part (gravity and
+    Coulomb friction) held fixed, so one evaluation gives the k that brings
+    the worst sample of every limit to ``1 - margin`` of it. Jerk is not limited
+    here. A path position outside the robot's joint limits raises
+    ``InfeasibleError``. ``sampled``: ``(t, smp, tau)`` from ``dense_samples``
+    when the caller has them, ``tau`` the torques at those samples or ``None``
+    for ``rne``.
     """
     n = traj.n
     t, smp, tau = sampled if sampled is not None else (*dense_samples(traj), None)
@@ -688,22 +916,41 @@ def measure(
             rows = np.zeros(0, dtype=int)
         t_over, tau = t[rows], tau[rows]
         q, qd = smp.q[rows], smp.qd[rows]
+        # a time scale k leaves gravity and Coulomb friction, divides viscous friction
+        # by k and the rest by k^2 (issue 16 B: viscous friction is no static load)
         static = trajdyn.gravload(robot, q)
+        visc = np.zeros_like(static)
         if robot.without_friction() is not robot:
-            static += trajdyn.friction(robot, qd)
-        dyn = tau - static
+            coul = trajdyn.friction(robot, np.sign(qd) * 1e-300)
+            static += coul
+            visc = trajdyn.friction(robot, qd) - coul
+        dyn = tau - static - visc
         bad = (static >= hi) | (static <= lo)
         if np.any(bad):
             i, j = np.argwhere(bad)[0]
             raise InfeasibleError(
-                f"torque: joint {j} needs {static[i, j]:.6g} N m against gravity and friction "
-                f"at t = {t_over[i]:.6g} s on the path; its limit is {tb[1][j]:.6g} N m",
+                f"torque: {joint_label(int(j), traj.joint_names)} needs {static[i, j]:.6g} N m "
+                f"against gravity and Coulomb friction at t = {t_over[i]:.6g} s on the path, "
+                f"moving however slowly; its limit is {tb[1][j]:.6g} N m",
                 limit="torque",
                 joint=int(j),
                 where=float(t_over[i]),
             )
-        need = np.where(dyn > 0, dyn / (hi - static), np.where(dyn < 0, dyn / (lo - static), 0.0))
-        k = max(k, float(np.sqrt(np.max(need, initial=0.0))))
+        # the largest y = 1 / k in (0, 1] with lo <= static + visc y + dyn y^2 <= hi at
+        # every sample: bisection, vectorised over the samples
+        def fits(y: np.ndarray) -> np.ndarray:
+            v = static + visc * y + dyn * y * y
+            return (v <= hi) & (v >= lo)
+
+        ylo, yhi = np.zeros(static.shape), np.ones(static.shape)
+        for _ in range(50):
+            mid = (ylo + yhi) / 2
+            ok = fits(mid)
+            ylo, yhi = np.where(ok, mid, ylo), np.where(ok, yhi, mid)
+        done = fits(np.ones(static.shape))
+        y = np.where(done, 1.0, ylo)
+        if y.size:
+            k = max(k, 1.0 / max(float(np.min(y)), 1e-300))
     if robot is not None:
         ql = np.asarray(robot.qlim, dtype=float)
         if np.any(smp.q.min(axis=0) < ql[:, 0] - 1e-9) or np.any(
@@ -712,8 +959,8 @@ def measure(
             out = (smp.q < ql[:, 0] - 1e-9) | (smp.q > ql[:, 1] + 1e-9)
             i, j = np.argwhere(out)[0]
             raise InfeasibleError(
-                f"position: joint {j} reaches {smp.q[i, j]:.6g} at t = {t[i]:.6g} s, outside "
-                f"its limits {ql[j].tolist()}",
+                f"position: {joint_label(int(j), traj.joint_names)} reaches {smp.q[i, j]:.6g} "
+                f"at t = {t[i]:.6g} s, outside its limits {ql[j].tolist()}",
                 limit="position",
                 joint=int(j),
                 where=float(t[i]),

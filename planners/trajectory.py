@@ -341,6 +341,33 @@ def _from_points(points: Any, n: int) -> PPoly:
     return PPoly(np.stack([c5 / h**5, c4 / h**4, c3 / h**3, c2 / h**2, c1 / h, c0]), t)
 
 
+def exact_rest(pp: PPoly, start: bool = True, end: bool = True) -> PPoly:
+    """``pp`` with its velocity at the start and/or end exactly zero (issue 15 4: a
+    planned rest must not leave a round-off velocity of 1e-16, whose sign would
+    switch on full Coulomb friction in ``rne``).
+
+    Start: the first piece's linear coefficient is its start velocity, set to 0
+    (evaluated exactly at tau = 0). End: a piece's end value is a sum of terms
+    whose round-off no coefficient can cancel, so a hold piece (constant
+    position q(T), zero velocity and acceleration) of length 1e-12 max(T, 1 s)
+    is appended: at t = T (its start, where scipy evaluates) the trajectory is
+    exactly at rest, and the duration grows by that picosecond.
+    """
+    c = np.array(pp.c, dtype=float)
+    x = np.asarray(pp.x, dtype=float)
+    if c.shape[0] < 2:
+        return pp
+    if start:
+        c[-2, 0, :] = 0.0
+    if end:
+        T = float(x[-1])
+        hold = np.zeros((c.shape[0], 1, c.shape[2]))
+        hold[-1, 0, :] = PPoly(c[:, -1:, :], x[-2:])(T)
+        c = np.concatenate([c, hold], axis=1)
+        x = np.append(x, T + 1e-12 * max(T, 1.0))
+    return PPoly(c, x)
+
+
 def _one_sided_rest(qd: np.ndarray) -> None:
     """In place on (n, P, k) piece samples: an end value below 1e-9 of its interior
     neighbour takes the neighbour's sign (the one-sided limit of the motion)."""

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-import trajdyn as td
 from planners import InfeasibleError, JointPath, Limits, check, reachability, time_optimal
 from planners.reachability import _Envelope, _stage_intervals, _u_lines
 from planners.time_optimal import make_gridpoints
@@ -156,31 +155,9 @@ def test_gridpoints_keep_every_waypoint():
         assert abs(gp.size - N) <= bx.size
         lim = Limits(velocity=np.full(6, 2.0), acceleration=np.full(6, 10.0))
         tr = time_optimal(None, path, lim, gridpoints=gp, verify=False)
-        assert len(tr.pp.x) == gp.size
-
-
-@pytest.mark.parametrize("name", ["puma_friction", "panda"])
-def test_interpolated_verification_torques_match_rne(name):
-    # time_optimal verifies with torques interpolated inside each grid interval
-    # (planners.time_optimal._torque_samples); they must sit well inside the 1e-4 margin
-    from planners.time_optimal import _torque_samples, dense_samples, torque_coefficients
-
-    if name == "panda":
-        robot = models.panda()
-        W = np.array(
-            [[0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.5], [0.6, 0.2, -0.4, -1.5, 0.5, 2.0, -0.5]]
-        )
-        lim = Limits.from_robot(robot, acceleration=np.full(7, 40.0))
-    else:
-        robot, W = models.puma560(), W_PUMA
-        lim = Limits(velocity=np.full(6, 4.0), acceleration=np.full(6, 60.0), torque=TAU)
-    path = JointPath(W)
-    gp = make_gridpoints(path, 200)
-    tr = time_optimal(robot, path, lim, gridpoints=gp, verify=False)
-    _, smp = dense_samples(tr)
-    tau = _torque_samples(robot, tr, gp, torque_coefficients(robot, path, gp), lim, smp)
-    exact = td.rne(robot, smp.q, smp.qd, smp.qdd)
-    assert np.max(np.abs(tau - exact) / lim.bounds("torque", robot.n)[1]) < 1e-5
+        # one piece per grid interval, and the picosecond hold that ends it exactly at rest
+        assert len(tr.pp.x) == gp.size + 1
+        assert np.all(tr.sample([0.0, tr.duration]).qd == 0.0)
 
 
 def test_explicit_gridpoints_between_waypoints_still_verified():
