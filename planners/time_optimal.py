@@ -519,15 +519,6 @@ def _solve(
     vb = limits.bounds("velocity", n)
     torque = coef is not None and tb is not None
     xmax = _xmax(coef["ps"] if coef is not None else path(gp, 1), vb)
-    if xmax is not None and gp.size > 2:
-        # the velocity limit holds at the gridpoints only; between them p' turns and
-        # the joint velocity can exceed it (issue 16 D): bound x at each gridpoint
-        # also by the limit at the neighbouring interval midpoints, which removes most
-        # of those overshoots before verification has to repair them
-        xm_mid = _xmax(path((gp[1:] + gp[:-1]) / 2, 1), vb)
-        xmax = xmax.copy()
-        xmax[:-1] = np.minimum(xmax[:-1], xm_mid)
-        xmax[1:] = np.minimum(xmax[1:], xm_mid)
     problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization)
     solve = _own_pass(problem) if solver == "trajdyn" else _toppra_pass(problem, solver)
     passes = []
