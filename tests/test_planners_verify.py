@@ -1,0 +1,328 @@
+"""planners.verify (exact polynomial extremes, torque with one-sided friction) and the
+reproductions of issue 16's nine defect classes, each checked independently."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import ruckig
+from scipy.interpolate import PPoly
+
+import trajdyn
+from planners import InfeasibleError, JointPath, Limits, check, jerk_limited, time_optimal
+from planners import verify as V
+from planners.jerk_limited import _Planner
+from planners.time_optimal import make_gridpoints
+from trajdyn import models
+
+# ------------------------------------------------------------------ the verifier
+
+
+def _random_pp(seed, pieces=60, deg=6, n=3):
+    rng = np.random.default_rng(seed)
+    c = rng.normal(size=(deg + 1, pieces, n)) * rng.uniform(0, 1, (deg + 1, 1, 1)) ** 3
+    return PPoly(c, np.cumsum(np.r_[0, rng.uniform(0.1, 1, pieces)]))
+
+
+@pytest.mark.parametrize("order", [0, 1, 2, 3])
+def test_piece_extremes_are_exact(order):
+    pp = _random_pp(order)
+    n = pp.c.shape[2]
+    rng = V.piece_range(pp, order, np.full(n, -np.inf), np.full(n, np.inf))
+    g = V.theta_coefficients(pp, order)
+    theta = np.linspace(0, 1, 20001)
+    dense = np.polynomial.polynomial.polyval(theta, g.transpose(2, 0, 1))  # (P, n, T)
+    scale = np.abs(dense).max(axis=-1)
+    # never below a dense sample, and above the densest sample by at most its resolution
+    assert np.all(dense.max(axis=-1) <= rng.vmax + 1e-13 * scale)
+    assert np.all(dense.min(axis=-1) >= rng.vmin - 1e-13 * scale)
+    assert np.all(rng.vmax - dense.max(axis=-1) <= 1e-8 * scale)
+    # the default thresholds make each joint's peak exact with far fewer roots
+    peak = V.piece_range(pp, order)
+    assert np.allclose(peak.vmax.max(axis=0), rng.vmax.max(axis=0), rtol=1e-14, atol=0)
+    assert np.allclose(peak.vmin.min(axis=0), rng.vmin.min(axis=0), rtol=1e-14, atol=0)
+
+
+def test_kinematic_check_finds_a_peak_between_any_samples():
+    # v = 2 - 100 (tau - 0.3137)^2 on one piece: five samples miss the peak, the roots do not
+    v = np.polynomial.Polynomial([2 - 100 * 0.3137**2, 200 * 0.3137, -100.0])
+    q = v.integ()
+    c = np.zeros((4, 1, 1))
+    c[:, 0, 0] = q.coef[::-1]
+    tr = _traj(PPoly(c, np.array([0.0, 1.0])))
+    assert np.max(tr.sample(np.linspace(0, 1, 5)).qd) < 1.95
+    rep = check(None, tr, Limits(velocity=([-100.0], [1.0])), samples=5)
+    assert not rep.ok and rep.utilisation["velocity"][0] == pytest.approx(2.0, rel=1e-12)
+    assert rep.peak_time["velocity"][0] == pytest.approx(0.3137, rel=1e-9)
+
+
+def _traj(pp):
+    from planners import Trajectory
+
+    return Trajectory(pp, tuple(f"joint{k + 1}" for k in range(pp.c.shape[2])))
+
+
+def test_torque_one_sided_at_a_velocity_crossing():
+    # Puma joint 1 turns back for 0.01 s inside one piece (qd < 0 on (0.3, 0.31)), between
+    # samples: only there does its Coulomb friction take the negative sign
+    r = models.puma560()
+    n = r.n
+    c = np.zeros((4, 1, n))
+    c[:, 0, 0] = [1 / 3, -0.305, 0.093, 0.0]  # qd = (tau - 0.3) (tau - 0.31)
+    tr = _traj(PPoly(c, np.array([0.0, 1.0])))
+    s = tr.sample(0.3)
+    after = trajdyn.rne(r, s.q, -1e-12 * np.eye(n)[0], s.qdd)
+    lo = -np.full(n, 1e3)
+    lo[0] = after[0] * (1 - 1e-3)  # just above the one-sided torque after the turn
+    lim = Limits(torque=(lo, np.full(n, 1e3)))
+    smp = tr.sample(np.linspace(0, 1, 7))
+    assert np.all(trajdyn.rne(r, smp.q, smp.qd, smp.qdd)[:, 0] > lo[0])  # samples miss it
+    rep = check(r, tr, lim, samples=7)
+    assert not rep.ok and rep.violations[0].joint == 0
+    assert 0.3 <= rep.violations[0].time <= 0.31
+
+
+def test_torque_error_bound_refines_between_samples():
+    # UR5 on a long cruise piece: 3 samples would miss the peak; the bound refines
+    r = models.ur5()
+    x = np.array([0.0, 2.2])
+    c = np.zeros((4, 1, 6))
+    c[:, 0, 1] = [0.0, 0.0, 1.0, -1.0]  # shoulder swings through its gravity peak
+    tr = _traj(PPoly(c, x))
+    t = np.linspace(0, 2.2, 200001)
+    s = tr.sample(t)
+    tau = np.abs(trajdyn.rne(r, s.q, s.qd, s.qdd)).max(axis=0)
+    lim = Limits(torque=np.maximum(tau, 1e-3) * (1 - 1e-4))
+    tc = V.torque_check(r, tr, lim.bounds("torque", 6), per_piece=3)
+    # refined until a sample shows the violation, though 3 samples alone sit below
+    assert tc.peak_util.max() > 1.0 + 1e-6 and tc.bound.max() > 1.0
+
+
+# ------------------------------------------------------------------ issue 16 reproductions
+
+W_H = np.array(
+    [
+        [0.0068, 1.5687, -1.1287, 1.4313, 0.9288, 1.9622],
+        [1.4532, 1.1598, -2.8712, 1.0384, -1.1115, 2.9546],
+        [-0.0697, 0.7677, -3.1178, 1.697, 0.8158, -2.379],
+        [1.0636, 0.2094, -0.9248, 0.6361, 0.3447, -2.3581],
+    ]
+)
+LIM_H = Limits(
+    velocity=[2.5648, 2.5526, 2.6672, 2.9095, 2.4065, 3.4241],
+    acceleration=[11.3822, 12.1254, 8.387, 27.4836, 28.6788, 26.9269],
+    jerk=[91.3312, 62.6406, 38.9519, 138.0101, 244.9902, 263.3369],
+)
+
+
+def _dense_util(tr, lim, kind, robot=None, m=300_001):
+    t = np.linspace(0, tr.duration, m)
+    s = tr.sample(t)
+    v = {"velocity": s.qd, "acceleration": s.qdd, "jerk": s.jerk}.get(kind)
+    if kind == "torque":
+        v = trajdyn.rne(robot, s.q, s.qd, s.qdd)
+    lo, hi = lim.bounds(kind, tr.n)
+    return np.maximum(v / hi, v / lo).max(axis=0)
+
+
+def test_H_waypoint_states_are_jointly_stoppable():
+    tr = jerk_limited(W_H, LIM_H)  # was: joint 2 at 124.6 % of its velocity limit
+    rep = check(None, tr, LIM_H)
+    assert rep.ok, str(rep)
+    assert np.all(_dense_util(tr, LIM_H, "velocity") <= 1 + 1e-9)
+    # every interior waypoint state: v + a^2 / (2 j) within the velocity limit
+    j = LIM_H.bounds("jerk", 6)[1]
+    vmax = LIM_H.bounds("velocity", 6)[1]
+    for k, (v, _) in enumerate(_states(tr)):
+        a = tr.sample(np.cumsum([0.0, *tr.info["segment_durations"]])[k]).qdd
+        assert np.all(np.abs(v) + a**2 / (2 * j) <= vmax * (1 + 1e-9))
+
+
+def _states(tr):
+    return [(np.asarray(v), None) for v in tr.info["waypoint_velocities"]]
+
+
+def test_G_ruckig_position_limits_are_enforced_here():
+    # ruckig (free) returns Working through max_position: from 0 at v = 1 to 0.5, all
+    # limits 1, max_position 0.6 it reaches 0.9586; the planner rejects that segment
+    otg = ruckig.Ruckig(1)
+    inp = ruckig.InputParameter(1)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [1.0], [0.0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [0.5], [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [1.0], [1.0], [1.0]
+    inp.min_position, inp.max_position = [-1.0], [0.6]
+    out = ruckig.Trajectory(1)
+    assert otg.calculate(inp, out) in (ruckig.Result.Working, ruckig.Result.Finished)
+    assert out.position_extrema[0].max == pytest.approx(0.9586, abs=1e-4)
+    pl = _Planner(np.array([[0.0], [0.5]]), Limits(velocity=[1.0], acceleration=[1.0], jerk=[1.0]),
+                  np.array([[-1.0, 0.6]]))  # fmt: skip
+    rest = (np.zeros(1), np.zeros(1))
+    assert pl.segment(0, (np.array([1.0]), np.array([0.0])), rest, 1.0) is None
+    # and through waypoints, with a seed velocity that would carry joint 1 past its limit
+    base = models.planar3r()
+    links = list(base.links)
+    links[0] = dataclasses.replace(links[0], qlim=(-1.0, 0.6))
+    robot = dataclasses.replace(base, links=tuple(links))
+    W = np.array([[0.0, 0.0, 0.0], [0.55, 0.2, 0.1], [0.0, 0.4, 0.2]])
+    Vw = np.zeros((3, 3))
+    Vw[1, 0] = 1.0
+    lim = Limits(velocity=np.ones(3), acceleration=np.ones(3), jerk=np.ones(3))
+    tr = jerk_limited(W, lim, robot=robot, velocities=Vw)
+    rep = check(robot, tr, lim)
+    assert rep.ok, str(rep)
+    assert tr.sample(np.linspace(0, tr.duration, 100001)).q[:, 0].max() <= 0.6
+
+
+W_C = np.array(
+    [
+        [-0.0068, 2.3717, -2.7588, 0.796, 0.9195, -1.7375],
+        [0.8207, 1.5902, -1.2548, 0.3356, 0.9858, 0.1172],
+        [-1.8653, 2.0342, -1.1066, 0.0607, 0.6111, -2.0033],
+    ]
+)
+LIM_C = Limits(
+    velocity=[1.8827, 1.4883, 0.9782, 4.2175, 4.032, 1.9998],
+    acceleration=[5.8703, 12.7531, 11.7629, 32.8462, 13.7964, 30.7813],
+    torque=[41.9124, 37.4437, 14.8745, 1.4403, 1.4956, 1.0123],
+)
+
+
+def test_C_coulomb_flip_inside_an_interval():
+    r = models.puma560()
+    raw = time_optimal(r, W_C, LIM_C, verify=False)
+    rep = check(r, raw, LIM_C)  # the unverified profile: check now sees the flip
+    assert not rep.ok
+    tr = time_optimal(r, W_C, LIM_C)  # was: joint 6 at 102.2 % (3e5 samples)
+    assert check(r, tr, LIM_C).ok
+    assert np.all(_dense_util(tr, LIM_C, "torque", r) <= 1 + 1e-6)
+
+
+def test_A_viscous_second_pass_keeps_a_feasible_problem():
+    W = np.array(
+        [
+            [1.8255, 0.9112, -1.6797, 0.8656, -0.9385, 2.7972],
+            [0.5518, 0.9007, -1.08, 0.8369, 0.4667, 1.4203],
+        ]
+    )
+    lim = Limits(
+        velocity=[1.5757, 2.746, 2.3818, 3.2948, 4.9432, 4.6727],
+        acceleration=[4.3905, 6.631, 6.8866, 22.0633, 39.0172, 19.8194],
+        torque=[32.4723, 36.9983, 16.0783, 1.61, 0.8189, 1.0278],
+    )
+    r = models.puma560()
+    tr = time_optimal(r, W, lim)  # was: "no path velocity satisfies the limits"
+    assert check(r, tr, lim).ok
+    assert np.all(_dense_util(tr, lim, "torque", r, 100_001) <= 1 + 1e-6)
+
+
+def test_B_viscous_friction_is_no_static_load():
+    W = np.array(
+        [
+            [0.5812, 2.4814, 0.0683, 2.0093, -0.7596, 2.9835],
+            [-0.7826, 2.3477, -1.3524, 1.0233, 0.1097, -2.6252],
+        ]
+    )
+    lim = Limits(
+        velocity=[2.0417, 1.4497, 1.5469, 3.2461, 4.1445, 3.2539],
+        acceleration=[6.4297, 7.9257, 11.8062, 27.618, 35.6345, 39.3456],
+        torque=[71.0239, 50.0277, 16.9078, 2.8474, 1.0406, 3.4888],
+    )
+    r = models.puma560()
+    tr = time_optimal(r, W, lim)  # was: "needs X N m against gravity and friction"
+    assert check(r, tr, lim).ok
+    assert np.all(_dense_util(tr, lim, "torque", r, 100_001) <= 1 + 1e-6)
+    # measure (the uniform fallback) splits viscous from static: slowing down helps
+    from planners.time_optimal import measure
+
+    k, _ = measure(r, tr.scaled(0.7), lim)
+    assert 1.0 < k < 1.5
+
+
+UR5_W = np.array(
+    [
+        [0.0, -1.2, 1.0, -0.5, 0.3, 0.0],
+        [0.6, -0.9, 0.6, 0.0, 0.0, 0.5],
+        [1.2, -0.6, 0.3, 0.4, -0.5, 1.0],
+        [0.5, -1.4, 1.4, -0.8, 0.2, 0.3],
+    ]
+)
+
+
+def test_F_jerk_limited_torque_holds_between_samples():
+    r = models.ur5()
+    lim = Limits.from_robot(
+        r, acceleration=np.full(6, 40.0), jerk=np.full(6, 800.0), scale={"torque": 0.5}
+    )
+    tr = jerk_limited(UR5_W, lim, robot=r)
+    assert check(r, tr, lim).ok
+    assert np.all(_dense_util(tr, lim, "torque", r, 100_001) <= 1 + 1e-6)
+
+
+def test_I_seed_falls_back_when_the_spline_is_infeasible(monkeypatch):
+    # the cubic through the waypoints is torque-infeasible (simulated: time_optimal on
+    # the cubic raises); the seed then comes from another path and the plan holds
+    import sys
+
+    to = sys.modules["planners.time_optimal"]
+
+    calls = []
+    real = to.time_optimal
+
+    def fake(robot, path, lim, **kw):
+        calls.append(getattr(path, "kind", None))
+        if getattr(path, "kind", None) == "cubic":
+            raise InfeasibleError("torque: gravity needs more than the limit", limit="torque")
+        return real(robot, path, lim, **kw)
+
+    monkeypatch.setattr(to, "time_optimal", fake)
+    r = models.ur5()
+    lim = Limits.from_robot(
+        r, acceleration=np.full(6, 40.0), jerk=np.full(6, 800.0), scale={"torque": 0.5}
+    )
+    tr = jerk_limited(UR5_W, lim, robot=r)
+    assert calls[0] == "cubic" and len(calls) >= 2
+    assert check(r, tr, lim).ok
+
+
+def test_D_repair_is_local_within_half_a_percent_of_toppra():
+    r = models.ur5()
+    lim = Limits.from_robot(r, acceleration=np.full(6, 40.0), scale={"torque": 0.5})
+    path = JointPath(UR5_W)
+    gp = make_gridpoints(path, 400)
+    ours = time_optimal(r, path, lim, gridpoints=gp)
+    theirs = time_optimal(r, path, lim, gridpoints=gp, solver="seidel", verify=False)
+    assert check(r, ours, lim).ok
+    assert 1 - 1e-6 <= ours.duration / theirs.duration <= 1.005
+
+
+# ------------------------------------------------------------------ friction at rest
+
+
+@pytest.mark.parametrize("planner", ["time_optimal", "jerk_limited"])
+def test_rest_is_exact_and_needs_gravity_only(planner):
+    r = models.puma560()
+    W = np.array([[0.0, 0.3, -0.5, 0.0, 0.2, 0.0], [0.8, 0.9, -1.2, 0.5, -0.4, 1.0]])
+    lim = Limits(
+        velocity=np.full(6, 2.0),
+        acceleration=np.full(6, 10.0),
+        jerk=np.full(6, 100.0),
+        torque=[97.6, 186.4, 89.4, 24.2, 20.1, 21.3],
+    )
+    if planner == "time_optimal":
+        tr = time_optimal(r, W, Limits(velocity=lim.velocity, torque=lim.torque))
+    else:
+        tr = jerk_limited(W, lim, robot=r)
+    s = tr.sample([0.0, tr.duration])
+    assert np.all(s.qd == 0.0)  # exactly: no round-off velocity to switch friction on
+    # at rest the drive needs gravity and inertia only (no Coulomb friction)
+    tau = tr.torques(r, [0.0, tr.duration])
+    bare = trajdyn.rne(r.without_friction(), s.q, s.qd, s.qdd)
+    assert np.array_equal(tau, bare) or np.allclose(tau, bare, rtol=0, atol=1e-12)
+
+
+def test_static_message_counts_joints_from_one():
+    r = models.puma560()
+    W = np.array([[0.0, 0.3, -0.5, 0.0, 0.2, 0.0], [0.8, 0.9, -1.2, 0.5, -0.4, 1.0]])
+    with pytest.raises(InfeasibleError, match=r"torque: joint 2\b") as e:
+        time_optimal(r, W, Limits(velocity=np.full(6, 2.0), torque=[97.6, 5, 89, 24, 20, 21]))
+    assert e.value.joint == 1 and "gravity" in str(e.value)
