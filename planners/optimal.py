@@ -534,6 +534,10 @@ def optimal(
         traj.info["sampled_peaks"] = peaks
         if k > 1.0:
             traj = traj.scaled(k)
+    if verify:  # planners.verify: exact kinematic extremes, torque with an error bound
+        from planners.verify import require
+
+        require(robot, traj, limits, "optimal")
     return traj
 
 

@@ -124,7 +124,7 @@ class JointPath:
             if bad.size:
                 j = int(bad[0])
                 raise InfeasibleError(
-                    f"waypoint {k}: joint {j} at {q[j]:.6g} is outside its limits "
+                    f"waypoint {k + 1}: joint {j + 1} at {q[j]:.6g} is outside its limits "
                     f"[{lo[j]:.6g}, {hi[j]:.6g}]",
                     limit="position",
                     joint=j,
@@ -139,8 +139,8 @@ class JointPath:
                 if over:
                     seg = int(np.searchsorted(self.ss_waypoints, s_at, side="right")) - 1
                     raise InfeasibleError(
-                        f"path: the {self.kind} spline overshoots joint {j}'s limits "
-                        f"[{lo[j]:.6g}, {hi[j]:.6g}] between waypoints {seg} and {seg + 1} "
+                        f"path: the {self.kind} spline overshoots joint {j + 1}'s limits "
+                        f"[{lo[j]:.6g}, {hi[j]:.6g}] between waypoints {seg + 1} and {seg + 2} "
                         f"(reaches {val:.6g} at s = {s_at:.6g}); use kind='pchip' "
                         "(shape-preserving) or add waypoints",
                         limit="position",

@@ -89,7 +89,7 @@ def test_path_overshoot_raises_and_pchip_does_not():
     p = JointPath(W, kind="pchip", qlim=qlim)
     qmin, qmax, _, _ = p.extrema()
     assert qmax[0] <= 1.0 + 1e-12 and qmin[0] >= -1e-12
-    with pytest.raises(InfeasibleError, match="waypoint 1"):
+    with pytest.raises(InfeasibleError, match="waypoint 2: joint 1 "):  # counted from 1
         JointPath(W, qlim=np.array([[-0.1, 0.9], [-1.0, 2.0]]))
 
 
