@@ -374,50 +374,56 @@ def _repair(
     there: the exceeded limit is tightened at the two gridpoints of that interval
     by the factor the piece exceeded it by, and TOPP-RA re-solves a window of
     gridpoints around it with the profile outside kept (both ends of the window
-    fixed; the window widens when they cannot be joined). Repeats until every
-    piece holds; a last resort for toppra's solvers (or if that does not
-    converge) is a uniform time scale (rest-to-rest) or tightened limits
-    everywhere (moving ends). Returns a trajectory that passes the verifier,
-    else raises ``InfeasibleError``.
+    fixed; the window widens when they cannot be joined). Only the re-solved
+    intervals are verified again (a piece's utilisation does not depend on when
+    it starts; position depends on the path only). Repeats until every piece
+    holds; a last resort for toppra's solvers (or if that does not converge) is
+    a uniform time scale (rest-to-rest) or tightened limits everywhere (moving
+    ends). Returns a trajectory that passes the verifier, else raises
+    ``InfeasibleError``.
     """
-    from planners.verify import joint_label, verify
+    from planners.verify import verify
 
     n = traj.n
     N = gp.size - 1
     sd = state["sd"]
     tight: dict[str, np.ndarray] = {}
     target = 1.0 - _MARGIN
+    ver = verify(robot, traj, limits, target=target)
+    if "position" in ver.util and ver.util["position"].max() > 1 + ver.tol["position"]:
+        j = int(np.argmax(ver.util["position"]))
+        raise InfeasibleError(
+            f"position: {joint_label(j, traj.joint_names)} reaches "
+            f"{ver.value['position'][j]:.6g} at t = {ver.time['position'][j]:.6g} s, "
+            f"outside its limits {np.asarray(robot.qlim)[j].tolist()} (the path leaves them)",
+            limit="position",
+            joint=j,
+            where=float(ver.time["position"][j]),
+        )
+    kinds = [k for k in ver.piece_util if k != "position"]
+    iv = _grid_interval(traj, gp, sd)
+    util = {}  # per grid interval and joint
+    for k in kinds:
+        util[k] = np.zeros((N, n))
+        np.maximum.at(util[k], iv, ver.piece_util[k])
     windows = 0
-    for _ in range(12):
-        ver = verify(robot, traj, limits, target=target)
-        if "position" in ver.util and ver.util["position"].max() > 1 + ver.tol["position"]:
-            j = int(np.argmax(ver.util["position"]))
-            raise InfeasibleError(
-                f"position: {joint_label(j, traj.joint_names)} reaches "
-                f"{ver.value['position'][j]:.6g} at t = {ver.time['position'][j]:.6g} s, "
-                f"outside its limits {np.asarray(robot.qlim)[j].tolist()} (the path leaves them)",
-                limit="position",
-                joint=j,
-                where=float(ver.time["position"][j]),
-            )
-        over = {
-            k: u > 1.0 + ver.tol[k] for k, u in ver.piece_util.items() if k != "position"
-        }
+    while True:
+        over = {k: util[k] > 1.0 + ver.tol[k] for k in kinds}
         if not any(o.any() for o in over.values()):
             break
         if solver != "trajdyn" or windows >= 10:
+            ver = verify(robot, traj, limits, target=target)
             return _uniform(robot, traj, limits, ver, state, build, sd_start, sd_end)
-        iv = _grid_interval(traj, gp, sd)
         bad = np.zeros(N, dtype=bool)
         for kind, o in over.items():
-            p, j = np.nonzero(o)
-            if p.size == 0:
+            i, j = np.nonzero(o)
+            if i.size == 0:
                 continue
             f = tight.setdefault(kind, np.ones((N + 1, n)))
-            fac = target / ver.piece_util[kind][p, j]
-            np.minimum.at(f, (iv[p], j), f[iv[p], j] * fac)
-            np.minimum.at(f, (iv[p] + 1, j), f[iv[p] + 1, j] * fac)
-            bad[iv[p]] = True
+            fac = target / util[kind][i, j]
+            np.minimum.at(f, (i, j), f[i, j] * fac)
+            np.minimum.at(f, (i + 1, j), f[i + 1, j] * fac)
+            bad[i] = True
         x = sd**2
         idx = np.flatnonzero(bad)
         # clusters of bad intervals closer than a window apart
@@ -425,6 +431,7 @@ def _repair(
         starts = np.concatenate([[0], np.flatnonzero(np.diff(idx) > 2 * w0) + 1])
         stops = np.concatenate([starts[1:], [idx.size]])
         solve = state["solve"]
+        changed = np.zeros(N, dtype=bool)
         for a_, b_ in zip(starts, stops, strict=True):
             i0, i1, w = int(idx[a_]), int(idx[b_ - 1]) + 1, w0
             while True:
@@ -436,17 +443,33 @@ def _repair(
                     if lo_ == 0 and hi_ == N:
                         raise
                     w *= 4
+            changed[lo_:hi_] = True
         windows += 1
         sd = np.sqrt(np.maximum(x, 0.0))
         traj = build(sd, state["passes"], limits)
-    else:
-        return _uniform(robot, traj, limits, ver, state, build, sd_start, sd_end)
-    traj.info["verified"] = {k: v.tolist() for k, v in ver.util.items()}
+        iv = _grid_interval(traj, gp, sd)
+        sel = np.flatnonzero(changed[iv])
+        sub = _pieces(traj, sel)
+        part = verify(robot, sub, limits, target=target, position=False)
+        for k in kinds:
+            util[k][changed] = 0.0
+            np.maximum.at(util[k], iv[sel], part.piece_util[k])
+    traj.info["verified"] = {
+        **({"position": ver.util["position"].tolist()} if "position" in ver.util else {}),
+        **{k: util[k].max(axis=0).tolist() for k in kinds},
+    }
     traj.info["repairs"] = windows
     traj.info["sd"] = sd.tolist()
     if tight:
         traj.info["tightened"] = {k: int(np.sum(f < 1)) for k, f in tight.items()}
     return traj
+
+
+def _pieces(traj: Trajectory, sel: np.ndarray) -> Trajectory:
+    """The pieces ``sel`` of ``traj`` laid end to end (times from 0): for verifying them."""
+    c = np.asarray(traj.pp.c)[:, sel, :]
+    h = np.diff(np.asarray(traj.pp.x))[sel]
+    return Trajectory(PPoly(c, np.concatenate([[0.0], np.cumsum(h)])), traj.joint_names)
 
 
 def _uniform(
@@ -601,8 +624,14 @@ def _own_pass(problem: _Problem) -> Callable:
     pss = coef["pss"] if coef is not None else path(gp, 2)
     ab = limits.bounds("acceleration", n)
     vb = limits.bounds("velocity", n)
-    x_max = np.full(gp.size, np.inf) if xmax is None else xmax
+    # the velocity limits as TOPP-RA holds them at the gridpoints (and midpoints, below),
+    # 1e-4 inside: between those points p' turns and the joint velocity overshoots by
+    # ~1e-5 on a curved path at the velocity limit, which verification would then have
+    # to repair all along it (issue 16 D); the margin costs at most 1e-4 in duration
+    vmargin = 1.0 - _MARGIN
+    x_max = np.full(gp.size, np.inf) if xmax is None else xmax * vmargin**2
     tb = limits.bounds("torque", n)
+    ps_mid = path((gp[1:] + gp[:-1]) / 2, 1) if vb is not None else None
 
     def solve(
         x0: np.ndarray | None,
@@ -621,7 +650,7 @@ def _own_pass(problem: _Problem) -> Callable:
         xm = x_max
         if "velocity" in tight and vb is not None:
             f = tight["velocity"]
-            xm = np.minimum(x_max, _xmax(ps, (vb[0] * f, vb[1] * f)))
+            xm = np.minimum(x_max, _xmax(ps, (vb[0] * f, vb[1] * f)) * vmargin**2)
         if coef is not None and tb is not None:
             f = tight.get("torque", 1.0)
             tlo, thi = tb[0] * f, tb[1] * f
@@ -639,6 +668,26 @@ def _own_pass(problem: _Problem) -> Callable:
                 hi += [thi - tq.c[:, :n], inf]
         empty = [np.zeros((gp.size, 0))]
         rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi)]
+        interpolation = discretization == "interpolation"
+        if interpolation and vb is not None and gp.size > 2:
+            # stage rows built here (gridpoint i's and i+1's, as the interpolation
+            # discretization does) plus one: x is linear in s over an interval, so
+            # x_i + ds u_i is x at its midpoint, where the joint velocities must also
+            # hold (between gridpoints p' turns; issue 16 D: most overshoots gone
+            # before verification has to repair them)
+            f = tight.get("velocity", np.ones((gp.size, n)))
+            fm = np.minimum(f[:-1], f[1:])
+            xmid = _xmax(ps_mid, (vb[0] * fm, vb[1] * fm)) * vmargin**2
+            ds = np.diff(gp)[:, None]
+            A_, B_, LO_, HI_ = rows
+            stage = [
+                np.concatenate([A_[:-1], A_[1:] + 2 * ds * B_[1:], ds], axis=1),
+                np.concatenate([B_[:-1], B_[1:], np.ones_like(ds)], axis=1),
+                np.concatenate([LO_[:-1], LO_[1:], np.full_like(ds, -np.inf)], axis=1),
+                np.concatenate([HI_[:-1], HI_[1:], xmid[:, None]], axis=1),
+            ]
+            rows = [np.concatenate([r, r[-1:]], axis=0) for r in stage]  # row N unused
+            interpolation = False
         if window is None:
             sl, xs, xe = slice(None), sd_start**2, sd_end**2
         else:
@@ -649,7 +698,7 @@ def _own_pass(problem: _Problem) -> Callable:
             xm[sl],
             float(xs),
             float(xe),
-            interpolation=discretization == "interpolation",
+            interpolation=interpolation,
         )
         if window is not None:
             return x

@@ -72,10 +72,14 @@ def theta_coefficients(pp: Any, order: int) -> np.ndarray:
     a = c[::-1].transpose(1, 2, 0)  # (P, n, deg+1) ascending in tau
     if order > deg:
         return np.zeros((*a.shape[:2], 1))
-    m = np.arange(order, deg + 1)
-    perm = np.array([math.perm(int(k), order) for k in m], dtype=float)
-    i = m - order
-    return a[:, :, order:] * perm * h[:, None, None] ** i
+    hp = h[:, None] ** np.arange(deg + 1 - order)  # (P, deg+1-order)
+    return a[:, :, order:] * (_perm(deg, order) * hp)[:, None, :]
+
+
+@functools.lru_cache(maxsize=64)
+def _perm(deg: int, order: int) -> np.ndarray:
+    """perm(m, order) for m = order .. deg: the factors of the order-th derivative."""
+    return np.array([math.perm(m, order) for m in range(order, deg + 1)], dtype=float)
 
 
 @functools.lru_cache(maxsize=16)
@@ -92,6 +96,28 @@ def bernstein_range(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper bounds of polynomials ``g`` (..., d+1) (ascending, theta in
     [0, 1]) over [0, 1]: the extreme Bernstein coefficients."""
     b = g @ _bernstein_matrix(g.shape[-1] - 1)
+    return b.min(axis=-1), b.max(axis=-1)
+
+
+@functools.lru_cache(maxsize=16)
+def _quarter_matrix(d: int) -> np.ndarray:
+    """(d+1, 4 (d+1)): ascending coefficients on [0, 1] to the Bernstein coefficients of
+    the polynomial on each quarter [q/4, (q+1)/4]."""
+    mats = []
+    for q in range(4):
+        # g(q/4 + t/4) in ascending powers of t: binomial shift then scale
+        S = np.zeros((d + 1, d + 1))
+        for i in range(d + 1):
+            for m in range(i + 1):
+                S[i, m] = math.comb(i, m) * (q / 4) ** (i - m) * 0.25**m
+        mats.append(S @ _bernstein_matrix(d))
+    return np.concatenate(mats, axis=1)
+
+
+def _quarter_range(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of polynomials g (M, d+1) on [0, 1] from their four quarters' Bernstein
+    coefficients (a quarter of the width: about 16x tighter around an extremum)."""
+    b = g @ _quarter_matrix(g.shape[-1] - 1)
     return b.min(axis=-1), b.max(axis=-1)
 
 
@@ -170,7 +196,7 @@ def piece_range(
     """
     if g is None:
         g = theta_coefficients(pp, order)
-    _P, _n, k = g.shape
+    _, n, k = g.shape
     x = np.asarray(pp.x, dtype=float)
     h = np.diff(x)
     v0, v1 = g[:, :, 0], g.sum(axis=2)
@@ -184,6 +210,14 @@ def piece_range(
         lo_thr = vmin.min(axis=0)
     need_hi = (bmax > np.asarray(hi_thr)) & (bmax > vmax)
     need_lo = (bmin < np.asarray(lo_thr)) & (bmin < vmin)
+    if k > 2 and (need_hi.any() or need_lo.any()):
+        # tighter bounds first: the Bernstein coefficients of the four quarters
+        pi, ji = np.nonzero(need_hi | need_lo)
+        qlo, qhi = _quarter_range(g[pi, ji])
+        hthr = np.broadcast_to(np.asarray(hi_thr, dtype=float), (n,))[ji]
+        lthr = np.broadcast_to(np.asarray(lo_thr, dtype=float), (n,))[ji]
+        need_hi[pi, ji] &= qhi > np.maximum(hthr, vmax[pi, ji])
+        need_lo[pi, ji] &= qlo < np.minimum(lthr, vmin[pi, ji])
     need = need_hi | need_lo
     if k > 2 and need.any():
         pi, ji = np.nonzero(need)
@@ -206,12 +240,14 @@ def piece_range(
     return PieceRange(vmax, t0 + thmax * h[:, None], vmin, t0 + thmin * h[:, None], bmax, bmin)
 
 
-def velocity_roots(pp: Any, rest_tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+def velocity_roots(
+    pp: Any, rest_tol: float = 1e-12, g: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Where a joint velocity changes sign inside a piece: piece indices and theta
     (both (R,)), every joint's crossings together. Ends of pieces are excluded
     (a piece's end is its own sample)."""
-    g = theta_coefficients(pp, 1)
-    _P, _n, _ = g.shape
+    if g is None:
+        g = theta_coefficients(pp, 1)
     bmin, bmax = bernstein_range(g)
     scale = np.max(np.abs(g), axis=(0, 2)) + 1e-300
     cand = (bmin < 0) & (bmax > 0) & (np.max(np.abs(g), axis=2) > rest_tol * scale)
@@ -276,7 +312,11 @@ def torque_check(
     x = np.asarray(pp.x, dtype=float)
     P, n = x.size - 1, traj.n
     k = max(3, int(per_piece) | 1)
-    rp, rth = velocity_roots(pp)
+    g1 = theta_coefficients(pp, 1)
+    if robot.without_friction() is robot:  # no Coulomb jump: smooth through zero velocity
+        rp, rth = np.zeros(0, dtype=int), np.zeros(0)
+    else:
+        rp, rth = velocity_roots(pp, g=g1)
     # parts: (piece, theta0, theta1) between consecutive cuts of each piece
     cut_p = np.concatenate([np.arange(P), np.arange(P), rp])
     cut_t = np.concatenate([np.zeros(P), np.ones(P), rth])
@@ -288,7 +328,7 @@ def torque_check(
     wide = th1 - th0 > 1e-14
     part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
     # joint velocity scale for "at rest"
-    vscale = np.max(np.abs(theta_coefficients(pp, 1)), axis=(0, 2)) / np.maximum(
+    vscale = np.max(np.abs(g1), axis=(0, 2)) / np.maximum(
         np.diff(x).max(), 1e-300
     )
     nparts = part_p.size
@@ -343,8 +383,10 @@ def torque_check(
         kk = 2 * kk - 1
     util = np.zeros((P, n))
     bound = np.zeros((P, n))
-    np.maximum.at(util, part_p, util_store)
-    np.maximum.at(bound, part_p, bound_store)
+    if nparts:  # part_p is sorted: each piece's parts are contiguous
+        first = np.flatnonzero(np.concatenate([[True], part_p[1:] != part_p[:-1]]))
+        util[part_p[first]] = np.maximum.reduceat(util_store, first, axis=0)
+        bound[part_p[first]] = np.maximum.reduceat(bound_store, first, axis=0)
     return TorqueCheck(util, bound, peak, peak_t, peak_u, samples)
 
 

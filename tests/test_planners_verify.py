@@ -189,9 +189,13 @@ LIM_C = Limits(
 
 def test_C_coulomb_flip_inside_an_interval():
     r = models.puma560()
-    raw = time_optimal(r, W_C, LIM_C, verify=False)
-    rep = check(r, raw, LIM_C)  # the unverified profile: check now sees the flip
-    assert not rep.ok
+    # on a grid without the crossing points (an explicit array: as before the fix) the
+    # unverified profile breaks the limit right after a crossing; check now sees it
+    gp = make_gridpoints(JointPath(W_C), 100)
+    raw = time_optimal(r, W_C, LIM_C, gridpoints=gp, verify=False)
+    rep = check(r, raw, LIM_C)
+    assert not rep.ok and rep.worst().kind == "torque"
+    assert check(r, time_optimal(r, W_C, LIM_C, gridpoints=gp), LIM_C).ok  # repaired
     tr = time_optimal(r, W_C, LIM_C)  # was: joint 6 at 102.2 % (3e5 samples)
     assert check(r, tr, LIM_C).ok
     assert np.all(_dense_util(tr, LIM_C, "torque", r) <= 1 + 1e-6)
