@@ -85,8 +85,10 @@ class JointPath:
             pp = PPoly(pc.c, pc.x)
         self.pp = pp
         self._d = [pp] + [pp.derivative(k) for k in (1, 2, 3)]
+        self.qlim = None  # the joint limits whose exact extrema were checked, (n, 2)
         if qlim is not None:
             self._check_limits(np.asarray(qlim, dtype=float))
+            self.qlim = np.asarray(qlim, dtype=float)
 
     @property
     def dof(self) -> int:

@@ -331,13 +331,29 @@ def time_optimal(
     def plan(lim: Limits) -> Trajectory:
         t0 = time.perf_counter()
         sd, passes, x0, solve = _solve(
-            path, gp, lim, coef, viscous, sd_start, sd_end, discretization, viscous_passes, solver
+            path,
+            gp,
+            lim,
+            coef,
+            viscous,
+            sd_start,
+            sd_end,
+            discretization,
+            viscous_passes,
+            solver,
+            inner=verify,
         )
         state.update(sd=sd, x0=x0, solve=solve, passes=passes)
         timings["solve_s"] += time.perf_counter() - t0
         return build(sd, passes, lim)
 
     state["replan"] = plan
+    state["path_checked"] = (
+        isinstance(path, JointPath)
+        and getattr(path, "qlim", None) is not None
+        and robot is not None
+        and np.array_equal(np.asarray(path.qlim), np.asarray(robot.qlim))
+    )
     traj = plan(limits)
     if verify:
         t0 = time.perf_counter()
@@ -348,6 +364,7 @@ def time_optimal(
 
 
 _MARGIN = 1e-4  # repairs aim this far below a limit
+_PER_PIECE = 5  # torque samples per grid interval for verification (the error bound refines)
 
 
 def _grid_interval(traj: Trajectory, gp: np.ndarray, sd: np.ndarray) -> np.ndarray:
@@ -389,7 +406,10 @@ def _repair(
     sd = state["sd"]
     tight: dict[str, np.ndarray] = {}
     target = 1.0 - _MARGIN
-    ver = verify(robot, traj, limits, target=target)
+    # positions depend on the path only: a JointPath built with the joint limits has
+    # checked its exact extremes already
+    pos = not bool(state.get("path_checked"))
+    ver = verify(robot, traj, limits, target=target, position=pos, per_piece=_PER_PIECE)
     if "position" in ver.util and ver.util["position"].max() > 1 + ver.tol["position"]:
         j = int(np.argmax(ver.util["position"]))
         raise InfeasibleError(
@@ -450,7 +470,7 @@ def _repair(
         iv = _grid_interval(traj, gp, sd)
         sel = np.flatnonzero(changed[iv])
         sub = _pieces(traj, sel)
-        part = verify(robot, sub, limits, target=target, position=False)
+        part = verify(robot, sub, limits, target=target, position=False, per_piece=_PER_PIECE)
         for k in kinds:
             util[k][changed] = 0.0
             np.maximum.at(util[k], iv[sel], part.piece_util[k])
@@ -523,6 +543,7 @@ def _solve(
     discretization: str,
     viscous_passes: int,
     solver: str,
+    inner: bool = False,
 ) -> tuple[np.ndarray, list[float], np.ndarray | None, Callable]:
     """Path velocities at the gridpoints, (N + 1,), the duration of each pass, the
     viscous tangent point of the last pass (``None`` without viscous friction)
@@ -542,7 +563,7 @@ def _solve(
     vb = limits.bounds("velocity", n)
     torque = coef is not None and tb is not None
     xmax = _xmax(coef["ps"] if coef is not None else path(gp, 1), vb)
-    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization)
+    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner)
     solve = _own_pass(problem) if solver == "trajdyn" else _toppra_pass(problem, solver)
     passes = []
     sd = solve(None)
@@ -574,11 +595,12 @@ class _Problem(NamedTuple):
     sd_start: float
     sd_end: float
     discretization: str
+    inner: bool = False  # plan 1e-4 inside the limits, velocity also at midpoints
 
 
 def _toppra_pass(problem: _Problem, solver: str) -> Callable:
     """One pass through toppra's ``TOPPRA`` (``solver`` names its solver wrapper)."""
-    path, gp, limits, coef, xmax, sd_start, sd_end, discretization = problem
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, _ = problem
     n = path.dof
     constraints: list = []
     vb = limits.bounds("velocity", n)
@@ -618,17 +640,18 @@ def _own_pass(problem: _Problem) -> Callable:
     only gridpoints i0..i1 from x = ``ends[0]`` to ``ends[1]`` (and returns x
     there); without it the whole path, returning sd.
     """
-    path, gp, limits, coef, xmax, sd_start, sd_end, discretization = problem
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner = problem
     n = path.dof
     ps = coef["ps"] if coef is not None else path(gp, 1)
     pss = coef["pss"] if coef is not None else path(gp, 2)
     ab = limits.bounds("acceleration", n)
     vb = limits.bounds("velocity", n)
-    # the velocity limits as TOPP-RA holds them at the gridpoints (and midpoints, below),
-    # 1e-4 inside: between those points p' turns and the joint velocity overshoots by
-    # ~1e-5 on a curved path at the velocity limit, which verification would then have
-    # to repair all along it (issue 16 D); the margin costs at most 1e-4 in duration
-    vmargin = 1.0 - _MARGIN
+    # the limits as TOPP-RA holds them at the gridpoints (velocity also at midpoints,
+    # below), 1e-4 inside: between those points p' turns and the joint velocity, the
+    # acceleration and the torque overshoot by ~1e-5, which verification would then
+    # have to repair all along a stretch at a limit (issue 16 D); the margin costs at
+    # most 1e-4 of the duration
+    vmargin = 1.0 - _MARGIN if inner else 1.0
     x_max = np.full(gp.size, np.inf) if xmax is None else xmax * vmargin**2
     tb = limits.bounds("torque", n)
     ps_mid = path((gp[1:] + gp[:-1]) / 2, 1) if vb is not None else None
@@ -645,15 +668,15 @@ def _own_pass(problem: _Problem) -> Callable:
             f = tight.get("acceleration", 1.0)
             a.append(ps)
             b.append(pss)
-            lo.append(np.broadcast_to(ab[0] * f, ps.shape))
-            hi.append(np.broadcast_to(ab[1] * f, ps.shape))
+            lo.append(np.broadcast_to(ab[0] * f * vmargin, ps.shape))
+            hi.append(np.broadcast_to(ab[1] * f * vmargin, ps.shape))
         xm = x_max
         if "velocity" in tight and vb is not None:
             f = tight["velocity"]
             xm = np.minimum(x_max, _xmax(ps, (vb[0] * f, vb[1] * f)) * vmargin**2)
         if coef is not None and tb is not None:
             f = tight.get("torque", 1.0)
-            tlo, thi = tb[0] * f, tb[1] * f
+            tlo, thi = tb[0] * f * vmargin, tb[1] * f * vmargin
             if x0 is None:  # one two-sided row per joint
                 a.append(coef["a"])
                 b.append(coef["b"])
@@ -669,7 +692,7 @@ def _own_pass(problem: _Problem) -> Callable:
         empty = [np.zeros((gp.size, 0))]
         rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi)]
         interpolation = discretization == "interpolation"
-        if interpolation and vb is not None and gp.size > 2:
+        if inner and interpolation and vb is not None and gp.size > 2:
             # stage rows built here (gridpoint i's and i+1's, as the interpolation
             # discretization does) plus one: x is linear in s over an interval, so
             # x_i + ds u_i is x at its midpoint, where the joint velocities must also
