@@ -57,7 +57,7 @@ def joint_label(j: int, names: Any = None) -> str:
         name = names
     elif names is not None and 0 <= j < len(names):
         name = str(names[j])
-    return f"joint {j + 1} ({name})" if name and name != f"joint{j + 1}" else f"joint {j + 1}"
+    return f"joint {j + 1} ({name})" if name else f"joint {j + 1}"
 
 
 # ---------------------------------------------------------------- polynomial pieces

@@ -176,7 +176,7 @@ ERRORS = [
     (["--waypoints", ("rep.csv", "# units: rad\n0,0,0,0,0,0\n0,0,0,0,0,0\n1,1,-1,0,0,0\n")],
      "waypoint 2 (line 3) repeats the waypoint before it"),
     (["--torque-scale", "0.1", "--method", "time-optimal"],
-     "infeasible (time-optimal): torque: joint 1 needs"),
+     "infeasible (time-optimal): torque: joint 2 (joint2) needs"),
     (["--limits", ("lim.json", '{"velocity": [1, 2]}')], "velocity: expected a positive number"),
 ]  # fmt: skip
 

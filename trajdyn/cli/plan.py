@@ -134,12 +134,8 @@ def make_plan(args: Any, bar: Any = None) -> dict:
         bar.set_postfix_str(f"{method} on {robot.name}")
     try:
         traj = _plan(method, robot, wp, limits, args)
-    except planners.InfeasibleError as exc:
-        j = exc.joint
-        who = ""
-        if isinstance(j, int) and 0 <= j < robot.n:
-            who = f" [the planner counts joints from 0: joint {j} is {robot.joint_names[j]}]"
-        raise c.UserError(f"infeasible ({method}): {exc}{who}") from None
+    except planners.InfeasibleError as exc:  # its message counts joints from 1 and names them
+        raise c.UserError(f"infeasible ({method}): {exc}") from None
     except RuntimeError as exc:
         from planners.optimal import ConvergenceError
 
