@@ -409,7 +409,7 @@ def _repair(
     # positions depend on the path only: a JointPath built with the joint limits has
     # checked its exact extremes already
     pos = not bool(state.get("path_checked"))
-    ver = verify(robot, traj, limits, target=target, position=pos, per_piece=_PER_PIECE)
+    ver = verify(robot, traj, limits, position=pos, per_piece=_PER_PIECE, exact_peak=False)
     if "position" in ver.util and ver.util["position"].max() > 1 + ver.tol["position"]:
         j = int(np.argmax(ver.util["position"]))
         raise InfeasibleError(
@@ -470,7 +470,9 @@ def _repair(
         iv = _grid_interval(traj, gp, sd)
         sel = np.flatnonzero(changed[iv])
         sub = _pieces(traj, sel)
-        part = verify(robot, sub, limits, target=target, position=False, per_piece=_PER_PIECE)
+        part = verify(
+            robot, sub, limits, position=False, per_piece=_PER_PIECE, exact_peak=False
+        )
         for k in kinds:
             util[k][changed] = 0.0
             np.maximum.at(util[k], iv[sel], part.piece_util[k])

@@ -460,14 +460,18 @@ def verify(
     position: bool = True,
     target: float = 1.0,
     kinds: tuple | None = None,
+    exact_peak: bool = True,
 ) -> Verification:
     """Verify ``traj`` against ``limits`` and (with ``robot``, where finite) the robot's
     joint position limits. See the module docstring.
 
     ``per_piece``: torque samples per piece part (default from ``check``'s
-    density). ``target``: the utilisation below which a piece needs no exact
-    treatment beyond the per-joint peak (planners pass their margin, so every
-    piece above it is exact). ``kinds``: restrict to these limit kinds.
+    density). ``target``: every piece whose bound reaches ``target`` times a
+    limit gets its exact extreme (torque: is refined until its samples or its
+    bound settle against ``target``). ``exact_peak``: also make each joint's
+    peak exact (``check``); without it (planners), a piece whose Bernstein
+    bound stays within ``target`` (1 + tolerance) is cleared without roots and
+    reports its larger end value. ``kinds``: restrict to these limit kinds.
     Jerk: an acceleration jump at a breakpoint is an infinite jerk.
     """
     from planners.check import per_piece as _per_piece
@@ -494,12 +498,14 @@ def verify(
         order = _ORDER[kind]
         g = theta_coefficients(pp, order)
         ends = np.concatenate([g[:, :, 0], g.sum(axis=2)])
+        tgt = target if exact_peak else target * (1.0 + KIN_RTOL)
         if kind == "position":
-            hthr = np.minimum(ends.max(axis=0), lo + target * (hi - lo))
-            lthr = np.maximum(ends.min(axis=0), hi - target * (hi - lo))
+            hthr, lthr = lo + tgt * (hi - lo), hi - tgt * (hi - lo)
         else:
-            hthr = np.minimum(ends.max(axis=0), target * hi)
-            lthr = np.maximum(ends.min(axis=0), target * lo)
+            hthr, lthr = tgt * hi, tgt * lo
+        if exact_peak:
+            hthr = np.minimum(ends.max(axis=0), hthr)
+            lthr = np.maximum(ends.min(axis=0), lthr)
         rng = piece_range(pp, order, hthr, lthr, g=g)
         u, v, t = _kin_util(rng, lo, hi, kind == "position")
         if kind == "jerk":
