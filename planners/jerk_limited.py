@@ -11,8 +11,14 @@ velocities and accelerations at the interior waypoints are chosen here:
 2. Each waypoint's state is then scaled, ``(alpha_k v_k, alpha_k^2 a_k)`` for
    alpha_k in a small set, by coordinate descent on the total duration (each
    waypoint changes only its two segments, so a sweep costs a few ruckig calls
-   per waypoint); a candidate whose segment ruckig rejects (e.g. it would leave
-   the position limits) is skipped.
+   per waypoint); a candidate whose segment ruckig rejects, or whose exact
+   position extremes (ruckig's ``position_extrema``) leave the joint limits, is
+   skipped (the free ruckig accepts ``min/max_position`` but does not enforce
+   them, issue 16 G). Each state is made jointly stoppable first: with jerk j
+   a joint's velocity still changes by a^2 / (2 j) before its acceleration
+   reaches zero, so a^2 <= 2 j min(vmax - v, v - vmin) (issue 16 H: a state
+   with v = 0.95 vmax and a = 0.8 amax pushing up made ruckig overshoot to
+   1.27 vmax).
 3. Segments are planned state to state by ruckig (time-synchronised) and
    joined into one piecewise cubic; each segment is built from ruckig's own
    jerk phases and corrected by a quintic of the size of ruckig's end tolerance
@@ -32,7 +38,14 @@ the static part (gravity, friction) s and the dynamic part d of the torque,
 (limit - s) / d. Segments that hold their limits keep lambda = 1. This repeats
 until every segment holds; the result is as fast as the per-segment scaling
 allows, not the time-optimal profile (``info["vs_time_optimal"]`` gives the
-ratio of durations).
+ratio of durations). Whether a segment holds is ``planners.verify``'s torque
+check (one-sided friction at velocity crossings, an error bound between
+samples, refined where needed); the static part is gravity and Coulomb
+friction only (viscous friction falls with the speed). Before returning the
+joined trajectory is verified exactly (``planners.verify``) against every
+limit and the position limits; if it fails, the waypoints become rest states
+(rest-to-rest segments) and it is verified again, else ``InfeasibleError``.
+The ends are exactly at rest.
 """
 
 from __future__ import annotations

@@ -37,15 +37,23 @@ within each grid interval s(t) is quadratic in t, so a cubic path piece becomes
 a degree-6 polynomial in t, and the returned ``Trajectory`` is exactly
 q(p(s(t))). TOPP-RA enforces the
 constraints at the gridpoints (interpolation discretization: both ends of each
-interval); between them they can be exceeded slightly. The result is re-sampled
-densely (``planners.check``'s samples) and, where any limit is exceeded,
-uniformly slowed down in time by the smallest factor that brings every sample
-back within its limits (velocities scale as 1/k, accelerations and the dynamic
-part of the torque as 1/k^2, gravity stays), so the returned trajectory passes
-``check``. The torques at those samples come from ``rne`` at three points of
-each interval, the interval's ends (exact, from the coefficients) and
-interpolation in between, with an error estimate that falls back to ``rne``
-(``_torque_samples``).
+interval); between them they can be exceeded slightly. With ``verify`` (the
+default) the passes hold every limit 1e-4 inside and the joint velocities also
+at each interval's midpoint (x is linear in s there, so x_i + ds u_i is the
+midpoint's x), which removes most of those overshoots; then
+``planners.verify`` checks the output exactly (kinematic extremes from the
+roots of each piece's derivative; torque with one-sided friction at every
+velocity zero crossing and an error bound between samples), and an interval
+that still exceeds a limit is repaired locally: the limit is tightened at its
+two gridpoints by what it was exceeded by and a window of gridpoints around
+it is re-solved with the profile outside kept (``_repair``; issue 16 D: a
+uniform slow-down cost 1.7 % for a 0.56 % overshoot at one place). Where a
+joint velocity changes sign inside the path (p'_j(s) = 0), that path position
+becomes a gridpoint and its torque rows take the worse Coulomb sign of the
+two sides (issue 16 C). The returned trajectory passes the verifier or the
+planner raises ``InfeasibleError``; a rest at either end is exact (zero
+velocity, ``trajectory.exact_rest``), so the torque there is gravity and
+inertia only, without a round-off sign switching on Coulomb friction.
 """
 
 from __future__ import annotations
@@ -261,13 +269,16 @@ def time_optimal(
     ``"collocation"``. ``solver``: ``"trajdyn"`` (default: ``planners.reachability``,
     both passes vectorised) or one of toppra's solver wrappers (``"seidel"``,
     ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same constraints;
-    they agree to round-off (tests/test_planners_reach.py). ``verify``: re-sample
-    densely and slow the result down just enough to hold every limit (see the
-    module docstring).
+    they agree to round-off (tests/test_planners_reach.py) with ``verify=False``.
+    ``verify``: plan 1e-4 inside the limits, verify exactly with
+    ``planners.verify`` and repair locally where a piece still exceeds a limit
+    (module docstring); ``False`` returns TOPP-RA's profile on the given
+    limits unchecked.
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
     gridpoints, the path velocities, the duration before verification
-    (``topp_duration``), the time-scale factor applied and the timings. Raises ``InfeasibleError``
+    (``topp_duration``), the verified peak utilisations (``verified``), the
+    number of repair rounds and the timings. Raises ``InfeasibleError``
     (which limit, joint, path position) when no parametrization exists, e.g.
     where gravity alone needs more torque than the limit.
     """
