@@ -313,7 +313,8 @@ def torque_check(
     P, n = x.size - 1, traj.n
     k = max(3, int(per_piece) | 1)
     g1 = theta_coefficients(pp, 1)
-    if robot.without_friction() is robot:  # no Coulomb jump: smooth through zero velocity
+    frictionless = robot.without_friction() is robot
+    if frictionless:  # no Coulomb jump: smooth through zero velocity
         rp, rth = np.zeros(0, dtype=int), np.zeros(0)
     else:
         rp, rth = velocity_roots(pp, g=g1)
@@ -350,7 +351,7 @@ def torque_check(
         # the sign of the motion inside the part (its middle sample); rest where ~0
         mid = qd[:, :, kk // 2]  # (n, S)
         s = np.where(np.abs(mid) > 1e-12 * vscale[:, None], np.sign(mid), 0.0)[:, :, None]
-        qd_f = np.where(np.sign(qd) == s, qd, s * 1e-300)
+        qd_f = qd if frictionless else np.where(np.sign(qd) == s, qd, s * 1e-300)
         S = pidx.size
         tau = trajdyn.rne(
             robot, q.reshape(n, -1).T, qd_f.reshape(n, -1).T, qdd.reshape(n, -1).T

@@ -330,3 +330,20 @@ def test_static_message_counts_joints_from_one():
     with pytest.raises(InfeasibleError, match=r"torque: joint 2\b") as e:
         time_optimal(r, W, Limits(velocity=np.full(6, 2.0), torque=[97.6, 5, 89, 24, 20, 21]))
     assert e.value.joint == 1 and "gravity" in str(e.value)
+
+
+@pytest.mark.parametrize("friction", [False, True])
+def test_torque_samples_are_rne_at_their_times(friction):
+    # through a velocity reversal inside a piece (no split without friction): the
+    # verifier's sampled torques are rne's, its peak the dense peak (to the bound)
+    r = models.puma560() if friction else models.puma560().without_friction()
+    c = np.zeros((4, 1, 6))
+    c[:, 0, :] = np.array([[1.0, -1.5, 0.5, 0.0]] * 6).T * np.linspace(0.5, 1.5, 6)
+    tr = _traj(PPoly(c, np.array([0.0, 1.0])))
+    t = np.linspace(0, 1, 200001)
+    s = tr.sample(t)
+    tau = np.abs(trajdyn.rne(r, s.q, s.qd, s.qdd)).max(axis=0)
+    lim = Limits(torque=tau)
+    tc = V.torque_check(r, tr, lim.bounds("torque", 6), per_piece=11)
+    assert np.all(tc.peak_util <= 1 + 1e-6)  # no sample above the dense peak
+    assert np.all(tc.bound.max(axis=0) >= 1 - 1e-6)  # the bound covers it
