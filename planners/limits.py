@@ -15,8 +15,10 @@ class InfeasibleError(ValueError):
     """No trajectory satisfies the limits; the message says which limit failed where.
 
     Attributes (``None`` where they do not apply): ``limit`` (``"torque"``,
-    ``"velocity"``, ...), ``joint`` (index), ``where`` (a path position, a
-    waypoint index or a time, as the message says).
+    ``"velocity"``, ...), ``joint`` (index from 0; the message counts joints
+    from 1 and names them, ``"joint 2 (shoulder)"``, as the command line
+    does), ``where`` (a path position, a waypoint index from 0 or a time, as
+    the message says; waypoints in messages count from 1).
     """
 
     def __init__(
