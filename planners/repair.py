@@ -27,6 +27,15 @@ _MARGIN = 1e-4  # repairs aim this far below a limit
 _PER_PIECE = 5  # torque samples per grid interval for verification (the error bound refines)
 
 
+def _max_into(out: np.ndarray, rows: np.ndarray, vals: np.ndarray) -> None:
+    """out[rows] = max(out[rows], vals) row-wise for sorted ``rows`` (P,), vals (P, n)."""
+    if rows.size == 0:
+        return
+    first = np.flatnonzero(np.concatenate([[True], rows[1:] != rows[:-1]]))
+    r = rows[first]
+    out[r] = np.maximum(out[r], np.maximum.reduceat(vals, first, axis=0))
+
+
 def _grid_interval(traj: Trajectory, gp: np.ndarray, sd: np.ndarray) -> np.ndarray:
     """The grid interval (P,) of each piece of a ``parametrize`` output."""
     dt = 2 * np.diff(gp) / (sd[:-1] + sd[1:])
@@ -85,7 +94,7 @@ def repair(
     util = {}  # per grid interval and joint
     for k in kinds:
         util[k] = np.zeros((N, n))
-        np.maximum.at(util[k], iv, ver.piece_util[k])
+        _max_into(util[k], iv, ver.piece_util[k])
     windows = 0
     while True:
         over = {k: util[k] > 1.0 + ver.tol[k] for k in kinds}
@@ -135,7 +144,7 @@ def repair(
         )
         for k in kinds:
             util[k][changed] = 0.0
-            np.maximum.at(util[k], iv[sel], part.piece_util[k])
+            _max_into(util[k], iv[sel], part.piece_util[k])
     traj.info["verified"] = {
         **({"position": ver.util["position"].tolist()} if "position" in ver.util else {}),
         **{k: util[k].max(axis=0).tolist() for k in kinds},

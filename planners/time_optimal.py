@@ -497,7 +497,10 @@ def _own_pass(problem: _Problem) -> Callable:
     vmargin = 1.0 - _MARGIN if inner else 1.0
     x_max = np.full(gp.size, np.inf) if xmax is None else xmax * vmargin**2
     tb = limits.bounds("torque", n)
-    ps_mid = path((gp[1:] + gp[:-1]) / 2, 1) if vb is not None else None
+    ps_in = None
+    if vb is not None and gp.size > 2:  # p' inside each interval, (N, 3, n)
+        s_in = gp[:-1, None] + np.diff(gp)[:, None] * np.asarray(_INSIDE)
+        ps_in = path(s_in.reshape(-1), 1).reshape(gp.size - 1, len(_INSIDE), n)
 
     def solve(
         x0: np.ndarray | None,
@@ -514,9 +517,11 @@ def _own_pass(problem: _Problem) -> Callable:
             lo.append(np.broadcast_to(ab[0] * f * vmargin, ps.shape))
             hi.append(np.broadcast_to(ab[1] * f * vmargin, ps.shape))
         xm = x_max
-        if "velocity" in tight and vb is not None:
-            f = tight["velocity"]
-            xm = np.minimum(x_max, _xmax(ps, (vb[0] * f, vb[1] * f)) * vmargin**2)
+        fv = tight.get("velocity")
+        if fv is not None and vb is not None:
+            xm = np.minimum(x_max, _xmax(ps, (vb[0] * fv, vb[1] * fv)) * vmargin**2)
+        if inner and vb is not None and gp.size > 2:
+            xm = _between(xm, ps_in, vb, fv, vmargin)
         if coef is not None and tb is not None:
             f = tight.get("torque", 1.0)
             tlo, thi = tb[0] * f * vmargin, tb[1] * f * vmargin
@@ -535,25 +540,6 @@ def _own_pass(problem: _Problem) -> Callable:
         empty = [np.zeros((gp.size, 0))]
         rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi)]
         interpolation = discretization == "interpolation"
-        if inner and interpolation and vb is not None and gp.size > 2:
-            # stage rows built here (gridpoint i's and i+1's, as the interpolation
-            # discretization does) plus one: x is linear in s over an interval, so
-            # x_i + ds u_i is x at its midpoint, where the joint velocities must also
-            # hold (between gridpoints p' turns; issue 16 D: most overshoots gone
-            # before verification has to repair them)
-            f = tight.get("velocity", np.ones((gp.size, n)))
-            fm = np.minimum(f[:-1], f[1:])
-            xmid = _xmax(ps_mid, (vb[0] * fm, vb[1] * fm)) * vmargin**2
-            ds = np.diff(gp)[:, None]
-            A_, B_, LO_, HI_ = rows
-            stage = [
-                np.concatenate([A_[:-1], A_[1:] + 2 * ds * B_[1:], ds], axis=1),
-                np.concatenate([B_[:-1], B_[1:], np.ones_like(ds)], axis=1),
-                np.concatenate([LO_[:-1], LO_[1:], np.full_like(ds, -np.inf)], axis=1),
-                np.concatenate([HI_[:-1], HI_[1:], xmid[:, None]], axis=1),
-            ]
-            rows = [np.concatenate([r, r[-1:]], axis=0) for r in stage]  # row N unused
-            interpolation = False
         if window is None:
             sl, xs, xe = slice(None), sd_start**2, sd_end**2
         else:
@@ -571,6 +557,40 @@ def _own_pass(problem: _Problem) -> Callable:
         return np.sqrt(np.maximum(x, 0.0))
 
     return solve
+
+
+_INSIDE = (0.25, 0.5, 0.75)  # where the velocity limit is also looked at in an interval
+
+
+def _between(
+    xm: np.ndarray, ps_in: np.ndarray, vb: tuple, fv: np.ndarray | None, vmargin: float
+) -> np.ndarray:
+    """``xm`` (N + 1,) lowered so the joint velocities hold inside the intervals too.
+
+    TOPP-RA bounds x = sd^2 at the gridpoints; between them x is linear in s
+    and p' turns, so with both ends at their bound a joint velocity
+    p'_j(s) sqrt(x(s)) can exceed its limit (~1e-5 on a curved path at the
+    velocity limit; issue 16 D). At quarter points of each interval the ratio
+    phi = max_j p'_j(s)^2 x(s) / v_j^2 (x linear between the ends' bounds) is
+    evaluated and both ends' bounds are divided by it where it exceeds 1: what
+    verification would otherwise repair all along such a stretch, with no cost
+    where the profile stays below the bound. (A row on x_i + ds u_i would be
+    exact at the midpoint, but it is steeper than the pass's fast path takes.)
+    """
+    lo, hi = vb
+    if fv is not None:
+        f = np.minimum(fv[:-1], fv[1:])[:, None, :]
+        lo, hi = lo * f, hi * f
+    lam = np.asarray(_INSIDE)[None, :, None]
+    xl = xm[:-1, None, None] * (1 - lam) + xm[1:, None, None] * lam  # (N, 3, 1)
+    vlim = np.where(ps_in > 0, hi, -lo) * vmargin
+    with np.errstate(invalid="ignore", over="ignore"):
+        phi = np.nanmax(np.where(np.isfinite(xl), ps_in**2 * xl / vlim**2, 0.0), axis=(1, 2))
+    phi = np.maximum(phi, 1.0)
+    out = xm.copy()
+    out[:-1] = np.minimum(out[:-1], xm[:-1] / phi)
+    out[1:] = np.minimum(out[1:], xm[1:] / phi)
+    return out
 
 
 def _duration(gp: np.ndarray, sd: np.ndarray) -> float:

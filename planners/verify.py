@@ -18,10 +18,11 @@ with an error bound:
   is evaluated one-sided: with the sign of the motion inside the part, so the
   torque just after a crossing (and on leaving rest) counts with the friction
   that must be overcome there. Between two samples the torque can exceed the
-  larger of them by at most delta^2 max|tau''| / 8; with tau'' estimated from
-  the samples' second differences this gives an upper bound per gap, and a
-  part whose bound crosses the limit where its samples do not is re-sampled
-  twice as densely (up to ``refinements`` times).
+  larger of them by at most delta^2 max|tau''| / 8; with delta^2 tau''
+  estimated by the samples' second differences, a part's largest sample plus
+  the largest such excess bounds it, and a part whose bound crosses the limit
+  where its samples do not is re-sampled twice as densely (up to
+  ``refinements`` times).
 - **Friction at rest.** A joint at rest (zero velocity over a whole part)
   needs gravity only (no Coulomb friction, as ``trajdyn.rne`` at qd = 0);
   leaving rest needs the friction of the motion that follows, the one-sided
@@ -340,6 +341,8 @@ def torque_check(
     peak_t = np.zeros(n)
     samples = 0
     lim = target * (1.0 + rtol)
+    inv_hi, inv_lo = 1.0 / hi, 1.0 / lo
+    inv_abs = np.maximum(inv_hi, -inv_lo)
     todo = np.arange(nparts)
     kk = k
     for _ in range(refinements + 1):
@@ -358,15 +361,13 @@ def torque_check(
         )
         tau = tau.reshape(S, kk, n)
         samples += S * kk
-        r = np.maximum(tau / hi, tau / lo)  # (S, kk, n)
-        # between samples: at most the larger neighbour + delta^2 max|tau''| / 8
-        d2 = np.abs(tau[:, 2:] - 2 * tau[:, 1:-1] + tau[:, :-2])  # (S, kk-2, n)
-        d2n = np.concatenate([d2[:, :1], d2, d2[:, -1:]], axis=1)  # per node
-        gap = np.maximum(d2n[:, 1:], d2n[:, :-1]) / 8.0
-        up = np.maximum(tau[:, 1:], tau[:, :-1]) + gap
-        dn = np.minimum(tau[:, 1:], tau[:, :-1]) - gap
+        r = np.maximum(tau * inv_hi, tau * inv_lo)  # (S, kk, n)
         ru = r.max(axis=1)
-        rb = np.maximum(np.maximum(up / hi, dn / lo).max(axis=1), ru)
+        # between two samples the torque exceeds the larger by at most
+        # delta^2 max|tau''| / 8 ~ |second difference| / 8: per part, the largest
+        # sample plus the largest such excess bounds the whole part
+        d2 = np.abs(tau[:, 2:] - 2 * tau[:, 1:-1] + tau[:, :-2]).max(axis=1)  # (S, n)
+        rb = ru + d2 * inv_abs / 8.0
         util_store[todo] = np.maximum(util_store[todo], ru)
         bound_store[todo] = np.maximum(np.minimum(bound_store[todo], rb), util_store[todo])
         flat = r.reshape(-1, n)
