@@ -298,13 +298,16 @@ def torque_check(
     refinements: int = 6,
     rtol: float = TORQUE_RTOL,
     target: float = 1.0,
+    peak_tol: float | None = None,
 ) -> TorqueCheck:
     """Torque utilisation of ``traj`` on ``robot`` against ``bounds`` (lower, upper) (n,).
 
     See the module docstring: pieces split at velocity zero crossings, one-sided
     friction, ``per_piece`` (odd, >= 3) samples per part and a second-difference
     error bound, refined where the bound crosses ``target (1 + rtol)`` but the
-    samples do not.
+    samples do not. With ``peak_tol``, also where the bound exceeds the joint's
+    largest sample by more than that (utilisation), so the reported peak is
+    within ``peak_tol`` of the true one.
     """
     import trajdyn
 
@@ -330,9 +333,7 @@ def torque_check(
     wide = th1 - th0 > 1e-14
     part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
     # joint velocity scale for "at rest"
-    vscale = np.max(np.abs(g1), axis=(0, 2)) / np.maximum(
-        np.diff(x).max(), 1e-300
-    )
+    vscale = np.max(np.abs(g1), axis=(0, 2)) / np.maximum(np.diff(x).max(), 1e-300)
     nparts = part_p.size
     util_store = np.full((nparts, n), -np.inf)
     bound_store = np.full((nparts, n), np.inf)
@@ -356,9 +357,7 @@ def torque_check(
         s = np.where(np.abs(mid) > 1e-12 * vscale[:, None], np.sign(mid), 0.0)[:, :, None]
         qd_f = qd if frictionless else np.where(np.sign(qd) == s, qd, s * 1e-300)
         S = pidx.size
-        tau = trajdyn.rne(
-            robot, q.reshape(n, -1).T, qd_f.reshape(n, -1).T, qdd.reshape(n, -1).T
-        )
+        tau = trajdyn.rne(robot, q.reshape(n, -1).T, qd_f.reshape(n, -1).T, qdd.reshape(n, -1).T)
         tau = tau.reshape(S, kk, n)
         samples += S * kk
         r = np.maximum(tau * inv_hi, tau * inv_lo)  # (S, kk, n)
@@ -380,7 +379,10 @@ def torque_check(
             peak_u = np.where(better, best, peak_u)
             peak = np.where(better, tau.reshape(-1, n)[i, np.arange(n)], peak)
             peak_t = np.where(better, tt, peak_t)
-        again = np.any((bound_store[todo] > lim) & (util_store[todo] <= lim), axis=1)
+        again = (bound_store[todo] > lim) & (util_store[todo] <= lim)
+        if peak_tol is not None:
+            again |= bound_store[todo] > peak_u + peak_tol
+        again = np.any(again, axis=1)
         todo = todo[again]
         kk = 2 * kk - 1
     util = np.zeros((P, n))
@@ -533,9 +535,18 @@ def verify(
         if robot is None:
             raise ValueError("robot: needed to check torque limits")
         per = per_piece if per_piece is not None else _per_piece(traj)
-        tc = torque_check(robot, traj, tb, per, target=target)
+        tc = torque_check(
+            robot, traj, tb, per, target=target, peak_tol=1e-4 if exact_peak else None
+        )
         piece_util["torque"] = tc.bound
-        util["torque"] = np.maximum(tc.peak_util, tc.bound.max(axis=0))
+        # the sampled peak (refined to within 1e-4 with exact_peak); the bound where it
+        # alone crosses the limit
+        bmax = tc.bound.max(axis=0)
+        util["torque"] = np.where(
+            bmax > 1.0 + TORQUE_RTOL,
+            np.maximum(tc.peak_util, bmax),
+            (tc.peak_util if exact_peak else np.maximum(tc.peak_util, bmax)),
+        )
         when["torque"] = tc.time
         value["torque"] = tc.peak
         tol["torque"] = TORQUE_RTOL
