@@ -216,6 +216,20 @@ def jerk_limited(
     names = (
         tuple(robot.joint_names) if robot is not None else tuple(f"joint{k + 1}" for k in range(n))
     )
+    if torque:  # at rest the drive holds gravity alone (no friction at rest)
+        lo_t, hi_t = limits.bounds("torque", n)
+        G = trajdyn.gravload(robot, W[[0, -1]])
+        over = np.maximum((G - hi_t) / hi_t, (lo_t - G) / -lo_t)
+        if np.any(over > 0):
+            e, j = np.unravel_index(int(np.argmax(over)), over.shape)
+            raise InfeasibleError(
+                f"torque: {joint_label(int(j), names)} needs {G[e, j]:.6g} N m to hold still "
+                f"against gravity at rest at waypoint {1 if e == 0 else K}; its limit is "
+                f"{hi_t[j] if G[e, j] > 0 else lo_t[j]:.6g} N m",
+                limit="torque",
+                joint=int(j),
+                where=0 if e == 0 else K - 1,
+            )
     pl = _Planner(W, limits, qlim)
 
     # 1. seed states at the waypoints

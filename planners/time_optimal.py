@@ -313,8 +313,15 @@ def time_optimal(
     if tb is not None:
         t0 = time.perf_counter()
         coef = torque_coefficients(robot, path, gp)
+        if sd_start == 0 and robot.without_friction() is not robot:
+            # starting from rest: at t = 0 itself the joints have no friction yet (the
+            # instant after, they have the motion's), so both rows hold G alone too
+            coef["c_hi"] = coef["c_hi"].copy()
+            coef["c_lo"] = coef["c_lo"].copy()
+            coef["c_hi"][0] = np.maximum(coef["c_hi"][0], coef["G"][0])
+            coef["c_lo"][0] = np.minimum(coef["c_lo"][0], coef["G"][0])
         timings["coefficients_s"] = time.perf_counter() - t0
-        _static_check(path, gp, coef, tb, names)
+        _static_check(path, gp, coef, tb, names, rest=(sd_start == 0, sd_end == 0))
         viscous = bool(np.any(coef["beta"] != 0))
     if not limits.given() or limits.given() == ["jerk"]:
         raise ValueError("limits: give at least one of velocity, acceleration, torque")
@@ -652,14 +659,36 @@ def _split_torque(
 
 
 def _static_check(
-    path: Any, gp: np.ndarray, coef: dict, tb: tuple, names: Any = None
+    path: Any,
+    gp: np.ndarray,
+    coef: dict,
+    tb: tuple,
+    names: Any = None,
+    rest: tuple = (False, False),
 ) -> None:
     """Gravity and Coulomb friction alone must fit the torque limits everywhere on the
     path: moving however slowly, the drive needs them (leaving a rest waypoint
-    included: the one-sided limit of the motion that follows; at rest itself
-    gravity alone, which the moving limit covers)."""
+    included: the one-sided limit of the motion that follows). At a rest end
+    (``rest``: start, end) the drive holds gravity alone: friction helps no
+    joint at rest (one model everywhere, as ``rne`` at qd = 0)."""
     lo, hi = tb
     c_hi, c_lo = coef.get("c_hi", coef["c"]), coef.get("c_lo", coef["c"])
+    G = coef["G"]
+    for end, at_rest in ((0, rest[0]), (-1, rest[1])):
+        if not at_rest:
+            continue
+        over = np.maximum((G[end] - hi) / hi, (lo - G[end]) / -lo)
+        if np.any(over > 0):
+            j = int(np.argmax(over))
+            k = 1 if end == 0 else len(getattr(path, "waypoints", [])) or "the last"
+            raise InfeasibleError(
+                f"torque: {joint_label(j, names)} needs {G[end, j]:.6g} N m to hold still "
+                f"against gravity at rest at waypoint {k}; its limit is "
+                f"{hi[j] if G[end, j] > 0 else lo[j]:.6g} N m",
+                limit="torque",
+                joint=j,
+                where=float(gp[end]),
+            )
     over = np.maximum((c_hi - hi) / hi, (lo - c_lo) / -lo)
     if np.all(over <= 0):
         return

@@ -361,6 +361,16 @@ def torque_check(
         tau = tau.reshape(S, kk, n)
         samples += S * kk
         r = np.maximum(tau * inv_hi, tau * inv_lo)  # (S, kk, n)
+        if not frictionless:
+            # a joint exactly at rest at a sample (a rest start, where the motion leaves
+            # it with some acceleration): the drive's torque at that instant has no
+            # friction, the instant after has the friction of the motion; both count
+            rest = np.any((qd == 0.0) & (s != 0.0), axis=0)  # (S, kk)
+            if rest.any():
+                si, ki = np.nonzero(rest)
+                plain = trajdyn.rne(robot, q[:, si, ki].T, qd[:, si, ki].T, qdd[:, si, ki].T)
+                r[si, ki] = np.maximum(r[si, ki], np.maximum(plain * inv_hi, plain * inv_lo))
+                samples += si.size
         ru = r.max(axis=1)
         # between two samples the torque exceeds the larger by at most
         # delta^2 max|tau''| / 8 ~ |second difference| / 8: per part, the largest

@@ -13,7 +13,8 @@ every limit when re-checked independently of ``planners``:
 
 An ``InfeasibleError`` is accepted only where gravity and Coulomb friction
 alone (moving however slowly: Pinocchio's gravity plus the friction of the
-direction of motion) exceed a torque limit somewhere on the path. Durations:
+direction of motion) exceed a torque limit somewhere on the path, or gravity
+alone at a rest end (no friction at rest). Durations:
 ruckig's own for two waypoints (exact), toppra's ``TOPPRA`` on the same path
 and gridpoints for velocity and acceleration limits (ours at most 0.5 % longer).
 
@@ -156,6 +157,14 @@ def static_util(name: str, q: np.ndarray, qd_dir: np.ndarray, lim: Limits) -> fl
     return float(np.max(np.maximum(tau / hi, tau / lo)))
 
 
+def rest_util(name: str, W: np.ndarray, lim: Limits) -> float:
+    """Peak utilisation of gravity alone at the rest ends (no friction at rest)."""
+    r = robot(name)
+    tau = oracle_gravity(name, W[[0, -1]])
+    lo, hi = lim.bounds("torque", r.n)
+    return float(np.max(np.maximum(tau / hi, tau / lo)))
+
+
 @st.composite
 def problems(draw):
     name = draw(st.sampled_from(["puma560", "puma560_nofriction", "ur5", "panda", "planar3r"]))
@@ -194,7 +203,7 @@ def test_time_optimal_within_limits_or_statically_infeasible(prob):
     except InfeasibleError as exc:
         path = JointPath(W)
         s = np.linspace(*path.path_interval, 4001)
-        u = static_util(name, path(s), path(s, 1), lim)
+        u = max(static_util(name, path(s), path(s, 1), lim), rest_util(name, W, lim))
         assert u >= 1 - 1e-6, f"infeasible but gravity + friction need only {u:.4f}: {exc}"
         return
     assert_within(name, tr, lim, jerk=False)
@@ -224,6 +233,7 @@ def test_jerk_limited_within_limits_or_statically_infeasible(prob, with_torque):
             )
             for k in range(len(W) - 1)
         )
+        u = max(u, rest_util(name, W, lim))
         assert u >= 0.97, f"infeasible but gravity + friction need only {u:.4f}: {exc}"
         return
     assert_within(name, tr, lim, jerk=True)

@@ -347,3 +347,58 @@ def test_torque_samples_are_rne_at_their_times(friction):
     tc = V.torque_check(r, tr, lim.bounds("torque", 6), per_piece=11)
     assert np.all(tc.peak_util <= 1 + 1e-6)  # no sample above the dense peak
     assert np.all(tc.bound.max(axis=0) >= 1 - 1e-6)  # the bound covers it
+
+
+# found by tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=300)
+W_REST = np.array(
+    [
+        [0.29898731, 1.30970791, -3.10110195, -0.07033992, 0.33931725, -3.55320466],
+        [1.67387353, 2.90553162, -3.28872896, 1.70592488, -0.88021796, 1.45311817],
+    ]
+)
+LIM_REST = Limits(
+    velocity=[0.88750064, 2.22904939, 2.89658458, 2.96246247, 2.15823817, 0.90897041],
+    acceleration=[13.05749812, 9.78386595, 28.75875147, 10.38166178, 17.71015585, 13.40622827],
+    torque=[27.94406777, 36.01326968, 8.79720170, 1.20309484, 1.24130028, 1.12339878],
+)
+
+
+def test_leaving_rest_counts_the_instant_without_friction():
+    # at t = 0 the joints are at rest (no friction) while already accelerating: the
+    # torque there, G + M qdd, was 1.00009 of joint 3's limit (Coulomb friction of the
+    # motion that follows helps that joint, so the one-sided value alone was 0.40)
+    r = models.puma560()
+    tr = time_optimal(r, W_REST, LIM_REST, gridpoints=60)
+    s = tr.sample(0.0)
+    tau0 = trajdyn.rne(r, s.q, s.qd, s.qdd)
+    assert np.all(np.abs(tau0) <= LIM_REST.bounds("torque", 6)[1] * (1 + 1e-6))
+    assert check(r, tr, LIM_REST).ok
+    assert np.all(_dense_util(tr, LIM_REST, "torque", r, 100_001) <= 1 + 1e-6)
+
+
+def test_gravity_at_a_rest_end_above_the_limit_is_infeasible_up_front():
+    # gravity alone at the last waypoint needs -7.80 N m on joint 3 (limit 6.83); moving,
+    # Coulomb friction would cover the difference, at rest it does not
+    W = np.array(
+        [
+            [-0.50176179, 1.93185388, -1.5187695, 1.28397217, 0.42585126, 2.69727567],
+            [0.40142237, 1.67625328, -0.54643533, -0.60805024, -1.10283554, -3.07884684],
+        ]
+    )
+    lim = Limits(
+        velocity=[1.68833166, 1.44195331, 0.94911958, 1.37217023, 2.1726792, 2.27495986],
+        acceleration=[22.71931046, 10.53771053, 2.58286811, 23.3367473, 20.10154399, 14.9975602],
+        torque=[28.98358186, 25.67037083, 6.82840866, 2.19344512, 1.72427517, 3.64866561],
+    )
+    r = models.puma560()
+    assert abs(trajdyn.gravload(r, W[-1])[2]) > 6.8284087
+    for plan in (
+        lambda: time_optimal(r, W, lim, gridpoints=60),
+        lambda: jerk_limited(W, Limits(**{**_kw(lim), "jerk": np.full(6, 100.0)}), robot=r),
+    ):
+        with pytest.raises(InfeasibleError, match=r"joint 3 \(joint3\) needs -7.80\d+ N m to hold"):
+            plan()
+
+
+def _kw(lim):
+    return {k: getattr(lim, k) for k in ("velocity", "acceleration", "torque")}
