@@ -38,9 +38,11 @@ a degree-6 polynomial in t, and the returned ``Trajectory`` is exactly
 q(p(s(t))). TOPP-RA enforces the
 constraints at the gridpoints (interpolation discretization: both ends of each
 interval); between them they can be exceeded slightly. With ``verify`` (the
-default) the passes hold every limit 1e-4 inside and the joint velocities also
-at each interval's midpoint (x is linear in s there, so x_i + ds u_i is the
-midpoint's x), which removes most of those overshoots; then
+default) the passes hold every limit 1e-4 inside and the velocity bound of
+each gridpoint is lowered where, with x linear in s between the bounds of an
+interval's two ends, a joint velocity would exceed its limit at the
+interval's quarter points (``_between``), which removes most of those
+overshoots; then
 ``planners.verify`` checks the output exactly (kinematic extremes from the
 roots of each piece's derivative; torque with one-sided friction at every
 velocity zero crossing and an error bound between samples), and an interval
@@ -445,7 +447,7 @@ class _Problem(NamedTuple):
     sd_start: float
     sd_end: float
     discretization: str
-    inner: bool = False  # plan 1e-4 inside the limits, velocity also at midpoints
+    inner: bool = False  # plan 1e-4 inside the limits, velocity also inside intervals
 
 
 def _toppra_pass(problem: _Problem, solver: str) -> Callable:
