@@ -107,7 +107,11 @@ class _Planner:
         inp.target_position = self.W[k + 1]
         inp.target_velocity = end[0]
         inp.target_acceleration = end[1]
-        sv, sa, sj = _vscale(lam), lam, lam**1.5
+        # 1e-7 inside the limits: the quintic that corrects ruckig's end tolerance
+        # (~1e-8) adds that much velocity, acceleration and jerk, and the result is
+        # verified exactly (1e-9)
+        inside = 1.0 - 1e-7
+        sv, sa, sj = _vscale(lam) * inside, lam * inside, lam**1.5 * inside
         inp.max_velocity, inp.min_velocity = self.v[1] * sv, self.v[0] * sv
         inp.max_acceleration, inp.min_acceleration = self.a[1] * sa, self.a[0] * sa
         inp.max_jerk = np.minimum(self.j[1], -self.j[0]) * sj

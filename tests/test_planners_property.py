@@ -14,9 +14,10 @@ every limit when re-checked independently of ``planners``:
 An ``InfeasibleError`` is accepted only where gravity and Coulomb friction
 alone (moving however slowly: Pinocchio's gravity plus the friction of the
 direction of motion) exceed a torque limit somewhere on the path, or gravity
-alone at a rest end (no friction at rest). Durations:
-ruckig's own for two waypoints (exact), toppra's ``TOPPRA`` on the same path
-and gridpoints for velocity and acceleration limits (ours at most 0.5 % longer).
+alone at a rest end (no friction at rest). Durations: ruckig's own for two
+waypoints (to the 1e-7 margin jerk_limited keeps), toppra's ``TOPPRA`` on the
+same path and gridpoints for velocity and acceleration limits (ours at most
+0.5 % longer).
 
 A few dozen examples by default; ``TRAJDYN_PROPERTY_EXAMPLES=2000`` for more.
 """
@@ -262,7 +263,9 @@ def test_two_point_duration_is_ruckigs(prob):
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = vel, acc, jerk
     out = ruckig.Trajectory(n)
     otg.calculate(inp, out)
-    assert tr.duration == pytest.approx(out.duration, rel=1e-9, abs=1e-9)
+    # jerk_limited plans 1e-7 inside the limits (its end correction adds ~1e-8) and
+    # ends with a 1e-12 s hold: never faster than ruckig, slower by at most that
+    assert out.duration * (1 - 1e-12) <= tr.duration <= out.duration * (1 + 1e-6) + 1e-11
 
 
 @SETTINGS
