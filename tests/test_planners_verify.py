@@ -129,6 +129,9 @@ def test_H_waypoint_states_are_jointly_stoppable():
     tr = jerk_limited(W_H, LIM_H)  # was: joint 2 at 124.6 % of its velocity limit
     rep = check(None, tr, LIM_H)
     assert rep.ok, str(rep)
+    # the waypoints keep moving states: faster than stopping at each of them
+    stop = jerk_limited(W_H, LIM_H, velocities=np.zeros_like(W_H))
+    assert any(tr.info["waypoint_scales"][1:-1]) and tr.duration < 0.95 * stop.duration
     assert np.all(_dense_util(tr, LIM_H, "velocity") <= 1 + 1e-9)
     # every interior waypoint state: v + a^2 / (2 j) within the velocity limit
     j = LIM_H.bounds("jerk", 6)[1]
