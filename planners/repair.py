@@ -21,7 +21,7 @@ import trajdyn
 from planners.check import per_piece
 from planners.limits import KINDS, InfeasibleError, Limits
 from planners.trajectory import Trajectory
-from planners.verify import joint_label
+from planners.verify import has_friction, joint_label
 
 _MARGIN = 1e-4  # repairs aim this far below a limit
 _PER_PIECE = 5  # torque samples per grid interval for verification (the error bound refines)
@@ -253,7 +253,7 @@ def measure(
         # by k and the rest by k^2 (issue 16 B: viscous friction is no static load)
         static = trajdyn.gravload(robot, q)
         visc = np.zeros_like(static)
-        if robot.without_friction() is not robot:
+        if has_friction(robot):
             coul = trajdyn.friction(robot, np.sign(qd) * 1e-300)
             static += coul
             visc = trajdyn.friction(robot, qd) - coul

@@ -77,7 +77,7 @@ from planners.limits import InfeasibleError, Limits
 from planners.path import JointPath, as_ppoly, hermite_resample
 from planners.repair import measure, repair  # noqa: F401  (measure: for optimal)
 from planners.trajectory import Trajectory, exact_rest
-from planners.verify import joint_label
+from planners.verify import has_friction, joint_label
 
 _MARGIN = 1e-4  # plan this far inside every limit when verifying (see _repair)
 
@@ -133,7 +133,7 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
     p, ps, pss = path(gridpoints, 0), path(gridpoints, 1), path(gridpoints, 2)
     N1 = p.shape[0]
     a, b, G = trajdyn.path_torque(robot, p, ps, pss)
-    if robot.without_friction() is robot:
+    if not has_friction(robot):
         beta = coulomb = np.zeros_like(a)
     else:
         F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
@@ -142,7 +142,7 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
         coulomb = F1 - beta
     c = G + coulomb
     c_hi, c_lo = c, c
-    if robot.without_friction() is not robot:
+    if has_friction(robot):
         # where p'_j changes sign (a joint velocity crosses zero, gridpoints added by
         # _with_crossings) or vanishes, Coulomb friction takes either sign on the two
         # sides: both rows take the worse one (one-sided limits of the motion)
@@ -305,7 +305,7 @@ def time_optimal(
     gp = make_gridpoints(path, gridpoints)
     names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
     tb = limits.bounds("torque", n)
-    if tb is not None and robot.without_friction() is not robot and np.ndim(gridpoints) == 0:
+    if tb is not None and has_friction(robot) and np.ndim(gridpoints) == 0:
         gp = with_crossings(path, gp)
     timings: dict[str, float] = {}
 
@@ -315,7 +315,7 @@ def time_optimal(
     if tb is not None:
         t0 = time.perf_counter()
         coef = torque_coefficients(robot, path, gp)
-        if sd_start == 0 and robot.without_friction() is not robot:
+        if sd_start == 0 and has_friction(robot):
             # starting from rest: at t = 0 itself the joints have no friction yet (the
             # instant after, they have the motion's), so both rows hold G alone too
             coef["c_hi"] = coef["c_hi"].copy()

@@ -61,6 +61,12 @@ def joint_label(j: int, names: Any = None) -> str:
     return f"joint {j + 1} ({name})" if name else f"joint {j + 1}"
 
 
+def has_friction(robot: Any) -> bool:
+    """Whether any joint has viscous or Coulomb friction. (Not ``without_friction() is
+    robot``: that cache returns an equal robot built earlier, not always this one.)"""
+    return any(lk.B != 0 or tuple(lk.Tc) != (0.0, 0.0) for lk in robot.links)
+
+
 # ---------------------------------------------------------------- polynomial pieces
 
 
@@ -317,7 +323,7 @@ def torque_check(
     P, n = x.size - 1, traj.n
     k = max(3, int(per_piece) | 1)
     g1 = theta_coefficients(pp, 1)
-    frictionless = robot.without_friction() is robot
+    frictionless = not has_friction(robot)
     if frictionless:  # no Coulomb jump: smooth through zero velocity
         rp, rth = np.zeros(0, dtype=int), np.zeros(0)
     else:

@@ -405,3 +405,18 @@ def test_gravity_at_a_rest_end_above_the_limit_is_infeasible_up_front():
 
 def _kw(lim):
     return {k: getattr(lim, k) for k in ("velocity", "acceleration", "torque")}
+
+
+def test_friction_is_read_from_the_links_not_from_a_cache():
+    # Robot.without_friction() is cached by value: for a frictionless robot it can return
+    # an equal robot built earlier, not this one; the planners then took it for one with
+    # friction (extra gridpoints; a one-sided velocity substitution in the torque check).
+    # Found as a 1-ulp difference between a dask worker and the main process.
+    r1, r2 = models.planar2r(), models.planar2r()
+    assert r2.without_friction() is r2 and r1.without_friction() is not r1  # the cache
+    assert not V.has_friction(r1) and V.has_friction(models.puma560())
+    W = np.array([[0.0196, 0.6943], [0.2794, 0.4835], [-0.817, 0.0823]])
+    lim = Limits(velocity=2.0, acceleration=5.0, torque=[40.0, 20.0])
+    a = time_optimal(r1, W, lim, gridpoints=12)
+    b = time_optimal(r2, W, lim, gridpoints=12)
+    assert a.info["grid"] == b.info["grid"] and a.duration == b.duration
