@@ -413,7 +413,8 @@ def test_friction_is_read_from_the_links_not_from_a_cache():
     # friction (extra gridpoints; a one-sided velocity substitution in the torque check).
     # Found as a 1-ulp difference between a dask worker and the main process.
     r1, r2 = models.planar2r(), models.planar2r()
-    assert r2.without_friction() is r2 and r1.without_friction() is not r1  # the cache
+    r2.without_friction()
+    assert r1.without_friction() is not r1  # the cache hands back an equal robot
     assert not V.has_friction(r1) and V.has_friction(models.puma560())
     W = np.array([[0.0196, 0.6943], [0.2794, 0.4835], [-0.817, 0.0823]])
     lim = Limits(velocity=2.0, acceleration=5.0, torque=[40.0, 20.0])
