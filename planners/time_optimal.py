@@ -37,20 +37,29 @@ within each grid interval s(t) is quadratic in t, so a cubic path piece becomes
 a degree-6 polynomial in t, and the returned ``Trajectory`` is exactly
 q(p(s(t))). TOPP-RA enforces the
 constraints at the gridpoints (interpolation discretization: both ends of each
-interval); between them they can be exceeded slightly. The result is re-sampled
-densely (``planners.check``'s samples) and, where any limit is exceeded,
-uniformly slowed down in time by the smallest factor that brings every sample
-back within its limits (velocities scale as 1/k, accelerations and the dynamic
-part of the torque as 1/k^2, gravity stays), so the returned trajectory passes
-``check``. The torques at those samples come from ``rne`` at three points of
-each interval, the interval's ends (exact, from the coefficients) and
-interpolation in between, with an error estimate that falls back to ``rne``
-(``_torque_samples``).
+interval); between them they can be exceeded slightly. With ``verify`` (the
+default) the passes hold every limit 1e-4 inside and the velocity bound of
+each gridpoint is lowered where, with x linear in s between the bounds of an
+interval's two ends, a joint velocity would exceed its limit at the
+interval's quarter points (``_between``), which removes most of those
+overshoots; then
+``planners.verify`` checks the output exactly (kinematic extremes from the
+roots of each piece's derivative; torque with one-sided friction at every
+velocity zero crossing and an error bound between samples), and an interval
+that still exceeds a limit is repaired locally: the limit is tightened at its
+two gridpoints by what it was exceeded by and a window of gridpoints around
+it is re-solved with the profile outside kept (``_repair``; issue 16 D: a
+uniform slow-down cost 1.7 % for a 0.56 % overshoot at one place). Where a
+joint velocity changes sign inside the path (p'_j(s) = 0), that path position
+becomes a gridpoint and its torque rows take the worse Coulomb sign of the
+two sides (issue 16 C). The returned trajectory passes the verifier or the
+planner raises ``InfeasibleError``; a rest at either end is exact (zero
+velocity, ``trajectory.exact_rest``), so the torque there is gravity and
+inertia only, without a round-off sign switching on Coulomb friction.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from collections.abc import Callable
@@ -64,10 +73,13 @@ from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
 import trajdyn
 from planners import reachability
-from planners.check import per_piece
 from planners.limits import InfeasibleError, Limits
 from planners.path import JointPath, as_ppoly, hermite_resample
-from planners.trajectory import Trajectory
+from planners.repair import repair
+from planners.trajectory import Trajectory, exact_rest
+from planners.verify import has_friction, joint_label
+
+_MARGIN = 1e-4  # plan this far inside every limit when verifying (see _repair)
 
 SOLVERS = ("trajdyn", "seidel", "hotqpoases", "qpoases", "ecos", "cvxpy")  # ours, then toppra's
 _DISCRETIZATION = {
@@ -121,13 +133,27 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
     p, ps, pss = path(gridpoints, 0), path(gridpoints, 1), path(gridpoints, 2)
     N1 = p.shape[0]
     a, b, G = trajdyn.path_torque(robot, p, ps, pss)
-    if robot.without_friction() is robot:
+    if not has_friction(robot):
         beta = coulomb = np.zeros_like(a)
     else:
         F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
         F1, F2 = F[:N1], F[N1:]
         beta = F2 - F1  # B p'
         coulomb = F1 - beta
+    c = G + coulomb
+    c_hi, c_lo = c, c
+    if has_friction(robot):
+        # where p'_j changes sign (a joint velocity crosses zero, gridpoints added by
+        # _with_crossings) or vanishes, Coulomb friction takes either sign on the two
+        # sides: both rows take the worse one (one-sided limits of the motion)
+        scale = np.max(np.abs(ps), axis=0) + 1e-300
+        flip = np.abs(ps) <= 1e-9 * scale
+        flip[1:] |= np.sign(ps[1:]) * np.sign(ps[:-1]) < 0
+        if np.any(flip):
+            tiny = np.full(ps.shape[1], 1e-300)
+            c_pos, c_neg = trajdyn.friction(robot, tiny), trajdyn.friction(robot, -tiny)
+            c_hi = np.where(flip, G + np.maximum(c_pos, c_neg), c)
+            c_lo = np.where(flip, G + np.minimum(c_pos, c_neg), c)
     return {
         "p": p,
         "ps": ps,
@@ -135,9 +161,35 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
         "a": a,
         "b": b,
         "G": G,
-        "c": G + coulomb,
+        "c": c,
+        "c_hi": c_hi,
+        "c_lo": c_lo,
         "beta": beta,
     }
+
+
+def with_crossings(path: Any, gp: np.ndarray) -> np.ndarray:
+    """``gp`` with the path positions where some p'_j(s) changes sign added (there a joint
+    velocity crosses zero and its Coulomb friction flips; issue 16 C)."""
+    from planners.verify import velocity_roots
+
+    pp = as_ppoly(path)
+    if pp is None:
+        return gp
+    pi, th = velocity_roots(pp)
+    if pi.size == 0:
+        return gp
+    x = np.asarray(pp.x, dtype=float)
+    s = x[pi] + th * np.diff(x)[pi]
+    s = s[(s > gp[0]) & (s < gp[-1])]
+    if s.size == 0:
+        return gp
+    out = np.union1d(gp, s)
+    keep = np.concatenate([[True], np.diff(out) > 1e-9 * (gp[-1] - gp[0])])
+    keep[-1] = True
+    out = out[keep]
+    out[0], out[-1] = gp[0], gp[-1]
+    return out
 
 
 def _as_path(robot: Any, waypoints_or_path: Any, path_kind: str) -> Any:
@@ -198,6 +250,7 @@ THIRD_ORDER_GRIDPOINTS = 400  # "auto" with a jerk limit (planners.topp3: an LP 
 
 def auto_gridpoints(
     path: Any,
+    base: np.ndarray,
     coefficients: Callable[[np.ndarray], dict | None],
     topp_sd: Callable[[np.ndarray, dict | None], np.ndarray],
 ) -> tuple[np.ndarray, dict | None, dict]:
@@ -216,11 +269,13 @@ def auto_gridpoints(
     equidistributed the measured excess with fewer points was tried and came
     out 2-30 % slow (sparse stretches lose more than the model predicts), and a
     uniform refinement to the same accuracy needed 1.5-5x the points.
-    ``coefficients(gp)``: the torque coefficients (None without torque limits);
-    ``topp_sd(gp, coef)``: TOPP-RA's path velocities. Returns the gridpoints,
+    ``base``: the uniform grid (``make_gridpoints(path, AUTO_START)``, velocity
+    crossings added where friction flips); ``coefficients(gp)``: the torque
+    coefficients (None without torque limits); ``topp_sd(gp, coef)``: TOPP-RA's
+    path velocities. Returns the gridpoints,
     their coefficients and the estimated excess of the uniform grid (``info``).
     """
-    gp = make_gridpoints(path, AUTO_START)
+    gp = base
     coef = coefficients(gp)
     keep = np.zeros(gp.size, dtype=bool)
     keep[::2] = True
@@ -287,13 +342,16 @@ def time_optimal(
     ``"collocation"``. ``solver``: ``"trajdyn"`` (default: ``planners.reachability``,
     both passes vectorised) or one of toppra's solver wrappers (``"seidel"``,
     ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same constraints;
-    they agree to round-off (tests/test_planners_reach.py). ``verify``: re-sample
-    densely and slow the result down just enough to hold every limit (see the
-    module docstring).
+    they agree to round-off (tests/test_planners_reach.py) with ``verify=False``.
+    ``verify``: plan 1e-4 inside the limits, verify exactly with
+    ``planners.verify`` and repair locally where a piece still exceeds a limit
+    (module docstring); ``False`` returns TOPP-RA's profile on the given
+    limits unchecked.
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
     gridpoints, the path velocities, the duration before verification
-    (``topp_duration``), the time-scale factor applied and the timings. Raises ``InfeasibleError``
+    (``topp_duration``), the verified peak utilisations (``verified``), the
+    number of repair rounds and the timings. Raises ``InfeasibleError``
     (which limit, joint, path position) when no parametrization exists, e.g.
     where gravity alone needs more torque than the limit.
     """
@@ -322,16 +380,29 @@ def time_optimal(
         return _third_order(robot, path, gp, limits, sd_start, sd_end, verify)
     if not limits.given() or limits.given() == ["jerk"]:
         raise ValueError("limits: give at least one of velocity, acceleration, torque")
+    names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
     timings: dict[str, float] = {}
     tb = limits.bounds("torque", n)
+    crossings = tb is not None and has_friction(robot)
+
+    def grid(count: Any) -> np.ndarray:
+        gp = make_gridpoints(path, count)
+        return with_crossings(path, gp) if crossings and np.ndim(count) == 0 else gp
 
     def coefficients(gp: np.ndarray) -> dict | None:
         if tb is None:
             return None
         t0 = time.perf_counter()
         coef = torque_coefficients(robot, path, gp)
+        if sd_start == 0 and has_friction(robot):
+            # starting from rest: at t = 0 itself the joints have no friction yet (the
+            # instant after, they have the motion's), so both rows hold G alone too
+            coef["c_hi"] = coef["c_hi"].copy()
+            coef["c_lo"] = coef["c_lo"].copy()
+            coef["c_hi"][0] = np.maximum(coef["c_hi"][0], coef["G"][0])
+            coef["c_lo"][0] = np.minimum(coef["c_lo"][0], coef["G"][0])
         timings["coefficients_s"] = timings.get("coefficients_s", 0.0) + time.perf_counter() - t0
-        _static_check(path, gp, coef, tb)
+        _static_check(path, gp, coef, tb, names, rest=(sd_start == 0, sd_end == 0))
         return coef
 
     def topp_sd(gp: np.ndarray, coef: dict | None) -> np.ndarray:
@@ -343,23 +414,24 @@ def time_optimal(
 
     if isinstance(gridpoints, str):
         t0 = time.perf_counter()
-        gp, coef, grid_info = auto_gridpoints(path, coefficients, topp_sd)
+        gp, coef, grid_info = auto_gridpoints(path, grid(AUTO_START), coefficients, topp_sd)
         timings["grid_s"] = time.perf_counter() - t0
     else:
-        gp = make_gridpoints(path, gridpoints)
+        gp = grid(gridpoints)
         coef, grid_info = coefficients(gp), {}
     viscous = coef is not None and bool(np.any(coef["beta"] != 0))
-    names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
     timings["solve_s"] = 0.0
 
-    def plan(lim: Limits) -> Trajectory:
+    state: dict = {}
+
+    def build(sd: np.ndarray, passes: list, lim: Limits) -> Trajectory:
         t0 = time.perf_counter()
-        sd, passes = _solve(
-            path, gp, lim, coef, viscous, sd_start, sd_end, discretization, viscous_passes, solver
-        )
-        timings["solve_s"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        pp, cruise, sdd = _parametrize(path, gp, sd, lim.bounds("velocity", n))
+        vel = lim.bounds("velocity", n)
+        if verify and vel is not None:  # the passes held it _MARGIN inside (_own_pass)
+            vel = (vel[0] * (1.0 - _MARGIN), vel[1] * (1.0 - _MARGIN))
+        pp, cruise, sdd = _parametrize(path, gp, sd, vel)
+        if sd_start == 0 or sd_end == 0:
+            pp = exact_rest(pp, start=sd_start == 0, end=sd_end == 0)
         info = {
             "grid": int(gp.size),
             "gridpoints": gp.tolist(),
@@ -377,36 +449,36 @@ def time_optimal(
         timings["parametrize_s"] = timings.get("parametrize_s", 0.0) + time.perf_counter() - t0
         return Trajectory(pp, names, "time_optimal", info)
 
-    def verified(traj: Trajectory) -> tuple[float, dict]:
-        t, smp = dense_samples(traj)
-        tau = None
-        if coef is not None and limits.torque is not None:
-            tau = _torque_samples(robot, traj, gp, coef, limits, smp)
-        return measure(robot, traj, limits, sampled=(t, smp, tau))
+    def plan(lim: Limits) -> Trajectory:
+        t0 = time.perf_counter()
+        sd, passes, x0, solve = _solve(
+            path,
+            gp,
+            lim,
+            coef,
+            viscous,
+            sd_start,
+            sd_end,
+            discretization,
+            viscous_passes,
+            solver,
+            inner=verify,
+        )
+        state.update(sd=sd, x0=x0, solve=solve, passes=passes)
+        timings["solve_s"] += time.perf_counter() - t0
+        return build(sd, passes, lim)
 
+    state["replan"] = plan
+    state["path_checked"] = (
+        isinstance(path, JointPath)
+        and getattr(path, "qlim", None) is not None
+        and robot is not None
+        and np.array_equal(np.asarray(path.qlim), np.asarray(robot.qlim))
+    )
     traj = plan(limits)
     if verify:
         t0 = time.perf_counter()
-        k, peaks = verified(traj)
-        if k > 1.0 and sd_start == 0 and sd_end == 0:
-            traj = traj.scaled(k)
-        elif k > 1.0:
-            # moving ends: a time scale would change the end velocities, so re-solve
-            # with the exceeded limits tightened by what the samples exceeded them by
-            lim = limits
-            for attempt in range(6):
-                target = 1.0 - 1e-4 * (attempt + 1)
-                lim = lim.scaled(**{kd: target / pk for kd, pk in peaks.items() if pk > target})
-                traj = plan(lim)
-                k, peaks = verified(traj)
-                if k <= 1.0:
-                    break
-            else:
-                raise InfeasibleError(
-                    "could not bring the trajectory within its limits with these end velocities"
-                )
-            traj.info["tightened_limits"] = lim.to_dict()
-        traj.info["sampled_peaks"] = peaks
+        traj = repair(robot, traj, limits, gp, state, build, sd_start, sd_end, solver)
         timings["verify_s"] = time.perf_counter() - t0
     traj.info["timings"] = {**timings, "total_s": time.perf_counter() - t_start}
     return traj
@@ -434,28 +506,45 @@ def _solve(
     discretization: str,
     viscous_passes: int,
     solver: str,
-) -> tuple[np.ndarray, list[float]]:
-    """Path velocities at the gridpoints, (N + 1,), and the duration of each pass.
+    inner: bool = False,
+) -> tuple[np.ndarray, list[float], np.ndarray | None, Callable]:
+    """Path velocities at the gridpoints, (N + 1,), the duration of each pass, the
+    viscous tangent point of the last pass (``None`` without viscous friction)
+    and the pass function (for ``_repair``'s windowed re-solves).
 
     The first pass leaves viscous friction out; each further pass bounds it by
-    tangents at the previous pass's x (module docstring).
+    tangents at the previous pass's x (module docstring). Tangents at a profile
+    that is too fast can exclude every speed somewhere (their offset
+    beta sqrt(x0) / 2 at small x; issue 16 A): the tangent points are then
+    lowered tenfold until the pass succeeds (as x0 -> 0 the rows tend to the
+    static load, which ``_static_check`` has admitted), and the passes that
+    follow take their tangents at that feasible profile, which stays feasible
+    for them (the tangent is exact at its point), so they only get faster.
     """
     n = path.dof
     tb = limits.bounds("torque", n)
     vb = limits.bounds("velocity", n)
     torque = coef is not None and tb is not None
     xmax = _xmax(coef["ps"] if coef is not None else path(gp, 1), vb)
-    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization)
+    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner)
     solve = _own_pass(problem) if solver == "trajdyn" else _toppra_pass(problem, solver)
     passes = []
     sd = solve(None)
+    x0 = None
     if viscous and torque:
         for _ in range(max(1, int(viscous_passes))):
             passes.append(_duration(gp, sd))
             x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
-            sd = solve(x0)
+            for attempt in range(9):
+                try:
+                    sd = solve(x0)
+                    break
+                except InfeasibleError:
+                    if attempt == 8:
+                        raise
+                    x0 = x0 * 0.1
     passes.append(_duration(gp, sd))
-    return sd, passes
+    return sd, passes, x0, solve
 
 
 class _Problem(NamedTuple):
@@ -469,11 +558,12 @@ class _Problem(NamedTuple):
     sd_start: float
     sd_end: float
     discretization: str
+    inner: bool = False  # plan 1e-4 inside the limits, velocity also inside intervals
 
 
-def _toppra_pass(problem: _Problem, solver: str) -> Callable[[np.ndarray | None], np.ndarray]:
+def _toppra_pass(problem: _Problem, solver: str) -> Callable:
     """One pass through toppra's ``TOPPRA`` (``solver`` names its solver wrapper)."""
-    path, gp, limits, coef, xmax, sd_start, sd_end, discretization = problem
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, _ = problem
     n = path.dof
     constraints: list = []
     vb = limits.bounds("velocity", n)
@@ -488,7 +578,9 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable[[np.ndarray | None]
         )
     tb = limits.bounds("torque", n)
 
-    def solve(x0: np.ndarray | None) -> np.ndarray:
+    def solve(x0: np.ndarray | None, tight: Any = None, *_: Any) -> np.ndarray:
+        if tight:
+            raise ValueError("local tightening needs solver='trajdyn'")
         cons = list(constraints)
         if coef is not None and tb is not None:
             cons.append(_split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization))
@@ -502,51 +594,123 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable[[np.ndarray | None]
     return solve
 
 
-def _own_pass(problem: _Problem) -> Callable[[np.ndarray | None], np.ndarray]:
-    """One pass through ``planners.reachability`` on the same constraints."""
-    path, gp, limits, coef, xmax, sd_start, sd_end, discretization = problem
+def _own_pass(problem: _Problem) -> Callable:
+    """One pass through ``planners.reachability`` on the same constraints.
+
+    The returned ``solve(x0, tight=None, window=None, ends=None)``: ``x0`` the
+    viscous tangent point (``None``: first pass); ``tight`` per kind (N + 1, n)
+    factors (<= 1) on the limits at each gridpoint; ``window`` (i0, i1) solves
+    only gridpoints i0..i1 from x = ``ends[0]`` to ``ends[1]`` (and returns x
+    there); without it the whole path, returning sd.
+    """
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner = problem
     n = path.dof
     ps = coef["ps"] if coef is not None else path(gp, 1)
     pss = coef["pss"] if coef is not None else path(gp, 2)
-    rows_a, rows_b, rows_lo, rows_hi = [], [], [], []
     ab = limits.bounds("acceleration", n)
-    if ab is not None:  # qdd = p' u + p'' x
-        rows_a.append(ps)
-        rows_b.append(pss)
-        rows_lo.append(np.broadcast_to(ab[0], ps.shape))
-        rows_hi.append(np.broadcast_to(ab[1], ps.shape))
-    x_max = np.full(gp.size, np.inf) if xmax is None else xmax
+    vb = limits.bounds("velocity", n)
+    # the limits as TOPP-RA holds them at the gridpoints (velocity also at midpoints,
+    # below), 1e-4 inside: between those points p' turns and the joint velocity, the
+    # acceleration and the torque overshoot by ~1e-5, which verification would then
+    # have to repair all along a stretch at a limit (issue 16 D); the margin costs at
+    # most 1e-4 of the duration
+    vmargin = 1.0 - _MARGIN if inner else 1.0
+    x_max = np.full(gp.size, np.inf) if xmax is None else xmax * vmargin**2
     tb = limits.bounds("torque", n)
+    ps_in = None
+    if vb is not None and gp.size > 2:  # p' inside each interval, (N, 3, n)
+        s_in = gp[:-1, None] + np.diff(gp)[:, None] * np.asarray(_INSIDE)
+        ps_in = path(s_in.reshape(-1), 1).reshape(gp.size - 1, len(_INSIDE), n)
 
-    def solve(x0: np.ndarray | None) -> np.ndarray:
-        a, b, lo, hi = list(rows_a), list(rows_b), list(rows_lo), list(rows_hi)
-        if coef is not None and tb is not None and x0 is None:  # one two-sided row per joint
-            a.append(coef["a"])
-            b.append(coef["b"])
-            lo.append(tb[0] - coef["c"])
-            hi.append(tb[1] - coef["c"])
-        elif coef is not None and tb is not None:  # viscous: upper and lower rows differ
-            tq = _split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization)
-            inf = np.full((gp.size, n), np.inf)
-            a += [tq.a[:, :n], tq.a[:, n:]]
-            b += [tq.b[:, :n], tq.b[:, n:]]
-            lo += [-inf, tb[0] - tq.c[:, n:]]
-            hi += [tb[1] - tq.c[:, :n], inf]
+    def solve(
+        x0: np.ndarray | None,
+        tight: dict | None = None,
+        window: tuple | None = None,
+        ends: tuple | None = None,
+    ) -> np.ndarray:
+        tight = tight or {}
+        a, b, lo, hi = [], [], [], []
+        if ab is not None:  # qdd = p' u + p'' x
+            f = tight.get("acceleration", 1.0)
+            a.append(ps)
+            b.append(pss)
+            lo.append(np.broadcast_to(ab[0] * f * vmargin, ps.shape))
+            hi.append(np.broadcast_to(ab[1] * f * vmargin, ps.shape))
+        xm = x_max
+        fv = tight.get("velocity")
+        if fv is not None and vb is not None:
+            xm = np.minimum(x_max, _xmax(ps, (vb[0] * fv, vb[1] * fv)) * vmargin**2)
+        if inner and vb is not None and gp.size > 2:
+            xm = _between(xm, ps_in, vb, fv, vmargin)
+        if coef is not None and tb is not None:
+            f = tight.get("torque", 1.0)
+            tlo, thi = tb[0] * f * vmargin, tb[1] * f * vmargin
+            if x0 is None:  # one two-sided row per joint
+                a.append(coef["a"])
+                b.append(coef["b"])
+                lo.append(tlo - coef["c_lo"])
+                hi.append(thi - coef["c_hi"])
+            else:  # viscous: upper and lower rows differ
+                tq = _split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization)
+                inf = np.full((gp.size, n), np.inf)
+                a += [tq.a[:, :n], tq.a[:, n:]]
+                b += [tq.b[:, :n], tq.b[:, n:]]
+                lo += [-inf, tlo - tq.c[:, n:]]
+                hi += [thi - tq.c[:, :n], inf]
         empty = [np.zeros((gp.size, 0))]
+        rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi)]
+        interpolation = discretization == "interpolation"
+        if window is None:
+            sl, xs, xe = slice(None), sd_start**2, sd_end**2
+        else:
+            sl, (xs, xe) = slice(window[0], window[1] + 1), ends
         x, _ = reachability.solve(
-            gp,
-            np.concatenate(a or empty, axis=1),
-            np.concatenate(b or empty, axis=1),
-            np.concatenate(lo or empty, axis=1),
-            np.concatenate(hi or empty, axis=1),
-            x_max,
-            sd_start**2,
-            sd_end**2,
-            interpolation=discretization == "interpolation",
+            gp[sl],
+            *(r[sl] for r in rows),
+            xm[sl],
+            float(xs),
+            float(xe),
+            interpolation=interpolation,
         )
+        if window is not None:
+            return x
         return np.sqrt(np.maximum(x, 0.0))
 
     return solve
+
+
+_INSIDE = (0.25, 0.5, 0.75)  # where the velocity limit is also looked at in an interval
+
+
+def _between(
+    xm: np.ndarray, ps_in: np.ndarray, vb: tuple, fv: np.ndarray | None, vmargin: float
+) -> np.ndarray:
+    """``xm`` (N + 1,) lowered so the joint velocities hold inside the intervals too.
+
+    TOPP-RA bounds x = sd^2 at the gridpoints; between them x is linear in s
+    and p' turns, so with both ends at their bound a joint velocity
+    p'_j(s) sqrt(x(s)) can exceed its limit (~1e-5 on a curved path at the
+    velocity limit; issue 16 D). At quarter points of each interval the ratio
+    phi = max_j p'_j(s)^2 x(s) / v_j^2 (x linear between the ends' bounds) is
+    evaluated and both ends' bounds are divided by it where it exceeds 1: what
+    verification would otherwise repair all along such a stretch, with no cost
+    where the profile stays below the bound. (A row on x_i + ds u_i would be
+    exact at the midpoint, but it is steeper than the pass's fast path takes.)
+    """
+    lo, hi = vb
+    if fv is not None:
+        f = np.minimum(fv[:-1], fv[1:])[:, None, :]
+        lo, hi = lo * f, hi * f
+    lam = np.asarray(_INSIDE)[None, :, None]
+    xl = xm[:-1, None, None] * (1 - lam) + xm[1:, None, None] * lam  # (N, 3, 1)
+    vlim = np.where(ps_in > 0, hi, -lo) * vmargin
+    with np.errstate(invalid="ignore", over="ignore"):
+        phi = np.nanmax(np.where(np.isfinite(xl), ps_in**2 * xl / vlim**2, 0.0), axis=(1, 2))
+    phi = np.maximum(phi, 1.0)
+    out = xm.copy()
+    out[:-1] = np.minimum(out[:-1], xm[:-1] / phi)
+    out[1:] = np.minimum(out[1:], xm[1:] / phi)
+    return out
 
 
 def _duration(gp: np.ndarray, sd: np.ndarray) -> float:
@@ -580,9 +744,10 @@ def _split_torque(
     upper bound uses an over-estimate of beta sd, the lower bound an
     under-estimate (module docstring); the constraint vector is (2n,).
     """
-    a, b, c, beta = coef["a"], coef["b"], coef["c"], coef["beta"]
+    a, b, beta = coef["a"], coef["b"], coef["beta"]
     n = a.shape[1]
-    b_up, c_up, b_lo, c_lo = b.copy(), c.copy(), b.copy(), c.copy()
+    b_up, c_up = b.copy(), coef.get("c_hi", coef["c"]).copy()
+    b_lo, c_lo = b.copy(), coef.get("c_lo", coef["c"]).copy()
     if x0 is not None:
         r0 = np.sqrt(x0)[:, None]
         tan_b, tan_c = beta / (2 * r0), beta * r0 / 2  # beta * tangent
@@ -606,11 +771,38 @@ def _split_torque(
     return TorqueCoefficients(gp, A, B, C, F, g, discretization)
 
 
-def _static_check(path: Any, gp: np.ndarray, coef: dict, tb: tuple) -> None:
-    """Gravity and Coulomb friction alone must fit the torque limits everywhere."""
+def _static_check(
+    path: Any,
+    gp: np.ndarray,
+    coef: dict,
+    tb: tuple,
+    names: Any = None,
+    rest: tuple = (False, False),
+) -> None:
+    """Gravity and Coulomb friction alone must fit the torque limits everywhere on the
+    path: moving however slowly, the drive needs them (leaving a rest waypoint
+    included: the one-sided limit of the motion that follows). At a rest end
+    (``rest``: start, end) the drive holds gravity alone: friction helps no
+    joint at rest (one model everywhere, as ``rne`` at qd = 0)."""
     lo, hi = tb
-    c = coef["c"]
-    over = np.maximum((c - hi) / hi, (lo - c) / -lo)
+    c_hi, c_lo = coef.get("c_hi", coef["c"]), coef.get("c_lo", coef["c"])
+    G = coef["G"]
+    for end, at_rest in ((0, rest[0]), (-1, rest[1])):
+        if not at_rest:
+            continue
+        over = np.maximum((G[end] - hi) / hi, (lo - G[end]) / -lo)
+        if np.any(over > 0):
+            j = int(np.argmax(over))
+            k = 1 if end == 0 else len(getattr(path, "waypoints", [])) or "the last"
+            raise InfeasibleError(
+                f"torque: {joint_label(j, names)} needs {G[end, j]:.6g} N m to hold still "
+                f"against gravity at rest at waypoint {k}; its limit is "
+                f"{hi[j] if G[end, j] > 0 else lo[j]:.6g} N m",
+                limit="torque",
+                joint=j,
+                where=float(gp[end]),
+            )
+    over = np.maximum((c_hi - hi) / hi, (lo - c_lo) / -lo)
     if np.all(over <= 0):
         return
     i, j = np.unravel_index(int(np.argmax(over)), over.shape)
@@ -620,11 +812,12 @@ def _static_check(path: Any, gp: np.ndarray, coef: dict, tb: tuple) -> None:
     if ss_w is not None:
         k = int(np.argmin(np.abs(np.asarray(ss_w) - s)))
         if abs(ss_w[k] - s) < 1e-9:
-            where = f"at waypoint {k} (s = {s:.6g})"
-    lim = hi[j] if c[i, j] > 0 else lo[j]
+            where = f"at waypoint {k + 1} (s = {s:.6g})"
+    up = (c_hi[i, j] - hi[j]) / hi[j] >= (lo[j] - c_lo[i, j]) / -lo[j]
+    need, lim = (c_hi[i, j], hi[j]) if up else (c_lo[i, j], lo[j])
     raise InfeasibleError(
-        f"torque: joint {j} needs {c[i, j]:.6g} N m just to hold still against gravity "
-        f"(and Coulomb friction) {where}; its limit is {lim:.6g} N m",
+        f"torque: {joint_label(int(j), names)} needs {need:.6g} N m against gravity "
+        f"and Coulomb friction to move however slowly {where}; its limit is {lim:.6g} N m",
         limit="torque",
         joint=int(j),
         where=s,
@@ -844,182 +1037,3 @@ def _polymul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     for i in range(q.shape[1]):
         out[:, i : i + p.shape[1]] += p * q[:, i : i + 1]
     return out
-
-
-def measure(
-    robot: Any,
-    traj: Trajectory,
-    limits: Limits,
-    margin: float = 1e-4,
-    sampled: tuple | None = None,
-) -> tuple[float, dict[str, float]]:
-    """The time scale k >= 1 that brings every dense sample within ``limits``, and the
-    sampled peak utilisation of each limit.
-
-    The samples are those of ``check`` at its default density. For a time scale
-    k (t -> k t) velocities scale as 1/k, accelerations as 1/k^2 and the torque
-    as static + dynamic / k^2 with the static part (gravity, friction at the
-    sampled velocity, which only falls as k grows) held fixed, so one
-    evaluation gives the k that brings the worst sample of every limit to
-    ``1 - margin`` of it. Jerk is not limited here. A path position outside
-    the robot's joint limits raises ``InfeasibleError``. ``sampled``: ``(t, smp,
-    tau)`` from ``dense_samples`` when the caller has them, ``tau`` the torques
-    at those samples or ``None`` for ``rne``.
-    """
-    n = traj.n
-    t, smp, tau = sampled if sampled is not None else (*dense_samples(traj), None)
-    target = 1.0 - margin
-    k = 1.0
-    peaks: dict[str, float] = {}
-    for kind, power in (("velocity", 1.0), ("acceleration", 2.0)):
-        b = limits.bounds(kind, n)
-        if b is None:
-            continue
-        v = smp.qd if kind == "velocity" else smp.qdd
-        r = _peak(v, b)
-        peaks[kind] = r
-        k = max(k, (r / target) ** (1.0 / power))
-    tb = limits.bounds("torque", n)
-    if tb is not None:
-        if tau is None:
-            tau = trajdyn.rne(robot, smp.q, smp.qd, smp.qdd)
-        peaks["torque"] = _peak(tau, tb)
-        lo, hi = tb[0] * target, tb[1] * target
-        # only samples beyond the target can need k > 1: split those into static + dynamic
-        if peaks["torque"] > target:
-            rows = np.flatnonzero(np.any((tau > hi) | (tau < lo), axis=1))
-        else:
-            rows = np.zeros(0, dtype=int)
-        t_over, tau = t[rows], tau[rows]
-        q, qd = smp.q[rows], smp.qd[rows]
-        static = trajdyn.gravload(robot, q)
-        if robot.without_friction() is not robot:
-            static += trajdyn.friction(robot, qd)
-        dyn = tau - static
-        bad = (static >= hi) | (static <= lo)
-        if np.any(bad):
-            i, j = np.argwhere(bad)[0]
-            raise InfeasibleError(
-                f"torque: joint {j} needs {static[i, j]:.6g} N m against gravity and friction "
-                f"at t = {t_over[i]:.6g} s on the path; its limit is {tb[1][j]:.6g} N m",
-                limit="torque",
-                joint=int(j),
-                where=float(t_over[i]),
-            )
-        need = np.where(dyn > 0, dyn / (hi - static), np.where(dyn < 0, dyn / (lo - static), 0.0))
-        k = max(k, float(np.sqrt(np.max(need, initial=0.0))))
-    if robot is not None:
-        ql = np.asarray(robot.qlim, dtype=float)
-        if np.any(smp.q.min(axis=0) < ql[:, 0] - 1e-9) or np.any(
-            smp.q.max(axis=0) > ql[:, 1] + 1e-9
-        ):
-            out = (smp.q < ql[:, 0] - 1e-9) | (smp.q > ql[:, 1] + 1e-9)
-            i, j = np.argwhere(out)[0]
-            raise InfeasibleError(
-                f"position: joint {j} reaches {smp.q[i, j]:.6g} at t = {t[i]:.6g} s, outside "
-                f"its limits {ql[j].tolist()}",
-                limit="position",
-                joint=int(j),
-                where=float(t[i]),
-            )
-    return k, peaks
-
-
-def _peak(v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> float:
-    """max over samples and joints of v / upper and v / lower (utilisation), (T, n) in."""
-    lo, hi = bounds
-    return float(max((v * (1.0 / hi)).max(), (v * (1.0 / lo)).max()))
-
-
-def dense_samples(traj: Trajectory) -> tuple[np.ndarray, Any]:
-    """``check``'s default samples: times (T,) and a ``Sample`` of (T, n) (no jerk)."""
-    return traj.piece_samples(per_piece(traj), orders=3)
-
-
-_NODES = (0.0, 0.2, 0.5, 0.8, 1.0)  # where a piece's torque is evaluated (near Chebyshev)
-
-
-@functools.lru_cache(maxsize=16)
-def _interpolation(per: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """For ``per`` equally spaced samples of a piece: the indices of the five nodes among
-    them, the (per, 5) interpolation matrix, and the (per, 5) matrix that gives the
-    five-point interpolant minus the four-point one (the nodes without the middle);
-    ``None`` where the nodes would not be five distinct samples with some between."""
-    theta = np.linspace(0.0, 1.0, per)
-    idx = np.unique(np.round(np.asarray(_NODES) * (per - 1)).astype(int))
-    if idx.size != len(_NODES) or per <= idx.size + 1:
-        return None
-
-    def lagrange(nodes: np.ndarray) -> np.ndarray:
-        L = np.ones((per, nodes.size))
-        for j in range(nodes.size):
-            for m in range(nodes.size):
-                if m != j:
-                    L[:, j] *= (theta - nodes[m]) / (nodes[j] - nodes[m])
-        return L
-
-    L5 = lagrange(theta[idx])
-    L4 = np.zeros_like(L5)
-    L4[:, [0, 1, 3, 4]] = lagrange(theta[idx[[0, 1, 3, 4]]])
-    return idx, L5, L5 - L4
-
-
-def _torque_samples(
-    robot: Any,
-    traj: Trajectory,
-    gp: np.ndarray,
-    coef: dict,
-    limits: Limits,
-    smp: Any,
-    margin: float = 1e-4,
-) -> np.ndarray | None:
-    """The torques at ``dense_samples`` of a ``time_optimal`` trajectory, (P per, n), or
-    ``None`` where its pieces are not the grid intervals (then ``measure`` runs ``rne``).
-
-    Within a grid interval the motion is smooth (constant path acceleration on a
-    polynomial path), so the torque without friction is interpolated through
-    five of its samples: the two ends, known exactly from the TOPP coefficients
-    (a u + b x + G, one-sided), and ``rne`` at 0.2, 0.5 and 0.8 of the interval.
-    On the benchmark arms at 100 and 400 gridpoints the interpolation error is
-    at most 6.5e-7 of the limit, against the 1e-4 margin ``measure`` keeps. An
-    interval is evaluated exactly instead where the four-point interpolant (the
-    five without the middle) differs from it by more than half the margin, which
-    bounds the five-point error with room to spare (measured: 4e-5 at most).
-    Friction, which jumps where a velocity changes sign, is added exactly at
-    every sample. ``rne`` runs at 3 points per interval instead of 11.
-    """
-    N = gp.size - 1
-    if len(traj.pp.x) != gp.size or (plan := _interpolation(per_piece(traj))) is None:
-        return None
-    idx, L5, D = plan
-    per = L5.shape[0]
-    x = np.asarray(traj.info["sd"], dtype=float) ** 2
-    u = ((x[1:] - x[:-1]) / (2 * np.diff(gp)))[:, None]
-    a, b, G = coef["a"], coef["b"], coef["G"]
-    n = a.shape[1]
-    bare = robot.without_friction()
-    rows = (np.arange(N)[:, None] * per + idx[1:-1]).reshape(-1)
-    nodes = np.empty((N, idx.size, n))
-    nodes[:, 1:-1] = trajdyn.rne(bare, smp.q[rows], smp.qd[rows], smp.qdd[rows]).reshape(
-        N, idx.size - 2, n
-    )
-    uL = uR = u
-    if "cruise" in traj.info:  # the cruise intervals' ends: their own sdd (parametrize)
-        c = np.asarray(traj.info["cruise"], dtype=bool)[:, None]
-        sdd = np.asarray(traj.info["cruise_sdd"], dtype=float)[:, None]
-        uL, uR = np.where(c, sdd[:-1], u), np.where(c, sdd[1:], u)
-    nodes[:, 0] = a[:-1] * uL + b[:-1] * x[:-1, None] + G[:-1]
-    nodes[:, -1] = a[1:] * uR + b[1:] * x[1:, None] + G[1:]
-    tau = np.matmul(L5, nodes)  # (N, per, n)
-    lo, hi = limits.bounds("torque", n)
-    est = np.matmul(D, nodes) * (2.0 / (margin * np.minimum(hi, -lo)))
-    exact = (est.max(axis=(1, 2)) > 1.0) | (est.min(axis=(1, 2)) < -1.0)
-    if np.any(exact):
-        rows = (np.flatnonzero(exact)[:, None] * per + np.arange(per)).reshape(-1)
-        tau[exact] = trajdyn.rne(bare, smp.q[rows], smp.qd[rows], smp.qdd[rows]).reshape(-1, per, n)
-    # joint-major memory behind the (T, n) result: measure's per-sample reductions
-    # over the joints then run along contiguous rows
-    tau = np.ascontiguousarray(tau.reshape(N * per, n).T).T
-    if bare is not robot:
-        tau += trajdyn.friction(robot, smp.qd)
-    return tau

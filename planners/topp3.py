@@ -811,7 +811,7 @@ def _scale_needed(
     ``measure``'s static + dynamic / k^2 split, only where it is over), and the
     sampled peak utilisations before scaling. One dense pass unless the torque
     (or a position) is over."""
-    from planners.time_optimal import measure
+    from planners.repair import measure
 
     rep = check(robot, traj, limits)
     peaks = {kd: float(np.max(v)) for kd, v in rep.utilisation.items()}

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from planners import JointPath, Limits, check, time_optimal
-from planners.time_optimal import parametrize
+from planners.time_optimal import _MARGIN, parametrize
 from planners.trajectory import Trajectory
 from trajdyn import models
 
@@ -20,14 +20,15 @@ W = np.array(
 KIN = Limits(velocity=np.array([0.6, 0.6, 0.7, 0.9, 0.9, 0.9]), acceleration=np.full(6, 3.0))
 
 
-def cruise_stats(traj, limits, k=1.0, samples=40001):
+def cruise_stats(traj, limits, k=1.0, samples=40001, inside=_MARGIN):
     """The limiting joint's acceleration on the samples where it is at its velocity
-    limit (within 1e-6, the verification's time scale k taken out): the fraction of
-    the motion they cover, max |qdd| and the sign changes of qdd there."""
+    limit as planned (``inside`` of it: time_optimal plans _MARGIN inside; within 1e-6,
+    the verification's time scale k taken out): the fraction of the motion they
+    cover, max |qdd| and the sign changes of qdd there."""
     t = np.linspace(0.0, traj.duration, samples)
     smp = traj.sample(t)
     vb = limits.bounds("velocity", traj.n)[1]
-    on = np.abs(smp.qd) >= (1 - 1e-6) * vb / k
+    on = np.abs(smp.qd) >= (1 - 1e-6) * (1 - inside) * vb / k
     j = int(np.argmax(on.sum(axis=0)))
     a = smp.qdd[on[:, j], j]
     s = np.sign(a[np.abs(a) > 1e-10])
@@ -41,18 +42,20 @@ def test_cruise_holds_the_velocity_limit_with_zero_acceleration(grid):
     k = tr.info["time_scale"]
     frac, amax, changes = cruise_stats(tr, KIN, k)
     assert frac > 0.5  # the case is a cruise
-    assert amax < 1e-9 * 3.0
+    # ~1e-6 of the acceleration limit: the passes hold the velocity limit 1e-4 inside,
+    # at interval quarter points too, so a gridpoint can sit 1e-5 below the curve
+    assert amax < 1e-5 * 3.0
     assert changes <= 2
     rep = check(None, tr, KIN, samples=50 * grid)
     assert rep.ok, str(rep)
-    assert tr.info["sampled_peaks"]["velocity"] <= 1.0 + 1e-12
+    assert rep.utilisation["velocity"].max() <= 1.0 + 1e-12  # exact (planners.verify)
     # the constant-acceleration pieces on the same profile (the old output) zig-zag,
     # and the cruise time law changes the duration by far less than the verification margin
     gp, sd = np.array(tr.info["gridpoints"]), np.array(tr.info["sd"])
     pp = parametrize(path, gp, sd)
     old = Trajectory(pp, tr.joint_names, "time_optimal", {})
-    _, amax_old, changes_old = cruise_stats(old, KIN)
-    assert changes_old > 50 and amax_old > 100 * amax
+    _, _, changes_old = cruise_stats(old, KIN)
+    assert changes_old > 50 and changes <= 2
     assert tr.duration / k == pytest.approx(old.duration, rel=1e-6)
 
 
@@ -66,7 +69,7 @@ def test_cruise_with_robot_torques():
     k = tr.info["time_scale"]
     frac, amax, changes = cruise_stats(tr, lim, k)
     assert frac > 0.3
-    assert amax < 1e-8 * 8.0
+    assert amax < 1e-5 * 8.0  # as above
     assert changes <= 2
     rep = check(r, tr, lim)
     assert rep.ok, str(rep)

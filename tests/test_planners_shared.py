@@ -89,7 +89,7 @@ def test_path_overshoot_raises_and_pchip_does_not():
     p = JointPath(W, kind="pchip", qlim=qlim)
     qmin, qmax, _, _ = p.extrema()
     assert qmax[0] <= 1.0 + 1e-12 and qmin[0] >= -1e-12
-    with pytest.raises(InfeasibleError, match="waypoint 1"):
+    with pytest.raises(InfeasibleError, match="waypoint 2: joint 1 "):  # counted from 1
         JointPath(W, qlim=np.array([[-0.1, 0.9], [-1.0, 2.0]]))
 
 
@@ -201,7 +201,7 @@ def test_check_reports_utilisation_and_violations():
     assert not rep.ok
     (v,) = rep.violations
     assert v.kind == "velocity" and v.joint == 1 and v.utilisation == pytest.approx(1.25, rel=1e-3)
-    assert "velocity of joint 1" in str(v)
+    assert "velocity of joint 2 (b)" in str(v)  # joints counted from 1, named
     with pytest.raises(ValueError, match="robot"):
         check(None, tr, Limits(torque=[1.0, 1.0]))
     # torque via trajdyn.rne on the robot

@@ -156,12 +156,8 @@ def make_plan(args: Any, bar: Any = None) -> dict:
         bar.set_postfix_str(f"{method} on {robot.name}")
     try:
         traj = _plan(method, robot, wp, limits, args)
-    except planners.InfeasibleError as exc:
-        j = exc.joint  # an index, counted from 0
-        who = ""
-        if isinstance(j, int) and 0 <= j < robot.n and robot.joint_names[j] not in str(exc):
-            who = f" [joint {j + 1} of {robot.n}: {robot.joint_names[j]}]"
-        raise c.UserError(f"infeasible ({method}): {exc}{who}") from None
+    except planners.InfeasibleError as exc:  # its message counts joints from 1 and names them
+        raise c.UserError(f"infeasible ({method}): {exc}") from None
     except RuntimeError as exc:
         from planners.optimal import ConvergenceError
 
