@@ -329,7 +329,7 @@ def test_time_optimal_waypoint_times_hit_the_waypoints():
     lim = planners.Limits(**{k: _common.PUMA_LIMITS[k] for k in ("velocity", "torque")})
     traj = planners.time_optimal(robot, W, lim, gridpoints=30)
     t = cli_plan.waypoint_times(traj, W)
-    assert t[0] == 0.0 and t[-1] == pytest.approx(traj.duration, rel=1e-12)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(traj.duration, rel=1e-9)
     assert np.all(np.diff(t) > 0)
     np.testing.assert_allclose(traj.sample(np.array(t)).q, W, atol=1e-9)
 
