@@ -69,13 +69,44 @@ def _sat(tau: ca.SX, tau_max: np.ndarray) -> ca.SX:
 
 def friction(
     robot: Robot, mode: str, lam: np.ndarray, qd: ca.SX, qd_ref: ca.SX, e: ca.SX
-) -> ca.SX | float:
-    """The model's joint friction to compensate (see ``controllers.torque.Friction``)."""
+) -> tuple[ca.SX | float, ca.SX | float]:
+    """The model's joint friction: ``(applied, at_measured)``, (n,) each (or 0.0 for none).
+
+    ``applied``: the friction torque the law adds (see ``controllers.torque.Friction``).
+    ``mode="reference"``: the viscous part ``B qd_ref`` and the Coulomb direction
+    ``sign(qd_ref + lam e)``, ``lam = Kp / Kd``; ``"measured"``: ``B qd + Tc sign(qd)``
+    (the model exactly); ``"none"``: 0. ``at_measured``: the same Coulomb term with
+    the viscous part at the measured velocity, the model's friction for the
+    period's prediction of the acceleration (the QP's rows); equal to
+    ``applied`` except in ``"reference"`` mode on a robot with viscous damping.
+
+    Why the reference velocity (issue 15): compensating ``B qd`` with the
+    sampled, held measurement is a positive velocity feedback of gain ``B``
+    that the plant's own damping cancels only in continuous time. Where
+    ``B dt / M`` is large (xArm7, Z1 wrists: 14 at 1 ms) the plant's damping
+    settles within a period against the held ``B qd_k``, so the controller
+    keeps ``(1 - exp(-x)) / x`` (1/14) of its authority (``J v`` moves the
+    velocity by ``phi dt v``, not ``dt v``), and a model ``B`` above the
+    plant's by more than ``M Kd`` (0.3 % there) is an unstable loop.
+    ``B qd_ref`` is a feedforward: it feeds no measurement back, and the
+    plant's damping then acts on the velocity error as extra damping.
+    """
     ch = chain(robot)
     if mode == "none" or not (np.any(ch.B_visc) or np.any(ch.Tc)):
+        return 0.0, 0.0
+    if mode == "reference":
+        s = ca.sign(qd_ref + _c(lam) * e)
+        return symbolic.friction(robot, qd_ref, s), symbolic.friction(robot, qd, s)
+    f = symbolic.friction(robot, qd, ca.sign(qd))
+    return f, f
+
+
+def _feedforward(robot: Robot, mode: str, M: ca.SX, applied, at_measured) -> ca.SX | float:
+    """``M^-1 (applied - at_measured)`` (n,): the reference-velocity viscous feedforward as
+    an acceleration, for the QP's targets; 0.0 when the two terms are the same."""
+    if mode != "reference" or not np.any(chain(robot).B_visc):
         return 0.0
-    s = ca.sign(qd_ref + _c(lam) * e) if mode == "reference" else ca.sign(qd)
-    return symbolic.friction(robot, qd, s)
+    return ca.solve(M, applied - at_measured)
 
 
 def _dyn(robot: Robot, q: ca.SX, qd: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -94,8 +125,13 @@ def _fn(name: str, x: ca.SX, outs: list) -> ca.Function:
     return ca.Function(name, [x], ca.cse([ca.densify(o) for o in outs]))
 
 
-def pd_law(robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = None) -> ca.Function:
-    """``x -> tau = Kp e + Kd ed + Ki z + G(q)``; with ``integ`` also ``(z_next, allow)``.
+def pd_law(
+    robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = None, mode: str = "none"
+) -> ca.Function:
+    """``x -> tau = Kp e + Kd ed + Ki z + G(q) + F``; with ``integ`` also ``(z_next, allow)``.
+
+    ``F``: the friction feedforward of ``mode`` (``friction``'s ``applied``; Coulomb
+    direction from ``qd_ref + (Kp / Kd) e``).
 
     ``integ``: ``{"Ki": (n,), "dt": s}``; the integral ``z`` of ``e`` is the last
     block of ``x`` and enters joint j's torque alone, so joint j integrates
@@ -107,6 +143,7 @@ def pd_law(robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = N
     G = symbolic.gravload(robot)(q, ca.DM(np.asarray(robot.gravity)))
     e = qr - q
     tau = _c(Kp) * e + _c(Kd) * (qdr - qd) + G
+    tau = tau + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)[0]
     if integ is None:
         return _fn("pd_law", x, [_sat(tau, tau_max) if saturate else tau])
     tau = tau + _c(integ["Ki"]) * z
@@ -129,7 +166,8 @@ def ct_law(
     v = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e
     if integ is not None:
         v = v + _c(integ["Ki"]) * z
-    tau = ca.mtimes(M, v) + h + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    f_applied, _ = friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    tau = ca.mtimes(M, v) + h + f_applied
     out = [_sat(tau, tau_max) if saturate else tau]
     if integ is not None:
         lim = _c(np.minimum(tau_max, BIG))
@@ -172,8 +210,10 @@ def joint_qp_law(
     x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
     M, h0 = _dyn(robot, q, qd)
     e = qr - q
-    h = h0 + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    f_applied, f_meas = friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    h = h0 + f_meas
     qdd_des = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e
+    qdd_des = qdd_des + _feedforward(robot, mode, M, f_applied, f_meas)
     if integ is not None:
         qdd_des = qdd_des + _c(integ["Ki"]) * z
     lo, hi = _bounds(q, qd, h, lim)
@@ -256,8 +296,10 @@ def task_qp_law(
     x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
     M, h0 = _dyn(robot, q, qd)
     e = qr - q
-    h = h0 + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
-    qdd_post = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e
+    f_applied, f_meas = friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    h = h0 + f_meas
+    ff = _feedforward(robot, mode, M, f_applied, f_meas)
+    qdd_post = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e + ff
     p, R, J = _kinematics(robot, q)
     jdqd = ca.jtimes(ca.mtimes(J, qd), q, qd)
     pr, Rr, Jr = _kinematics(robot, qr)
@@ -265,6 +307,8 @@ def task_qp_law(
     ar = ca.mtimes(Jr, qddr) + ca.jtimes(vr, qr, qdr)
     err = ca.vertcat(pr - p, _rotvec(ca.mtimes(Rr, R.T)))
     xdd_des = ar + _c(Kd_task) * (vr - ca.mtimes(J, qd)) + _c(Kp_task) * err
+    if not isinstance(ff, float):  # the same joint-space shift of the task's optimum
+        xdd_des = xdd_des + ca.mtimes(J, ff)
     if integ is not None:
         Ki = np.asarray(integ["Ki"], dtype=float)
         qdd_post = qdd_post + _c(Ki[:n]) * z[:n]

@@ -15,6 +15,22 @@ than to the ADMM tolerance. What OSQP enforces only to its tolerance are the
 inequalities; the returned torque is clipped to the limits afterwards (a change
 of at most that tolerance).
 
+Friction and the reference-velocity feedforward (``friction="reference"``,
+the default; issue 15): ``h`` in the rows is the model at the *measured*
+state, ``h = C qd + G + B qd + Tc(s)`` (``s`` the Coulomb direction the law
+takes from the reference), so ``qdd`` is the acceleration the model predicts
+for the torque ``tau = M qdd + h``, the torque that is applied. The viscous
+feedforward ``B qd_ref`` is not put into ``h`` (the rows would then bound a
+torque ``M qdd + h_ref`` whose predicted acceleration is not ``qdd``, and the
+velocity and position rows would be off by ``M^-1 B (qd_ref - qd)``, the
+most when the arm is held at a velocity limit below the reference's): it
+moves the *target* instead, ``qdd_des += M^-1 B (qd_ref - qd)`` (and for
+``TaskQP`` the posture target by that and the task target by ``J`` times
+it). Unconstrained, the optimum is then the computed-torque command with the
+feedforward, ``tau = M (qdd_ref + Kd ed + Kp e) + C qd + G + B qd_ref + Tc(s)``;
+constrained, the torque rows bound exactly the torque applied and the
+velocity and position rows the model's prediction of its acceleration.
+
 The joint position and velocity limits become per-period bounds on qdd as in
 TSID: ``qd + dt qdd`` inside +-qd_max and ``q + H qd + H^2 qdd / 2`` inside
 qlim with H = ``limit_horizon`` (default dt). Where the two conflict (the

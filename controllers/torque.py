@@ -108,7 +108,12 @@ class PDGravity(_LawController):
     whose unsaturated torque is at ``tau_max`` in the direction its error
     pushes (see ``controllers.base``). ``saturate=True`` clips the command to
     ``tau_max`` (default the model's limits). ``jit``: compile the law to
-    machine code (see ``jit_compile``).
+    machine code (see ``jit_compile``). ``friction``: the model's joint friction as
+    a feedforward ``F``, as for ``ComputedTorque``; default ``"none"`` (PD plus
+    gravity alone); ``"reference"`` adds ``B qd_ref`` and the Coulomb torque in
+    the direction of ``qd_ref + (Kp / Kd) e`` (what ``trajdyn tune`` uses: on a
+    joint whose damping dominates its inertia the PD gains, scaled by that
+    inertia, cannot hold the reference against ``B qd_ref`` alone).
     """
 
     def __init__(
@@ -119,6 +124,7 @@ class PDGravity(_LawController):
         *,
         Ki: Any = None,
         dt: float | None = None,
+        friction: Any = "none",
         tau_max: Any = None,
         saturate: bool = False,
         jit: bool = False,
@@ -127,7 +133,10 @@ class PDGravity(_LawController):
         self.dt = None if dt is None else positive(dt, "dt")
         self._set_integral(Ki, self.n, self.dt)
         self.saturate = bool(saturate)
-        law = _laws.pd_law(robot, self.Kp, self.Kd, self.tau_max, self.saturate, self._integ())
+        self.friction = friction_mode(friction)
+        law = _laws.pd_law(
+            robot, self.Kp, self.Kd, self.tau_max, self.saturate, self._integ(), self.friction
+        )
         self._set_law(law, jit=jit)
 
     def compute(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
@@ -140,12 +149,20 @@ class ComputedTorque(_LawController):
     ``Kp`` (1/s^2) and ``Kd`` (1/s) are the gains of the error dynamics
     ``e'' + Kd e' + Kp e = 0`` (``Kp = wn^2``, ``Kd = 2 zeta wn``; see
     ``controllers.tune``). ``F`` is the model's joint friction (motor inertia is
-    always in M): ``friction="reference"`` (default) takes the viscous part at
-    the measured velocity and the Coulomb direction from ``qd_ref + (Kp/Kd) e``,
-    so the Coulomb term neither chatters with the measured velocity around zero
-    nor leaves the arm stuck in the friction dead band when the reference
-    stops with an error left; ``"measured"`` uses the measured velocity (exactly
-    ``rne(q, qd, qdd_des)``); ``"none"`` (or False) leaves friction out.
+    always in M): ``friction="reference"`` (default) is a feedforward from the
+    reference, the viscous part ``B qd_ref`` and the Coulomb direction from
+    ``qd_ref + (Kp/Kd) e``, so the Coulomb term neither chatters with the
+    measured velocity around zero nor leaves the arm stuck in the friction
+    dead band when the reference stops with an error left, and the viscous
+    term feeds no sampled velocity back (issue 15: on a joint with
+    ``B dt / M >> 1``, the xArm7's wrist, ``B qd_k`` held over a period costs
+    the loop all but ``(1 - exp(-x)) / x`` of its authority, and a model ``B``
+    a fraction above the plant's makes it unstable; ``controllers._laws.friction``).
+    The plant's damping then adds ``B`` to the error dynamics' damping:
+    ``M e'' + (M Kd + B) e' + M Kp e = 0`` with an exact model.
+    ``"measured"`` uses the measured velocity (exactly ``rne(q, qd, qdd_des)``,
+    the error dynamics exactly ``e'' + Kd e' + Kp e = 0`` in continuous time);
+    ``"none"`` (or False) leaves friction out.
     ``saturate=True`` clips the command to ``tau_max``. The whole law is one
     model evaluation per period; ``jit=True`` compiles it to machine code.
 

@@ -806,7 +806,8 @@ def robust(
     ``trajdyn.Robot`` or ``controllers.plant.Plant`` (e.g.
     ``controllers.mujoco.variations``; default ``plant_variations(model)``);
     ``controller``: ``"computed_torque"``,
-    ``"joint_qp"``, ``"pd_gravity"`` (gains times diag M at the start) or a
+    ``"joint_qp"``, ``"pd_gravity"`` (gains times diag M at the start, the
+    model's friction as a feedforward from the reference) or a
     factory ``f(model, Kp, Kd) -> Controller``; ``dt``: control period;
     ``tau_max``: the actuators' limits (default each plant's); ``noise``,
     ``disturbance``, ``seed``: as for ``simulate`` (the same noise sequence for
@@ -845,7 +846,12 @@ def robust(
 
         Mdiag = np.diag(inertia(model, trajectory.sample(0.0)[0]))
         factory = lambda m, kp, kd, ki=None: PDGravity(  # noqa: E731
-            m, Mdiag * kp, Mdiag * kd, Ki=None if ki is None else Mdiag * ki, dt=dt
+            m,
+            Mdiag * kp,
+            Mdiag * kd,
+            Ki=None if ki is None else Mdiag * ki,
+            dt=dt,
+            friction="reference",
         )
     else:
         raise ValueError(f"controller: unknown {controller!r}")

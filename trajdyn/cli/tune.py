@@ -268,7 +268,15 @@ def run(args: Any) -> int:
             if args.controller == "computed-torque":
                 return ComputedTorque(model, kp, kd, Ki=ki, dt=args.dt, tau_max=fin)
             ki_t = None if ki is None else Mdiag * ki
-            return PDGravity(model, Mdiag * kp, Mdiag * kd, Ki=ki_t, dt=args.dt, tau_max=fin)
+            return PDGravity(
+                model,
+                Mdiag * kp,
+                Mdiag * kd,
+                Ki=ki_t,
+                dt=args.dt,
+                friction="reference",
+                tau_max=fin,
+            )
 
         bar.set_postfix_str(f"{n_runs} candidates x {variants_n} plants")
         t_final = traj.duration + args.hold
