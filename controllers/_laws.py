@@ -176,23 +176,68 @@ def ct_law(
     return _fn("pid_ct_law" if integ else "ct_law", x, out)
 
 
-def _bounds(q: ca.SX, qd: ca.SX, h: ca.SX, lim: dict) -> tuple[ca.SX, ca.SX]:
-    """l, u of the QP rows [torque (n); qdd box (n)]."""
+def _damped_horizon(robot: Robot, M: ca.SX, T: float) -> tuple[ca.SX | float, ca.SX | float]:
+    """``(phi, psi)`` (n,): how a start acceleration ``qdd`` moves a damped joint over
+    ``T`` s, ``qd(T) = qd + T phi qdd``, ``q(T) = q + T qd + T^2 psi qdd``.
+
+    With joint j's own rate ``x = B_j T / M_jj(q)`` (its viscous term exact over
+    the hold, the rest of the dynamics frozen): ``phi = (1 - e^-x) / x`` and
+    ``psi = (x - 1 + e^-x) / x^2``; ``(1, 1/2)`` (Euler's prediction) without
+    damping. Issue 15: at ``x`` = 14 (the xArm7's wrist at 1 ms) Euler's
+    velocity bound is 14 times too tight, and a plant damped more than the
+    model stalls far below the velocity limit against it. Diagonal: the
+    coupling through ``M^-1`` is left out (exact for one joint).
+    """
+    B = np.asarray(chain(robot).B_visc, dtype=float)
+    if not np.any(B):
+        return 1.0, 0.5
+    x = _c(B * T) / ca.diag(M)
+    small = x < 1e-6
+    xs = ca.if_else(small, 1.0, x)  # no 0/0 in the unused branch
+    em1 = -ca.expm1(-xs)  # 1 - e^-x, exact for small x
+    phi = ca.if_else(small, 1 - x / 2, em1 / xs)
+    psi = ca.if_else(small, 0.5 - x / 6, (xs - em1) / (xs * xs))
+    return phi, psi
+
+
+def _bounds(
+    q: ca.SX, qd: ca.SX, h: ca.SX, lim: dict, damped: tuple = (1.0, 0.5)
+) -> tuple[ca.SX, ca.SX]:
+    """l, u of the QP rows [torque (n); qdd box (n)].
+
+    Box: ``qd + dt phi qdd`` inside +-qd_max and ``q + H qd + H^2 psi qdd`` inside
+    qlim, ``damped = (phi, psi)`` from ``_damped_horizon`` (the velocity row's at
+    ``dt``, the position row's at ``H``); ``(1, 1/2)``: Euler's prediction.
+    """
     tau_hi = _c(np.minimum(lim["tau_max"], BIG))
     dt, H = lim["dt"], lim["horizon"]
-    v_hi = _c(np.minimum(lim["qd_max"], BIG) / dt)
-    cp = 2.0 / H**2
-    p_lo = _c(np.clip(lim["qlim"][:, 0], -BIG, BIG) * cp)
-    p_hi = _c(np.clip(lim["qlim"][:, 1], -BIG, BIG) * cp)
-    v = qd / dt
-    t = (q + H * qd) * cp
-    lo = ca.fmax(-v_hi - v, p_lo - t)
-    hi = ca.fmin(v_hi - v, p_hi - t)
+    phi, psi = damped[0], damped[1]
+    vmax = _c(np.minimum(lim["qd_max"], BIG))
+    qlo = _c(np.clip(lim["qlim"][:, 0], -BIG, BIG))
+    qhi = _c(np.clip(lim["qlim"][:, 1], -BIG, BIG))
+    if isinstance(phi, float) and isinstance(psi, float):  # the undamped rows, as before
+        v_hi, cp = vmax / dt, 2.0 / H**2
+        v = qd / dt
+        t = (q + H * qd) * cp
+        lo = ca.fmax(-v_hi - v, qlo * cp - t)
+        hi = ca.fmin(v_hi - v, qhi * cp - t)
+    else:
+        kv, kp = 1.0 / (dt * phi), 1.0 / (H * H * psi)
+        t = q + H * qd
+        lo = ca.fmax((-vmax - qd) * kv, (qlo - t) * kp)
+        hi = ca.fmin((vmax - qd) * kv, (qhi - t) * kp)
     # already outside a limit, the two bounds cross: aim at their midpoint
     bad = lo > hi
     mid = 0.5 * (lo + hi)
     lo, hi = ca.if_else(bad, mid, lo), ca.if_else(bad, mid, hi)
     return ca.vertcat(-tau_hi - h, lo), ca.vertcat(tau_hi - h, hi)
+
+
+def _rows_damping(robot: Robot, M: ca.SX, lim: dict) -> tuple:
+    """``(phi at dt, psi at the horizon)`` for ``_bounds``."""
+    phi, _ = _damped_horizon(robot, M, lim["dt"])
+    _, psi = _damped_horizon(robot, M, lim["horizon"])
+    return phi, psi
 
 
 def _ax(M: ca.SX, n: int) -> ca.SX:
@@ -216,7 +261,7 @@ def joint_qp_law(
     qdd_des = qdd_des + _feedforward(robot, mode, M, f_applied, f_meas)
     if integ is not None:
         qdd_des = qdd_des + _c(integ["Ki"]) * z
-    lo, hi = _bounds(q, qd, h, lim)
+    lo, hi = _bounds(q, qd, h, lim, _rows_damping(robot, M, lim))
     out = [_ax(M, n), -qdd_des, lo, hi, M, h, qdd_des]
     return _fn("joint_qp_law", x, [*out, e] if integ is not None else out)
 
@@ -317,6 +362,6 @@ def task_qp_law(
     P = ca.mtimes(J.T, WJ) + (w_posture + reg) * ca.DM.eye(n)
     c = -(ca.mtimes(WJ.T, xdd_des - jdqd) + w_posture * qdd_post)
     Px = ca.vertcat(*[P[: j + 1, j] for j in range(n)])
-    lo, hi = _bounds(q, qd, h, lim)
+    lo, hi = _bounds(q, qd, h, lim, _rows_damping(robot, M, lim))
     out = [Px, c, _ax(M, n), lo, hi, M, h, qdd_post]
     return _fn("task_qp_law", x, [*out, ca.vertcat(e, err)] if integ is not None else out)

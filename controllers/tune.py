@@ -137,6 +137,7 @@ class Gains:
     Iterating gives ``Kp, Kd`` (``ComputedTorque(robot, *gains)``). With
     integral action ``Ki`` (1/s^3, (n,)) and ``integral_pole`` (p, rad/s)
     are set (``ComputedTorque(robot, *gains, Ki=gains.Ki, dt=dt)``); else None.
+    ``damping``: the joints' ``B / M`` (1/s, (n,)) the gains were placed for, or None.
     """
 
     Kp: np.ndarray
@@ -148,6 +149,7 @@ class Gains:
     notes: list = field(default_factory=list)
     Ki: np.ndarray | None = None
     integral_pole: np.ndarray | None = None
+    damping: np.ndarray | None = None
 
     @property
     def integral(self) -> bool:
@@ -244,6 +246,7 @@ def gains(
     report: bool = True,
     integral: bool = False,
     integral_pole: Any = None,
+    damping: Any = None,
 ) -> Gains:
     """Kp, Kd (and Ki) for ``n`` joints from a specification (see ``spec``), checked.
 
@@ -259,7 +262,31 @@ def gains(
     and Kd grow only by ``1 + zeta``, ``1 + 1 / (4 zeta)``); Kp, Kd, Ki from
     ``control.acker`` on ``[z, e, e']`` (module docstring; ``method="place"``
     only).
+
+    ``damping`` a (1/s, scalar or (n,); default none): each joint's own viscous
+    rate ``B / M`` (``joint_damping``). Under the controllers' reference-velocity
+    feedforward the plant's damping stays in the error dynamics,
+    ``e'' + (Kd + a) e' + Kp e = 0``; the gains are placed on that loop for the
+    poles of ``s^2 + (2 zeta wn + a) s + wn (wn + a)``, i.e. ``Kd = 2 zeta wn``
+    and ``Kp = wn (wn + a)`` (zeta = 1: poles at ``-wn`` and ``-(wn + a)``),
+    so the slow pole stays at the spec's ``wn`` however large ``a`` is (issue
+    15: the xArm7's wrist, a = 1.4e4 /s, has e' damped at 0.028 /s with
+    ``Kp = wn^2``: no position feedback left); with the integral the third pole
+    multiplies that. ``a = 0`` is the double integrator (the gains unchanged).
+    ``discrete`` checks the sampled loop with ``a`` exactly.
     """
+    if damping is not None:
+        a = per_joint(damping, n, "damping", positive=False)
+        if np.any(a < 0):
+            raise ValueError(f"damping: expected non-negative rates, got {a.tolist()}")
+        if method != "place":
+            raise ValueError(f"method: damping-aware gains are placed with 'place', got {method!r}")
+        if np.any(a > 0):
+            return _damped_gains(
+                n, a, integral, integral_pole, dt, delay, threshold, report,
+                wn=wn, zeta=zeta, bandwidth=bandwidth, settling_time=settling_time,
+                overshoot=overshoot,
+            )  # fmt: skip
     wn_, z = spec(
         n,
         wn=wn,
@@ -296,6 +323,61 @@ def gains(
     g = Gains(Kp=Kp, Kd=Kd, wn=wn_out, zeta=z_out, method=method, notes=notes)
     if report:
         g.report = [check(Kp[j], Kd[j], dt=dt, delay=delay, threshold=threshold) for j in range(n)]
+    return g
+
+
+def joint_damping(robot: Robot, q: Any) -> np.ndarray:
+    """Each joint's own viscous rate ``a_j = B_j / M_jj(q)`` (1/s, (n,)) at ``q`` (n,):
+    ``B`` the joint-side damping ``G^2 B`` of the model, ``M`` its inertia (motor
+    inertia included). For ``gains(..., damping=)``; 0 where a joint has none."""
+    from trajdyn.chain import chain
+    from trajdyn.dynamics import inertia
+
+    B = np.asarray(chain(robot).B_visc, dtype=float)
+    if not np.any(B):
+        return np.zeros(robot.n)
+    return B / np.diag(inertia(robot, np.asarray(q, dtype=float)))
+
+
+def _damped_gains(
+    n: int,
+    a: np.ndarray,
+    integral: bool,
+    pole: Any,
+    dt: float | None,
+    delay: int,
+    threshold: float,
+    report: bool,
+    **kw: Any,
+) -> Gains:
+    """``gains(..., damping=a)``: Ackermann placement on ``e'' = -a e' + u`` (and ``z' = e``)."""
+    wn_, z = spec(n, threshold=threshold, **kw)
+    p = (0.5 * wn_ if pole is None else per_joint(pole, n, "integral_pole")) if integral else None
+    Kp, Kd, Ki = np.zeros(n), np.zeros(n), np.zeros(n)
+    for j in range(n):
+        quad = [1.0, 2 * z[j] * wn_[j] + a[j], wn_[j] * (wn_[j] + a[j])]
+        poles = np.roots(quad)
+        if integral:
+            A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, -a[j]]])  # [z, e, e']
+            K = np.asarray(control.acker(A, [[0.0], [0.0], [1.0]], [*poles, -p[j]])).ravel()
+            Ki[j], Kp[j], Kd[j] = (float(x) for x in K.real)
+        else:
+            A = np.array([[0.0, 1.0], [0.0, -a[j]]])
+            K = np.asarray(control.acker(A, _B, poles)).ravel()
+            Kp[j], Kd[j] = (float(x) for x in K.real)
+    g = Gains(
+        Kp=Kp, Kd=Kd, wn=wn_.copy(), zeta=z.copy(), method="place",
+        Ki=Ki if integral else None, integral_pole=p, damping=a.copy(),
+    )  # fmt: skip
+    if report:
+        g.report = [
+            check(Kp[j], Kd[j], dt=dt, delay=delay, threshold=threshold, Ki=Ki[j], damping=a[j])
+            for j in range(n)
+        ]
+        for j, r in enumerate(g.report):
+            r["wn"], r["zeta"] = float(wn_[j]), float(z[j])
+            if integral:
+                r["integral_pole"] = float(p[j])
     return g
 
 
@@ -375,12 +457,26 @@ def check(
     delay: int = 0,
     threshold: float = 0.02,
     Ki: float = 0.0,
+    damping: float = 0.0,
 ) -> dict:
     """python-control's view of one joint's loop, beside the analytic values.
 
     ``Ki`` > 0: the PID loop (module docstring); the "analytic" figures are then
     from the matrix exponential, and ``margins`` those of ``(Kd s^2 + Kp s + Ki)/s^3``.
+    ``damping`` a (1/s): the joint's own damping on the error (``gains``); the
+    continuous figures are then those of the loop ``e'' + (Kd + a) e' + Kp e``
+    (the same closed loop as a double integrator with ``Kd + a``; its margins
+    are that equivalent loop's), the discrete one is exact with ``a``.
     """
+    a = float(damping)
+    if not (a >= 0 and math.isfinite(a)):
+        raise ValueError(f"damping: expected a non-negative rate, got {damping!r}")
+    if a > 0:
+        out = check(Kp, float(Kd) + a, dt=None, delay=delay, threshold=threshold, Ki=Ki)
+        if dt is not None:
+            out["discrete"] = discrete(Kp, Kd, dt, delay=delay, Ki=Ki, damping=a)
+        out["damping"] = a
+        return out
     Kp, Kd, Ki = float(Kp), float(Kd), float(Ki)
     if not (Kp > 0 and Kd > 0 and math.isfinite(Kp) and math.isfinite(Kd)):
         raise ValueError(f"Kp, Kd: expected positive gains, got {Kp}, {Kd}")
@@ -453,19 +549,26 @@ def _check_pid_cached(
 
 
 @functools.lru_cache(maxsize=64)
-def _zoh(dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """The double integrator sampled with a zero-order hold (python-control's c2d)."""
-    sysd = control.c2d(control.ss(_A, _B, np.eye(2), np.zeros((2, 1))), dt, "zoh")
+def _zoh(dt: float, damping: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``e'' = -a e' + u`` (the double integrator when ``a`` = 0) sampled with a
+    zero-order hold (python-control's c2d)."""
+    A = np.array([[0.0, 1.0], [0.0, -float(damping)]])
+    sysd = control.c2d(control.ss(A, _B, np.eye(2), np.zeros((2, 1))), dt, "zoh")
     return np.asarray(sysd.A), np.asarray(sysd.B)
 
 
-def _sampled_loop(Kp: float, Kd: float, dt: float, delay: int, Ki: float = 0.0) -> np.ndarray:
+def _sampled_loop(
+    Kp: float, Kd: float, dt: float, delay: int, Ki: float = 0.0, damping: float = 0.0
+) -> np.ndarray:
     """The closed-loop matrix of the double integrator under sampled PD, ZOH, delayed.
 
     ``Ki`` > 0: PID with the controllers' integral, ``z_{k+1} = z_k + dt e_k``
     (the command of period k uses ``z_k``), the state gaining ``z``.
+    ``damping`` a (1/s): the joint's own ``B / M`` acting on the error (the
+    plant's damping under the controllers' reference-velocity feedforward),
+    exact over the period, so ``a dt`` >> 1 (a stiff wrist) is modelled.
     """
-    Ad, Bd = _zoh(float(dt))
+    Ad, Bd = _zoh(float(dt), float(damping))
     if Ki > 0:
         # state [x (2); z; u_{k-d} .. u_{k-1}]: u_k = -(Kp x1 + Kd x2 + Ki z)
         N = 3 + delay
@@ -495,9 +598,13 @@ def _sampled_loop(Kp: float, Kd: float, dt: float, delay: int, Ki: float = 0.0) 
     return Acl
 
 
-def discrete(Kp: Any, Kd: Any, dt: float, delay: int = 0, Ki: Any = 0.0) -> dict:
+def discrete(
+    Kp: Any, Kd: Any, dt: float, delay: int = 0, Ki: Any = 0.0, damping: Any = 0.0
+) -> dict:
     """The sampled loop at control period ``dt`` (s), ZOH, ``delay`` whole periods
-    (``Ki``: with the integral, as the controllers update it).
+    (``Ki``: with the integral, as the controllers update it; ``damping``: each
+    joint's ``a = B / M`` (1/s), the plant's own damping on the error, see
+    ``gains``).
 
     Returns ``spectral_radius`` and ``stable`` per joint (lists), and the
     equivalent continuous ``wn``/``zeta`` of the dominant discrete poles.
@@ -508,10 +615,13 @@ def discrete(Kp: Any, Kd: Any, dt: float, delay: int = 0, Ki: Any = 0.0) -> dict
     if int(delay) < 0:
         raise ValueError("delay: expected a non-negative number of periods")
     Kp_, Kd_ = np.atleast_1d(np.asarray(Kp, float)), np.atleast_1d(np.asarray(Kd, float))
-    Kp_, Kd_, Ki_ = np.broadcast_arrays(Kp_, Kd_, np.atleast_1d(np.asarray(Ki, float)))
+    a_ = np.atleast_1d(np.asarray(damping, float))
+    if not np.all(np.isfinite(a_) & (a_ >= 0)):
+        raise ValueError(f"damping: expected non-negative finite rates, got {a_.tolist()}")
+    Kp_, Kd_, Ki_, a_ = np.broadcast_arrays(Kp_, Kd_, np.atleast_1d(np.asarray(Ki, float)), a_)
     rho, wn_eq, z_eq = [], [], []
-    for kp, kd, ki in zip(Kp_, Kd_, Ki_, strict=True):
-        eig = np.linalg.eigvals(_sampled_loop(kp, kd, dt, int(delay), float(ki)))
+    for kp, kd, ki, a in zip(Kp_, Kd_, Ki_, a_, strict=True):
+        eig = np.linalg.eigvals(_sampled_loop(kp, kd, dt, int(delay), float(ki), float(a)))
         r = float(np.abs(eig).max())
         rho.append(r)
         lam = eig[np.argmax(np.abs(eig))]
@@ -661,7 +771,13 @@ def integral_twins(cands: Sequence[Gains], ratio: float = 0.5) -> list[Gains]:
         c
         if c.integral
         else gains(
-            c.Kp.size, wn=c.wn, zeta=c.zeta, integral=True, integral_pole=ratio * c.wn, report=False
+            c.Kp.size,
+            wn=c.wn,
+            zeta=c.zeta,
+            integral=True,
+            integral_pole=ratio * c.wn,
+            report=False,
+            damping=c.damping,
         )
         for c in cands
     ]

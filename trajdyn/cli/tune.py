@@ -126,6 +126,14 @@ def add_parser(sub: Any) -> None:
         help="the integral's pole as a fraction of wn (default %(default)s)",
     )
     t.add_argument(
+        "--damping-aware",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="place the gains with each joint's own damping B/M at the start (the "
+        "controllers feed B qd_ref forward, so the plant's damping stays in the error "
+        "dynamics; Kp = wn (wn + B/M) keeps the slow pole at wn); default on",
+    )
+    t.add_argument(
         "--hold",
         type=float,
         default=0.2,
@@ -254,7 +262,12 @@ def run(args: Any) -> int:
                 combine=args.combine,
             )
         variants_n = len(variants)
-        cands = [tune.gains(n, wn=g0.wn * k, zeta=g0.zeta, report=False) for k in scales]
+        damping = tune.joint_damping(robot, traj.sample(0.0).q) if args.damping_aware else None
+        args.damping_rates = damping
+        cands = [
+            tune.gains(n, wn=g0.wn * k, zeta=g0.zeta, report=False, damping=damping)
+            for k in scales
+        ]
         n_runs = len(cands) * (2 if integral == "auto" else 1)
         bar.reset(total=1 + n_runs * variants_n + 1)
         bar.update()
@@ -318,6 +331,7 @@ def run(args: Any) -> int:
         dt=args.dt,
         integral=g.integral,
         integral_pole=g.integral_pole if g.integral else None,
+        damping=g.damping,
     )
     scale_of = scales * (len(result.summary) // len(scales))
     _head(robot, source, args, spec, payload, payload_why)
@@ -405,6 +419,10 @@ def _head(robot: Any, source: str, args: Any, spec: dict, payload: float, why: s
     print(f"robot {robot.name}, reference {source}, controller {args.controller}, dt {args.dt:g} s")
     print("spec: " + ", ".join(f"{k} {v:g}" for k, v in spec.items()))
     print(f"payload variant {payload:.3g} kg ({why}; --payload to change)")
+    a = getattr(args, "damping_rates", None)
+    if a is not None and np.any(a > 0):
+        rates = ", ".join(f"{x:.3g}" for x in a)
+        print(f"gains placed with each joint's damping B/M = [{rates}] 1/s (--no-damping-aware)")
     print("\nclosed-loop runs (errors in rad, util = peak |torque| / limit):")
 
 
