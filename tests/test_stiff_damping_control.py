@@ -134,3 +134,70 @@ def test_velocity_limit_holds_with_the_reference_feedforward():
     assert res.stats["fallbacks"] == 0 and not res.stats["diverged"]
     assert np.abs(res.qd[:, 0]).max() <= 1.0 * (1 + 1e-3) + 1e-6
     assert res.qd[-1, 0] > 0.99  # it did run at the limit
+
+
+# ---------------------------------------------------------------- gains for a damped joint
+
+
+def test_discrete_with_damping_is_the_exact_zoh_loop():
+    from controllers import tune
+
+    a = B / J
+    for kp, kd in [(KP, KD), (KP + 20 * a, KD)]:
+        d = tune.discrete(kp, kd, DT, damping=a)
+        Phi, Gam = zoh(B)
+        ref = rho(Phi + np.outer(Gam, [-kp, -kd]))
+        assert d["spectral_radius"][0] == pytest.approx(ref, abs=1e-9)
+    # the undamped check calls the same gains stable at the designed rate (rho 0.98)
+    # while the damped loop they give decays at 0.028 /s: the check needs the damping
+    assert tune.discrete(KP, KD, DT)["spectral_radius"][0] < 0.99
+    assert tune.discrete(KP, KD, DT, damping=a)["spectral_radius"][0] > 0.9999
+
+
+def test_damping_aware_gains_keep_the_slow_pole_at_wn():
+    from controllers import tune
+
+    a = B / J
+    g = tune.gains(2, wn=20.0, zeta=1.0, damping=[0.0, a], dt=DT)
+    assert g.Kp[0] == pytest.approx(400.0) and g.Kd[0] == pytest.approx(40.0)  # a = 0: as before
+    roots = np.sort(np.roots([1.0, g.Kd[1] + a, g.Kp[1]]).real)
+    np.testing.assert_allclose(roots, [-(20.0 + a), -20.0], rtol=1e-9)
+    assert g.report[1]["discrete"]["stable"][0]
+    # sampled at 1 ms the damped loop's slow mode is e^{-20 dt} per period, to 2 %
+    Phi, Gam = zoh(B)
+    slow = np.sort(np.abs(np.linalg.eigvals(Phi + np.outer(Gam, [-g.Kp[1], -g.Kd[1]]))))[-1]
+    assert -np.log(slow) / DT == pytest.approx(20.0, rel=2e-2)
+    # PID: the third pole multiplies the damped quadratic
+    gi = tune.gains(1, wn=20.0, zeta=1.0, damping=a, integral=True, integral_pole=10.0)
+    poly = np.polymul([1.0, 10.0], [1.0, 40.0 + a, 20.0 * (20.0 + a)])
+    np.testing.assert_allclose([gi.Kd[0] + a, gi.Kp[0], gi.Ki[0]], poly[1:], rtol=1e-9)
+
+
+def test_damping_aware_loop_decays_at_wn_in_closed_loop():
+    from controllers import tune
+
+    a = B / J
+    g = tune.gains(1, wn=20.0, zeta=1.0, damping=a)
+    plant = one_joint(B)
+    res = simulate(
+        plant, ComputedTorque(plant, g.Kp, g.Kd), still(0.3), DT, q0=[0.1], qd0=[0.0],
+        substeps=SUB,
+    )  # fmt: skip
+    Phi, Gam = zoh(B)
+    ref = recursion(Phi + np.outer(Gam, [-g.Kp[0], -g.Kd[0]]), np.array([0.1, 0.0]), 300)
+    np.testing.assert_allclose(res.q[:, 0], ref[: len(res.t), 0], rtol=0, atol=1e-6)
+    assert abs(res.q[-1, 0]) < 0.1 * np.exp(-20.0 * 0.3) * 1.5  # at wn, not 0.028 /s
+
+
+def test_qp_velocity_row_predicts_the_damped_joint():
+    # the reference asks for 2 rad/s, the limit is 1: the stiff joint reaches the limit
+    # (Euler's row qd + dt qdd would hold the torque 14x below what reaches it) and stays
+    c = np.zeros((2, 1, 1))
+    c[0, 0, 0] = 2.0
+    ramp = Trajectory(PPoly(c, np.array([0.0, 0.2])), ("j1",))
+    plant = one_joint(B, qd_max=1.0)
+    res = simulate(
+        plant, JointQP(plant, KP, KD, DT), ramp, DT, q0=[0.0], qd0=[0.0], substeps=SUB
+    )
+    assert res.qd[:, 0].max() <= 1.0 * (1 + 1e-3) + 1e-6
+    assert res.qd[20, 0] > 0.999  # at the limit within 20 periods
