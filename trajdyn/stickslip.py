@@ -309,6 +309,11 @@ def modes(
             return trial, qdd, f
         if worst < best_v:
             best, best_v = trial, worst
+    if best is None:
+        # every violation is NaN: the state is no longer finite (a diverging closed loop);
+        # return NaN as the fixed-step plants do, for the caller's divergence check
+        nan = np.full(n, np.nan)
+        return mode, nan, nan.copy()
     qdd, f = constrained(M, b, best, fr)
     return best, qdd, f
 
