@@ -212,7 +212,14 @@ def test_tune_reads_what_plan_wrote(planned, tmp_path):
     assert {r["variant"] for r in doc["runs"]} == {"nominal", "payload 0.5 kg"}
     assert len(doc["runs"]) == 2 * 2
     k = doc["scales"][doc["picked"]]
-    g = tune.gains(6, wn=25 * k, zeta=1.0)
+    # placed with each joint's own damping B/M at the start (the Puma's motor friction)
+    from trajdyn import models
+    from trajdyn.cli import trajfile
+
+    traj, _ = trajfile.read_json(str(planned["out"] / "trajectory.json"))
+    a = tune.joint_damping(models.puma560(), traj.sample(0.0).q)
+    assert np.all(a > 0) and doc["damping_rates"] == pytest.approx(a.tolist())
+    g = tune.gains(6, wn=25 * k, zeta=1.0, damping=a)
     assert doc["Kp"] == pytest.approx(g.Kp.tolist()) and doc["Kd"] == pytest.approx(g.Kd.tolist())
     assert f"picked candidate {doc['picked']}" in out
     worst = doc["worst_case"]

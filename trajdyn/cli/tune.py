@@ -369,6 +369,7 @@ def run(args: Any) -> int:
         "integral": chosen.integral,
         "integral_choice": integral,
         "wn": chosen.wn.tolist(),
+        "damping_rates": None if chosen.damping is None else chosen.damping.tolist(),
         "zeta": chosen.zeta.tolist(),
         "pd_gravity_gains": {
             "Kp": (Mdiag * chosen.Kp).tolist(),
