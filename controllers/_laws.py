@@ -201,13 +201,15 @@ def _damped_horizon(robot: Robot, M: ca.SX, T: float) -> tuple[ca.SX | float, ca
 
 
 def _bounds(
-    q: ca.SX, qd: ca.SX, h: ca.SX, lim: dict, damped: tuple = (1.0, 0.5)
+    q: ca.SX, qd: ca.SX, h: ca.SX, lim: dict, damped: tuple = (1.0, 0.5), bias=None
 ) -> tuple[ca.SX, ca.SX]:
     """l, u of the QP rows [torque (n); qdd box (n)].
 
     Box: ``qd + dt phi qdd`` inside +-qd_max and ``q + H qd + H^2 psi qdd`` inside
     qlim, ``damped = (phi, psi)`` from ``_damped_horizon`` (the velocity row's at
     ``dt``, the position row's at ``H``); ``(1, 1/2)``: Euler's prediction.
+    ``bias`` (n,): the last period's velocity prediction error, added to the
+    velocity row's prediction (``JointQP``'s velocity-row correction).
     """
     tau_hi = _c(np.minimum(lim["tau_max"], BIG))
     dt, H = lim["dt"], lim["horizon"]
@@ -224,8 +226,9 @@ def _bounds(
     else:
         kv, kp = 1.0 / (dt * phi), 1.0 / (H * H * psi)
         t = q + H * qd
-        lo = ca.fmax((-vmax - qd) * kv, (qlo - t) * kp)
-        hi = ca.fmin((vmax - qd) * kv, (qhi - t) * kp)
+        v = qd if bias is None else qd + bias
+        lo = ca.fmax((-vmax - v) * kv, (qlo - t) * kp)
+        hi = ca.fmin((vmax - v) * kv, (qhi - t) * kp)
     # already outside a limit, the two bounds cross: aim at their midpoint
     bad = lo > hi
     mid = 0.5 * (lo + hi)
@@ -246,13 +249,24 @@ def _ax(M: ca.SX, n: int) -> ca.SX:
 
 
 def joint_qp_law(
-    robot: Robot, Kp, Kd, mode: str, lim: dict, reg: float, integ: dict | None = None
+    robot: Robot,
+    Kp,
+    Kd,
+    mode: str,
+    lim: dict,
+    reg: float,
+    integ: dict | None = None,
+    observe: bool = False,
 ) -> ca.Function:
     """``x -> (Ax, c, l, u, M, h, qdd_des)`` of ``JointQP``'s QP (P = (1 + reg) I is constant);
     with ``integ``, ``qdd_des`` has ``+ Ki z`` and ``e`` is appended (read by
-    ``joint_qp_windup_law``)."""
+    ``joint_qp_windup_law``). ``observe``: ``x`` ends with the velocity rows' bias
+    (n,) after ``z``, and ``dt phi`` (n,, the velocity change per unit ``qdd``) is
+    appended last."""
     n = robot.n
-    x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
+    m = _size(integ)
+    x, (q, qd, qr, qdr, qddr, tail) = _split(n, m + (n if observe else 0))
+    z, bias = (tail[:m], tail[m:]) if observe else (tail, None)
     M, h0 = _dyn(robot, q, qd)
     e = qr - q
     f_applied, f_meas = friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
@@ -261,9 +275,14 @@ def joint_qp_law(
     qdd_des = qdd_des + _feedforward(robot, mode, M, f_applied, f_meas)
     if integ is not None:
         qdd_des = qdd_des + _c(integ["Ki"]) * z
-    lo, hi = _bounds(q, qd, h, lim, _rows_damping(robot, M, lim))
+    damped = _rows_damping(robot, M, lim)
+    lo, hi = _bounds(q, qd, h, lim, damped, bias)
     out = [_ax(M, n), -qdd_des, lo, hi, M, h, qdd_des]
-    return _fn("joint_qp_law", x, [*out, e] if integ is not None else out)
+    if integ is not None:
+        out.append(e)
+    if observe:
+        out.append(lim["dt"] * damped[0] * ca.DM.ones(n))
+    return _fn("joint_qp_law", x, out)
 
 
 def _near(value: ca.SX, lo: ca.SX, hi: ca.SX, tol: tuple[float, float]) -> ca.SX:

@@ -31,6 +31,16 @@ feedforward, ``tau = M (qdd_ref + Kd ed + Kp e) + C qd + G + B qd_ref + Tc(s)``;
 constrained, the torque rows bound exactly the torque applied and the
 velocity and position rows the model's prediction of its acceleration.
 
+Velocity-row correction (``JointQP``, on a robot with joint damping and a
+finite velocity limit): the velocity row's prediction gains the last period's
+prediction error, ``qd_k - (qd_{k-1} + dt phi qdd_{k-1})`` (``velocity_bias``,
+not integrated: one period's error, so it tracks a changing mismatch and
+stays bounded). Without it, a plant damped more than the model stalls below
+the limit: the row holds the torque at what reaches the limit *on the model*
+(the stiff wrist with 1.5 times the model's damping ran at 2/3 of its limit).
+With it the plant comes to the limit, where the bias is the model's error of
+the period's step.
+
 The joint position and velocity limits become per-period bounds on qdd as in
 TSID: ``qd + dt qdd`` inside +-qd_max and ``q + H qd + H^2 qdd / 2`` inside
 qlim with H = ``limit_horizon`` (default dt). Where the two conflict (the
@@ -76,6 +86,7 @@ import scipy.sparse as sp
 from controllers import _laws
 from controllers.base import clock, gain_vector, limit_vector, per_joint, positive
 from controllers.torque import _LawController, friction_mode, jit_compile
+from trajdyn.chain import chain
 from trajdyn.robot import Robot
 
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
@@ -304,6 +315,11 @@ class JointQP(_QPController):
     integral stops for a period in which ``M[:, j] e_j`` pushes a torque row at
     its limit further out or ``e_j`` pushes its own acceleration bound
     (``_laws.joint_qp_windup_law``).
+
+    ``observe`` (set when the model has joint damping and a finite velocity
+    limit): the velocity rows take the last period's prediction error
+    ``velocity_bias`` (n,, rad/s) into their prediction (module docstring);
+    ``reset()`` zeroes it.
     """
 
     def __init__(self, robot: Robot, Kp: Any, Kd: Any, dt: float, **kwargs: Any) -> None:
@@ -311,11 +327,18 @@ class JointQP(_QPController):
         n = self.n
         self._set_integral(self._ki_arg, n, self.dt)
         integ = {"Ki": self.Ki, "dt": self.dt} if self.has_integral else None
+        # the velocity rows' correction: where the joints are damped and a velocity limit is set
+        self.observe = bool(np.any(chain(robot).B_visc) and np.any(np.isfinite(self.qd_max)))
         self._set_law(
-            _laws.joint_qp_law(robot, self.Kp, self.Kd, self.friction, self._lim, self.reg, integ),
+            _laws.joint_qp_law(
+                robot, self.Kp, self.Kd, self.friction, self._lim, self.reg, integ, self.observe
+            ),
             symmetric=(4,),  # M
             jit=self._jit,
         )
+        self.velocity_bias = np.zeros(n)
+        self._pred = np.zeros(n)
+        self._pred_ok = False
         if self.has_integral:
             o = self._out
             fn = _laws.joint_qp_windup_law(n, self.dt, self._bound_tol)
@@ -325,11 +348,29 @@ class JointQP(_QPController):
         )
         self._setup(P)  # P is constant: never updated
 
+    def reset(self) -> None:
+        super().reset()
+        self.velocity_bias[:] = 0.0
+        self._pred_ok = False
+
     def compute(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
         t0 = clock()
-        Ax, c, l, u, M, h, qdd_des = self._eval(q, qd, q_ref, qd_ref, qdd_ref)[:7]
+        if self.observe:
+            if self._pred_ok:
+                np.subtract(qd, self._pred, out=self.velocity_bias)
+            np.concatenate(
+                (q, qd, q_ref, qd_ref, qdd_ref, self.integral, self.velocity_bias), out=self._x
+            )
+            outs = self._ev()
+        else:
+            outs = self._eval(q, qd, q_ref, qd_ref, qdd_ref)
+        Ax, c, l, u, M, h, qdd_des = outs[:7]
         t1 = clock()
         tau = self._solve(None, c, Ax, l, u, M, h, qdd_des)
+        if self.observe:  # the model's prediction of the next velocity, without the bias
+            np.multiply(outs[-1], self.last_qdd, out=self._pred)
+            self._pred += qd
+            self._pred_ok = True
         if self.has_integral:
             self._windup()
         self.last_dyn_ns = t1 - t0

@@ -201,3 +201,21 @@ def test_qp_velocity_row_predicts_the_damped_joint():
     )
     assert res.qd[:, 0].max() <= 1.0 * (1 + 1e-3) + 1e-6
     assert res.qd[20, 0] > 0.999  # at the limit within 20 periods
+
+
+def test_qp_velocity_row_reaches_the_limit_on_a_plant_damped_more_than_the_model():
+    # plant B = 3, model B = 2: the model's torque for the limit moves the plant at 2/3 of
+    # it; the row's prediction, corrected by the last period's prediction error
+    # (JointQP.velocity_bias), brings the plant to the limit and keeps it there
+    c = np.zeros((2, 1, 1))
+    c[0, 0, 0] = 2.0
+    ramp = Trajectory(PPoly(c, np.array([0.0, 0.3])), ("j1",))
+    plant, model = one_joint(1.5 * B, qd_max=1.0), one_joint(B, qd_max=1.0)
+    qp = JointQP(model, KP, KD, DT)
+    assert qp.observe
+    res = simulate(plant, qp, ramp, DT, q0=[0.0], qd0=[0.0], substeps=SUB)
+    assert res.qd[:, 0].max() <= 1.0 * (1 + 1e-3) + 1e-6
+    assert res.qd[-50:, 0].min() > 0.999
+    # at the limit the plant needs tau = 3 N m, under which the model goes from 1 rad/s
+    # towards 1.5: the bias is the model's step, -(0.5)(1 - e^{-B dt / J}), to 1 %
+    assert qp.velocity_bias[0] == pytest.approx(-0.5 * (1 - np.exp(-B * DT / J)), rel=1e-2)
