@@ -69,13 +69,44 @@ def _sat(tau: ca.SX, tau_max: np.ndarray) -> ca.SX:
 
 def friction(
     robot: Robot, mode: str, lam: np.ndarray, qd: ca.SX, qd_ref: ca.SX, e: ca.SX
-) -> ca.SX | float:
-    """The model's joint friction to compensate (see ``controllers.torque.Friction``)."""
+) -> tuple[ca.SX | float, ca.SX | float]:
+    """The model's joint friction: ``(applied, at_measured)``, (n,) each (or 0.0 for none).
+
+    ``applied``: the friction torque the law adds (see ``controllers.torque.Friction``).
+    ``mode="reference"``: the viscous part ``B qd_ref`` and the Coulomb direction
+    ``sign(qd_ref + lam e)``, ``lam = Kp / Kd``; ``"measured"``: ``B qd + Tc sign(qd)``
+    (the model exactly); ``"none"``: 0. ``at_measured``: the same Coulomb term with
+    the viscous part at the measured velocity, the model's friction for the
+    period's prediction of the acceleration (the QP's rows); equal to
+    ``applied`` except in ``"reference"`` mode on a robot with viscous damping.
+
+    Why the reference velocity (issue 15): compensating ``B qd`` with the
+    sampled, held measurement is a positive velocity feedback of gain ``B``
+    that the plant's own damping cancels only in continuous time. Where
+    ``B dt / M`` is large (xArm7, Z1 wrists: 14 at 1 ms) the plant's damping
+    settles within a period against the held ``B qd_k``, so the controller
+    keeps ``(1 - exp(-x)) / x`` (1/14) of its authority (``J v`` moves the
+    velocity by ``phi dt v``, not ``dt v``), and a model ``B`` above the
+    plant's by more than ``M Kd`` (0.3 % there) is an unstable loop.
+    ``B qd_ref`` is a feedforward: it feeds no measurement back, and the
+    plant's damping then acts on the velocity error as extra damping.
+    """
     ch = chain(robot)
     if mode == "none" or not (np.any(ch.B_visc) or np.any(ch.Tc)):
+        return 0.0, 0.0
+    if mode == "reference":
+        s = ca.sign(qd_ref + _c(lam) * e)
+        return symbolic.friction(robot, qd_ref, s), symbolic.friction(robot, qd, s)
+    f = symbolic.friction(robot, qd, ca.sign(qd))
+    return f, f
+
+
+def _feedforward(robot: Robot, mode: str, M: ca.SX, applied, at_measured) -> ca.SX | float:
+    """``M^-1 (applied - at_measured)`` (n,): the reference-velocity viscous feedforward as
+    an acceleration, for the QP's targets; 0.0 when the two terms are the same."""
+    if mode != "reference" or not np.any(chain(robot).B_visc):
         return 0.0
-    s = ca.sign(qd_ref + _c(lam) * e) if mode == "reference" else ca.sign(qd)
-    return symbolic.friction(robot, qd, s)
+    return ca.solve(M, applied - at_measured)
 
 
 def _dyn(robot: Robot, q: ca.SX, qd: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -94,8 +125,13 @@ def _fn(name: str, x: ca.SX, outs: list) -> ca.Function:
     return ca.Function(name, [x], ca.cse([ca.densify(o) for o in outs]))
 
 
-def pd_law(robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = None) -> ca.Function:
-    """``x -> tau = Kp e + Kd ed + Ki z + G(q)``; with ``integ`` also ``(z_next, allow)``.
+def pd_law(
+    robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = None, mode: str = "none"
+) -> ca.Function:
+    """``x -> tau = Kp e + Kd ed + Ki z + G(q) + F``; with ``integ`` also ``(z_next, allow)``.
+
+    ``F``: the friction feedforward of ``mode`` (``friction``'s ``applied``; Coulomb
+    direction from ``qd_ref + (Kp / Kd) e``).
 
     ``integ``: ``{"Ki": (n,), "dt": s}``; the integral ``z`` of ``e`` is the last
     block of ``x`` and enters joint j's torque alone, so joint j integrates
@@ -107,6 +143,7 @@ def pd_law(robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = N
     G = symbolic.gravload(robot)(q, ca.DM(np.asarray(robot.gravity)))
     e = qr - q
     tau = _c(Kp) * e + _c(Kd) * (qdr - qd) + G
+    tau = tau + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)[0]
     if integ is None:
         return _fn("pd_law", x, [_sat(tau, tau_max) if saturate else tau])
     tau = tau + _c(integ["Ki"]) * z
@@ -129,7 +166,8 @@ def ct_law(
     v = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e
     if integ is not None:
         v = v + _c(integ["Ki"]) * z
-    tau = ca.mtimes(M, v) + h + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    f_applied, _ = friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    tau = ca.mtimes(M, v) + h + f_applied
     out = [_sat(tau, tau_max) if saturate else tau]
     if integ is not None:
         lim = _c(np.minimum(tau_max, BIG))
@@ -138,23 +176,71 @@ def ct_law(
     return _fn("pid_ct_law" if integ else "ct_law", x, out)
 
 
-def _bounds(q: ca.SX, qd: ca.SX, h: ca.SX, lim: dict) -> tuple[ca.SX, ca.SX]:
-    """l, u of the QP rows [torque (n); qdd box (n)]."""
+def _damped_horizon(robot: Robot, M: ca.SX, T: float) -> tuple[ca.SX | float, ca.SX | float]:
+    """``(phi, psi)`` (n,): how a start acceleration ``qdd`` moves a damped joint over
+    ``T`` s, ``qd(T) = qd + T phi qdd``, ``q(T) = q + T qd + T^2 psi qdd``.
+
+    With joint j's own rate ``x = B_j T / M_jj(q)`` (its viscous term exact over
+    the hold, the rest of the dynamics frozen): ``phi = (1 - e^-x) / x`` and
+    ``psi = (x - 1 + e^-x) / x^2``; ``(1, 1/2)`` (Euler's prediction) without
+    damping. Issue 15: at ``x`` = 14 (the xArm7's wrist at 1 ms) Euler's
+    velocity bound is 14 times too tight, and a plant damped more than the
+    model stalls far below the velocity limit against it. Diagonal: the
+    coupling through ``M^-1`` is left out (exact for one joint).
+    """
+    B = np.asarray(chain(robot).B_visc, dtype=float)
+    if not np.any(B):
+        return 1.0, 0.5
+    x = _c(B * T) / ca.diag(M)
+    small = x < 1e-6
+    xs = ca.if_else(small, 1.0, x)  # no 0/0 in the unused branch
+    em1 = -ca.expm1(-xs)  # 1 - e^-x, exact for small x
+    phi = ca.if_else(small, 1 - x / 2, em1 / xs)
+    psi = ca.if_else(small, 0.5 - x / 6, (xs - em1) / (xs * xs))
+    return phi, psi
+
+
+def _bounds(
+    q: ca.SX, qd: ca.SX, h: ca.SX, lim: dict, damped: tuple = (1.0, 0.5), bias=None
+) -> tuple[ca.SX, ca.SX]:
+    """l, u of the QP rows [torque (n); qdd box (n)].
+
+    Box: ``qd + dt phi qdd`` inside +-qd_max and ``q + H qd + H^2 psi qdd`` inside
+    qlim, ``damped = (phi, psi)`` from ``_damped_horizon`` (the velocity row's at
+    ``dt``, the position row's at ``H``); ``(1, 1/2)``: Euler's prediction.
+    ``bias`` (n,): the last period's velocity prediction error, added to the
+    velocity row's prediction (``JointQP``'s velocity-row correction).
+    """
     tau_hi = _c(np.minimum(lim["tau_max"], BIG))
     dt, H = lim["dt"], lim["horizon"]
-    v_hi = _c(np.minimum(lim["qd_max"], BIG) / dt)
-    cp = 2.0 / H**2
-    p_lo = _c(np.clip(lim["qlim"][:, 0], -BIG, BIG) * cp)
-    p_hi = _c(np.clip(lim["qlim"][:, 1], -BIG, BIG) * cp)
-    v = qd / dt
-    t = (q + H * qd) * cp
-    lo = ca.fmax(-v_hi - v, p_lo - t)
-    hi = ca.fmin(v_hi - v, p_hi - t)
+    phi, psi = damped[0], damped[1]
+    vmax = _c(np.minimum(lim["qd_max"], BIG))
+    qlo = _c(np.clip(lim["qlim"][:, 0], -BIG, BIG))
+    qhi = _c(np.clip(lim["qlim"][:, 1], -BIG, BIG))
+    if isinstance(phi, float) and isinstance(psi, float):  # the undamped rows, as before
+        v_hi, cp = vmax / dt, 2.0 / H**2
+        v = qd / dt
+        t = (q + H * qd) * cp
+        lo = ca.fmax(-v_hi - v, qlo * cp - t)
+        hi = ca.fmin(v_hi - v, qhi * cp - t)
+    else:
+        kv, kp = 1.0 / (dt * phi), 1.0 / (H * H * psi)
+        t = q + H * qd
+        v = qd if bias is None else qd + bias
+        lo = ca.fmax((-vmax - v) * kv, (qlo - t) * kp)
+        hi = ca.fmin((vmax - v) * kv, (qhi - t) * kp)
     # already outside a limit, the two bounds cross: aim at their midpoint
     bad = lo > hi
     mid = 0.5 * (lo + hi)
     lo, hi = ca.if_else(bad, mid, lo), ca.if_else(bad, mid, hi)
     return ca.vertcat(-tau_hi - h, lo), ca.vertcat(tau_hi - h, hi)
+
+
+def _rows_damping(robot: Robot, M: ca.SX, lim: dict) -> tuple:
+    """``(phi at dt, psi at the horizon)`` for ``_bounds``."""
+    phi, _ = _damped_horizon(robot, M, lim["dt"])
+    _, psi = _damped_horizon(robot, M, lim["horizon"])
+    return phi, psi
 
 
 def _ax(M: ca.SX, n: int) -> ca.SX:
@@ -163,22 +249,40 @@ def _ax(M: ca.SX, n: int) -> ca.SX:
 
 
 def joint_qp_law(
-    robot: Robot, Kp, Kd, mode: str, lim: dict, reg: float, integ: dict | None = None
+    robot: Robot,
+    Kp,
+    Kd,
+    mode: str,
+    lim: dict,
+    reg: float,
+    integ: dict | None = None,
+    observe: bool = False,
 ) -> ca.Function:
     """``x -> (Ax, c, l, u, M, h, qdd_des)`` of ``JointQP``'s QP (P = (1 + reg) I is constant);
     with ``integ``, ``qdd_des`` has ``+ Ki z`` and ``e`` is appended (read by
-    ``joint_qp_windup_law``)."""
+    ``joint_qp_windup_law``). ``observe``: ``x`` ends with the velocity rows' bias
+    (n,) after ``z``, and ``dt phi`` (n,, the velocity change per unit ``qdd``) is
+    appended last."""
     n = robot.n
-    x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
+    m = _size(integ)
+    x, (q, qd, qr, qdr, qddr, tail) = _split(n, m + (n if observe else 0))
+    z, bias = (tail[:m], tail[m:]) if observe else (tail, None)
     M, h0 = _dyn(robot, q, qd)
     e = qr - q
-    h = h0 + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    f_applied, f_meas = friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    h = h0 + f_meas
     qdd_des = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e
+    qdd_des = qdd_des + _feedforward(robot, mode, M, f_applied, f_meas)
     if integ is not None:
         qdd_des = qdd_des + _c(integ["Ki"]) * z
-    lo, hi = _bounds(q, qd, h, lim)
+    damped = _rows_damping(robot, M, lim)
+    lo, hi = _bounds(q, qd, h, lim, damped, bias)
     out = [_ax(M, n), -qdd_des, lo, hi, M, h, qdd_des]
-    return _fn("joint_qp_law", x, [*out, e] if integ is not None else out)
+    if integ is not None:
+        out.append(e)
+    if observe:
+        out.append(lim["dt"] * damped[0] * ca.DM.ones(n))
+    return _fn("joint_qp_law", x, out)
 
 
 def _near(value: ca.SX, lo: ca.SX, hi: ca.SX, tol: tuple[float, float]) -> ca.SX:
@@ -256,8 +360,10 @@ def task_qp_law(
     x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
     M, h0 = _dyn(robot, q, qd)
     e = qr - q
-    h = h0 + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
-    qdd_post = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e
+    f_applied, f_meas = friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)
+    h = h0 + f_meas
+    ff = _feedforward(robot, mode, M, f_applied, f_meas)
+    qdd_post = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e + ff
     p, R, J = _kinematics(robot, q)
     jdqd = ca.jtimes(ca.mtimes(J, qd), q, qd)
     pr, Rr, Jr = _kinematics(robot, qr)
@@ -265,6 +371,8 @@ def task_qp_law(
     ar = ca.mtimes(Jr, qddr) + ca.jtimes(vr, qr, qdr)
     err = ca.vertcat(pr - p, _rotvec(ca.mtimes(Rr, R.T)))
     xdd_des = ar + _c(Kd_task) * (vr - ca.mtimes(J, qd)) + _c(Kp_task) * err
+    if not isinstance(ff, float):  # the same joint-space shift of the task's optimum
+        xdd_des = xdd_des + ca.mtimes(J, ff)
     if integ is not None:
         Ki = np.asarray(integ["Ki"], dtype=float)
         qdd_post = qdd_post + _c(Ki[:n]) * z[:n]
@@ -273,6 +381,6 @@ def task_qp_law(
     P = ca.mtimes(J.T, WJ) + (w_posture + reg) * ca.DM.eye(n)
     c = -(ca.mtimes(WJ.T, xdd_des - jdqd) + w_posture * qdd_post)
     Px = ca.vertcat(*[P[: j + 1, j] for j in range(n)])
-    lo, hi = _bounds(q, qd, h, lim)
+    lo, hi = _bounds(q, qd, h, lim, _rows_damping(robot, M, lim))
     out = [Px, c, _ax(M, n), lo, hi, M, h, qdd_post]
     return _fn("task_qp_law", x, [*out, ca.vertcat(e, err)] if integ is not None else out)
