@@ -243,39 +243,40 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
 
 
 AUTO_START = 201  # gridpoints of the estimating solve
-AUTO_TOLERANCE = 1.5e-4  # the target excess of the local refinement
+AUTO_TOLERANCE = 5e-4  # the target excess of the duration over the converged one
 AUTO_MAX = 4001
 THIRD_ORDER_GRIDPOINTS = 400  # "auto" with a jerk limit (planners.topp3: an LP per plan)
 
 
 def auto_gridpoints(
     path: Any,
-    base: np.ndarray,
+    grid: Callable[[int], np.ndarray],
     coefficients: Callable[[np.ndarray], dict | None],
     topp_sd: Callable[[np.ndarray, dict | None], np.ndarray],
 ) -> tuple[np.ndarray, dict | None, dict]:
-    """Gridpoints where the duration needs them, for a duration within about 0.1 %
-    of the converged one (the limit of ever finer grids).
+    """Gridpoints dense enough for a duration within about 0.1 % of the converged
+    one (the limit of ever finer grids).
 
     TOPP-RA's interpolation discretization holds u = sdd constant over each
-    interval with the constraints at both of its ends, which costs time:
-    T(N) ~ T* + C / N overall. A uniform grid of ``AUTO_START`` points (the
-    waypoints added) and its every other point (the same coefficients, no new
-    dynamics) measure where: loss_j, the coarse time of coarse interval j less
-    the fine time of its two halves. Splitting those halves into m_j parts each
-    brings their excess to about loss_j / m_j; m_j ~ sqrt(loss_j) minimises the
-    points for a total of ``AUTO_TOLERANCE`` T (at most ``AUTO_MAX`` points).
-    The grid never gets coarser than the uniform one: a non-uniform grid that
-    equidistributed the measured excess with fewer points was tried and came
-    out 2-30 % slow (sparse stretches lose more than the model predicts), and a
-    uniform refinement to the same accuracy needed 1.5-5x the points.
-    ``base``: the uniform grid (``make_gridpoints(path, AUTO_START)``, velocity
-    crossings added where friction flips); ``coefficients(gp)``: the torque
-    coefficients (None without torque limits); ``topp_sd(gp, coef)``: TOPP-RA's
-    path velocities. Returns the gridpoints,
-    their coefficients and the estimated excess of the uniform grid (``info``).
+    interval with the constraints at both of its ends (and, when verifying, the
+    velocity limit also inside each interval), which costs O(h) in duration:
+    T(N) ~ T* + C / N. A uniform grid of ``AUTO_START`` points (the waypoints and
+    the friction reversals added, ``grid``) and its every other point (the same
+    coefficients, no new dynamics) give T(N / 2) - T(N) ~ C / N, which
+    over-estimates T(N) - T* where the convergence is faster than 1 / N
+    (measured 1-3.5x on the benchmark arms); the grid is then uniform with
+    ``AUTO_START * estimate / AUTO_TOLERANCE`` points (at most ``AUTO_MAX``).
+    Two non-uniform refinements were tried and dropped: one equidistributing the
+    measured excess (2-30 % slow: sparse stretches lose more than the model
+    says) and one splitting only the intervals whose coarse/fine time differs
+    (within 0.02 % on the benchmark arms with 1.5-5x fewer points, but 2.5 % slow
+    on an out-and-back Puma path with friction, where the loss is not where the
+    comparison sees it). ``coefficients(gp)``: the torque coefficients (None
+    without torque limits); ``topp_sd(gp, coef)``: TOPP-RA's path velocities
+    with the plan's bounds. Returns the gridpoints, their coefficients and the
+    estimate (``info``).
     """
-    gp = base
+    gp = grid(AUTO_START)
     coef = coefficients(gp)
     keep = np.zeros(gp.size, dtype=bool)
     keep[::2] = True
@@ -286,26 +287,13 @@ def auto_gridpoints(
     sd_f = topp_sd(gp, coef)
     sub = None if coef is None else {k: v[keep] for k, v in coef.items()}
     sd_c = topp_sd(gp[keep], sub)
-    dt_f = 2 * np.diff(gp) / (sd_f[:-1] + sd_f[1:])
-    dt_c = 2 * np.diff(gp[keep]) / (sd_c[:-1] + sd_c[1:])
-    T = float(np.sum(dt_f))
-    if not (np.isfinite(T) and T > 0 and np.all(np.isfinite(dt_c))):
+    T, T_coarse = _duration(gp, sd_f), _duration(gp[keep], sd_c)
+    if not (np.isfinite(T) and T > 0 and np.isfinite(T_coarse)):
         return gp, coef, {"grid_estimate": None, "grid_tolerance": AUTO_TOLERANCE}
-    pair = np.cumsum(keep)[:-1] - 1  # the coarse interval of each fine one
-    loss = np.maximum(dt_c - np.bincount(pair, weights=dt_f, minlength=dt_c.size), 0.0)
-    estimate = float(np.sum(loss)) / T
-    # split the fine intervals of coarse interval j into m_j parts: the excess
-    # there falls to about loss_j / m_j; m_j ~ sqrt(loss_j) minimises sum m_j
-    # for a total of AUTO_TOLERANCE T
-    root = np.sqrt(loss)
-    m = np.ceil(root * np.sum(root) / (AUTO_TOLERANCE * T))[pair]
-    m = np.clip(m, 1, None)
-    scale = max(1.0, float(np.sum(m)) / AUTO_MAX)
-    m = np.maximum(1, np.floor(m / scale)).astype(int)
-    if np.any(m > 1):
-        frac = np.concatenate([np.arange(k) / k for k in m])
-        start = np.repeat(gp[:-1], m)
-        gp = np.append(start + frac * np.repeat(np.diff(gp), m), gp[-1])
+    estimate = max(0.0, (T_coarse - T) / T)
+    N = min(AUTO_MAX, math.ceil(gp.size * estimate / AUTO_TOLERANCE))
+    if N > gp.size:
+        gp = grid(N)
         coef = coefficients(gp)
     return gp, coef, {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE}
 
@@ -409,12 +397,13 @@ def time_optimal(
         # the first pass alone (no viscous tangent pass): where the grid loses
         # time is what the estimate needs
         return _solve(
-            path, gp, limits, coef, False, sd_start, sd_end, discretization, 0, solver
+            path, gp, limits, coef, False, sd_start, sd_end, discretization, 0, solver,
+            inner=verify,
         )[0]
 
     if isinstance(gridpoints, str):
         t0 = time.perf_counter()
-        gp, coef, grid_info = auto_gridpoints(path, grid(AUTO_START), coefficients, topp_sd)
+        gp, coef, grid_info = auto_gridpoints(path, grid, coefficients, topp_sd)
         timings["grid_s"] = time.perf_counter() - t0
     else:
         gp = grid(gridpoints)
