@@ -674,6 +674,71 @@ def third_order_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def default_grid_rows(repeats: int = 5, converged: int = 8001, friction: bool = True) -> list[dict]:
+    """``time_optimal`` with its default grid (``"auto"``) against toppra's default
+    (``TOPPRA`` without gridpoints: its ``propose_gridpoints``, collocation, spline
+    output, a ``pin.rnea`` callback), on the benchmark arms and, with ``friction``,
+    the Puma 560 with friction through the CLI's default waypoints: each duration's
+    excess over ours at ``converged`` gridpoints (the limit of ever finer grids),
+    the best wall times and the median of the per-repeat ratios (interleaved).
+    toppra's output is not verified (its spline parametrizer can break limits,
+    toppra issues 41, 56, 150)."""
+    cs = cases()
+    if friction:
+        tau = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])
+        cs["puma560_friction"] = {
+            "robot": puma560(),
+            "waypoints": np.deg2rad(
+                [[0, 30, -120, 0, 45, 0], [60, 60, -90, 45, -30, 90], [0, 30, -120, 0, 45, 0]]
+            ),
+            "limits": Limits(
+                velocity=[3, 3, 3, 5, 5, 5], acceleration=[15, 15, 15, 30, 30, 30], torque=tau
+            ),
+        }
+    rows = []
+    for name, c in cs.items():
+        robot, W, lim = c["robot"], c["waypoints"], c["limits"]
+        path = JointPath(W)
+        ref = time_optimal(robot, W, lim, gridpoints=converged).duration
+        model = robot.to_pinocchio()
+        ours_t, peer_t, ratios = [], [], []
+        for _ in range(max(1, int(repeats))):
+            t0 = time.perf_counter()
+            ours = time_optimal(robot, W, lim)
+            ours_t.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            peer = toppra_standard(robot, path, None, lim, model=model)
+            peer_t.append(time.perf_counter() - t0)
+            ratios.append(ours_t[-1] / peer_t[-1])
+        rows.append(
+            {
+                "robot": name,
+                "gridpoints": ours.info["grid"],
+                "excess": ours.duration / ref - 1.0,
+                "toppra_excess": float(peer.duration) / ref - 1.0,
+                "trajdyn_s": min(ours_t),
+                "toppra_s": min(peer_t),
+                "ratio": float(np.median(ratios)),
+            }
+        )
+    return rows
+
+
+def default_grid_table(rows: list[dict]) -> str:
+    """The default-grid rows as a Markdown table."""
+    lines = [
+        "| robot | our grid | over converged | toppra default over converged "
+        "| ours ms | toppra ms | ratio |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['robot']} | {r['gridpoints']} | {r['excess']:+.3%} | {r['toppra_excess']:+.3%} "
+            f"| {r['trajdyn_s'] * 1e3:.1f} | {r['toppra_s'] * 1e3:.1f} | {r['ratio']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.planning", description=__doc__.split("\n")[0]
@@ -689,10 +754,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--optimal-only", action="store_true", help="the optimal rows only (with the rockit peer)"
     )
+    parser.add_argument(
+        "--default-grid",
+        action="store_true",
+        help="only time_optimal's default grid against toppra's default",
+    )
     args = parser.parse_args(argv)
     if args.third_order:  # issue 14: its own table, the NLP reference included
         rows = third_order(quick=args.quick, repeats=args.repeats, progress=print)
         print(third_order_table(rows))
+        return 0
+    if args.default_grid:
+        print(default_grid_table(default_grid_rows(repeats=args.repeats or 5)))
         return 0
     if args.optimal_only:
         rows = optimal_rows(

@@ -32,3 +32,14 @@ def test_third_order_rows_tiny():
         # 1.5 % (measured); at 400 against 800 it is 0.1-0.5 % (README)
         assert abs(r["vs_reference"]) < 3e-2, r
     assert "| panda |" in bench.third_order_table(rows)
+
+
+def test_default_grid_rows_tiny():
+    # the default grid against toppra's default, at a small converged grid
+    rows = bench.default_grid_rows(repeats=1, converged=800, friction=False)
+    assert {r["robot"] for r in rows} == {"puma560", "ur5", "panda"}
+    for r in rows:
+        assert r["trajdyn_s"] > 0 and r["toppra_s"] > 0 and r["gridpoints"] >= 201
+        # 800 points are not converged: the auto grid can beat them, by little
+        assert -2e-3 < r["excess"] < 2e-3, r
+    assert "| panda |" in bench.default_grid_table(rows)
