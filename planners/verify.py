@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from planners.limits import InfeasibleError, Limits
-from planners.trajectory import Trajectory
+from planners.trajectory import Trajectory, _derivative_matrix
 
 KIN_RTOL = 1e-9  # relative tolerance on position, velocity, acceleration and jerk
 TORQUE_RTOL = 1e-6  # relative tolerance on torque
@@ -270,14 +270,23 @@ def velocity_roots(
 # ---------------------------------------------------------------- torque
 
 
-def _pieces_eval(pp: Any, piece: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:
-    """q, qd, qdd, each (n, S, k), of pieces ``piece`` (S,) at local theta (S, k)."""
-    from planners.trajectory import _poly_eval_orders
-
-    c = np.asarray(pp.c, dtype=float)[:, piece, :]  # (deg+1, S, n)
-    h = np.diff(np.asarray(pp.x, dtype=float))[piece]
-    vals = _poly_eval_orders(c, theta * h[:, None], 3)  # (3, n, S, k)
-    return vals[0], vals[1], vals[2]
+def _pieces_eval(g0: np.ndarray, h: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """q, qd, qdd of pieces with ascending theta coefficients ``g0`` (S, n, deg+1) (of
+    the position; ``h`` (S,) their durations) at local theta (S, k): (3, S, k, n),
+    C-contiguous (each [r] a batch of states for ``trajdyn.rne``'s compiled path)."""
+    S, n, d1 = g0.shape
+    k = theta.shape[1]
+    powers = np.empty((S, d1, k))  # theta^0 .. theta^deg
+    powers[:, 0] = 1.0
+    for m in range(1, d1):
+        np.multiply(powers[:, m - 1], theta, out=powers[:, m])
+    # derivative r in theta, divided by h^r: d^r/dt^r
+    coef = np.matmul(g0, _derivative_matrix(d1 - 1, 3))  # (S, n, 3 d1)
+    coef = coef.reshape(S, n, 3, d1)
+    coef[:, :, 1] /= h[:, None, None]
+    coef[:, :, 2] /= (h * h)[:, None, None]
+    out = np.matmul(coef.transpose(0, 2, 1, 3).reshape(S, 3 * n, d1), powers)  # (S, 3n, k)
+    return np.ascontiguousarray(out.reshape(S, 3, n, k).transpose(1, 0, 3, 2))
 
 
 @dataclass(frozen=True)
@@ -340,6 +349,8 @@ def torque_check(
     part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
     # joint velocity scale for "at rest"
     vscale = np.max(np.abs(g1), axis=(0, 2)) / np.maximum(np.diff(x).max(), 1e-300)
+    g0 = theta_coefficients(pp, 0)
+    hh = np.diff(x)
     nparts = part_p.size
     util_store = np.full((nparts, n), -np.inf)
     bound_store = np.full((nparts, n), np.inf)
@@ -357,13 +368,16 @@ def torque_check(
             break
         pidx, a0, a1 = part_p[todo], th0[todo], th1[todo]
         theta = a0[:, None] + (a1 - a0)[:, None] * np.linspace(0.0, 1.0, kk)[None, :]
-        q, qd, qdd = _pieces_eval(pp, pidx, theta)  # (n, S, kk)
-        # the sign of the motion inside the part (its middle sample); rest where ~0
-        mid = qd[:, :, kk // 2]  # (n, S)
-        s = np.where(np.abs(mid) > 1e-12 * vscale[:, None], np.sign(mid), 0.0)[:, :, None]
-        qd_f = qd if frictionless else np.where(np.sign(qd) == s, qd, s * 1e-300)
+        q, qd, qdd = _pieces_eval(g0[pidx], hh[pidx], theta)  # (S, kk, n) each
         S = pidx.size
-        tau = trajdyn.rne(robot, q.reshape(n, -1).T, qd_f.reshape(n, -1).T, qdd.reshape(n, -1).T)
+        if frictionless:
+            qd_f = qd
+        else:
+            # the sign of the motion inside the part (its middle sample); rest where ~0
+            mid = qd[:, kk // 2]  # (S, n)
+            s = np.where(np.abs(mid) > 1e-12 * vscale, np.sign(mid), 0.0)[:, None, :]
+            qd_f = np.where(np.sign(qd) == s, qd, s * 1e-300)
+        tau = trajdyn.rne(robot, q.reshape(-1, n), qd_f.reshape(-1, n), qdd.reshape(-1, n))
         tau = tau.reshape(S, kk, n)
         samples += S * kk
         r = np.maximum(tau * inv_hi, tau * inv_lo)  # (S, kk, n)
@@ -371,10 +385,10 @@ def torque_check(
             # a joint exactly at rest at a sample (a rest start, where the motion leaves
             # it with some acceleration): the drive's torque at that instant has no
             # friction, the instant after has the friction of the motion; both count
-            rest = np.any((qd == 0.0) & (s != 0.0), axis=0)  # (S, kk)
+            rest = np.any((qd == 0.0) & (s != 0.0), axis=2)  # (S, kk)
             if rest.any():
                 si, ki = np.nonzero(rest)
-                plain = trajdyn.rne(robot, q[:, si, ki].T, qd[:, si, ki].T, qdd[:, si, ki].T)
+                plain = trajdyn.rne(robot, q[si, ki], qd[si, ki], qdd[si, ki])
                 r[si, ki] = np.maximum(r[si, ki], np.maximum(plain * inv_hi, plain * inv_lo))
                 samples += si.size
         ru = r.max(axis=1)
