@@ -76,11 +76,13 @@ def theta_coefficients(pp: Any, order: int) -> np.ndarray:
     c = np.asarray(pp.c, dtype=float)
     h = np.diff(np.asarray(pp.x, dtype=float))
     deg = c.shape[0] - 1
-    a = c[::-1].transpose(1, 2, 0)  # (P, n, deg+1) ascending in tau
     if order > deg:
-        return np.zeros((*a.shape[:2], 1))
-    hp = h[:, None] ** np.arange(deg + 1 - order)  # (P, deg+1-order)
-    return a[:, :, order:] * (_perm(deg, order) * hp)[:, None, :]
+        return np.zeros((*c.shape[1:], 1))
+    # built coefficient-first, (deg+1-order, P, n) in memory, returned as its (P, n, .)
+    # view: the Bernstein products and reductions run over the first axis
+    hp = h[None, :] ** np.arange(deg + 1 - order)[:, None]  # (deg+1-order, P)
+    gt = c[deg - order :: -1] * (_perm(deg, order)[:, None] * hp)[:, :, None]
+    return gt.transpose(1, 2, 0)
 
 
 @functools.lru_cache(maxsize=64)
@@ -102,8 +104,17 @@ def _bernstein_matrix(d: int) -> np.ndarray:
 def bernstein_range(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper bounds of polynomials ``g`` (..., d+1) (ascending, theta in
     [0, 1]) over [0, 1]: the extreme Bernstein coefficients."""
-    b = g @ _bernstein_matrix(g.shape[-1] - 1)
-    return b.min(axis=-1), b.max(axis=-1)
+    b = _bernstein_t(g)
+    return b.min(axis=0), b.max(axis=0)
+
+
+def _bernstein_t(g: np.ndarray) -> np.ndarray:
+    """The Bernstein coefficients of ``g`` (..., d+1), coefficient first: (d+1, ...). One
+    2-D product and reductions over the first axis (over the last, short one, NumPy
+    is ~15x slower); row 0 is g(0), row d g(1)."""
+    k = g.shape[-1]
+    gt = np.moveaxis(g, -1, 0).reshape(k, -1)  # no copy for theta_coefficients' views
+    return (_bernstein_matrix(k - 1).T @ gt).reshape(k, *g.shape[:-1])
 
 
 @functools.lru_cache(maxsize=16)
@@ -124,8 +135,8 @@ def _quarter_matrix(d: int) -> np.ndarray:
 def _quarter_range(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of polynomials g (M, d+1) on [0, 1] from their four quarters' Bernstein
     coefficients (a quarter of the width: about 16x tighter around an extremum)."""
-    b = g @ _quarter_matrix(g.shape[-1] - 1)
-    return b.min(axis=-1), b.max(axis=-1)
+    b = _quarter_matrix(g.shape[-1] - 1).T @ g.T  # (4 (d+1), M)
+    return b.min(axis=0), b.max(axis=0)
 
 
 def _polyval(g: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -206,8 +217,9 @@ def piece_range(
     _, n, k = g.shape
     x = np.asarray(pp.x, dtype=float)
     h = np.diff(x)
-    v0, v1 = g[:, :, 0], g.sum(axis=2)
-    bmin, bmax = bernstein_range(g)
+    b = _bernstein_t(g)
+    v0, v1 = b[0], b[-1]
+    bmin, bmax = b.min(axis=0), b.max(axis=0)
     vmax, vmin = np.maximum(v0, v1), np.minimum(v0, v1)
     thmax = np.where(v1 > v0, 1.0, 0.0)
     thmin = np.where(v1 < v0, 1.0, 0.0)
@@ -531,13 +543,13 @@ def verify(
             continue
         order = _ORDER[kind]
         g = theta_coefficients(pp, order)
-        ends = np.concatenate([g[:, :, 0], g.sum(axis=2)])
         tgt = target if exact_peak else target * (1.0 + KIN_RTOL)
         if kind == "position":
             hthr, lthr = lo + tgt * (hi - lo), hi - tgt * (hi - lo)
         else:
             hthr, lthr = tgt * hi, tgt * lo
         if exact_peak:
+            ends = np.concatenate([g[:, :, 0], g.sum(axis=2)])
             hthr = np.minimum(ends.max(axis=0), hthr)
             lthr = np.maximum(ends.min(axis=0), lthr)
         rng = piece_range(pp, order, hthr, lthr, g=g)
