@@ -91,6 +91,30 @@ def _perm(deg: int, order: int) -> np.ndarray:
     return np.array([math.perm(m, order) for m in range(order, deg + 1)], dtype=float)
 
 
+_GEMM_WORK = 1 << 17  # m k N of one BLAS call: below OpenBLAS's threading threshold
+
+
+def _gemm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a (m, k) @ b (k, N), in pieces small enough that OpenBLAS runs each on the calling
+    thread: a threaded call leaves its workers spinning, which on a loaded machine
+    slowed everything after it ~3x (verify at 1000 gridpoints: 24 ms against 7 ms)."""
+    m, k = a.shape
+    N = b.shape[1]
+    if m * k * N <= _GEMM_WORK:
+        return a @ b
+    if N >= m:
+        step = max(1, _GEMM_WORK // (m * k))
+        out = np.empty((m, N))
+        for i in range(0, N, step):
+            np.matmul(a, b[:, i : i + step], out=out[:, i : i + step])
+        return out
+    step = max(1, _GEMM_WORK // (N * k))
+    out = np.empty((m, N))
+    for i in range(0, m, step):
+        np.matmul(a[i : i + step], b, out=out[i : i + step])
+    return out
+
+
 @functools.lru_cache(maxsize=16)
 def _bernstein_matrix(d: int) -> np.ndarray:
     """(d+1, d+1): ascending monomial coefficients on [0, 1] to Bernstein coefficients."""
@@ -114,7 +138,7 @@ def _bernstein_t(g: np.ndarray) -> np.ndarray:
     is ~15x slower); row 0 is g(0), row d g(1)."""
     k = g.shape[-1]
     gt = np.moveaxis(g, -1, 0).reshape(k, -1)  # no copy for theta_coefficients' views
-    return (_bernstein_matrix(k - 1).T @ gt).reshape(k, *g.shape[:-1])
+    return _gemm(_bernstein_matrix(k - 1).T, gt).reshape(k, *g.shape[:-1])
 
 
 @functools.lru_cache(maxsize=16)
@@ -135,7 +159,7 @@ def _quarter_matrix(d: int) -> np.ndarray:
 def _quarter_range(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of polynomials g (M, d+1) on [0, 1] from their four quarters' Bernstein
     coefficients (a quarter of the width: about 16x tighter around an extremum)."""
-    b = _quarter_matrix(g.shape[-1] - 1).T @ g.T  # (4 (d+1), M)
+    b = _gemm(_quarter_matrix(g.shape[-1] - 1).T, g.T)  # (4 (d+1), M)
     return b.min(axis=0), b.max(axis=0)
 
 
@@ -293,7 +317,7 @@ def _pieces_eval(g0: np.ndarray, h: np.ndarray, theta: np.ndarray) -> np.ndarray
     for m in range(1, d1):
         np.multiply(powers[:, m - 1], theta, out=powers[:, m])
     # derivative r in theta, divided by h^r: d^r/dt^r
-    coef = np.matmul(g0, _derivative_matrix(d1 - 1, 3))  # (S, n, 3 d1)
+    coef = _gemm(g0.reshape(S * n, d1), _derivative_matrix(d1 - 1, 3))
     coef = coef.reshape(S, n, 3, d1)
     coef[:, :, 1] /= h[:, None, None]
     coef[:, :, 2] /= (h * h)[:, None, None]
