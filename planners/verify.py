@@ -306,23 +306,50 @@ def velocity_roots(
 # ---------------------------------------------------------------- torque
 
 
-def _pieces_eval(g0: np.ndarray, h: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """q, qd, qdd of pieces with ascending theta coefficients ``g0`` (S, n, deg+1) (of
-    the position; ``h`` (S,) their durations) at local theta (S, k): (3, S, k, n),
-    C-contiguous (each [r] a batch of states for ``trajdyn.rne``'s compiled path)."""
-    S, n, d1 = g0.shape
+def _pieces_eval(
+    g0t: np.ndarray, h: np.ndarray, theta: np.ndarray, whole: np.ndarray
+) -> np.ndarray:
+    """q, qd, qdd at local theta (S, k) of pieces with ascending theta coefficients
+    ``g0t`` (deg+1, S, n) (coefficient first; of the position) and durations ``h``
+    (S,): (3, S, k, n), C-contiguous (each [r] a batch of states for ``trajdyn.rne``'s
+    compiled path). Rows where ``whole`` (S,) is set sample the whole piece
+    (theta = linspace(0, 1, k)): one product with a fixed matrix; the others take
+    the powers of their own theta."""
+    d1, S, n = g0t.shape
     k = theta.shape[1]
-    powers = np.empty((S, d1, k))  # theta^0 .. theta^deg
-    powers[:, 0] = 1.0
-    for m in range(1, d1):
-        np.multiply(powers[:, m - 1], theta, out=powers[:, m])
-    # derivative r in theta, divided by h^r: d^r/dt^r
-    coef = _gemm(g0.reshape(S * n, d1), _derivative_matrix(d1 - 1, 3))
-    coef = coef.reshape(S, n, 3, d1)
-    coef[:, :, 1] /= h[:, None, None]
-    coef[:, :, 2] /= (h * h)[:, None, None]
-    out = np.matmul(coef.transpose(0, 2, 1, 3).reshape(S, 3 * n, d1), powers)  # (S, 3n, k)
-    return np.ascontiguousarray(out.reshape(S, 3, n, k).transpose(1, 0, 3, 2))
+    out = np.empty((3, S, k, n))
+    w = np.flatnonzero(whole)
+    if w.size:
+        E = _unit_eval_matrix(d1 - 1, k)  # (3 k, d1)
+        v = _gemm(E, g0t[:, w].reshape(d1, -1)).reshape(3, k, w.size, n)
+        out[:, w] = v.transpose(0, 2, 1, 3)
+    o = np.flatnonzero(~whole)
+    if o.size:
+        th = theta[o]
+        powers = np.empty((o.size, d1, k))  # theta^0 .. theta^deg
+        powers[:, 0] = 1.0
+        for m in range(1, d1):
+            np.multiply(powers[:, m - 1], th, out=powers[:, m])
+        g0 = g0t[:, o].transpose(1, 2, 0).reshape(o.size * n, d1)
+        coef = _gemm(g0, _derivative_matrix(d1 - 1, 3)).reshape(o.size, n, 3, d1)
+        v = np.matmul(coef.transpose(0, 2, 1, 3).reshape(o.size, 3 * n, d1), powers)
+        out[:, o] = v.reshape(o.size, 3, n, k).transpose(1, 0, 3, 2)
+    # theta derivatives to time derivatives: 1 / h^r
+    out[1] /= h[:, None, None]
+    out[2] /= (h * h)[:, None, None]
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def _unit_eval_matrix(deg: int, k: int) -> np.ndarray:
+    """(3 k, deg+1): row r k + j takes ascending coefficients in theta to the r-th
+    theta derivative at theta = linspace(0, 1, k)[j]."""
+    u = np.linspace(0.0, 1.0, k)
+    E = np.zeros((3 * k, deg + 1))
+    for r in range(3):
+        for m in range(r, deg + 1):
+            E[r * k : (r + 1) * k, m] = math.perm(m, r) * u ** (m - r)
+    return E
 
 
 @dataclass(frozen=True)
@@ -385,7 +412,7 @@ def torque_check(
     part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
     # joint velocity scale for "at rest"
     vscale = np.max(np.abs(g1), axis=(0, 2)) / np.maximum(np.diff(x).max(), 1e-300)
-    g0 = theta_coefficients(pp, 0)
+    g0t = np.moveaxis(theta_coefficients(pp, 0), -1, 0)  # (deg+1, P, n)
     hh = np.diff(x)
     nparts = part_p.size
     util_store = np.full((nparts, n), -np.inf)
@@ -404,7 +431,8 @@ def torque_check(
             break
         pidx, a0, a1 = part_p[todo], th0[todo], th1[todo]
         theta = a0[:, None] + (a1 - a0)[:, None] * np.linspace(0.0, 1.0, kk)[None, :]
-        q, qd, qdd = _pieces_eval(g0[pidx], hh[pidx], theta)  # (S, kk, n) each
+        whole = (a0 == 0.0) & (a1 == 1.0)
+        q, qd, qdd = _pieces_eval(g0t[:, pidx], hh[pidx], theta, whole)  # (S, kk, n) each
         S = pidx.size
         if frictionless:
             qd_f = qd

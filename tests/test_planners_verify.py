@@ -2,10 +2,13 @@
 reproductions of issue 16's nine defect classes, each checked independently."""
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
 import ruckig
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.interpolate import PPoly
 
 import trajdyn
@@ -421,3 +424,91 @@ def test_friction_is_read_from_the_links_not_from_a_cache():
     a = time_optimal(r1, W, lim, gridpoints=12)
     b = time_optimal(r2, W, lim, gridpoints=12)
     assert a.info["grid"] == b.info["grid"] and a.duration == b.duration
+
+
+# ------------------------------------------------------------------ fast paths vs general
+
+
+def _reference_kinematic_peaks(pp, order):
+    """Per joint (n,): the largest and smallest value of the order-th derivative, from
+    numpy's roots of each piece's next derivative (one piece at a time)."""
+    d = pp.derivative(order) if order else pp
+    dd = d.derivative()
+    x = np.asarray(pp.x)
+    n = pp.c.shape[2]
+    hi, lo = np.full(n, -np.inf), np.full(n, np.inf)
+    for i in range(x.size - 1):
+        h = x[i + 1] - x[i]
+        for j in range(n):
+            r = np.roots(dd.c[:, i, j]) if np.any(dd.c[:, i, j]) else np.zeros(0)
+            r = r.real[(np.abs(r.imag) < 1e-9) & (r.real > 0) & (r.real < h)]
+            t = np.concatenate([[0.0, h], r])
+            v = np.polyval(d.c[:, i, j], t)
+            hi[j], lo[j] = max(hi[j], v.max()), min(lo[j], v.min())
+    return hi, lo
+
+
+@settings(
+    max_examples=int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0) or 6,
+    deadline=None,
+    derandomize=not os.environ.get("TRAJDYN_PROPERTY_EXAMPLES"),
+)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    arm=st.sampled_from(["ur5", "puma560"]),
+    grid=st.sampled_from([40, 120, 400]),
+)
+def test_fast_paths_agree_with_the_general_verifier(seed, arm, grid, monkeypatch_module):
+    """On random time_optimal plans (with friction: velocity reversals split pieces;
+    Puma 560 without), ``verify``'s fast paths (Bernstein bounds from one product,
+    whole pieces sampled by one fixed matrix) agree with the general ones: the
+    kinematic peaks with numpy's roots piece by piece to 1e-9, the torque with every
+    part sampled through its own powers of theta to 1e-6."""
+    rng = np.random.default_rng(seed)
+    if arm == "ur5":
+        robot = models.ur5()
+        lim = Limits.from_robot(robot, acceleration=np.full(6, 40.0), scale={"torque": 0.5})
+    else:
+        robot = models.puma560().without_friction()
+        lim = Limits(
+            velocity=np.full(6, 4.0),
+            acceleration=np.full(6, 60.0),
+            torque=np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3]),
+        )
+    q0 = np.array([0.0, -1.2, 1.0, -0.5, 0.3, 0.0])
+    W = q0 + np.cumsum(rng.uniform(-0.6, 0.6, (4, 6)), axis=0)
+    ql = np.asarray(robot.qlim, dtype=float)
+    W = np.clip(W, ql[:, 0] + 0.1, ql[:, 1] - 0.1)
+    try:
+        tr = time_optimal(robot, JointPath(W), lim, gridpoints=grid)
+    except InfeasibleError:
+        return
+    for kind, order in (("velocity", 1), ("acceleration", 2)):
+        ver = V.verify(robot, tr, lim, kinds=(kind,))
+        hi, lo = _reference_kinematic_peaks(tr.pp, order)
+        b = lim.bounds(kind, 6)
+        ref = np.maximum(hi / b[1], lo / b[0])
+        np.testing.assert_allclose(ver.util[kind], ref, rtol=1e-9, atol=1e-12)
+    fast = V.verify(robot, tr, lim, kinds=("torque",))
+    fast_p = V.verify(robot, tr, lim, kinds=("torque",), per_piece=5, exact_peak=False)
+    general = V._pieces_eval
+
+    def no_whole(g0t, h, theta, whole):
+        return general(g0t, h, theta, np.zeros_like(whole))
+
+    with monkeypatch_module.context() as m:
+        m.setattr(V, "_pieces_eval", no_whole)
+        slow = V.verify(robot, tr, lim, kinds=("torque",))
+        slow_p = V.verify(robot, tr, lim, kinds=("torque",), per_piece=5, exact_peak=False)
+    for a, b in ((fast, slow), (fast_p, slow_p)):
+        np.testing.assert_allclose(a.util["torque"], b.util["torque"], rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(
+            a.piece_util["torque"], b.piece_util["torque"], rtol=1e-6, atol=1e-9
+        )
+        assert a.samples == b.samples
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module():
+    with pytest.MonkeyPatch.context() as m:
+        yield m
