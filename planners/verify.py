@@ -74,15 +74,28 @@ def theta_coefficients(pp: Any, order: int) -> np.ndarray:
     """Ascending coefficients in theta = tau / h of the ``order``-th time derivative of
     each piece: (P, n, deg + 1 - order) (at least one column)."""
     c = np.asarray(pp.c, dtype=float)
+    return _theta_coefficients(c, _h_powers(pp, c.shape[0]), order)
+
+
+def _h_powers(pp: Any, k: int) -> np.ndarray:
+    """h^0 .. h^(k-1) of each piece's duration h: (k, P)."""
     h = np.diff(np.asarray(pp.x, dtype=float))
+    hp = np.empty((k, h.size))
+    hp[0] = 1.0
+    for m in range(1, k):
+        np.multiply(hp[m - 1], h, out=hp[m])
+    return hp
+
+
+def _theta_coefficients(c: np.ndarray, hp: np.ndarray, order: int) -> np.ndarray:
+    """``theta_coefficients`` from ``pp.c`` and ``_h_powers``: built coefficient-first,
+    (deg+1-order, P, n) in memory, returned as its (P, n, .) view (the Bernstein
+    products and reductions run over the first axis)."""
     deg = c.shape[0] - 1
     if order > deg:
         return np.zeros((*c.shape[1:], 1))
-    # built coefficient-first, (deg+1-order, P, n) in memory, returned as its (P, n, .)
-    # view: the Bernstein products and reductions run over the first axis
-    hp = h[None, :] ** np.arange(deg + 1 - order)[:, None]  # (deg+1-order, P)
-    gt = c[deg - order :: -1] * (_perm(deg, order)[:, None] * hp)[:, :, None]
-    return gt.transpose(1, 2, 0)
+    f = _perm(deg, order)[:, None] * hp[: deg + 1 - order]
+    return (c[deg - order :: -1] * f[:, :, None]).transpose(1, 2, 0)
 
 
 @functools.lru_cache(maxsize=64)
@@ -292,8 +305,9 @@ def velocity_roots(
     if g is None:
         g = theta_coefficients(pp, 1)
     bmin, bmax = bernstein_range(g)
-    scale = np.max(np.abs(g), axis=(0, 2)) + 1e-300
-    cand = (bmin < 0) & (bmax > 0) & (np.max(np.abs(g), axis=2) > rest_tol * scale)
+    big = np.abs(np.moveaxis(g, -1, 0)).max(axis=0)  # (P, n); g is coefficient-first
+    scale = big.max(axis=0) + 1e-300
+    cand = (bmin < 0) & (bmax > 0) & (big > rest_tol * scale)
     if not cand.any():
         return np.zeros(0, dtype=int), np.zeros(0)
     pi, ji = np.nonzero(cand)
@@ -377,6 +391,7 @@ def torque_check(
     rtol: float = TORQUE_RTOL,
     target: float = 1.0,
     peak_tol: float | None = None,
+    coefficients: dict | None = None,
 ) -> TorqueCheck:
     """Torque utilisation of ``traj`` on ``robot`` against ``bounds`` (lower, upper) (n,).
 
@@ -385,7 +400,8 @@ def torque_check(
     error bound, refined where the bound crosses ``target (1 + rtol)`` but the
     samples do not. With ``peak_tol``, also where the bound exceeds the joint's
     largest sample by more than that (utilisation), so the reported peak is
-    within ``peak_tol`` of the true one.
+    within ``peak_tol`` of the true one. ``coefficients``: ``theta_coefficients`` of
+    orders 0 and 1 by order, where the caller has them.
     """
     import trajdyn
 
@@ -394,7 +410,11 @@ def torque_check(
     x = np.asarray(pp.x, dtype=float)
     P, n = x.size - 1, traj.n
     k = max(3, int(per_piece) | 1)
-    g1 = theta_coefficients(pp, 1)
+    if coefficients is None:
+        c = np.asarray(pp.c, dtype=float)
+        hp = _h_powers(pp, c.shape[0])
+        coefficients = {r: _theta_coefficients(c, hp, r) for r in (0, 1)}
+    g1 = coefficients[1]
     frictionless = not has_friction(robot)
     if frictionless:  # no Coulomb jump: smooth through zero velocity
         rp, rth = np.zeros(0, dtype=int), np.zeros(0)
@@ -411,8 +431,10 @@ def torque_check(
     wide = th1 - th0 > 1e-14
     part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
     # joint velocity scale for "at rest"
-    vscale = np.max(np.abs(g1), axis=(0, 2)) / np.maximum(np.diff(x).max(), 1e-300)
-    g0t = np.moveaxis(theta_coefficients(pp, 0), -1, 0)  # (deg+1, P, n)
+    if not frictionless:
+        vscale = np.abs(np.moveaxis(g1, -1, 0)).max(axis=(0, 1))
+        vscale /= np.maximum(np.diff(x).max(), 1e-300)
+    g0t = np.moveaxis(coefficients[0], -1, 0)  # (deg+1, P, n)
     hh = np.diff(x)
     nparts = part_p.size
     util_store = np.full((nparts, n), -np.inf)
@@ -576,6 +598,15 @@ def verify(
 
     n = traj.n
     pp = traj.pp
+    c = np.asarray(pp.c, dtype=float)
+    hp = _h_powers(pp, c.shape[0])
+    coef: dict = {}
+
+    def theta_coef(order: int) -> np.ndarray:
+        if order not in coef:
+            coef[order] = _theta_coefficients(c, hp, order)
+        return coef[order]
+
     piece_util: dict = {}
     util: dict = {}
     when: dict = {}
@@ -594,7 +625,7 @@ def verify(
         if kinds is not None and kind not in kinds:
             continue
         order = _ORDER[kind]
-        g = theta_coefficients(pp, order)
+        g = theta_coef(order)
         tgt = target if exact_peak else target * (1.0 + KIN_RTOL)
         if kind == "position":
             hthr, lthr = lo + tgt * (hi - lo), hi - tgt * (hi - lo)
@@ -630,7 +661,13 @@ def verify(
             raise ValueError("robot: needed to check torque limits")
         per = per_piece if per_piece is not None else _per_piece(traj)
         tc = torque_check(
-            robot, traj, tb, per, target=target, peak_tol=1e-4 if exact_peak else None
+            robot,
+            traj,
+            tb,
+            per,
+            target=target,
+            peak_tol=1e-4 if exact_peak else None,
+            coefficients={r: theta_coef(r) for r in (0, 1)},
         )
         piece_util["torque"] = tc.bound
         # the sampled peak (refined to within 1e-4 with exact_peak); the bound where it
