@@ -31,6 +31,9 @@ def _max_into(out: np.ndarray, rows: np.ndarray, vals: np.ndarray) -> None:
     """out[rows] = max(out[rows], vals) row-wise for sorted ``rows`` (P,), vals (P, n)."""
     if rows.size == 0:
         return
+    if rows.size == out.shape[0] and np.all(np.diff(rows) == 1) and rows[0] == 0:
+        np.maximum(out, vals, out=out)  # one piece per row
+        return
     first = np.flatnonzero(np.concatenate([[True], rows[1:] != rows[:-1]]))
     r = rows[first]
     out[r] = np.maximum(out[r], np.maximum.reduceat(vals, first, axis=0))

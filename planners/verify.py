@@ -321,21 +321,21 @@ def velocity_roots(
 
 
 def _pieces_eval(
-    g0t: np.ndarray, h: np.ndarray, theta: np.ndarray, whole: np.ndarray
+    g0t: np.ndarray, piece: np.ndarray, h: np.ndarray, theta: np.ndarray, whole: np.ndarray
 ) -> np.ndarray:
-    """q, qd, qdd at local theta (S, k) of pieces with ascending theta coefficients
-    ``g0t`` (deg+1, S, n) (coefficient first; of the position) and durations ``h``
-    (S,): (3, S, k, n), C-contiguous (each [r] a batch of states for ``trajdyn.rne``'s
-    compiled path). Rows where ``whole`` (S,) is set sample the whole piece
-    (theta = linspace(0, 1, k)): one product with a fixed matrix; the others take
-    the powers of their own theta."""
-    d1, S, n = g0t.shape
-    k = theta.shape[1]
+    """q, qd, qdd at local theta (S, k) of pieces ``piece`` (S,) of the ascending theta
+    coefficients ``g0t`` (deg+1, P, n) (coefficient first; of the position), ``h``
+    (S,) their durations: (3, S, k, n), C-contiguous (each [r] a batch of states for
+    ``trajdyn.rne``'s compiled path). Rows where ``whole`` (S,) is set sample the
+    whole piece (theta = linspace(0, 1, k)): one product with a fixed matrix; the
+    others take the powers of their own theta."""
+    d1, n = g0t.shape[0], g0t.shape[2]
+    S, k = theta.shape
     out = np.empty((3, S, k, n))
     w = np.flatnonzero(whole)
     if w.size:
         E = _unit_eval_matrix(d1 - 1, k)  # (3 k, d1)
-        v = _gemm(E, g0t[:, w].reshape(d1, -1)).reshape(3, k, w.size, n)
+        v = _gemm(E, g0t[:, piece[w]].reshape(d1, -1)).reshape(3, k, w.size, n)
         out[:, w] = v.transpose(0, 2, 1, 3)
     o = np.flatnonzero(~whole)
     if o.size:
@@ -344,7 +344,7 @@ def _pieces_eval(
         powers[:, 0] = 1.0
         for m in range(1, d1):
             np.multiply(powers[:, m - 1], th, out=powers[:, m])
-        g0 = g0t[:, o].transpose(1, 2, 0).reshape(o.size * n, d1)
+        g0 = g0t[:, piece[o]].transpose(1, 2, 0).reshape(o.size * n, d1)
         coef = _gemm(g0, _derivative_matrix(d1 - 1, 3)).reshape(o.size, n, 3, d1)
         v = np.matmul(coef.transpose(0, 2, 1, 3).reshape(o.size, 3 * n, d1), powers)
         out[:, o] = v.reshape(o.size, 3, n, k).transpose(1, 0, 3, 2)
@@ -454,7 +454,7 @@ def torque_check(
         pidx, a0, a1 = part_p[todo], th0[todo], th1[todo]
         theta = a0[:, None] + (a1 - a0)[:, None] * np.linspace(0.0, 1.0, kk)[None, :]
         whole = (a0 == 0.0) & (a1 == 1.0)
-        q, qd, qdd = _pieces_eval(g0t[:, pidx], hh[pidx], theta, whole)  # (S, kk, n) each
+        q, qd, qdd = _pieces_eval(g0t, pidx, hh[pidx], theta, whole)  # (S, kk, n) each
         S = pidx.size
         if frictionless:
             qd_f = qd

@@ -493,8 +493,8 @@ def test_fast_paths_agree_with_the_general_verifier(seed, arm, grid, monkeypatch
     fast_p = V.verify(robot, tr, lim, kinds=("torque",), per_piece=5, exact_peak=False)
     general = V._pieces_eval
 
-    def no_whole(g0t, h, theta, whole):
-        return general(g0t, h, theta, np.zeros_like(whole))
+    def no_whole(g0t, piece, h, theta, whole):
+        return general(g0t, piece, h, theta, np.zeros_like(whole))
 
     with monkeypatch_module.context() as m:
         m.setattr(V, "_pieces_eval", no_whole)
