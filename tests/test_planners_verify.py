@@ -515,3 +515,19 @@ def test_fast_paths_agree_with_the_general_verifier(seed, arm, grid, monkeypatch
 def monkeypatch_module():
     with pytest.MonkeyPatch.context() as m:
         yield m
+
+
+def test_a_path_beyond_the_joint_limits_is_reported_with_its_time():
+    # the path is checked on its own pieces; leaving the limits still names the joint
+    # and the time from the trajectory's exact extremes
+    robot = models.ur5()
+    lim = Limits.from_robot(robot, acceleration=np.full(6, 40.0), scale={"torque": 0.5})
+    ql = np.asarray(robot.qlim, dtype=float)
+    W = np.tile([0.0, -1.2, 1.0, -0.5, 0.3, 0.0], (3, 1))
+    W[1, 2] = ql[2, 1] + 0.02  # the middle waypoint just beyond joint 3's upper limit
+    with pytest.raises(InfeasibleError, match="position: joint 3") as exc:
+        time_optimal(robot, JointPath(W), lim, gridpoints=60)
+    tr = time_optimal(robot, JointPath(W), lim, gridpoints=60, verify=False)
+    t_peak = tr.duration / 2  # there and back: the peak in the middle
+    assert exc.value.limit == "position" and exc.value.joint == 2
+    assert abs(exc.value.where - t_peak) < 0.05 * tr.duration
