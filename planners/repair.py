@@ -21,7 +21,7 @@ import trajdyn
 from planners.check import per_piece
 from planners.limits import KINDS, InfeasibleError, Limits
 from planners.trajectory import Trajectory
-from planners.verify import KIN_RTOL, has_friction, joint_label, position_util
+from planners.verify import has_friction, joint_label
 
 _MARGIN = 1e-4  # repairs aim this far below a limit
 _PER_PIECE = 5  # torque samples per grid interval for verification (the error bound refines)
@@ -81,18 +81,7 @@ def repair(
     # positions depend on the path only: a JointPath built with the joint limits has
     # checked its exact extremes already
     pos = not bool(state.get("path_checked"))
-    path_pos = None
-    if pos and state.get("path_pp") is not None:
-        # the positions are the path's, s(t) running monotonically over all of it: its
-        # cubic pieces' exact extremes (verify.position_util); only a path that leaves
-        # the limits takes the trajectory's, for the time to report
-        path_pos = position_util(robot, state["path_pp"])
-        if path_pos is not None and path_pos.max() <= 1.0 + KIN_RTOL:
-            pos = False
-        else:
-            path_pos = None
     ver = verify(robot, traj, limits, position=pos, per_piece=_PER_PIECE, exact_peak=False)
-    pos_util = path_pos if path_pos is not None else ver.util.get("position")
     if "position" in ver.util and ver.util["position"].max() > 1 + ver.tol["position"]:
         j = int(np.argmax(ver.util["position"]))
         raise InfeasibleError(
@@ -160,7 +149,7 @@ def repair(
             util[k][changed] = 0.0
             _max_into(util[k], iv[sel], part.piece_util[k])
     traj.info["verified"] = {
-        **({"position": pos_util.tolist()} if pos_util is not None else {}),
+        **({"position": ver.util["position"].tolist()} if "position" in ver.util else {}),
         **{k: util[k].max(axis=0).tolist() for k in kinds},
     }
     traj.info["repairs"] = windows

@@ -469,11 +469,6 @@ def time_optimal(
         return build(sd, passes, lim)
 
     state["replan"] = plan
-    path_pp = as_ppoly(path)
-    if path_pp is not None and np.allclose(
-        [path_pp.x[0], path_pp.x[-1]], [gp[0], gp[-1]], rtol=0, atol=1e-12
-    ):
-        state["path_pp"] = path_pp  # the grid spans it: repair checks positions on it
     state["path_checked"] = (
         isinstance(path, JointPath)
         and getattr(path, "qlim", None) is not None

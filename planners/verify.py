@@ -571,22 +571,6 @@ def _kin_util(rng: PieceRange, lo: np.ndarray, hi: np.ndarray, position: bool) -
     )
 
 
-def position_util(robot: Any, path_pp: Any) -> np.ndarray | None:
-    """Per joint (n,): the exact position utilisation (0 at mid-range, 1 at a limit) of
-    the path ``path_pp`` (a PPoly in s), from its polynomial extremes; ``None``
-    without finite joint limits. A trajectory q(t) = p(s(t)) with s(t) monotone
-    from the path's start to its end reaches exactly the path's extremes: the
-    path's pieces (cubic) are checked instead of the trajectory's (degree 6-15)."""
-    if robot is None:
-        return None
-    ql = np.asarray(robot.qlim, dtype=float)
-    if ql.ndim != 2 or not np.all(np.isfinite(ql)):
-        return None
-    rng = piece_range(path_pp, 0)
-    u, _, _ = _kin_util(rng, ql[:, 0], ql[:, 1], True)
-    return u.max(axis=0)
-
-
 def verify(
     robot: Any,
     traj: Trajectory,

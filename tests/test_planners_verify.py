@@ -483,9 +483,6 @@ def test_fast_paths_agree_with_the_general_verifier(seed, arm, grid, monkeypatch
         tr = time_optimal(robot, JointPath(W), lim, gridpoints=grid)
     except InfeasibleError:
         return
-    # positions: repair checks the path's cubic pieces, the trajectory's agree
-    full = V.verify(robot, tr, lim, kinds=("position",))
-    np.testing.assert_allclose(tr.info["verified"]["position"], full.util["position"], atol=1e-9)
     for kind, order in (("velocity", 1), ("acceleration", 2)):
         ver = V.verify(robot, tr, lim, kinds=(kind,))
         hi, lo = _reference_kinematic_peaks(tr.pp, order)
