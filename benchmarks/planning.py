@@ -23,18 +23,27 @@ repeats, the ratio the median over repeats of the ratio within one repeat
 (two runs seconds apart), which a change of speed between repeats does not
 skew.
 
-Where the time goes (402 gridpoints, best of 11, this machine's slow phase,
-ms, Puma / UR5 / Panda): torque coefficients 1.0 / 1.2 / 1.6 (one
-``path_torque`` kernel call over 402 states: mostly its ~800-1300 ufunc calls
-of ~1 us); the two passes 3.8 / 4.2 / 4.3 (about 100 array operations over the
-(N, 24-28) stage rows: u-lines, the stage polygons' x intervals by Newton
-steps, exact pruning to the 1-3 lines that can bind; then the per-stage Python
-loops, ~1 ms); the exact output 0.9; the dense verification 3.3 / 3.7 / 3.4
-(11 samples per interval from one batched matmul; ``rne`` at 3 of them, the
-interval ends exactly from the TOPP coefficients and the rest interpolated,
-see ``planners.time_optimal._torque_samples``). toppra's passes alone, with
-its Cython LP per stage, take 10-18 ms; the Pinocchio callbacks 3-4 ms. The
-verification is what the peer does not do: its output is not checked.
+Where the time goes (best of 11, ms, Puma / UR5 / Panda; ``info["timings"]``):
+at ~400 gridpoints torque coefficients 0.46 / 0.45 / 0.63 (one ``path_torque``
+kernel call over 402 states); the two passes 1.9 / 1.9 / 2.1 (about 100 array
+operations over the (N, 24-28) stage rows: u-lines, the stage polygons' x
+intervals by Newton steps, exact pruning to the 1-3 lines that can bind; then
+the per-stage Python loops); the exact output 0.7; the exact verification and
+repair 1.7 / 1.5 / 1.7, of which the kinematic extremes 0.3 (Bernstein bounds
+of every piece from one 2-D matrix product; roots only where a bound reaches
+a limit) and the torque 0.8-0.9 (5 samples per piece, ~2000 states, in one
+``rne`` call on the compiled path, friction one-sided at every velocity
+reversal, a second-difference error bound; ``planners.verify.torque_check``).
+At ~1000 gridpoints (the cruise pieces' quintic time law makes every piece
+degree 15): coefficients 0.7 / 0.7 / 1.0, passes 3.8 / 3.6 / 4.1, output 2.3,
+verification 4.1 / 3.7 / 4.3 (kinematic 0.9-1.0, torque 2.0-2.7, 5000 states).
+The verification is what the peer does not do: its output is not checked.
+(Before issue 16b the verification took 4.2 / 3.9 / 4.2 ms at 400 and
+12.5 / 12.1 / 12.9 ms at 1000: ``rne`` got transposed views and fell back to
+the NumPy kernel, the Bernstein products ran as one small product per piece,
+reductions ran over the short last axis. Its products are now cut below
+OpenBLAS's threading threshold: a threaded call leaves workers spinning, which
+on this loaded 2-core machine made everything after it ~3x slower.)
 It also times ``jerk_limited`` (kinematic, and with torque limits and a
 robot) and ``optimal`` (minimum time, 6 joints: ``optimal_rows``) on the same
 arms, the latter rest to rest beside the rockit formulation a CasADi user
