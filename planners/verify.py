@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from planners.limits import InfeasibleError, Limits
-from planners.trajectory import Trajectory
+from planners.trajectory import Trajectory, _derivative_matrix
 
 KIN_RTOL = 1e-9  # relative tolerance on position, velocity, acceleration and jerk
 TORQUE_RTOL = 1e-6  # relative tolerance on torque
@@ -74,19 +74,58 @@ def theta_coefficients(pp: Any, order: int) -> np.ndarray:
     """Ascending coefficients in theta = tau / h of the ``order``-th time derivative of
     each piece: (P, n, deg + 1 - order) (at least one column)."""
     c = np.asarray(pp.c, dtype=float)
+    return _theta_coefficients(c, _h_powers(pp, c.shape[0]), order)
+
+
+def _h_powers(pp: Any, k: int) -> np.ndarray:
+    """h^0 .. h^(k-1) of each piece's duration h: (k, P)."""
     h = np.diff(np.asarray(pp.x, dtype=float))
+    hp = np.empty((k, h.size))
+    hp[0] = 1.0
+    for m in range(1, k):
+        np.multiply(hp[m - 1], h, out=hp[m])
+    return hp
+
+
+def _theta_coefficients(c: np.ndarray, hp: np.ndarray, order: int) -> np.ndarray:
+    """``theta_coefficients`` from ``pp.c`` and ``_h_powers``: built coefficient-first,
+    (deg+1-order, P, n) in memory, returned as its (P, n, .) view (the Bernstein
+    products and reductions run over the first axis)."""
     deg = c.shape[0] - 1
-    a = c[::-1].transpose(1, 2, 0)  # (P, n, deg+1) ascending in tau
     if order > deg:
-        return np.zeros((*a.shape[:2], 1))
-    hp = h[:, None] ** np.arange(deg + 1 - order)  # (P, deg+1-order)
-    return a[:, :, order:] * (_perm(deg, order) * hp)[:, None, :]
+        return np.zeros((*c.shape[1:], 1))
+    f = _perm(deg, order)[:, None] * hp[: deg + 1 - order]
+    return (c[deg - order :: -1] * f[:, :, None]).transpose(1, 2, 0)
 
 
 @functools.lru_cache(maxsize=64)
 def _perm(deg: int, order: int) -> np.ndarray:
     """perm(m, order) for m = order .. deg: the factors of the order-th derivative."""
     return np.array([math.perm(m, order) for m in range(order, deg + 1)], dtype=float)
+
+
+_GEMM_WORK = 1 << 17  # m k N of one BLAS call: below OpenBLAS's threading threshold
+
+
+def _gemm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a (m, k) @ b (k, N), in pieces small enough that OpenBLAS runs each on the calling
+    thread: a threaded call leaves its workers spinning, which on a loaded machine
+    slowed everything after it ~3x (verify at 1000 gridpoints: 24 ms against 7 ms)."""
+    m, k = a.shape
+    N = b.shape[1]
+    if m * k * N <= _GEMM_WORK:
+        return a @ b
+    if N >= m:
+        step = max(1, _GEMM_WORK // (m * k))
+        out = np.empty((m, N))
+        for i in range(0, N, step):
+            np.matmul(a, b[:, i : i + step], out=out[:, i : i + step])
+        return out
+    step = max(1, _GEMM_WORK // (N * k))
+    out = np.empty((m, N))
+    for i in range(0, m, step):
+        np.matmul(a[i : i + step], b, out=out[i : i + step])
+    return out
 
 
 @functools.lru_cache(maxsize=16)
@@ -102,8 +141,17 @@ def _bernstein_matrix(d: int) -> np.ndarray:
 def bernstein_range(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper bounds of polynomials ``g`` (..., d+1) (ascending, theta in
     [0, 1]) over [0, 1]: the extreme Bernstein coefficients."""
-    b = g @ _bernstein_matrix(g.shape[-1] - 1)
-    return b.min(axis=-1), b.max(axis=-1)
+    b = _bernstein_t(g)
+    return b.min(axis=0), b.max(axis=0)
+
+
+def _bernstein_t(g: np.ndarray) -> np.ndarray:
+    """The Bernstein coefficients of ``g`` (..., d+1), coefficient first: (d+1, ...). One
+    2-D product and reductions over the first axis (over the last, short one, NumPy
+    is ~15x slower); row 0 is g(0), row d g(1)."""
+    k = g.shape[-1]
+    gt = np.moveaxis(g, -1, 0).reshape(k, -1)  # no copy for theta_coefficients' views
+    return _gemm(_bernstein_matrix(k - 1).T, gt).reshape(k, *g.shape[:-1])
 
 
 @functools.lru_cache(maxsize=16)
@@ -124,8 +172,8 @@ def _quarter_matrix(d: int) -> np.ndarray:
 def _quarter_range(g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of polynomials g (M, d+1) on [0, 1] from their four quarters' Bernstein
     coefficients (a quarter of the width: about 16x tighter around an extremum)."""
-    b = g @ _quarter_matrix(g.shape[-1] - 1)
-    return b.min(axis=-1), b.max(axis=-1)
+    b = _gemm(_quarter_matrix(g.shape[-1] - 1).T, g.T)  # (4 (d+1), M)
+    return b.min(axis=0), b.max(axis=0)
 
 
 def _polyval(g: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -206,8 +254,9 @@ def piece_range(
     _, n, k = g.shape
     x = np.asarray(pp.x, dtype=float)
     h = np.diff(x)
-    v0, v1 = g[:, :, 0], g.sum(axis=2)
-    bmin, bmax = bernstein_range(g)
+    b = _bernstein_t(g)
+    v0, v1 = b[0], b[-1]
+    bmin, bmax = b.min(axis=0), b.max(axis=0)
     vmax, vmin = np.maximum(v0, v1), np.minimum(v0, v1)
     thmax = np.where(v1 > v0, 1.0, 0.0)
     thmin = np.where(v1 < v0, 1.0, 0.0)
@@ -256,8 +305,9 @@ def velocity_roots(
     if g is None:
         g = theta_coefficients(pp, 1)
     bmin, bmax = bernstein_range(g)
-    scale = np.max(np.abs(g), axis=(0, 2)) + 1e-300
-    cand = (bmin < 0) & (bmax > 0) & (np.max(np.abs(g), axis=2) > rest_tol * scale)
+    big = np.abs(np.moveaxis(g, -1, 0)).max(axis=0)  # (P, n); g is coefficient-first
+    scale = big.max(axis=0) + 1e-300
+    cand = (bmin < 0) & (bmax > 0) & (big > rest_tol * scale)
     if not cand.any():
         return np.zeros(0, dtype=int), np.zeros(0)
     pi, ji = np.nonzero(cand)
@@ -270,14 +320,50 @@ def velocity_roots(
 # ---------------------------------------------------------------- torque
 
 
-def _pieces_eval(pp: Any, piece: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, ...]:
-    """q, qd, qdd, each (n, S, k), of pieces ``piece`` (S,) at local theta (S, k)."""
-    from planners.trajectory import _poly_eval_orders
+def _pieces_eval(
+    g0t: np.ndarray, piece: np.ndarray, h: np.ndarray, theta: np.ndarray, whole: np.ndarray
+) -> np.ndarray:
+    """q, qd, qdd at local theta (S, k) of pieces ``piece`` (S,) of the ascending theta
+    coefficients ``g0t`` (deg+1, P, n) (coefficient first; of the position), ``h``
+    (S,) their durations: (3, S, k, n), C-contiguous (each [r] a batch of states for
+    ``trajdyn.rne``'s compiled path). Rows where ``whole`` (S,) is set sample the
+    whole piece (theta = linspace(0, 1, k)): one product with a fixed matrix; the
+    others take the powers of their own theta."""
+    d1, n = g0t.shape[0], g0t.shape[2]
+    S, k = theta.shape
+    out = np.empty((3, S, k, n))
+    w = np.flatnonzero(whole)
+    if w.size:
+        E = _unit_eval_matrix(d1 - 1, k)  # (3 k, d1)
+        v = _gemm(E, g0t[:, piece[w]].reshape(d1, -1)).reshape(3, k, w.size, n)
+        out[:, w] = v.transpose(0, 2, 1, 3)
+    o = np.flatnonzero(~whole)
+    if o.size:
+        th = theta[o]
+        powers = np.empty((o.size, d1, k))  # theta^0 .. theta^deg
+        powers[:, 0] = 1.0
+        for m in range(1, d1):
+            np.multiply(powers[:, m - 1], th, out=powers[:, m])
+        g0 = g0t[:, piece[o]].transpose(1, 2, 0).reshape(o.size * n, d1)
+        coef = _gemm(g0, _derivative_matrix(d1 - 1, 3)).reshape(o.size, n, 3, d1)
+        v = np.matmul(coef.transpose(0, 2, 1, 3).reshape(o.size, 3 * n, d1), powers)
+        out[:, o] = v.reshape(o.size, 3, n, k).transpose(1, 0, 3, 2)
+    # theta derivatives to time derivatives: 1 / h^r
+    out[1] /= h[:, None, None]
+    out[2] /= (h * h)[:, None, None]
+    return out
 
-    c = np.asarray(pp.c, dtype=float)[:, piece, :]  # (deg+1, S, n)
-    h = np.diff(np.asarray(pp.x, dtype=float))[piece]
-    vals = _poly_eval_orders(c, theta * h[:, None], 3)  # (3, n, S, k)
-    return vals[0], vals[1], vals[2]
+
+@functools.lru_cache(maxsize=32)
+def _unit_eval_matrix(deg: int, k: int) -> np.ndarray:
+    """(3 k, deg+1): row r k + j takes ascending coefficients in theta to the r-th
+    theta derivative at theta = linspace(0, 1, k)[j]."""
+    u = np.linspace(0.0, 1.0, k)
+    E = np.zeros((3 * k, deg + 1))
+    for r in range(3):
+        for m in range(r, deg + 1):
+            E[r * k : (r + 1) * k, m] = math.perm(m, r) * u ** (m - r)
+    return E
 
 
 @dataclass(frozen=True)
@@ -305,6 +391,7 @@ def torque_check(
     rtol: float = TORQUE_RTOL,
     target: float = 1.0,
     peak_tol: float | None = None,
+    coefficients: dict | None = None,
 ) -> TorqueCheck:
     """Torque utilisation of ``traj`` on ``robot`` against ``bounds`` (lower, upper) (n,).
 
@@ -313,7 +400,8 @@ def torque_check(
     error bound, refined where the bound crosses ``target (1 + rtol)`` but the
     samples do not. With ``peak_tol``, also where the bound exceeds the joint's
     largest sample by more than that (utilisation), so the reported peak is
-    within ``peak_tol`` of the true one.
+    within ``peak_tol`` of the true one. ``coefficients``: ``theta_coefficients`` of
+    orders 0 and 1 by order, where the caller has them.
     """
     import trajdyn
 
@@ -322,7 +410,11 @@ def torque_check(
     x = np.asarray(pp.x, dtype=float)
     P, n = x.size - 1, traj.n
     k = max(3, int(per_piece) | 1)
-    g1 = theta_coefficients(pp, 1)
+    if coefficients is None:
+        c = np.asarray(pp.c, dtype=float)
+        hp = _h_powers(pp, c.shape[0])
+        coefficients = {r: _theta_coefficients(c, hp, r) for r in (0, 1)}
+    g1 = coefficients[1]
     frictionless = not has_friction(robot)
     if frictionless:  # no Coulomb jump: smooth through zero velocity
         rp, rth = np.zeros(0, dtype=int), np.zeros(0)
@@ -339,7 +431,11 @@ def torque_check(
     wide = th1 - th0 > 1e-14
     part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
     # joint velocity scale for "at rest"
-    vscale = np.max(np.abs(g1), axis=(0, 2)) / np.maximum(np.diff(x).max(), 1e-300)
+    if not frictionless:
+        vscale = np.abs(np.moveaxis(g1, -1, 0)).max(axis=(0, 1))
+        vscale /= np.maximum(np.diff(x).max(), 1e-300)
+    g0t = np.moveaxis(coefficients[0], -1, 0)  # (deg+1, P, n)
+    hh = np.diff(x)
     nparts = part_p.size
     util_store = np.full((nparts, n), -np.inf)
     bound_store = np.full((nparts, n), np.inf)
@@ -357,13 +453,17 @@ def torque_check(
             break
         pidx, a0, a1 = part_p[todo], th0[todo], th1[todo]
         theta = a0[:, None] + (a1 - a0)[:, None] * np.linspace(0.0, 1.0, kk)[None, :]
-        q, qd, qdd = _pieces_eval(pp, pidx, theta)  # (n, S, kk)
-        # the sign of the motion inside the part (its middle sample); rest where ~0
-        mid = qd[:, :, kk // 2]  # (n, S)
-        s = np.where(np.abs(mid) > 1e-12 * vscale[:, None], np.sign(mid), 0.0)[:, :, None]
-        qd_f = qd if frictionless else np.where(np.sign(qd) == s, qd, s * 1e-300)
+        whole = (a0 == 0.0) & (a1 == 1.0)
+        q, qd, qdd = _pieces_eval(g0t, pidx, hh[pidx], theta, whole)  # (S, kk, n) each
         S = pidx.size
-        tau = trajdyn.rne(robot, q.reshape(n, -1).T, qd_f.reshape(n, -1).T, qdd.reshape(n, -1).T)
+        if frictionless:
+            qd_f = qd
+        else:
+            # the sign of the motion inside the part (its middle sample); rest where ~0
+            mid = qd[:, kk // 2]  # (S, n)
+            s = np.where(np.abs(mid) > 1e-12 * vscale, np.sign(mid), 0.0)[:, None, :]
+            qd_f = np.where(np.sign(qd) == s, qd, s * 1e-300)
+        tau = trajdyn.rne(robot, q.reshape(-1, n), qd_f.reshape(-1, n), qdd.reshape(-1, n))
         tau = tau.reshape(S, kk, n)
         samples += S * kk
         r = np.maximum(tau * inv_hi, tau * inv_lo)  # (S, kk, n)
@@ -371,10 +471,10 @@ def torque_check(
             # a joint exactly at rest at a sample (a rest start, where the motion leaves
             # it with some acceleration): the drive's torque at that instant has no
             # friction, the instant after has the friction of the motion; both count
-            rest = np.any((qd == 0.0) & (s != 0.0), axis=0)  # (S, kk)
+            rest = np.any((qd == 0.0) & (s != 0.0), axis=2)  # (S, kk)
             if rest.any():
                 si, ki = np.nonzero(rest)
-                plain = trajdyn.rne(robot, q[:, si, ki].T, qd[:, si, ki].T, qdd[:, si, ki].T)
+                plain = trajdyn.rne(robot, q[si, ki], qd[si, ki], qdd[si, ki])
                 r[si, ki] = np.maximum(r[si, ki], np.maximum(plain * inv_hi, plain * inv_lo))
                 samples += si.size
         ru = r.max(axis=1)
@@ -498,6 +598,15 @@ def verify(
 
     n = traj.n
     pp = traj.pp
+    c = np.asarray(pp.c, dtype=float)
+    hp = _h_powers(pp, c.shape[0])
+    coef: dict = {}
+
+    def theta_coef(order: int) -> np.ndarray:
+        if order not in coef:
+            coef[order] = _theta_coefficients(c, hp, order)
+        return coef[order]
+
     piece_util: dict = {}
     util: dict = {}
     when: dict = {}
@@ -516,14 +625,14 @@ def verify(
         if kinds is not None and kind not in kinds:
             continue
         order = _ORDER[kind]
-        g = theta_coefficients(pp, order)
-        ends = np.concatenate([g[:, :, 0], g.sum(axis=2)])
+        g = theta_coef(order)
         tgt = target if exact_peak else target * (1.0 + KIN_RTOL)
         if kind == "position":
             hthr, lthr = lo + tgt * (hi - lo), hi - tgt * (hi - lo)
         else:
             hthr, lthr = tgt * hi, tgt * lo
         if exact_peak:
+            ends = np.concatenate([g[:, :, 0], g.sum(axis=2)])
             hthr = np.minimum(ends.max(axis=0), hthr)
             lthr = np.maximum(ends.min(axis=0), lthr)
         rng = piece_range(pp, order, hthr, lthr, g=g)
@@ -552,7 +661,13 @@ def verify(
             raise ValueError("robot: needed to check torque limits")
         per = per_piece if per_piece is not None else _per_piece(traj)
         tc = torque_check(
-            robot, traj, tb, per, target=target, peak_tol=1e-4 if exact_peak else None
+            robot,
+            traj,
+            tb,
+            per,
+            target=target,
+            peak_tol=1e-4 if exact_peak else None,
+            coefficients={r: theta_coef(r) for r in (0, 1)},
         )
         piece_util["torque"] = tc.bound
         # the sampled peak (refined to within 1e-4 with exact_peak); the bound where it
