@@ -679,26 +679,42 @@ def _between(
     TOPP-RA bounds x = sd^2 at the gridpoints; between them x is linear in s
     and p' turns, so with both ends at their bound a joint velocity
     p'_j(s) sqrt(x(s)) can exceed its limit (~1e-5 on a curved path at the
-    velocity limit; issue 16 D). At quarter points of each interval the ratio
-    phi = max_j p'_j(s)^2 x(s) / v_j^2 (x linear between the ends' bounds) is
-    evaluated and both ends' bounds are divided by it where it exceeds 1: what
-    verification would otherwise repair all along such a stretch, with no cost
-    where the profile stays below the bound. (A row on x_i + ds u_i would be
-    exact at the midpoint, but it is steeper than the pass's fast path takes.)
+    velocity limit; issue 16 D). At quarter points s_q of each interval, two
+    pairs of end bounds each keep x(s_q) (a convex combination of the ends' x)
+    within B_q = min_j v_j^2 / p'_j(s_q)^2: (a) both ends' bounds divided by
+    phi = max_q x_bound(s_q) / B_q, tight where both ends sit at a smooth limit
+    curve (a cruise); (b) both ends capped at min_q B_q, tight where one end's
+    bound is far above the other's (near a reversal, where (a) alone made a
+    coarse grid 2.5 % slow and (b) alone a cruise 0.5 % slow). Each interval
+    takes the pair that keeps more of the bounds at the ends that can bind, each
+    gridpoint the smaller of its two intervals' bounds.
     """
     lo, hi = vb
     if fv is not None:
         f = np.minimum(fv[:-1], fv[1:])[:, None, :]
         lo, hi = lo * f, hi * f
     lam = np.asarray(_INSIDE)[None, :, None]
-    xl = xm[:-1, None, None] * (1 - lam) + xm[1:, None, None] * lam  # (N, 3, 1)
     vlim = np.where(ps_in > 0, hi, -lo) * vmargin
-    with np.errstate(invalid="ignore", over="ignore"):
-        phi = np.nanmax(np.where(np.isfinite(xl), ps_in**2 * xl / vlim**2, 0.0), axis=(1, 2))
-    phi = np.maximum(phi, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        bq = np.min(np.where(ps_in != 0, vlim**2 / ps_in**2, np.inf), axis=2)  # (N, 3)
+        xl = xm[:-1, None] * (1 - lam[..., 0]) + xm[1:, None] * lam[..., 0]  # (N, 3)
+        phi = np.nanmax(np.where(np.isfinite(xl), xl / bq, np.inf), axis=1)
+    phi = np.where(np.isfinite(phi), np.maximum(phi, 1.0), np.inf)
+    cap = np.min(bq, axis=1)
+    a0, a1 = xm[:-1] / phi, xm[1:] / phi
+    b0, b1 = np.minimum(xm[:-1], cap), np.minimum(xm[1:], cap)
+    # what each pair keeps of the bounds, judged at the ends that can bind: an end
+    # whose bound is over 4x the other's is left out (the profile is held below it
+    # by something else there, e.g. near a reversal)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        low = np.minimum(xm[:-1], xm[1:])
+        r0 = np.where(xm[:-1] <= 4 * low, b0 / xm[:-1], np.inf)
+        r1 = np.where(xm[1:] <= 4 * low, b1 / xm[1:], np.inf)
+        use_a = 1.0 / phi >= np.minimum(r0, r1)
+    e0, e1 = np.where(use_a, a0, b0), np.where(use_a, a1, b1)
     out = xm.copy()
-    out[:-1] = np.minimum(out[:-1], xm[:-1] / phi)
-    out[1:] = np.minimum(out[1:], xm[1:] / phi)
+    out[:-1] = np.minimum(out[:-1], e0)
+    out[1:] = np.minimum(out[1:], e1)
     return out
 
 
