@@ -243,7 +243,7 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
 
 
 AUTO_START = 201  # gridpoints of the estimating solve
-AUTO_TOLERANCE = 5e-4  # the target excess of the duration over the converged one
+AUTO_TOLERANCE = 6e-4  # the local split's target excess (it over-delivers: 0.01-0.06 %)
 AUTO_MAX = 4001
 THIRD_ORDER_GRIDPOINTS = 400  # "auto" with a jerk limit (planners.topp3: an LP per plan)
 
@@ -254,27 +254,28 @@ def auto_gridpoints(
     coefficients: Callable[[np.ndarray], dict | None],
     topp_sd: Callable[[np.ndarray, dict | None], np.ndarray],
 ) -> tuple[np.ndarray, dict | None, dict]:
-    """Gridpoints dense enough for a duration within about 0.1 % of the converged
-    one (the limit of ever finer grids).
+    """Gridpoints where the duration needs them, for a duration within about 0.1 %
+    of the converged one (the limit of ever finer grids).
 
     TOPP-RA's interpolation discretization holds u = sdd constant over each
     interval with the constraints at both of its ends (and, when verifying, the
-    velocity limit also inside each interval), which costs O(h) in duration:
-    T(N) ~ T* + C / N. A uniform grid of ``AUTO_START`` points (the waypoints and
-    the friction reversals added, ``grid``) and its every other point (the same
-    coefficients, no new dynamics) give T(N / 2) - T(N) ~ C / N, which
-    over-estimates T(N) - T* where the convergence is faster than 1 / N
-    (measured 1-3.5x on the benchmark arms); the grid is then uniform with
-    ``AUTO_START * estimate / AUTO_TOLERANCE`` points (at most ``AUTO_MAX``).
-    Two non-uniform refinements were tried and dropped: one equidistributing the
-    measured excess (2-30 % slow: sparse stretches lose more than the model
-    says) and one splitting only the intervals whose coarse/fine time differs
-    (within 0.02 % on the benchmark arms with 1.5-5x fewer points, but 2.5 % slow
-    on an out-and-back Puma path with friction, where the loss is not where the
-    comparison sees it). ``coefficients(gp)``: the torque coefficients (None
-    without torque limits); ``topp_sd(gp, coef)``: TOPP-RA's path velocities
-    with the plan's bounds. Returns the gridpoints, their coefficients and the
-    estimate (``info``).
+    velocity limit also inside each interval), which costs time: T(N) ~ T* + C / N
+    overall. A uniform grid of ``AUTO_START`` points (the waypoints and friction
+    reversals added, ``grid``) and its every other point (the same coefficients,
+    no new dynamics) measure where: loss_j, the coarse time of coarse interval j
+    less the fine time of its two halves. Splitting those halves into m_j parts
+    each brings their excess to about loss_j / m_j; m_j ~ sqrt(loss_j) minimises
+    the points for a total of ``AUTO_TOLERANCE`` T (at most ``AUTO_MAX``). The
+    grid never gets coarser than the uniform one. Measured (``python -m
+    benchmarks.planning --default-grid``): 281-423 points, 0.007-0.06 % over
+    the converged duration on the benchmark arms and a Puma with friction. Tried
+    and dropped: a non-uniform grid equidistributing the measured excess with
+    fewer points (2-30 % slow: sparse stretches lose more than the model says),
+    and a uniform refinement to the estimate (the same accuracy with 2-10x the
+    points). ``coefficients(gp)``: the torque coefficients (None without torque
+    limits); ``topp_sd(gp, coef)``: TOPP-RA's path velocities with the plan's
+    bounds. Returns the gridpoints, their coefficients and the estimated excess
+    of the uniform grid (``info``).
     """
     gp = grid(AUTO_START)
     coef = coefficients(gp)
@@ -291,9 +292,17 @@ def auto_gridpoints(
     if not (np.isfinite(T) and T > 0 and np.isfinite(T_coarse)):
         return gp, coef, {"grid_estimate": None, "grid_tolerance": AUTO_TOLERANCE}
     estimate = max(0.0, (T_coarse - T) / T)
-    N = min(AUTO_MAX, math.ceil(gp.size * estimate / AUTO_TOLERANCE))
-    if N > gp.size:
-        gp = grid(N)
+    dt_f = 2 * np.diff(gp) / (sd_f[:-1] + sd_f[1:])
+    dt_c = 2 * np.diff(gp[keep]) / (sd_c[:-1] + sd_c[1:])
+    pair = np.cumsum(keep)[:-1] - 1  # the coarse interval of each fine one
+    loss = np.maximum(dt_c - np.bincount(pair, weights=dt_f, minlength=dt_c.size), 0.0)
+    root = np.sqrt(loss)
+    m = np.ceil(root * np.sum(root) / (AUTO_TOLERANCE * T))[pair]
+    m = np.clip(m, 1, None)
+    m = np.maximum(1, np.floor(m / max(1.0, float(np.sum(m)) / AUTO_MAX))).astype(int)
+    if np.any(m > 1):
+        frac = np.concatenate([np.arange(k) / k for k in m])
+        gp = np.append(np.repeat(gp[:-1], m) + frac * np.repeat(np.diff(gp), m), gp[-1])
         coef = coefficients(gp)
     return gp, coef, {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE}
 
