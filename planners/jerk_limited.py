@@ -63,7 +63,7 @@ import trajdyn
 from planners.limits import InfeasibleError, Limits
 from planners.path import JointPath, waypoint_array
 from planners.trajectory import Trajectory, exact_rest
-from planners.verify import joint_label, verify
+from planners.verify import infeasible, joint_label, verify
 
 
 def _vscale(lam: float) -> float:
@@ -367,13 +367,7 @@ def jerk_limited(
             pp = exact_rest(_join(pieces))
             ver = verify(robot, Trajectory(pp, names), check_lim)
     if not ver.ok:
-        kind, j = ver.violations()[0]
-        raise InfeasibleError(
-            f"jerk_limited: the planned motion breaks its limits: {ver.message()}",
-            limit=kind,
-            joint=j,
-            where=float(ver.time[kind][j]),
-        )
+        raise infeasible(ver, "jerk_limited")
     info: dict = {
         "grid": int(sum(len(p.x) - 1 for p in pieces)),
         "segment_durations": [float(p.x[-1]) for p in pieces],

@@ -46,6 +46,7 @@ import trajdyn
 from planners import ocp_phases, ocp_transcription, ocp_verify, ocp_warmstart
 from planners.limits import InfeasibleError, Limits
 from planners.trajectory import Trajectory
+from planners.verify import joint_label
 from trajdyn.chain import chain
 
 OBJECTIVES = ("time", "effort")
@@ -132,7 +133,7 @@ def _check_inputs(
         if bad.size:
             j = int(bad[0])
             raise InfeasibleError(
-                f"{name}: joint {j} ({robot.joint_names[j]}) at {q[j]:.6g} is outside its "
+                f"{name}: {joint_label(j, robot.joint_names)} at {q[j]:.6g} is outside its "
                 f"position limits {ql[j].tolist()}",
                 limit="position",
                 joint=j,
@@ -145,7 +146,7 @@ def _check_inputs(
             if over.size:
                 j = int(over[0])
                 raise InfeasibleError(
-                    f"{name}: joint {j} ({robot.joint_names[j]}) needs {G[j]:.6g} N m to hold "
+                    f"{name}: {joint_label(j, robot.joint_names)} needs {G[j]:.6g} N m to hold "
                     f"against gravity; its torque limit is {tb[1][j]:.6g} N m",
                     limit="torque",
                     joint=j,

@@ -685,16 +685,21 @@ def verify(
     return Verification(piece_util, util, when, value, tol, samples, tuple(traj.joint_names))
 
 
+def infeasible(ver: Verification, planner: str) -> InfeasibleError:
+    """The ``InfeasibleError`` for a plan that ``ver`` found over a limit (the first)."""
+    kind, j = ver.violations()[0]
+    return InfeasibleError(
+        f"{planner}: the planned motion breaks its limits: {ver.message()}",
+        limit=kind,
+        joint=j,
+        where=float(ver.time[kind][j]),
+    )
+
+
 def require(robot: Any, traj: Trajectory, limits: Limits, planner: str) -> Verification:
     """``verify`` and raise ``InfeasibleError`` naming what a returned plan would break."""
     ver = verify(robot, traj, limits)
     if not ver.ok:
-        kind, j = ver.violations()[0]
-        raise InfeasibleError(
-            f"{planner}: the planned motion breaks its limits: {ver.message()}",
-            limit=kind,
-            joint=j,
-            where=float(ver.time[kind][j]),
-        )
+        raise infeasible(ver, planner)
     traj.info["verified"] = {k: v.tolist() for k, v in ver.util.items()}
     return ver
