@@ -710,7 +710,11 @@ def _between(
         phi = np.nanmax(np.where(np.isfinite(xl), xl / bq, np.inf), axis=1)
     phi = np.where(np.isfinite(phi), np.maximum(phi, 1.0), np.inf)
     cap = np.min(bq, axis=1)
-    a0, a1 = xm[:-1] / phi, xm[1:] / phi
+    # (a) only where phi is finite (an infinite end bound, p' = 0 there, leaves b)
+    finite = np.isfinite(phi)
+    safe = np.where(finite, phi, 1.0)
+    a0 = np.where(finite, xm[:-1] / safe, -np.inf)
+    a1 = np.where(finite, xm[1:] / safe, -np.inf)
     b0, b1 = np.minimum(xm[:-1], cap), np.minimum(xm[1:], cap)
     # what each pair keeps of the bounds, judged at the ends that can bind: an end
     # whose bound is over 4x the other's is left out (the profile is held below it
@@ -719,7 +723,7 @@ def _between(
         low = np.minimum(xm[:-1], xm[1:])
         r0 = np.where(xm[:-1] <= 4 * low, b0 / xm[:-1], np.inf)
         r1 = np.where(xm[1:] <= 4 * low, b1 / xm[1:], np.inf)
-        use_a = 1.0 / phi >= np.minimum(r0, r1)
+        use_a = finite & (1.0 / safe >= np.minimum(r0, r1))
     e0, e1 = np.where(use_a, a0, b0), np.where(use_a, a1, b1)
     out = xm.copy()
     out[:-1] = np.minimum(out[:-1], e0)
