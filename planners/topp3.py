@@ -730,7 +730,7 @@ def _tightest(val: np.ndarray, key: np.ndarray) -> np.ndarray:
 def _compose(pp: PPoly, gp: np.ndarray, x: np.ndarray, u: np.ndarray, rest: np.ndarray):
     """The exact q(t) = p(s(t)) PPoly for the quintic Hermite time law, and the
     gridpoint times (N + 1,)."""
-    from planners.time_optimal import _polymul, _taylor
+    from planners.parametrize import _polymul, _taylor
 
     gp_in = gp
     gp, x, u, rest = _subdivide(gp, x, u, rest)

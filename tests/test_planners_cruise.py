@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from planners import JointPath, Limits, check, time_optimal
-from planners.time_optimal import _MARGIN, parametrize
+from planners.parametrize import parametrize
+from planners.time_optimal import _MARGIN
 from planners.trajectory import Trajectory
 from trajdyn import models
 
