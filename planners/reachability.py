@@ -27,10 +27,29 @@ discretization); otherwise only gridpoint i's rows (collocation).
 
 from __future__ import annotations
 
+from pathlib import Path
+from types import ModuleType
+
 import numpy as np
 
 from planners.limits import InfeasibleError
+from trajdyn import native
 
+_SOURCE = Path(__file__).with_name("_reach.c")
+
+
+def compiled_passes() -> ModuleType | None:
+    """The C passes of ``planners/_reach.c``, compiled into trajdyn's cache at first use
+    (``trajdyn.native.load_source``, ~0.3 s once per machine); ``None`` where no C compiler
+    works or ``TRAJDYN_NO_COMPILE`` is set: this module's NumPy passes run instead."""
+    if native.disabled():
+        return None
+    if not _LOADED:
+        _LOADED.append(native.load_source("_reach", _SOURCE.read_text()))
+    return _LOADED[0]
+
+
+_LOADED: list[ModuleType | None] = []
 _TOL = 1e-9  # relative slack accepted when a set's bounds cross by round-off
 
 
@@ -45,6 +64,7 @@ def solve(
     x_end: float,
     *,
     interpolation: bool = True,
+    compiled: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The greedy (time-optimal) x = sd^2 at every gridpoint, (N + 1,), and the
     controllable sets K (N + 1, 2).
@@ -54,6 +74,8 @@ def solve(
     bounds allowed). ``xmax``: (N + 1,) upper bound of x (``inf`` for none).
     ``x_start``, ``x_end``: the squared path velocities at the ends. Raises
     ``InfeasibleError`` naming the gridpoint where no path velocity works.
+    ``compiled``: run the C passes (``compiled_passes``) where they build (the
+    default; the same profile to round-off), else this module's NumPy.
     """
     gp = np.asarray(gridpoints, dtype=float)
     N = gp.size - 1
@@ -68,6 +90,9 @@ def solve(
         HI = np.concatenate([hi[:-1], hi[1:]], axis=1)
     else:
         A, B, LO, HI = a[:-1], b[:-1], lo[:-1], hi[:-1]
+    reach = compiled_passes() if compiled else None
+    if reach is not None:
+        return _compiled(reach, gp, A, B, LO, HI, xmax, x_start, x_end, d[:, 0])
     P, Q, R, S = _u_lines(A, B, LO, HI)
     xlo, xhi = _stage_intervals(A, B, LO, HI, (P, Q, R, S), xmax[:-1])
     # Against K_{i+1} = [L, H]: lower u-line k needs alpha_k x <= H - d R_k and
@@ -118,12 +143,7 @@ def solve(
     xlo_l, xhi_l = xlo.tolist(), xhi.tolist()
 
     if not (x_end <= xmax[-1] * (1 + _TOL) + _TOL):
-        raise InfeasibleError(
-            f"sd_end: path velocity {np.sqrt(x_end):.6g} exceeds the velocity limit at the end "
-            f"(at most {np.sqrt(xmax[-1]):.6g})",
-            limit="velocity",
-            where=float(gp[-1]),
-        )
+        raise _end_too_fast(gp, xmax, x_end)
     hs, hc, ho = h_up.s, h_up.c, h_up.offsets
     L = H = float(x_end)
     KL, KH = [L] * (N + 1), [H] * (N + 1)  # the controllable sets' bounds
@@ -161,19 +181,14 @@ def solve(
             if need_h_i > H or need_l_i < L:
                 hi_i = -np.inf
         if lo_i > hi_i:
-            if lo_i - hi_i > _TOL * max(1.0, abs(hi_i)):
+            if hi_i == -np.inf or lo_i == np.inf or lo_i - hi_i > _TOL * max(1.0, abs(hi_i)):
                 raise _empty(gp, i, N, x_end)
             lo_i = hi_i
         L, H = max(lo_i, 0.0), hi_i
         KL[i], KH[i] = L, H
     x0 = float(x_start)
     if not (KL[0] * (1 - _TOL) - _TOL <= x0 <= KH[0] * (1 + _TOL) + _TOL):
-        raise InfeasibleError(
-            f"sd_start: path velocity {np.sqrt(x0):.6g} at s = {gp[0]:.6g} cannot be brought "
-            f"to the end within the limits (at most {np.sqrt(max(KH[0], 0.0)):.6g})",
-            limit="sd_start",
-            where=float(gp[0]),
-        )
+        raise _start_unreachable(gp, KH[0], x0)
     # forward: the largest u the stage allows that keeps x_{i+1} in K_{i+1}
     Ka = np.array([KL, KH]).T
     u_up = _Envelope(Q, P, Ka[:-1, 0], Ka[:-1, 1])  # u <= min over x Q + P
@@ -194,6 +209,33 @@ def solve(
         xi = lo_n if xn < lo_n else (hi_n if xn > hi_n else xn)
         x[i + 1] = xi
     return np.asarray(x), Ka
+
+
+def _compiled(
+    reach: ModuleType,
+    gp: np.ndarray,
+    A: np.ndarray,
+    B: np.ndarray,
+    LO: np.ndarray,
+    HI: np.ndarray,
+    xmax: np.ndarray,
+    x_start: float,
+    x_end: float,
+    d: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``solve``'s passes in C (``planners/_reach.c``), with its errors."""
+    N, M = A.shape
+    f = np.ascontiguousarray
+    x, K = np.empty(N + 1), np.empty((N + 1, 2))
+    arrays = (f(A, float), f(B, float), f(LO, float), f(HI, float), f(xmax, float), f(d, float))
+    code, i = reach.passes(N, M, *arrays, float(x_start), float(x_end), x, K)
+    if code == 1:
+        raise _empty(gp, i, N, x_end)
+    if code == 2:
+        raise _end_too_fast(gp, xmax, x_end)
+    if code == 3:
+        raise _start_unreachable(gp, K[0, 1], x_start)
+    return x, K
 
 
 class _Lines:
@@ -347,11 +389,13 @@ def _newton_end(
             break
         slope = Q[r, j] - S[r, k]
         with np.errstate(divide="ignore", invalid="ignore"):
-            step = -g / slope
+            # the active pair's crossing: xi - g / slope, without the cancellation
+            # of a far start (x_cap where no velocity limit bounds x)
+            nxt = (R[r, k] - P[r, j]) / slope
         # the root lies in the direction of travel only if the tangent slopes that way
-        moving = bad & (slope * side > 0) & np.isfinite(step)
+        moving = bad & (slope * side > 0) & np.isfinite(nxt)
         x[idx[bad & ~moving]] = np.inf * side
-        x[idx[moving]] = xi[moving] + step[moving]
+        x[idx[moving]] = nxt[moving]
         idx, P, Q, R, S = idx[moving], P[moving], Q[moving], R[moving], S[moving]
     return x
 
@@ -361,4 +405,22 @@ def _empty(gp: np.ndarray, i: int, N: int, x_end: float) -> InfeasibleError:
         f"no path velocity satisfies the limits at s = {gp[i]:.6g} (gridpoint {i}) "
         f"that can reach the end with sd_end = {np.sqrt(x_end):.6g}",
         where=float(gp[i]),
+    )
+
+
+def _end_too_fast(gp: np.ndarray, xmax: np.ndarray, x_end: float) -> InfeasibleError:
+    return InfeasibleError(
+        f"sd_end: path velocity {np.sqrt(x_end):.6g} exceeds the velocity limit at the end "
+        f"(at most {np.sqrt(xmax[-1]):.6g})",
+        limit="velocity",
+        where=float(gp[-1]),
+    )
+
+
+def _start_unreachable(gp: np.ndarray, kh0: float, x0: float) -> InfeasibleError:
+    return InfeasibleError(
+        f"sd_start: path velocity {np.sqrt(x0):.6g} at s = {gp[0]:.6g} cannot be brought "
+        f"to the end within the limits (at most {np.sqrt(max(kh0, 0.0)):.6g})",
+        limit="sd_start",
+        where=float(gp[0]),
     )

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 from planners import InfeasibleError, JointPath, Limits, check, reachability, time_optimal
@@ -171,3 +173,94 @@ def test_explicit_gridpoints_between_waypoints_still_verified():
     assert len(tr.pp.x) > gp.size
     rep = check(r, tr, lim)
     assert rep.ok, str(rep)
+
+
+def _random_stages(seed: int, N: int, m: int):
+    """Rows lo <= a u + b x <= hi with lo < 0 < hi (u = 0, x = 0 always feasible), some
+    rows on x alone, some one-sided, some steep (|a| small: lines steeper than 1 / d)."""
+    rng = np.random.default_rng(seed)
+    gp = np.concatenate([[0.0], np.cumsum(rng.uniform(0.2, 1.0, N))]) / N
+    a = rng.normal(size=(N + 1, m))
+    a[rng.random((N + 1, m)) < 0.1] = 0.0
+    a[rng.random((N + 1, m)) < 0.1] *= 1e-3
+    b = rng.normal(size=(N + 1, m))
+    lo = -rng.uniform(0.2, 2.0, (N + 1, m))
+    hi = rng.uniform(0.2, 2.0, (N + 1, m))
+    lo[rng.random((N + 1, m)) < 0.15] = -np.inf
+    hi[rng.random((N + 1, m)) < 0.15] = np.inf
+    xmax = np.where(rng.random(N + 1) < 0.2, np.inf, rng.uniform(0.5, 5.0, N + 1))
+    return gp, a, b, lo, hi, xmax
+
+
+def _lp_controllable(gp, a, b, lo, hi, xmax, x_end, interpolation):
+    """The controllable sets by two LPs per stage (scipy's HiGHS), backwards."""
+    N = gp.size - 1
+    K = np.empty((N + 1, 2))
+    K[N] = x_end
+    for i in range(N - 1, -1, -1):
+        d = 2 * (gp[i + 1] - gp[i])
+        rows = [(a[i], b[i], lo[i], hi[i])]
+        if interpolation:  # gridpoint i+1's rows at x + d u
+            rows.append((a[i + 1] + d * b[i + 1], b[i + 1], lo[i + 1], hi[i + 1]))
+        G, h = [], []
+        for ar, br, lr, hr in rows:
+            G += [np.stack([ar, br], 1), -np.stack([ar, br], 1)]
+            h += [hr, -lr]
+        G.append(np.array([[d, 1.0], [-d, -1.0]]))  # x + d u in K_{i+1}
+        h.append(np.array([K[i + 1, 1], -K[i + 1, 0]]))
+        G, h = np.vstack(G), np.concatenate(h)
+        keep = np.isfinite(h)
+        ub = xmax[i] if np.isfinite(xmax[i]) else 1e12
+        res = [
+            linprog([0, s], A_ub=G[keep], b_ub=h[keep], bounds=[(None, None), (0, ub)])
+            for s in (1.0, -1.0)
+        ]
+        assert res[0].status == 0 and res[1].status == 0
+        K[i] = res[0].fun, -res[1].fun
+    return K
+
+
+@pytest.mark.parametrize("interpolation", [True, False])
+@pytest.mark.parametrize("seed", range(6))
+def test_controllable_sets_match_linear_programs(seed, interpolation):
+    """Both implementations (C where built, NumPy) against an LP per stage and bound."""
+    gp, a, b, lo, hi, xmax = _random_stages(seed, N=12, m=5)
+    x_end = 0.0 if seed % 2 == 0 else 0.1
+    xmax[-1] = max(xmax[-1], 0.2)
+    K_ref = _lp_controllable(gp, a, b, lo, hi, xmax, x_end, interpolation)
+    for compiled in (True, False):
+        x, K = reachability.solve(
+            gp, a, b, lo, hi, xmax, 0.0, x_end, interpolation=interpolation, compiled=compiled
+        )
+        np.testing.assert_allclose(K, K_ref, rtol=1e-7, atol=1e-7)
+        # the forward profile: x_{i+1} in K_{i+1}, each stage's rows hold at its u
+        assert np.all(x >= K[:, 0] - 1e-9) and np.all(x <= K[:, 1] + 1e-9)
+        u = np.diff(x) / (2 * np.diff(gp))
+        assert np.all(a[:-1] * u[:, None] + b[:-1] * x[:-1, None] <= hi[:-1] + 1e-7)
+        assert np.all(a[:-1] * u[:, None] + b[:-1] * x[:-1, None] >= lo[:-1] - 1e-7)
+
+
+@pytest.mark.skipif(
+    reachability.compiled_passes() is None, reason="no C compiler: the NumPy passes only"
+)
+@given(seed=st.integers(0, 2**32 - 1), N=st.integers(1, 400), m=st.integers(1, 24))
+@settings(max_examples=60, deadline=None)
+def test_compiled_passes_equal_numpy(seed, N, m):
+    """The C passes and the NumPy passes: the same profile and sets to round-off, and the
+    same verdict (the same gridpoint named) when a stage is empty."""
+    gp, a, b, lo, hi, xmax = _random_stages(seed, N, m)
+    if seed % 3 == 0:  # make some problems infeasible: a narrow x-row somewhere
+        i = seed % (N + 1)
+        a[i, 0], b[i, 0], lo[i, 0], hi[i, 0] = 0.0, 1.0, 0.3, 0.4
+    out = []
+    for compiled in (True, False):
+        try:
+            out.append(reachability.solve(gp, a, b, lo, hi, xmax, 0.0, 0.0, compiled=compiled))
+        except InfeasibleError as e:
+            out.append(str(e))
+    if isinstance(out[1], str):
+        assert out[0] == out[1]
+        return
+    (x1, K1), (x2, K2) = out
+    np.testing.assert_allclose(x1, x2, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(K1, K2, rtol=1e-9, atol=1e-12)

@@ -192,6 +192,47 @@ def build(robot: Robot, nice: bool = False) -> ModuleType | None:
         return _load_into(robot, path)
 
 
+_SOURCE_MODULES: dict[tuple[str, str], ModuleType | None] = {}
+
+
+def load_source(module: str, source: str) -> ModuleType | None:
+    """A self-contained C extension ``source`` (its ``PyInit_<module>``) compiled once into
+    the cache (``trajdyn_<module>_<hash>``, the hash of the source, the Python version
+    and the compiler) and loaded; ``None`` when compiling is disabled
+    (``TRAJDYN_NO_COMPILE``), no C compiler works or the module does not load. Decided
+    once per process and source (``planners.reachability`` compiles its passes so)."""
+    if disabled():
+        return None
+    ident = (module, source)
+    with _LOCK:
+        if ident in _SOURCE_MODULES:
+            return _SOURCE_MODULES[ident]
+        suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+        ident_all = (source, sys.version, suffix, _compiler(), CFLAGS)
+        key = hashlib.sha256(repr(ident_all).encode()).hexdigest()[:24]
+        path = cache_dir() / f"trajdyn_{module}_{key}{suffix}"
+        out: ModuleType | None = None
+        try:
+            if not path.exists():
+                if _compiler() in _FAILED:
+                    raise OSError(_FAILED[_compiler()])
+                _compile_source(source, path)
+            loader = importlib.machinery.ExtensionFileLoader(module, str(path))
+            spec = importlib.util.spec_from_file_location(module, str(path), loader=loader)
+            out = importlib.util.module_from_spec(spec)  # type: ignore[arg-type]
+            loader.exec_module(out)
+        except subprocess.CalledProcessError as exc:  # the source itself: say so
+            err = exc.stderr.decode(errors="replace")[-500:] if exc.stderr else ""
+            warnings.warn(f"trajdyn.native: {module}: {exc}\n{err}", RuntimeWarning, stacklevel=2)
+            out = None
+        except (ImportError, OSError, subprocess.SubprocessError) as exc:
+            if not path.exists():  # no compiler, or it hangs: not retried in this process
+                _FAILED.setdefault(_compiler(), str(exc))
+            out = None
+        _SOURCE_MODULES[ident] = out
+        return out
+
+
 @contextlib.contextmanager
 def suspended() -> Iterator[None]:
     """Within the block every call takes the ordinary path (benchmarks, tests).
@@ -277,13 +318,17 @@ def _compiler() -> str:
 
 
 def _compile(robot: Robot, path: Path, nice: bool = False) -> None:
+    name = path.name.split(".")[0]
+    _compile_source(generate(robot, name), path, nice)
+
+
+def _compile_source(source: str, path: Path, nice: bool = False) -> None:
     cc = shutil.which(_compiler())
     if cc is None:
         raise OSError(f"no C compiler ({_compiler()!r}) on PATH")
     if not Path(sysconfig.get_paths()["include"], "Python.h").exists():
         raise OSError("no Python.h (install the Python development headers)")
     name = path.name.split(".")[0]
-    source = generate(robot, name)
     path.parent.mkdir(parents=True, exist_ok=True)
     _sweep(path.parent)
     with tempfile.TemporaryDirectory(dir=path.parent, prefix="build-") as tmp:

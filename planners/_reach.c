@@ -1,0 +1,241 @@
+/* TOPP-RA's two passes in C: planners.reachability.solve's compiled path.
+ *
+ * Compiled at first use into trajdyn's cache (trajdyn.native.load_source);
+ * without a C compiler the NumPy implementation in planners/reachability.py
+ * runs. Same problem, same
+ * answer to round-off (tests/test_planners_reach.py compares the two):
+ *
+ *   stage i (0..N-1): rows  LO[i,r] <= A[i,r] u + B[i,r] x <= HI[i,r],
+ *                     0 <= x <= xmax[i],  x_{i+1} = x + d[i] u in K_{i+1}.
+ *
+ * Each row with A != 0 is a bound on u linear in x (an upper u-line
+ * u <= P + Q x, a lower one u >= R + S x); rows with A == 0 bound x alone.
+ * The controllable set K_i is the x-interval where
+ * g(x) = min_upper(P + Q x) - max_lower(R + S x) >= 0 (K_{i+1}'s two lines
+ * u <= (H - x) / d, u >= (L - x) / d included): g is concave and piecewise
+ * linear, and Newton's method from each end of the x range lands on the
+ * interval's ends, one active pair of lines at a time (as _newton_end, each
+ * step the active pair's crossing itself).
+ * The forward pass takes the largest u of each stage that keeps x_{i+1} in
+ * K_{i+1}.
+ *
+ * reach.passes(A, B, LO, HI, xmax, d, x_start, x_end, x_out, K_out) -> (code, i)
+ *   A, B, LO, HI: N*M float64 (row major), xmax: N+1, d: N (2 ds), all
+ *   C-contiguous; x_out (N+1) and K_out ((N+1)*2) writable float64.
+ *   code 0: solved; 1: stage i empty; 2: x_end above xmax[N]; 3: x_start
+ *   outside K_0 (K_out filled).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdlib.h>
+
+#define TOL 1e-9
+#define X_CAP 1e12
+
+typedef struct {
+    double *P, *Q, *R, *S; /* u-lines: up to M + 1 upper, M + 1 lower */
+    int nu, nl;
+} Lines;
+
+/* g(x) and the active upper and lower line at x (their intercepts pu, pl and the
+ * slope of g), ties broken for the direction of travel (side -1: the left
+ * derivative of g, +1: the right one) */
+static double active(const Lines *ln, double x, double side, double *slope, double *pu,
+                     double *pl, double *up_val) {
+    double best_u = INFINITY, qu = 0.0, cu = INFINITY, best_l = -INFINITY, sl = 0.0, cl = -INFINITY;
+    for (int j = 0; j < ln->nu; j++) {
+        double v = ln->P[j] + ln->Q[j] * x;
+        if (v < best_u || (v == best_u && ln->Q[j] * side < qu * side)) {
+            best_u = v;
+            qu = ln->Q[j];
+            cu = ln->P[j];
+        }
+    }
+    for (int k = 0; k < ln->nl; k++) {
+        double v = ln->R[k] + ln->S[k] * x;
+        if (v > best_l || (v == best_l && ln->S[k] * side > sl * side)) {
+            best_l = v;
+            sl = ln->S[k];
+            cl = ln->R[k];
+        }
+    }
+    *slope = qu - sl;
+    *pu = cu;
+    *pl = cl;
+    *up_val = best_u;
+    return best_u - best_l;
+}
+
+/* Newton from x towards side (+1 up, -1 down) onto the nearest root of g; returns
+ * +-inf (side * inf) when g stays negative all the way */
+static double newton_end(const Lines *ln, double x, double side) {
+    if (!isfinite(x)) return x;
+    int iters = ln->nu + ln->nl + 2;
+    for (int it = 0; it < iters; it++) {
+        double slope, pu, pl, up;
+        double g = active(ln, x, side, &slope, &pu, &pl, &up);
+        if (!(g < -TOL * fmax(1.0, fabs(up)))) return x;
+        /* the active pair's crossing, (pl - pu) / slope: x + (-g / slope) without the
+         * cancellation of a far start (x = 1e12 where no velocity limit bounds x) */
+        double next = (pl - pu) / slope;
+        if (!(slope * side > 0) || !isfinite(next)) return side * INFINITY;
+        x = next;
+    }
+    return x;
+}
+
+static int get(PyObject *o, Py_buffer *b, Py_ssize_t n, int writable, const char *name) {
+    if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0)
+        return -1;
+    if (b->itemsize != 8 || b->format == NULL || !(b->format[0] == 'd' && b->format[1] == 0)
+        || b->len != n * 8) {
+        PyBuffer_Release(b);
+        PyErr_Format(PyExc_ValueError, "_reach.passes: %s must be %zd contiguous float64", name, n);
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *passes(PyObject *self, PyObject *args) {
+    PyObject *oA, *oB, *oLO, *oHI, *oxm, *od, *ox, *oK;
+    double x_start, x_end;
+    Py_ssize_t N, M;
+    if (!PyArg_ParseTuple(args, "nnOOOOOOddOO", &N, &M, &oA, &oB, &oLO, &oHI, &oxm, &od, &x_start,
+                          &x_end, &ox, &oK))
+        return NULL;
+    if (N < 1 || M < 0) {
+        PyErr_SetString(PyExc_ValueError, "_reach.passes: N >= 1, M >= 0");
+        return NULL;
+    }
+    Py_buffer bA, bB, bLO, bHI, bxm, bd, bx, bK;
+    int got = 0;
+    if (get(oA, &bA, N * M, 0, "A") == 0) got++;
+    if (got == 1 && get(oB, &bB, N * M, 0, "B") == 0) got++;
+    if (got == 2 && get(oLO, &bLO, N * M, 0, "LO") == 0) got++;
+    if (got == 3 && get(oHI, &bHI, N * M, 0, "HI") == 0) got++;
+    if (got == 4 && get(oxm, &bxm, N + 1, 0, "xmax") == 0) got++;
+    if (got == 5 && get(od, &bd, N, 0, "d") == 0) got++;
+    if (got == 6 && get(ox, &bx, N + 1, 1, "x_out") == 0) got++;
+    if (got == 7 && get(oK, &bK, 2 * (N + 1), 1, "K_out") == 0) got++;
+    Py_buffer *all[8] = {&bA, &bB, &bLO, &bHI, &bxm, &bd, &bx, &bK};
+    if (got < 8) {
+        for (int k = 0; k < got; k++) PyBuffer_Release(all[k]);
+        return NULL;
+    }
+    const double *A = bA.buf, *B = bB.buf, *LO = bLO.buf, *HI = bHI.buf, *xmax = bxm.buf, *d = bd.buf;
+    double *xo = bx.buf, *K = bK.buf;
+    long code = 0, where = 0;
+    /* per stage: its u-lines (M slots each side; K's line is added in the pass) and
+     * its x range from the velocity bound and the rows without u */
+    double *buf = malloc(sizeof(double) * (size_t)(4 * N * (M + 1) + 2 * N));
+    int *nu = malloc(sizeof(int) * (size_t)(2 * N));
+    if (buf == NULL || nu == NULL) {
+        free(buf);
+        free(nu);
+        for (int k = 0; k < 8; k++) PyBuffer_Release(all[k]);
+        return PyErr_NoMemory();
+    }
+    double *P = buf, *Q = P + N * (M + 1), *R = Q + N * (M + 1), *S = R + N * (M + 1);
+    double *xlo = S + N * (M + 1), *xhi = xlo + N;
+    int *nl = nu + N;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < N; i++) {
+        double lo_x = 0.0, hi_x = fmin(xmax[i], X_CAP);
+        int cu = 0, cl = 0, empty = 0;
+        double *Pi = P + i * (M + 1), *Qi = Q + i * (M + 1), *Ri = R + i * (M + 1), *Si = S + i * (M + 1);
+        for (Py_ssize_t r = 0; r < M; r++) {
+            double a = A[i * M + r], b = B[i * M + r], lo = LO[i * M + r], hi = HI[i * M + r];
+            if (a == 0.0) {
+                if (b > 0) {
+                    hi_x = fmin(hi_x, hi / b);
+                    lo_x = fmax(lo_x, lo / b);
+                } else if (b < 0) {
+                    hi_x = fmin(hi_x, lo / b);
+                    lo_x = fmax(lo_x, hi / b);
+                } else if (lo > 0 || hi < 0) {
+                    empty = 1;
+                }
+                continue;
+            }
+            double inv = 1.0 / a, slope = -b * inv;
+            double pu = (a > 0 ? hi : lo) * inv, pl = (a > 0 ? lo : hi) * inv;
+            if (isfinite(pu)) {
+                Pi[cu] = pu;
+                Qi[cu++] = slope;
+            }
+            if (isfinite(pl)) {
+                Ri[cl] = pl;
+                Si[cl++] = slope;
+            }
+        }
+        nu[i] = cu;
+        nl[i] = cl;
+        xlo[i] = lo_x;
+        xhi[i] = empty ? -INFINITY : hi_x;
+    }
+    if (!(x_end <= xmax[N] * (1 + TOL) + TOL)) {
+        code = 2;
+    } else {
+        double L = x_end, H = x_end;
+        K[2 * N] = L;
+        K[2 * N + 1] = H;
+        for (Py_ssize_t i = N - 1; i >= 0; i--) {
+            double *Pi = P + i * (M + 1), *Qi = Q + i * (M + 1), *Ri = R + i * (M + 1), *Si = S + i * (M + 1);
+            int cu = nu[i], cl = nl[i];
+            /* K_{i+1}: u <= (H - x) / d and u >= (L - x) / d */
+            double inv_d = 1.0 / d[i];
+            Pi[cu] = H * inv_d;
+            Qi[cu] = -inv_d;
+            Ri[cl] = L * inv_d;
+            Si[cl] = -inv_d;
+            Lines ln = {Pi, Qi, Ri, Si, cu + 1, cl + 1};
+            double hi_i = xhi[i] < xlo[i] ? -INFINITY : newton_end(&ln, xhi[i], -1.0);
+            double lo_i = newton_end(&ln, xlo[i], 1.0);
+            if (lo_i > hi_i) {
+                if (!isfinite(hi_i) || !isfinite(lo_i) || lo_i - hi_i > TOL * fmax(1.0, fabs(hi_i))) {
+                    code = 1;
+                    where = (long)i;
+                    break;
+                }
+                lo_i = hi_i;
+            }
+            L = fmax(lo_i, 0.0);
+            H = hi_i;
+            K[2 * i] = L;
+            K[2 * i + 1] = H;
+        }
+        if (code == 0 && !(K[0] * (1 - TOL) - TOL <= x_start && x_start <= K[1] * (1 + TOL) + TOL))
+            code = 3;
+        if (code == 0) {
+            double xi = fmin(fmax(x_start, K[0]), K[1]);
+            xo[0] = xi;
+            for (Py_ssize_t i = 0; i < N; i++) {
+                double *Pi = P + i * (M + 1), *Qi = Q + i * (M + 1);
+                double lo_n = K[2 * (i + 1)], hi_n = K[2 * (i + 1) + 1];
+                double u = (hi_n - xi) / d[i];
+                for (int j = 0; j < nu[i]; j++) {
+                    double v = xi * Qi[j] + Pi[j];
+                    if (v < u) u = v;
+                }
+                double xn = xi + d[i] * u;
+                xi = xn < lo_n ? lo_n : (xn > hi_n ? hi_n : xn);
+                xo[i + 1] = xi;
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    free(buf);
+    free(nu);
+    for (int k = 0; k < 8; k++) PyBuffer_Release(all[k]);
+    return Py_BuildValue("ll", code, where);
+}
+
+static PyMethodDef methods[] = {
+    {"passes", passes, METH_VARARGS, "TOPP-RA's backward and forward passes (see the source)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_reach", NULL, -1, methods};
+
+PyMODINIT_FUNC PyInit__reach(void) { return PyModule_Create(&module); }
