@@ -197,7 +197,13 @@ def bounds(
     klo = [np.hstack(klo)]
     khi = [np.hstack(khi)]
     extra = [float(duration)] if (duration is not None and P > 1) else []
+    elo, ehi = list(extra), list(extra)
+    if L.rest_rows:  # the instants at rest at either end (free where that end moves)
+        for v in (v0, v1):
+            rest = not np.any(v)
+            elo += list(tb[0] / sc["tsc"] * (1.0 - margin) if rest else np.full(n, -inf))
+            ehi += list(tb[1] / sc["tsc"] * (1.0 - margin) if rest else np.full(n, inf))
     zeros = np.zeros(L.ns * K)
-    lbg = np.concatenate([zeros, tlo, klo[0].reshape(-1), extra])
-    ubg = np.concatenate([zeros, thi, khi[0].reshape(-1), extra])
+    lbg = np.concatenate([zeros, tlo, klo[0].reshape(-1), elo])
+    ubg = np.concatenate([zeros, thi, khi[0].reshape(-1), ehi])
     return {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}

@@ -81,6 +81,9 @@ class Layout:
     intervals: tuple[int, ...]
     objective: str
     friction_eps: float | None
+    # the torque at the first and last node with the joints at rest and no friction
+    # (order 2 with Coulomb friction: see ``rest_torque``), two more rows of n
+    rest_rows: bool = False
 
     @property
     def K(self) -> int:
@@ -197,6 +200,20 @@ def _end_torque(robot: Any, eps: float | None) -> ca.Function:
     return ca.Function("end_torque", [z, u, h, sc], [rne(q, v, a, vs) / tsc])
 
 
+@functools.lru_cache(maxsize=32)
+def rest_torque(robot: Any) -> ca.Function:
+    """(q, a, tsc) -> the torque over tsc with zero velocity and no friction: at an end of
+    the motion at rest, the instant itself (order 2: with the acceleration of the
+    interval next to it), which the exact verifier (``planners.verify``) counts
+    beside the one-sided limit with the motion's friction; the stage samples hold
+    only the latter (their friction sign is read inside the interval)."""
+    n = robot.n
+    q, a, tsc = ca.SX.sym("q", n), ca.SX.sym("a", n), ca.SX.sym("tsc", n)
+    g = ca.DM(np.asarray(robot.gravity, dtype=float))
+    tau = tsym.rne(robot.without_friction())(q, ca.DM.zeros(n), a, g)
+    return ca.Function("rest_torque", [q, a, tsc], [tau / tsc])
+
+
 @dataclass(frozen=True)
 class Problem:
     """A built NLP: the IPOPT ``solver`` and the index maps into x and g."""
@@ -258,6 +275,10 @@ def build(robot: Any, layout: Layout, ipopt: dict) -> Problem:
     else:
         f = effort / (ca.sum1(Tref) * n)
     extra = [Ttot] if layout.objective == "effort" and layout.P > 1 else []
+    if layout.rest_rows:  # (ocp_phases.bounds frees them where an end moves)
+        tsc, csc = sc[3 * n :], sc[2 * n : 3 * n]
+        rt = rest_torque(robot)
+        extra += [rt(Z[:n, 0], U[:, 0] * csc, tsc), rt(Z[:n, -1], U[:, -1] * csc, tsc)]
     g = ca.vertcat(ca.vec(defect), tau_all, ca.vec(kin), *extra)
     nlp = {"x": x, "p": p, "f": f, "g": g}
     opts = dict(ipopt)
@@ -273,7 +294,7 @@ def build(robot: Any, layout: Layout, ipopt: dict) -> Problem:
         n_defect=int(defect.numel()),
         n_tau=int(tau_all.numel()),
         n_kin=int(kin.numel()),
-        n_extra=len(extra),
+        n_extra=int(sum(e.numel() for e in extra)),
         outputs=outputs,
     )
 
@@ -389,3 +410,4 @@ def clear_caches() -> None:
     stage_function.cache_clear()
     stage_jacobian.cache_clear()
     _end_torque.cache_clear()
+    rest_torque.cache_clear()

@@ -296,7 +296,11 @@ def optimal(
         tw_use = tn[np.concatenate([[0], np.cumsum(ivs)])]
     t_guess = time.perf_counter() - t0
 
-    layout = ocp_transcription.Layout(n, order, ivs, objective, eps)
+    # order 2 with Coulomb friction: the torque at the rest ends' instants too (the
+    # exact verifier counts it without friction; issue 11's review found IPOPT landing
+    # 5 % over it, beyond what the interval repairs reach)
+    coulomb = bool(np.any(chain(robot).Tc))
+    layout = ocp_transcription.Layout(n, order, ivs, objective, eps, order == 2 and coulomb)
     tref = np.diff(tw_use)
     p, sc = ocp_phases.scales(layout, limits, guess, tref)
     base_opts = {

@@ -32,7 +32,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 TOL = 1e-9  # vs Pinocchio, as tests/test_pinocchio.py
-NAMES = ("rne", "inertia", "gravload", "coriolis", "accel", "fkine", "jacobian")
+NAMES = ("rne", "inertia", "gravload", "coriolis", "accel", "fkine", "jacobian", "path_torque")
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -71,6 +71,7 @@ def calls(robot, q, qd, x):
         "accel": lambda: td.accel(robot, q, qd, x),
         "fkine": lambda: td.fkine(robot, q),
         "jacobian": lambda: td.jacobian(robot, q),
+        "path_torque": lambda: np.concatenate(td.path_torque(robot, q, qd, x), axis=-1),
     }
 
 

@@ -86,6 +86,14 @@ def path_torque(
     (TOPP), from one compiled kernel; equal to ``rne`` of the frictionless
     robot with (0, qs) and (qs, qss) and no gravity, and ``gravload``.
     """
+    fast = native.FAST.get(id(robot))
+    if fast is not None:
+        abG = fast.path_torque(q, qs, qss, gravity)
+        if abG is not None:
+            n = robot.n
+            return tuple(np.ascontiguousarray(abG[..., k * n : (k + 1) * n]) for k in range(3))
+    else:
+        native.miss(robot)
     (q, qs, qss), single = _checks.states(robot.n, q=q, qs=qs, qss=qss)
     inputs = (q, qs, qss, _gravity(robot, gravity))
     if single:

@@ -1,7 +1,8 @@
 """Optional compiled path: the dynamics of one robot as a C extension module.
 
-The seven functions ``rne``, ``inertia``, ``gravload``, ``coriolis``,
-``accel``, ``fkine`` and ``jacobian`` of ``trajdyn.symbolic`` become one small
+The eight functions ``rne``, ``inertia``, ``gravload``, ``coriolis``,
+``accel``, ``fkine``, ``jacobian`` and ``path_torque`` (as one stacked output)
+of ``trajdyn.symbolic`` become one small
 CPython extension per robot (a ``METH_FASTCALL`` function each), compiled once
 with the system C compiler (``$CC``, default ``gcc``) into a cache directory
 (``$TRAJDYN_CACHE``, else ``~/.cache/trajdyn``). A call then costs ~0.1 us of
@@ -84,7 +85,9 @@ FUNCTIONS = (
     ("accel", 3, True),
     ("fkine", 1, False),
     ("jacobian", 1, False),
+    ("path_torque", 3, True),  # symbolic.path_torque_stacked: (a, b, G) as one (3n,) output
 )
+_STACKED = {"path_torque": "path_torque_stacked"}  # the symbolic Function of a name
 _MATRIX = {"inertia", "coriolis", "fkine", "jacobian"}
 _SINGLE_ONLY = {"accel"}
 THRESHOLD = 200  # calls of one robot before its module is built in the background
@@ -370,7 +373,7 @@ def generate(robot: Robot, module: str) -> str:
     cg = ca.CodeGenerator(module, {"with_header": False, "casadi_real": "double"})
     fns = []
     for name, _, _ in FUNCTIONS:
-        fn = getattr(symbolic, name)(robot)
+        fn = getattr(symbolic, _STACKED.get(name, name))(robot)
         cg.add(fn)
         fns.append(fn)
     gravity = ", ".join(repr(float(x)) for x in robot.gravity)

@@ -73,16 +73,26 @@ def path_torque(robot: Robot) -> ca.Function:
     b = M qss + C(q, qs) qs (motor inertia in M, no friction; a and b from the
     RNE with unit path rates, G from it at rest). One Function so that the three
     share their trigonometry and rotations."""
+    inputs, outs = _path_torque(robot)
+    return ca.Function("path_torque", inputs, outs, ["q", "qs", "qss", "g"], ["a", "b", "G"])
+
+
+@functools.lru_cache(maxsize=64)
+def path_torque_stacked(robot: Robot) -> ca.Function:
+    """``path_torque`` with one output, ``vertcat(a, b, G)`` (3n,): the same expressions
+    (the same values, bit for bit) for ``trajdyn.native``, whose functions have one."""
+    inputs, outs = _path_torque(robot)
+    return ca.Function("path_torque", inputs, [ca.vertcat(*outs)], ["q", "qs", "qss", "g"], ["abG"])
+
+
+def _path_torque(robot: Robot) -> tuple[list, list]:
     n = robot.n
     q, qs, qss, g = (ca.SX.sym(name, k) for name, k in (("q", n), ("qs", n), ("qss", n), ("g", 3)))
     bare, qe, qse = chain(robot.without_friction()), _elements(q), _elements(qs)
     a = rne_source(bare, qe, _zeros(n), qse, _zeros(3), ca)
     b = rne_source(bare, qe, qse, _elements(qss), _zeros(3), ca)
     G = rne_source(chain(robot), qe, _zeros(n), _zeros(n), _elements(g), ca, drive=False)
-    outs = ca.cse([ca.vertcat(*a), ca.vertcat(*b), ca.vertcat(*G)])
-    return ca.Function(
-        "path_torque", [q, qs, qss, g], outs, ["q", "qs", "qss", "g"], ["a", "b", "G"]
-    )
+    return [q, qs, qss, g], ca.cse([ca.vertcat(*a), ca.vertcat(*b), ca.vertcat(*G)])
 
 
 @functools.lru_cache(maxsize=64)
