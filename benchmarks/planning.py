@@ -65,6 +65,7 @@ import numpy as np
 from planners import InfeasibleError, JointPath, Limits, jerk_limited, optimal, time_optimal
 from planners.optimal import ConvergenceError
 from planners.time_optimal import make_gridpoints
+from planners.verify import has_friction
 from trajdyn.models import panda, puma560, ur5
 
 GRIDPOINTS = (100, 400, 1000)
@@ -129,11 +130,14 @@ def toppra_standard(
     limits: Limits,
     backend: str = "pinocchio",
     model: Any = None,
+    coulomb: np.ndarray | None = None,
 ) -> Any:
     """toppra the standard way, with a per-gridpoint inverse-dynamics callback:
     ``pin.rnea`` on ``model`` (default ``robot.to_pinocchio()``; pass it built
     once, as a user would, to keep its construction out of the timing;
-    ``backend="pinocchio"``) or ``trajdyn.rne`` (``"trajdyn"``)."""
+    ``backend="pinocchio"``) or ``trajdyn.rne`` (``"trajdyn"``). ``coulomb``:
+    toppra's own Coulomb friction coefficients (``fs_coef``, N m per joint,
+    symmetric; toppra has no viscous friction), zero by default."""
     import toppra.algorithm as ta
     import toppra.constraint as tc
 
@@ -156,7 +160,9 @@ def toppra_standard(
         tc.JointVelocityConstraint(np.stack(limits.bounds("velocity", n), axis=1)),
         tc.JointAccelerationConstraint(np.stack(limits.bounds("acceleration", n), axis=1)),
         tc.JointTorqueConstraint(
-            inv_dyn, np.stack(limits.bounds("torque", n), axis=1), np.zeros(n)
+            inv_dyn,
+            np.stack(limits.bounds("torque", n), axis=1),
+            np.zeros(n) if coulomb is None else np.asarray(coulomb, dtype=float),
         ),
     ]
     inst = ta.TOPPRA(cons, path, gridpoints=gridpoints, solver_wrapper="seidel")
@@ -683,15 +689,28 @@ def third_order_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def default_grid_rows(repeats: int = 5, converged: int = 8001, friction: bool = True) -> list[dict]:
+def default_grid_rows(
+    repeats: int = 5, converged: int = 8001, friction: bool = True, compiled: bool = True
+) -> list[dict]:
     """``time_optimal`` with its default grid (``"auto"``) against toppra's default
     (``TOPPRA`` without gridpoints: its ``propose_gridpoints``, collocation, spline
     output, a ``pin.rnea`` callback), on the benchmark arms and, with ``friction``,
     the Puma 560 with friction through the CLI's default waypoints: each duration's
     excess over ours at ``converged`` gridpoints (the limit of ever finer grids),
-    the best wall times and the median of the per-repeat ratios (interleaved).
-    toppra's output is not verified (its spline parametrizer can break limits,
-    toppra issues 41, 56, 150)."""
+    the best wall times and the median of the per-repeat ratios (interleaved, one
+    untimed call of each first). Both start from the waypoints: ours builds its
+    ``JointPath`` (and checks its position limits), toppra its path (the same
+    cubic spline) inside the timing; the Pinocchio model is built once outside.
+    trajdyn's compiled modules are built first (``trajdyn.native.build``; from
+    the cache after the first run), as they are after a few hundred calls
+    (``compiled=False``: as found, for the tests).
+    In the friction row toppra has the Puma's Coulomb friction (its ``fs_coef``,
+    the larger of the two directions) and no viscous friction (toppra has none):
+    a different, easier problem. toppra's output is not verified (its spline
+    parametrizer can break limits, toppra issues 41, 56, 150)."""
+    from trajdyn import friction as td_friction
+    from trajdyn import native
+
     cs = cases()
     if friction:
         tau = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])
@@ -707,18 +726,25 @@ def default_grid_rows(repeats: int = 5, converged: int = 8001, friction: bool = 
     rows = []
     for name, c in cs.items():
         robot, W, lim = c["robot"], c["waypoints"], c["limits"]
-        path = JointPath(W)
+        if compiled:
+            native.build(robot)
         ref = time_optimal(robot, W, lim, gridpoints=converged).duration
         model = robot.to_pinocchio()
-        ours_t, peer_t, ratios = [], [], []
-        for _ in range(max(1, int(repeats))):
-            t0 = time.perf_counter()
-            ours = time_optimal(robot, W, lim)
-            ours_t.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            peer = toppra_standard(robot, path, None, lim, model=model)
-            peer_t.append(time.perf_counter() - t0)
-            ratios.append(ours_t[-1] / peer_t[-1])
+        fs = None
+        if has_friction(robot):
+            tiny = np.full(robot.n, 1e-300)
+            fs = np.maximum(np.abs(td_friction(robot, tiny)), np.abs(td_friction(robot, -tiny)))
+        (ours_s, peer_s), (ours, peer), times = _interleaved(
+            [
+                lambda r=robot, W=W, lim=lim: time_optimal(r, W, lim),
+                lambda r=robot, W=W, lim=lim, m=model, fs=fs: toppra_standard(
+                    r, JointPath(W), None, lim, model=m, coulomb=fs
+                ),
+            ],
+            max(1, int(repeats)),
+        )
+        ours_t, peer_t = [ours_s], [peer_s]
+        ratios = list(times[:, 0] / times[:, 1])
         rows.append(
             {
                 "robot": name,

@@ -153,6 +153,8 @@ class JointPath:
     def extrema(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per joint: min and max of p_j(s) over the path and the s where they occur."""
         n = self.dof
+        if self.pp.c.shape[0] <= 4:
+            return _cubic_extrema(self.pp)
         qmin, qmax = np.empty(n), np.empty(n)
         smin, smax = np.empty(n), np.empty(n)
         x = self.pp.x
@@ -167,6 +169,34 @@ class JointPath:
             i, k = int(np.argmin(vals)), int(np.argmax(vals))
             qmin[j], smin[j], qmax[j], smax[j] = vals[i], ss[i], vals[k], ss[k]
         return qmin, qmax, smin, smax
+
+
+def _cubic_extrema(pp: PPoly) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``JointPath.extrema`` for pieces of degree <= 3, all joints at once: the candidates
+    are the breakpoints and the roots of each piece's quadratic derivative inside it."""
+    c = np.asarray(pp.c, dtype=float)
+    x = np.asarray(pp.x, dtype=float)
+    cc = np.zeros((4, *c.shape[1:]))
+    cc[4 - c.shape[0] :] = c  # (4, P, n), descending powers of the offset d into a piece
+    h = np.diff(x)[:, None]
+    A, B, C = 3.0 * cc[0], 2.0 * cc[1], cc[2]  # p' = A d^2 + B d + C
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = B * B - 4.0 * A * C
+        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        qq = -0.5 * (B + np.where(B >= 0, 1.0, -1.0) * sq)  # the stable pair q / A, C / q
+        quad = A != 0
+        r1 = np.where(quad, qq / A, np.where(B != 0, -C / B, np.nan))
+        r2 = np.where(quad, C / qq, np.nan)
+    d = np.stack([np.zeros_like(A), r1, r2])  # (3, P, n)
+    d = np.where(np.isfinite(d) & (d >= 0) & (d <= h), d, 0.0)
+    vals = ((cc[0] * d + cc[1]) * d + cc[2]) * d + cc[3]
+    at = x[:-1, None] + d
+    last = ((cc[0, -1] * h[-1] + cc[1, -1]) * h[-1] + cc[2, -1]) * h[-1] + cc[3, -1]  # the end
+    vals = np.concatenate([vals.reshape(-1, c.shape[2]), last[None]])
+    at = np.concatenate([at.reshape(-1, c.shape[2]), np.full((1, c.shape[2]), x[-1])])
+    i, k = np.argmin(vals, axis=0), np.argmax(vals, axis=0)
+    j = np.arange(c.shape[2])
+    return vals[i, j], vals[k, j], at[i, j], at[k, j]
 
 
 def as_ppoly(path: Any) -> PPoly | None:

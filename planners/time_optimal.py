@@ -273,8 +273,10 @@ def auto_gridpoints(
     and a uniform refinement to the estimate (the same accuracy with 2-10x the
     points). ``coefficients(gp)``: the torque coefficients (None without torque
     limits); ``topp_sd(gp, coef)``: TOPP-RA's path velocities with the plan's
-    bounds. Returns the gridpoints, their coefficients and the estimated excess
-    of the uniform grid (``info``).
+    bounds. Returns the gridpoints, their coefficients and ``info``: the estimated
+    excess of the uniform grid and (``"_x_first"``) the first pass's x = sd^2 on
+    the returned grid (the uniform grid's, linear in s in between): the viscous
+    tangent pass starts from it rather than from a first pass of its own.
     """
     gp = grid(AUTO_START)
     coef = coefficients(gp)
@@ -289,7 +291,7 @@ def auto_gridpoints(
     sd_c = topp_sd(gp[keep], sub)
     T, T_coarse = _duration(gp, sd_f), _duration(gp[keep], sd_c)
     if not (np.isfinite(T) and T > 0 and np.isfinite(T_coarse)):
-        return gp, coef, {"grid_estimate": None, "grid_tolerance": AUTO_TOLERANCE}
+        return gp, coef, {"grid_estimate": None, "grid_tolerance": AUTO_TOLERANCE, "_x_first": None}
     estimate = max(0.0, (T_coarse - T) / T)
     dt_f = 2 * np.diff(gp) / (sd_f[:-1] + sd_f[1:])
     dt_c = 2 * np.diff(gp[keep]) / (sd_c[:-1] + sd_c[1:])
@@ -299,11 +301,15 @@ def auto_gridpoints(
     m = np.ceil(root * np.sum(root) / (AUTO_TOLERANCE * T))[pair]
     m = np.clip(m, 1, None)
     m = np.maximum(1, np.floor(m / max(1.0, float(np.sum(m)) / AUTO_MAX))).astype(int)
+    x_first = sd_f**2
     if np.any(m > 1):
-        frac = np.concatenate([np.arange(k) / k for k in m])
-        gp = np.append(np.repeat(gp[:-1], m) + frac * np.repeat(np.diff(gp), m), gp[-1])
+        frac = (np.arange(m.sum()) - np.repeat(np.cumsum(m) - m, m)) / np.repeat(m, m)
+        gp_new = np.append(np.repeat(gp[:-1], m) + frac * np.repeat(np.diff(gp), m), gp[-1])
+        x_first = np.interp(gp_new, gp, x_first)  # x is linear in s between gridpoints
+        gp = gp_new
         coef = coefficients(gp)
-    return gp, coef, {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE}
+    info = {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE, "_x_first": x_first}
+    return gp, coef, info
 
 
 def time_optimal(
@@ -412,10 +418,11 @@ def time_optimal(
     if isinstance(gridpoints, str):
         t0 = time.perf_counter()
         gp, coef, grid_info = auto_gridpoints(path, grid, coefficients, topp_sd)
+        x_first = grid_info.pop("_x_first")
         timings["grid_s"] = time.perf_counter() - t0
     else:
         gp = grid(gridpoints)
-        coef, grid_info = coefficients(gp), {}
+        coef, grid_info, x_first = coefficients(gp), {}, None
     viscous = coef is not None and bool(np.any(coef["beta"] != 0))
     timings["solve_s"] = 0.0
 
@@ -460,6 +467,7 @@ def time_optimal(
             viscous_passes,
             solver,
             inner=verify,
+            x_first=x_first,
         )
         state.update(sd=sd, x0=x0, solve=solve, passes=passes)
         timings["solve_s"] += time.perf_counter() - t0
@@ -504,6 +512,7 @@ def _solve(
     viscous_passes: int,
     solver: str,
     inner: bool = False,
+    x_first: np.ndarray | None = None,
 ) -> tuple[np.ndarray, list[float], np.ndarray | None, Callable]:
     """Path velocities at the gridpoints, (N + 1,), the duration of each pass, the
     viscous tangent point of the last pass (``None`` without viscous friction)
@@ -517,6 +526,9 @@ def _solve(
     static load, which ``_static_check`` has admitted), and the passes that
     follow take their tangents at that feasible profile, which stays feasible
     for them (the tangent is exact at its point), so they only get faster.
+    ``x_first``: a first pass's x = sd^2 at ``gp`` already at hand (the auto
+    grid's, interpolated): with viscous friction the tangent passes start from
+    it and the first pass is not solved again.
     """
     n = path.dof
     tb = limits.bounds("torque", n)
@@ -526,7 +538,10 @@ def _solve(
     problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner)
     solve = _own_pass(problem) if solver == "trajdyn" else _toppra_pass(problem, solver)
     passes = []
-    sd = solve(None)
+    if viscous and torque and x_first is not None:
+        sd = np.sqrt(np.maximum(x_first, 0.0))
+    else:
+        sd = solve(None)
     x0 = None
     if viscous and torque:
         for _ in range(max(1, int(viscous_passes))):
@@ -619,6 +634,8 @@ def _own_pass(problem: _Problem) -> Callable:
         s_in = gp[:-1, None] + np.diff(gp)[:, None] * np.asarray(_INSIDE)
         ps_in = path(s_in.reshape(-1), 1).reshape(gp.size - 1, len(_INSIDE), n)
 
+    plain_between: list[np.ndarray] = []
+
     def solve(
         x0: np.ndarray | None,
         tight: dict | None = None,
@@ -638,7 +655,12 @@ def _own_pass(problem: _Problem) -> Callable:
         if fv is not None and vb is not None:
             xm = np.minimum(x_max, _xmax(ps, (vb[0] * fv, vb[1] * fv)) * vmargin**2)
         if inner and vb is not None and gp.size > 2:
-            xm = _between(xm, ps_in, vb, fv, vmargin)
+            if fv is None:  # the same for every untightened pass (viscous passes)
+                if not plain_between:
+                    plain_between.append(_between(xm, ps_in, vb, None, vmargin))
+                xm = plain_between[0]
+            else:
+                xm = _between(xm, ps_in, vb, fv, vmargin)
         if coef is not None and tb is not None:
             f = tight.get("torque", 1.0)
             tlo, thi = tb[0] * f * vmargin, tb[1] * f * vmargin

@@ -204,7 +204,13 @@ def unit_roots(g: np.ndarray, rel: float = 1e-13) -> np.ndarray:
         rows = np.flatnonzero(eff == e)
         p = g[rows, : e + 1]
         if e == 1:
-            r = (-p[:, 0] / p[:, 1])[:, None].astype(complex)
+            r = (-p[:, 0] / p[:, 1])[:, None] + 0j
+        elif e == 2:  # the quadratic formula, the stable pair (c / q, q / a)
+            c0, b1, a2 = p[:, 0], p[:, 1], p[:, 2]
+            disc = (b1 * b1 - 4.0 * a2 * c0).astype(complex)
+            q = -0.5 * (b1 + np.where(b1 >= 0, 1.0, -1.0) * np.sqrt(disc))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.stack([q / a2, np.where(q != 0, c0 / q, 0.0)], axis=1)
         else:
             C = np.zeros((rows.size, e, e))
             C[:, np.arange(1, e), np.arange(e - 1)] = 1.0
@@ -213,6 +219,9 @@ def unit_roots(g: np.ndarray, rel: float = 1e-13) -> np.ndarray:
         re = r.real
         ok = (np.abs(r.imag) <= 1e-6 * (1 + np.abs(re))) & (re > -1e-9) & (re < 1 + 1e-9)
         x = np.where(ok, np.clip(re, 0.0, 1.0), np.nan)
+        if e <= 2:  # closed forms, accurate to round-off: no polish
+            out[rows, :e] = x
+            continue
         dp = p[:, 1:] * np.arange(1, e + 1)
         for _ in range(2):  # Newton polish on the polynomial itself
             xv = np.nan_to_num(x, nan=0.5)

@@ -36,7 +36,7 @@ def test_third_order_rows_tiny():
 
 def test_default_grid_rows_tiny():
     # the default grid against toppra's default, at a small converged grid
-    rows = bench.default_grid_rows(repeats=1, converged=800, friction=False)
+    rows = bench.default_grid_rows(repeats=1, converged=800, friction=False, compiled=False)
     assert {r["robot"] for r in rows} == {"puma560", "ur5", "panda"}
     for r in rows:
         assert r["trajdyn_s"] > 0 and r["toppra_s"] > 0 and r["gridpoints"] >= 201
