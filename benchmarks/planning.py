@@ -699,8 +699,9 @@ def default_grid_rows(
     excess over ours at ``converged`` gridpoints (the limit of ever finer grids),
     the best wall times and the median of the per-repeat ratios (interleaved, one
     untimed call of each first). Both start from the waypoints: ours builds its
-    ``JointPath`` (and checks its position limits), toppra its path (the same
-    cubic spline) inside the timing; the Pinocchio model is built once outside.
+    ``JointPath`` (and checks its position limits), toppra its
+    ``SplineInterpolator`` (the same cubic spline) inside the timing; the
+    Pinocchio model is built once outside.
     trajdyn's compiled modules are built first (``trajdyn.native.build``; from
     the cache after the first run), as they are after a few hundred calls
     (``compiled=False``: as found, for the tests).
@@ -738,7 +739,7 @@ def default_grid_rows(
             [
                 lambda r=robot, W=W, lim=lim: time_optimal(r, W, lim),
                 lambda r=robot, W=W, lim=lim, m=model, fs=fs: toppra_standard(
-                    r, JointPath(W), None, lim, model=m, coulomb=fs
+                    r, _toppra_path(W), None, lim, model=m, coulomb=fs
                 ),
             ],
             max(1, int(repeats)),
@@ -757,6 +758,16 @@ def default_grid_rows(
             }
         )
     return rows
+
+
+def _toppra_path(W: np.ndarray) -> Any:
+    """toppra's own cubic spline through ``W`` (not-a-knot, the path parameter the
+    cumulative joint-space distance, as ``JointPath``): the same path, built as a
+    toppra user builds it."""
+    import toppra
+
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(W, axis=0), axis=1))])
+    return toppra.SplineInterpolator(s, W)
 
 
 def default_grid_table(rows: list[dict]) -> str:

@@ -123,23 +123,33 @@ class TorqueCoefficients(tc.LinearConstraint):
         )
 
 
-def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
+def torque_coefficients(
+    robot: Any, path: Any, gridpoints: np.ndarray, reuse: tuple | None = None
+) -> dict:
     """a, b, c, beta (N + 1, n) of the torque along ``path`` at ``gridpoints`` (see module doc).
 
     Two batched trajdyn calls: ``path_torque`` (a, b and gravity from one
     kernel) and ``friction`` at p' and 2 p' (viscous and Coulomb apart).
+    ``reuse``: (gridpoints, coefficients) of an earlier call; the gridpoints they
+    share are copied, only the others evaluated (the auto grid's refinement).
     """
-    p, ps, pss = path(gridpoints, 0), path(gridpoints, 1), path(gridpoints, 2)
-    N1 = p.shape[0]
-    a, b, G = trajdyn.path_torque(robot, p, ps, pss)
-    if not has_friction(robot):
-        beta = coulomb = np.zeros_like(a)
+    gp = np.asarray(gridpoints, dtype=float)
+    if reuse is None:
+        raw = _raw_coefficients(robot, path, gp)
     else:
-        F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
-        F1, F2 = F[:N1], F[N1:]
-        beta = F2 - F1  # B p'
-        coulomb = F1 - beta
-    c = G + coulomb
+        gp_old, old = reuse
+        j = np.minimum(np.searchsorted(gp_old, gp), gp_old.size - 1)
+        hit = gp_old[j] == gp
+        fresh = _raw_coefficients(robot, path, gp[~hit]) if not hit.all() else None
+        raw = {}
+        for k in _RAW:
+            v = np.empty((gp.size, *old[k].shape[1:]))
+            v[hit] = old[k][j[hit]]
+            if fresh is not None:
+                v[~hit] = fresh[k]
+            raw[k] = v
+    ps, G = raw["ps"], raw["G"]
+    c = G + raw["coulomb"]
     c_hi, c_lo = c, c
     if has_friction(robot):
         # where p'_j changes sign (a joint velocity crosses zero, gridpoints added by
@@ -153,18 +163,24 @@ def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
             c_pos, c_neg = trajdyn.friction(robot, tiny), trajdyn.friction(robot, -tiny)
             c_hi = np.where(flip, G + np.maximum(c_pos, c_neg), c)
             c_lo = np.where(flip, G + np.minimum(c_pos, c_neg), c)
-    return {
-        "p": p,
-        "ps": ps,
-        "pss": pss,
-        "a": a,
-        "b": b,
-        "G": G,
-        "c": c,
-        "c_hi": c_hi,
-        "c_lo": c_lo,
-        "beta": beta,
-    }
+    return {**raw, "c": c, "c_hi": c_hi, "c_lo": c_lo}
+
+
+_RAW = ("p", "ps", "pss", "a", "b", "G", "beta", "coulomb")  # per gridpoint, independent
+
+
+def _raw_coefficients(robot: Any, path: Any, gp: np.ndarray) -> dict:
+    p, ps, pss = path(gp, 0), path(gp, 1), path(gp, 2)
+    a, b, G = trajdyn.path_torque(robot, p, ps, pss)
+    if not has_friction(robot):
+        beta = coulomb = np.zeros_like(a)
+    else:
+        N1 = p.shape[0]
+        F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
+        F1, F2 = F[:N1], F[N1:]
+        beta = F2 - F1  # B p'
+        coulomb = F1 - beta
+    return {"p": p, "ps": ps, "pss": pss, "a": a, "b": b, "G": G, "beta": beta, "coulomb": coulomb}
 
 
 def with_crossings(path: Any, gp: np.ndarray) -> np.ndarray:
@@ -250,7 +266,7 @@ THIRD_ORDER_GRIDPOINTS = 400  # "auto" with a jerk limit (planners.topp3: an LP 
 def auto_gridpoints(
     path: Any,
     grid: Callable[[int], np.ndarray],
-    coefficients: Callable[[np.ndarray], dict | None],
+    coefficients: Callable[..., dict | None],
     topp_sd: Callable[[np.ndarray, dict | None], np.ndarray],
 ) -> tuple[np.ndarray, dict | None, dict]:
     """Gridpoints where the duration needs them, for a duration within about 0.1 %
@@ -271,8 +287,9 @@ def auto_gridpoints(
     and dropped: a non-uniform grid equidistributing the measured excess with
     fewer points (2-30 % slow: sparse stretches lose more than the model says),
     and a uniform refinement to the estimate (the same accuracy with 2-10x the
-    points). ``coefficients(gp)``: the torque coefficients (None without torque
-    limits); ``topp_sd(gp, coef)``: TOPP-RA's path velocities with the plan's
+    points). ``coefficients(gp, reuse=None)``: the torque coefficients (None
+    without torque limits; ``reuse``: an earlier grid's, see ``torque_coefficients``);
+    ``topp_sd(gp, coef)``: TOPP-RA's path velocities with the plan's
     bounds. Returns the gridpoints, their coefficients and ``info``: the estimated
     excess of the uniform grid and (``"_x_first"``) the first pass's x = sd^2 on
     the returned grid (the uniform grid's, linear in s in between): the viscous
@@ -306,8 +323,8 @@ def auto_gridpoints(
         frac = (np.arange(m.sum()) - np.repeat(np.cumsum(m) - m, m)) / np.repeat(m, m)
         gp_new = np.append(np.repeat(gp[:-1], m) + frac * np.repeat(np.diff(gp), m), gp[-1])
         x_first = np.interp(gp_new, gp, x_first)  # x is linear in s between gridpoints
+        coef = coefficients(gp_new, None if coef is None else (gp, coef))
         gp = gp_new
-        coef = coefficients(gp)
     info = {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE, "_x_first": x_first}
     return gp, coef, info
 
@@ -391,11 +408,11 @@ def time_optimal(
         gp = make_gridpoints(path, count)
         return with_crossings(path, gp) if crossings and np.ndim(count) == 0 else gp
 
-    def coefficients(gp: np.ndarray) -> dict | None:
+    def coefficients(gp: np.ndarray, reuse: tuple | None = None) -> dict | None:
         if tb is None:
             return None
         t0 = time.perf_counter()
-        coef = torque_coefficients(robot, path, gp)
+        coef = torque_coefficients(robot, path, gp, reuse)
         if sd_start == 0 and has_friction(robot):
             # starting from rest: at t = 0 itself the joints have no friction yet (the
             # instant after, they have the motion's), so both rows hold G alone too

@@ -310,13 +310,18 @@ def velocity_roots(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Where a joint velocity changes sign inside a piece: piece indices and theta
     (both (R,)), every joint's crossings together. Ends of pieces are excluded
-    (a piece's end is its own sample)."""
+    (a piece's end is its own sample). A velocity whose Bernstein bounds keep it
+    within ``rest_tol`` of the joint's largest speed on one side of zero has no
+    crossing that counts (it is at rest there, as ``torque_check`` takes it): a
+    piece that ends at rest up to round-off is not searched."""
     if g is None:
         g = theta_coefficients(pp, 1)
     bmin, bmax = bernstein_range(g)
-    big = np.abs(np.moveaxis(g, -1, 0)).max(axis=0)  # (P, n); g is coefficient-first
-    scale = big.max(axis=0) + 1e-300
-    cand = (bmin < 0) & (bmax > 0) & (big > rest_tol * scale)
+    # in velocity units (theta coefficients are velocity times the piece's duration)
+    inv_h = 1.0 / np.maximum(np.diff(np.asarray(pp.x, dtype=float)), 1e-300)[:, None]
+    big = np.abs(np.moveaxis(g, -1, 0)).max(axis=0) * inv_h  # (P, n); g is coefficient-first
+    tol = rest_tol * big.max(axis=0)
+    cand = (bmin * inv_h < -tol) & (bmax * inv_h > tol)
     if not cand.any():
         return np.zeros(0, dtype=int), np.zeros(0)
     pi, ji = np.nonzero(cand)
