@@ -293,8 +293,18 @@ class Trajectory:
     def _times(self, times: Any, dt: float | None) -> np.ndarray:
         if times is not None:
             t = np.atleast_1d(np.asarray(times, dtype=float))
+            if t.ndim != 1 or t.size == 0:
+                raise ValueError(f"times: expected a non-empty 1-D array, got shape {t.shape}")
             if not np.all(np.isfinite(t)):
                 raise ValueError("times: contains NaN or infinite values")
+            slack = 1e-9 * max(1.0, self.duration)  # round-off at the ends only
+            if t.min() < -slack or t.max() > self.duration + slack:
+                raise ValueError(
+                    f"times: expected values in [0, {self.duration:.9g}] s (the duration), "
+                    f"got {t.min():.9g} .. {t.max():.9g}"
+                )
+            if np.any(np.diff(t) <= 0):
+                raise ValueError("times: expected strictly increasing times (trajectory points)")
             return np.clip(t, 0.0, self.duration)
         if dt is not None:
             dt = float(dt)

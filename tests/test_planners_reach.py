@@ -241,7 +241,8 @@ def test_controllable_sets_match_linear_programs(seed, interpolation):
 
 
 @pytest.mark.skipif(
-    reachability.compiled_passes() is None, reason="no C compiler: the NumPy passes only"
+    reachability.compiled_passes() is None,
+    reason="no compiled passes (no C compiler, or TRAJDYN_NO_COMPILE set)",
 )
 @given(seed=st.integers(0, 2**32 - 1), N=st.integers(1, 400), m=st.integers(1, 24))
 @settings(max_examples=60, deadline=None)

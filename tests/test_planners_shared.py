@@ -129,6 +129,10 @@ def test_trajectory_export_ros_layout(tmp_path):
     r = models.planar2r()
     doc = json.loads(tr.to_json(times=[0.5], robot=r))
     assert np.allclose(doc["points"][0]["effort"], tr.torques(r, 0.5))
+    # times outside the motion or out of order are refused, not clipped into duplicates
+    for bad, what in (([0.0, 1.5], "duration"), ([-0.1], "duration"), ([0.5, 0.2], "increasing")):
+        with pytest.raises(ValueError, match=what):
+            tr.to_csv(times=bad)
 
 
 def test_trajectory_json_round_trip_exact_and_from_points(tmp_path):
