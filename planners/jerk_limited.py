@@ -315,11 +315,41 @@ def jerk_limited(
                 break
 
     # 3. plan, verify torque per segment, rescale
-    iterations = 0
-    while True:
-        iterations += 1
-        if K > 2 and (iterations == 1 or redescend):
-            descend(2 if iterations == 1 else 1)
+    def scaled_pieces(descent: bool) -> tuple[list[PPoly], int]:
+        """Every segment planned, each lambda lowered until its torques hold (and raised
+        again by ``_refine``), with the coordinate descent on the waypoint scales
+        where ``descent``; the pieces and the iterations taken."""
+        iterations = 0
+        while True:
+            iterations += 1
+            if descent and K > 2 and (iterations == 1 or redescend):
+                descend(2 if iterations == 1 else 1)
+            pieces = plan_once()
+            if pieces is None:
+                continue
+            if not torque:
+                return pieces, iterations
+            factors = [
+                _torque_factor(robot, pp, limits, margin, samples_per_segment) for pp in pieces
+            ]
+            if all(f >= 1.0 for f in factors):
+                break
+            if iterations >= max_iterations:
+                raise InfeasibleError(
+                    f"jerk_limited: the torque scaling did not converge in {max_iterations} "
+                    "iterations",
+                    limit="torque",
+                )
+            for k, f in enumerate(factors):
+                if f < 1.0:
+                    lam[k] *= max(f, 0.05)
+        if refine > 0:
+            pieces = _refine(pl, W, lam, states, robot, limits, margin, samples_per_segment, refine)
+        return pieces, iterations
+
+    def plan_once() -> list[PPoly] | None:
+        """The segments at the current scales, or None after stopping at the ends of a
+        segment ruckig could not plan (the caller plans again)."""
         st = states()
         segs = []
         for k in range(K - 1):
@@ -333,39 +363,24 @@ def jerk_limited(
                     )
                 # stop at this segment's ends and plan again
                 alpha[[k, k + 1]] = 0.0
-                break
+                return None
             segs.append(tr)
-        if len(segs) < K - 1:
-            continue
-        pieces = [_segment_ppoly(tr, W[k + 1], st[k + 1]) for k, tr in enumerate(segs)]
-        if not torque:
-            break
-        factors = [_torque_factor(robot, pp, limits, margin, samples_per_segment) for pp in pieces]
-        if all(f >= 1.0 for f in factors):
-            break
-        if iterations >= max_iterations:
-            raise InfeasibleError(
-                f"jerk_limited: the torque scaling did not converge in {max_iterations} iterations",
-                limit="torque",
-            )
-        for k, f in enumerate(factors):
-            if f < 1.0:
-                lam[k] *= max(f, 0.05)
-    if torque and refine > 0:
-        pieces = _refine(pl, W, lam, states, robot, limits, margin, samples_per_segment, refine)
+        return [_segment_ppoly(tr, W[k + 1], st[k + 1]) for k, tr in enumerate(segs)]
+
+    pieces, iterations = scaled_pieces(descent=True)
     pp = exact_rest(_join(pieces))
     check_lim = limits if torque else replace(limits, torque=None)
     ver = verify(robot, Trajectory(pp, names), check_lim)
     if not ver.ok and K > 2:
         # a waypoint state that ruckig planned through a limit: stop at every waypoint
-        # (rest-to-rest segments, each verified by ruckig and by its extremes)
+        # (rest-to-rest segments, each verified by ruckig and by its extremes) and scale
+        # their torques again: stopping changes them (the property suite found a Panda
+        # case 7 % over the torque limit when the old scales were kept)
         alpha[:] = 0.0
-        st = states()
-        rest = _plan_pieces(pl, W, lam, st, range(K - 1))
-        if rest:
-            pieces = [rest[k] for k in range(K - 1)]
-            pp = exact_rest(_join(pieces))
-            ver = verify(robot, Trajectory(pp, names), check_lim)
+        pieces, more = scaled_pieces(descent=False)
+        iterations += more
+        pp = exact_rest(_join(pieces))
+        ver = verify(robot, Trajectory(pp, names), check_lim)
     if not ver.ok:
         raise infeasible(ver, "jerk_limited")
     info: dict = {

@@ -101,3 +101,35 @@ def test_bad_arguments():
     with pytest.raises(InfeasibleError) as e:
         jerk_limited(W, weak, robot=r)
     assert e.value.limit == "torque" and e.value.joint == 1
+
+
+def _numbers(text: str, shape=None) -> np.ndarray:
+    a = np.array([float(x) for x in text.split()])
+    return a if shape is None else a.reshape(shape)
+
+
+def test_stopping_at_the_waypoints_scales_the_torque_again():
+    # found by tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=300): ruckig's
+    # motion through the waypoint states left joint 1's position limit, the fallback
+    # stopped at every waypoint but kept the torque scales of the other motion and
+    # reported a feasible problem as 7 % over joint 5's torque limit
+    W7 = _numbers(
+        """-1.16336591 -0.66338086 -2.16536807 -2.48237984 0.78244285 2.06898693 1.6375123
+        2.21280185 -0.52392973 -1.79447115 -2.02221519 -0.85684804 0.69795211 1.36572977
+        -1.96643579 0.94702349 -0.28623527 -0.42984176 -1.53414731 0.50591374 -1.66727345
+        -0.50403235 -0.09158745 -0.84063382 -2.17546755 1.93779306 1.00601711 1.14251622""",
+        (4, 7),
+    )
+    vel, acc, jerk, tau = _numbers(
+        """2.91778637 1.03391838 2.81506093 1.82962316 1.62251058 1.78657616 2.79010378
+        14.47593494 29.52033063 21.74468692 12.8389674 15.48166551 11.07819184 25.32811806
+        177.81974924 288.85401205 256.89413619 294.02679499 142.94306285 143.19470241 282.53042757
+        30.49591343 71.63323977 20.53912741 28.84210757 2.27150392 1.52907968 0.14433863""",
+        (4, 7),
+    )
+    lim = Limits(velocity=vel, acceleration=acc, jerk=jerk, torque=tau)
+    robot = models.panda()
+    tr = jerk_limited(W7, lim, robot=robot, gridpoints=40)
+    rep = check(robot, tr, lim)  # the exact verifier, every limit and the joint limits
+    assert rep.ok, str(rep)
+    assert np.allclose(tr.sample(waypoint_times(tr)).qd, 0.0, atol=1e-9)  # it stops there
