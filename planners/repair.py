@@ -124,6 +124,7 @@ def repair(
         stops = np.concatenate([starts[1:], [idx.size]])
         solve = state["solve"]
         changed = np.zeros(N, dtype=bool)
+        stuck = False
         for a_, b_ in zip(starts, stops, strict=True):
             i0, i1, w = int(idx[a_]), int(idx[b_ - 1]) + 1, w0
             while True:
@@ -133,9 +134,17 @@ def repair(
                     break
                 except InfeasibleError:
                     if lo_ == 0 and hi_ == N:
-                        raise
+                        # tightened past what the profile can hold there (the static
+                        # load, say): the last resort below decides
+                        stuck = True
+                        break
                     w *= 4
+            if stuck:
+                break
             changed[lo_:hi_] = True
+        if stuck:
+            ver = verify(robot, traj, limits, target=target)
+            return _uniform(robot, traj, limits, ver, state, build, sd_start, sd_end)
         windows += 1
         sd = np.sqrt(np.maximum(x, 0.0))
         traj = build(sd, state["passes"], limits)

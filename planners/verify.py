@@ -488,7 +488,11 @@ def torque_check(
             rest = np.any((qd == 0.0) & (s != 0.0), axis=2)  # (S, kk)
             if rest.any():
                 si, ki = np.nonzero(rest)
-                plain = trajdyn.rne(robot, q[si, ki], qd[si, ki], qdd[si, ki])
+                # the joints exactly at rest without friction, the others with the
+                # motion's (a round-off velocity of the wrong sign at a rest end once
+                # gave a joint the opposite Coulomb torque: 118 % of a feasible limit)
+                vel = np.where(qd[si, ki] == 0.0, 0.0, qd_f[si, ki])
+                plain = trajdyn.rne(robot, q[si, ki], vel, qdd[si, ki])
                 r[si, ki] = np.maximum(r[si, ki], np.maximum(plain * inv_hi, plain * inv_lo))
                 samples += si.size
         ru = r.max(axis=1)

@@ -3,6 +3,7 @@ reproductions of issue 16's nine defect classes, each checked independently."""
 
 import dataclasses
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -528,3 +529,70 @@ def test_a_path_beyond_the_joint_limits_is_reported_with_its_time():
     t_peak = tr.duration / 2  # there and back: the peak in the middle
     assert exc.value.limit == "position" and exc.value.joint == 2
     assert abs(exc.value.where - t_peak) < 0.05 * tr.duration
+
+
+# found by tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=1500)
+W_ROUNDOFF = np.array(
+    [
+        [-0.23809818, 1.10943381, -2.665155, 1.08220581, -0.49007048, 3.67845689],
+        [1.9193528, 1.81332509, -3.05690605, 1.04600371, 0.49743945, -2.54896789],
+    ]
+)
+LIM_ROUNDOFF = Limits(
+    velocity=[1.81451879, 2.17464852, 1.59232837, 0.83173302, 2.41461598, 2.89067754],
+    acceleration=[29.79191124, 29.18606035, 4.21891664, 8.40759408, 16.16946036, 9.48169032],
+    torque=[39.1794985210643, 42.7769321064904, 8.785496617593303, 1.3011480892772702,
+            1.0960189724272626, 3.174597001174429],
+)
+
+
+def test_a_round_off_velocity_at_a_rest_end_keeps_its_friction_sign():
+    # at the goal one joint is exactly at rest and joint 5 at -5.6e-17 while it moved
+    # forwards: the instant's torque without friction took joint 5's round-off sign for
+    # Coulomb friction, 118 % of its limit; every repair then tightened in vain and the
+    # feasible plan was refused ("no path velocity ... at gridpoint 59")
+    r = models.puma560()
+    tr = time_optimal(r, W_ROUNDOFF, LIM_ROUNDOFF, gridpoints=61)
+    assert tr.info["repairs"] == 0
+    # independently: the torque at the last instant with no friction on any joint, and
+    # just before it with the motion's friction, both within the limits
+    T = tr.duration
+    qT = tr.pp(T)
+    qdd_end = tr.pp.derivative(2)(np.nextafter(T, 0.0))
+    hi = LIM_ROUNDOFF.bounds("torque", 6)[1]
+    assert np.all(np.abs(trajdyn.rne(r.without_friction(), qT, np.zeros(6), qdd_end)) <= hi)
+    s = tr.sample(np.linspace(0.999 * T, T * (1 - 1e-9), 50))
+    assert np.all(np.abs(trajdyn.rne(r, s.q, s.qd, s.qdd)) <= hi * (1 + 1e-6))
+
+
+def test_a_repair_that_cannot_be_solved_falls_back_to_the_uniform_slow_down(monkeypatch):
+    # a windowed re-solve that is infeasible over the whole path (limits tightened past
+    # what the profile can hold) hands over to the last resort instead of raising
+    to = sys.modules["planners.time_optimal"]  # the module (the package exports the function)
+    r = models.puma560()
+    W = np.array(
+        [
+            [0.737, -0.368, 0.016, 0.189, 0.445, -0.705],
+            [-0.438, 0.461, 0.136, 0.8, -0.104, -0.187],
+            [-0.387, -0.537, 0.302, -0.471, 0.725, -0.459],
+        ]
+    )
+    tau = [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
+    lim = Limits(velocity=np.full(6, 3.0), acceleration=np.full(6, 20.0), torque=tau)
+    assert time_optimal(r, W, lim, gridpoints=40).info["repairs"] >= 1  # it needs one
+    own = to._own_pass
+
+    def refusing(problem):
+        solve = own(problem)
+
+        def wrapped(x0, tight=None, window=None, ends=None):
+            if window is not None:
+                raise InfeasibleError("refused for the test")
+            return solve(x0, tight, window, ends)
+
+        return wrapped
+
+    monkeypatch.setattr(to, "_own_pass", refusing)
+    tr = time_optimal(r, W, lim, gridpoints=40)
+    assert tr.info["time_scale"] > 1.0  # uniformly slowed
+    assert check(r, tr, lim).ok
