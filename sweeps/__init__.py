@@ -26,14 +26,19 @@ a JSON list or a YAML list. Each case may give ``id`` (default
 - tuning: ``trajectory`` (a planning part as above, or ``{"quintic": {"q0",
   "q1", "T", "hold"}}``), ``controller`` (``computed_torque``, ``joint_qp``,
   ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any
-  ``controllers.tune.gains`` spec, or ``{"Kp", "Kd"}``; a list of them is a
-  candidate set), ``variant`` (``"nominal"``, ``"all"`` =
+  ``controllers.tune.gains`` spec, ``integral`` included, or ``{"Kp", "Kd"}``
+  with an optional ``"Ki"``; a list of them is a candidate set), ``integral``
+  (``false``: the candidates as given; ``true``: each PD candidate's PID twin
+  with its third pole at ``integral_ratio`` x wn, default 0.5; ``"auto"``:
+  both), ``variant`` (``"nominal"``, ``"all"`` =
   ``plant_variations``, its payload 20 % of the robot's moving mass,
   ``{"payload": kg, "mass": x, "friction": x}`` or a list), ``dt``,
   ``t_final``, ``tau_max``, ``noise``, ``seed``, ``max_error`` (the tracking
   bound of a feasible candidate, rad; default none). Each case is one
-  ``controllers.tune.robust`` run; when every candidate diverged the case is
-  ``infeasible`` with ``limit: "diverged"``.
+  ``controllers.tune.robust`` run (its result: the pick's ``gains`` with
+  ``Kp``, ``Kd`` and ``Ki``, null without integral action, ``integral``,
+  ``integral_note``, the summary and the rows); when every candidate diverged
+  the case is ``infeasible`` with ``limit: "diverged"``.
 
 A URDF with gripper joints: lock them as ``trajdyn --fix-joint`` does, with
 ``{"urdf": path, "fixed_joints": ["finger_joint1", ...]}`` (or ``{name:

@@ -41,6 +41,8 @@ _TUNE_KEYS = {
     "noise",
     "seed",
     "max_error",
+    "integral",
+    "integral_ratio",
 }
 _TRAJ_KEYS = {"waypoints", "limits", "method", "options", "quintic"}
 
@@ -406,6 +408,25 @@ def check_case(kind: str, d: dict, robot: Any) -> None:
             {"Kp", "Kd"} <= set(g) or {"wn", "bandwidth", "settling_time"} & set(g)
         ):
             raise ValueError(f"gains: expected {{'wn', 'zeta'}} or {{'Kp', 'Kd'}}, got {g!r}")
+    for g in d["gains"] if isinstance(d["gains"], list) else [d["gains"]]:
+        if "Kp" in g and g.get("Ki") is not None:
+            ki = g["Ki"]
+            vals = ki if isinstance(ki, list) else [ki]
+            if not all(isinstance(v, int | float) and v >= 0 for v in vals) or (
+                isinstance(ki, list) and len(ki) != robot.n
+            ):
+                raise ValueError(
+                    f"gains.Ki: expected a number >= 0 or {robot.n} of them (1/s^3), got {ki!r}"
+                )
+    if d.get("integral", False) not in (False, True, "auto"):
+        raise ValueError(f"integral: expected false, true or 'auto', got {d['integral']!r}")
+    if "integral_ratio" in d and not (
+        isinstance(d["integral_ratio"], int | float) and d["integral_ratio"] > 0
+    ):
+        raise ValueError(
+            f"integral_ratio: expected a positive number (the third pole over wn), "
+            f"got {d['integral_ratio']!r}"
+        )
     if "max_error" in d and not (isinstance(d["max_error"], int | float) and d["max_error"] > 0):
         raise ValueError(f"max_error: expected a positive bound (rad), got {d['max_error']!r}")
     if "dt" in d and not (isinstance(d["dt"], int | float) and d["dt"] > 0):

@@ -132,12 +132,23 @@ def _variants(robot: Any, spec: Any) -> dict:
 
 
 def _candidates(robot: Any, spec: Any) -> list:
+    import numpy as np
+
     from controllers import tune
 
     out = []
     for g in spec if isinstance(spec, list) else [spec]:
         if "Kp" in g:
-            out.append((g["Kp"], g["Kd"]))
+            if g.get("Ki") is None:
+                out.append((g["Kp"], g["Kd"]))
+                continue
+            # a PID given as gains: Kp, Kd, Ki per joint (1/s^2, 1/s, 1/s^3) or one each
+            kp, kd, ki = (
+                np.broadcast_to(np.asarray(g[k], dtype=float), (robot.n,)).copy()
+                for k in ("Kp", "Kd", "Ki")
+            )
+            wn = np.sqrt(np.abs(kp))
+            out.append(tune.Gains(kp, kd, wn, kd / (2 * wn), method="given", Ki=ki))
         else:
             out.append(tune.gains(robot.n, report=False, **g))
     return out
@@ -164,13 +175,18 @@ def tune_result(robot: Any, spec: dict, refs: dict) -> dict:
         noise=spec.get("noise"),
         seed=spec.get("seed", 0),
         max_error=spec.get("max_error"),
+        integral=spec.get("integral", False),
+        integral_ratio=float(spec.get("integral_ratio", 0.5)),
     )
+    g = rr.gains
     return {
         "reference_duration": ref.duration,
         "best": rr.best,
         "feasible": rr.feasible,
         "infeasible_reason": rr.reason or None,
-        "gains": {"Kp": rr.gains.Kp, "Kd": rr.gains.Kd},
+        "gains": {"Kp": g.Kp, "Kd": g.Kd, "Ki": g.Ki if g.integral else None},
+        "integral": rr.integral,
+        "integral_note": rr.integral_note or None,
         "summary": rr.summary,
         "rows": rr.rows,
     }

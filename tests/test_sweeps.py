@@ -217,6 +217,40 @@ def test_tune_case(tmp_path):
     assert bad["status"] == "error" and "controller" in bad["error"]
 
 
+def test_tune_case_with_integral_action():
+    from controllers import tune
+
+    base = {
+        "robot": "planar2r",
+        "trajectory": {"quintic": {"q0": [0.0, 0.0], "q1": [0.5, -0.3], "T": 0.3, "hold": 0.05}},
+        "controller": "computed_torque",
+        "dt": 0.005,
+    }
+    pid = {"Kp": [900.0, 900.0], "Kd": [60.0, 60.0], "Ki": [4000.0, 4000.0]}
+    cases = [
+        {**base, "id": "auto", "gains": {"wn": 20.0, "zeta": 1.0}, "integral": "auto"},
+        {**base, "id": "given", "gains": pid},
+        {**base, "id": "bad", "gains": {**pid, "Ki": [1.0]}},
+        {**base, "id": "bad2", "gains": pid, "integral": "yes"},
+    ]
+    auto, given, bad, bad2 = sweeps.tune(cases).records
+    assert auto["status"] == "ok", auto
+    r = auto["result"]
+    # PD and its PID twin both ran; the pick says which and carries its Ki
+    assert len(r["rows"]) == 2 and {row["integral"] for row in r["rows"]} == {True, False}
+    twin = tune.gains(2, wn=20.0, zeta=1.0, integral=True, integral_pole=10.0, report=False)
+    if r["integral"]:
+        np.testing.assert_allclose(r["gains"]["Ki"], twin.Ki, rtol=1e-12)
+    else:
+        assert r["gains"]["Ki"] is None
+    assert given["status"] == "ok", given
+    g = given["result"]
+    assert g["integral"] is True and g["rows"][0]["integral"] is True
+    np.testing.assert_allclose(g["gains"]["Ki"], [4000.0, 4000.0])
+    assert bad["status"] == "error" and "gains.Ki" in bad["error"]
+    assert bad2["status"] == "error" and "integral" in bad2["error"]
+
+
 def test_group_size_rule():
     # overhead-bound: 10 ms tasks, 50 ms cases -> >= 4 cases per task
     assert choose_group_size(1000, 2, 0.05, 0.010) == 64  # capped
