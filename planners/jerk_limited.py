@@ -43,9 +43,11 @@ check (one-sided friction at velocity crossings, an error bound between
 samples, refined where needed); the static part is gravity and Coulomb
 friction only (viscous friction falls with the speed). Before returning the
 joined trajectory is verified exactly (``planners.verify``) against every
-limit and the position limits; if it fails, the waypoints become rest states
-(rest-to-rest segments) and it is verified again, else ``InfeasibleError``.
-The ends are exactly at rest.
+limit and the position limits; if it fails, or where gravity alone exceeds a
+torque limit somewhere on ruckig's path, the waypoints become rest states and the
+segments the straight lines between them (each timed by a one-joint ruckig
+problem on its line under all joints' limits, its torques scaled again), verified
+again, else ``InfeasibleError``. The ends are exactly at rest.
 """
 
 from __future__ import annotations
@@ -79,6 +81,11 @@ def _vscale(lam: float) -> float:
 
 
 _OK = (ruckig.Result.Working, ruckig.Result.Finished)
+
+
+class _StaticLoad(InfeasibleError):
+    """Gravity and Coulomb friction alone exceed a torque limit somewhere on the motion's
+    path (no slower timing helps there; another path may)."""
 _ALPHAS = (1.0, 0.85, 0.7, 0.5, 0.3, 0.0)
 
 
@@ -94,6 +101,52 @@ class _Planner:
         self.qlim = qlim
         self.otg = ruckig.Ruckig(self.n)
         self.calls = 0
+        # rest-to-rest segments on the straight lines between the waypoints (``piece``)
+        self.straight = False
+
+    def piece(self, k: int, start: tuple, end: tuple, lam: float) -> PPoly | None:
+        """The segment from waypoint k to k + 1 as a PPoly (None where ruckig rejects it):
+        ruckig's multi-joint motion, or with ``straight`` (rest to rest) the line
+        between the two waypoints, timed by a one-joint ruckig problem in the line's
+        parameter under every joint's limits (its time-optimal motion on that line)."""
+        if not self.straight:
+            tr = self.segment(k, start, end, lam)
+            return None if tr is None else _segment_ppoly(tr, self.W[k + 1], end)
+        d = self.W[k + 1] - self.W[k]
+        move = np.abs(d) > 1e-12 * max(1.0, float(np.max(np.abs(d))))
+        inside = 1.0 - 1e-7
+        sv, sa, sj = _vscale(lam) * inside, lam * inside, lam**1.5 * inside
+
+        def line(bounds: tuple, scale: float) -> tuple[float, float]:
+            # y, the line parameter's derivative, with d_j y within [lo_j, hi_j] for all j
+            lo, hi = bounds[0][move] * scale, bounds[1][move] * scale
+            dj = d[move]
+            a, b = np.where(dj > 0, lo / dj, hi / dj), np.where(dj > 0, hi / dj, lo / dj)
+            return float(np.max(a)), float(np.min(b))
+
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [1.0]
+        inp.current_velocity = inp.current_acceleration = [0.0]
+        inp.target_velocity = inp.target_acceleration = [0.0]
+        vmin, vmax = line(self.v, sv)
+        amin, amax = line(self.a, sa)
+        jmag = np.minimum(self.j[1], -self.j[0])
+        jmax = float(np.min(jmag[move] * sj / np.abs(d[move])))
+        inp.min_velocity, inp.max_velocity = [vmin], [vmax]
+        inp.min_acceleration, inp.max_acceleration = [amin], [amax]
+        inp.max_jerk = [jmax]
+        tr = ruckig.Trajectory(1)
+        self.calls += 1
+        try:
+            res = ruckig.Ruckig(1).calculate(inp, tr)
+        except (ruckig.RuckigError, RuntimeError):
+            return None
+        if res not in _OK:
+            return None
+        s = _segment_ppoly(tr, np.array([1.0]), (np.zeros(1), np.zeros(1)))
+        c = np.asarray(s.c)[:, :, :1] * d[None, None, :]
+        c[-1] += self.W[k]
+        return PPoly(c, s.x)
 
     def segment(self, k: int, start: tuple, end: tuple, lam: float) -> ruckig.Trajectory | None:
         """ruckig from waypoint k in state ``start`` (v, a) to k + 1 in ``end``.
@@ -353,7 +406,7 @@ def jerk_limited(
         st = states()
         segs = []
         for k in range(K - 1):
-            tr = pl.segment(k, st[k], st[k + 1], lam[k])
+            tr = pl.piece(k, st[k], st[k + 1], lam[k])
             if tr is None:
                 if alpha[k] == 0 and alpha[k + 1] == 0:
                     raise InfeasibleError(
@@ -365,19 +418,33 @@ def jerk_limited(
                 alpha[[k, k + 1]] = 0.0
                 return None
             segs.append(tr)
-        return [_segment_ppoly(tr, W[k + 1], st[k + 1]) for k, tr in enumerate(segs)]
+        return segs
 
-    pieces, iterations = scaled_pieces(descent=True)
-    pp = exact_rest(_join(pieces))
     check_lim = limits if torque else replace(limits, torque=None)
-    ver = verify(robot, Trajectory(pp, names), check_lim)
-    if not ver.ok and K > 2:
-        # a waypoint state that ruckig planned through a limit: stop at every waypoint
-        # (rest-to-rest segments, each verified by ruckig and by its extremes) and scale
-        # their torques again: stopping changes them (the property suite found a Panda
-        # case 7 % over the torque limit when the old scales were kept)
+    static: _StaticLoad | None = None
+    try:
+        pieces, iterations = scaled_pieces(descent=True)
+        pp = exact_rest(_join(pieces))
+        ver = verify(robot, Trajectory(pp, names), check_lim)
+        again = not ver.ok and K > 2
+    except _StaticLoad as exc:
+        static, again, iterations = exc, True, 0
+    if again:
+        # a waypoint state that ruckig planned through a limit, or a path where gravity
+        # alone exceeds a torque limit: stop at every waypoint and move on the straight
+        # lines between them (inside the joint limits when the waypoints are: the box is
+        # convex), and scale their torques again: stopping changes them (the property
+        # suite found a Panda case 7 % over the torque limit when the old scales were
+        # kept, and a UR5 case whose curved path needed 1.0007 of a wrist's limit
+        # against gravity where the straight lines need 0.91)
         alpha[:] = 0.0
-        pieces, more = scaled_pieces(descent=False)
+        pl.straight = True
+        try:
+            pieces, more = scaled_pieces(descent=False)
+        except _StaticLoad:
+            if static is not None:
+                raise static from None
+            raise
         iterations += more
         pp = exact_rest(_join(pieces))
         ver = verify(robot, Trajectory(pp, names), check_lim)
@@ -404,10 +471,10 @@ def jerk_limited(
 def _plan_pieces(pl: _Planner, W: np.ndarray, lam: np.ndarray, st: list, ks: Any) -> dict:
     out = {}
     for k in ks:
-        tr = pl.segment(k, st[k], st[k + 1], lam[k])
-        if tr is None:
+        piece = pl.piece(k, st[k], st[k + 1], lam[k])
+        if piece is None:
             return {}
-        out[k] = _segment_ppoly(tr, W[k + 1], st[k + 1])
+        out[k] = piece
     return out
 
 
@@ -579,7 +646,7 @@ def _torque_factor(robot: Any, pp: PPoly, limits: Limits, margin: float, samples
     room_hi, room_lo = hi * target - static, lo * target - static
     if np.any(room_hi <= 0) or np.any(room_lo >= 0):
         i, j = np.argwhere((room_hi <= 0) | (room_lo >= 0))[0]
-        raise InfeasibleError(
+        raise _StaticLoad(
             f"torque: {joint_label(int(j), getattr(robot, 'joint_names', None))} needs "
             f"{static[i, j]:.6g} N m against gravity and Coulomb friction at "
             f"q = {np.round(smp.q[i], 4).tolist()}, moving however slowly; its limit is "

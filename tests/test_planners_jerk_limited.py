@@ -133,3 +133,36 @@ def test_stopping_at_the_waypoints_scales_the_torque_again():
     rep = check(robot, tr, lim)  # the exact verifier, every limit and the joint limits
     assert rep.ok, str(rep)
     assert np.allclose(tr.sample(waypoint_times(tr)).qd, 0.0, atol=1e-9)  # it stops there
+
+
+def test_a_path_where_gravity_breaks_a_limit_is_left_for_straight_lines():
+    # found by tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=800): ruckig's
+    # time-synchronised motion through the waypoints curves through a pose where the UR5's
+    # wrist 1 needs 1.16383 N m against gravity and friction (limit 1.16300); on the
+    # straight lines between the waypoints it needs at most 0.91 of it
+    W3 = _numbers(
+        """-0.31557066 2.24460032 -2.63600831 -2.40120905 0.88005753 -3.28621051
+        2.93587193 -2.58456513 -0.4040235 0.3877435 4.57596013 1.61770129
+        4.30590766 0.73051119 -2.55761374 -0.57098508 2.43046189 -4.53006105""",
+        (3, 6),
+    )
+    vel, acc, jerk, tau = _numbers(
+        """2.63731994 1.60459103 1.5823703 2.05837501 1.9880976 2.86851888
+        19.47396882 28.51852149 16.38637683 26.51138098 8.49870028 24.34398479
+        193.57588843 127.69483571 175.49948179 58.74389154 190.48938246 144.00030673
+        30.80742308827798 90.7370868428014 27.779502767477037 1.1629992278714063
+        0.28690476915970997 0.0025816913514540908""",
+        (4, 6),
+    )
+    lim = Limits(velocity=vel, acceleration=acc, jerk=jerk, torque=tau)
+    robot = models.ur5()
+    tr = jerk_limited(W3, lim, robot=robot, gridpoints=40)
+    assert check(robot, tr, lim).ok
+    # it stops at the waypoints and moves on the straight lines between them
+    ts = waypoint_times(tr)
+    for k in range(2):
+        t = np.linspace(ts[k], ts[k + 1], 200)
+        q = tr.sample(t).q
+        lam = np.clip((q - W3[k]) @ (W3[k + 1] - W3[k]) / np.sum((W3[k + 1] - W3[k]) ** 2), 0, 1)
+        line = W3[k] + lam[:, None] * (W3[k + 1] - W3[k])
+        assert np.max(np.abs(q - line)) < 1e-6
