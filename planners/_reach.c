@@ -88,8 +88,11 @@ static double newton_end(const Lines *ln, double x, double side) {
 static int get(PyObject *o, Py_buffer *b, Py_ssize_t n, int writable, const char *name) {
     if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0)
         return -1;
-    if (b->itemsize != 8 || b->format == NULL || !(b->format[0] == 'd' && b->format[1] == 0)
-        || b->len != n * 8) {
+    /* float64 in native byte order: "d", or "=d" / "<d" / "@d" as some exporters say it */
+    const char *f = b->format;
+    int dbl = f != NULL && ((f[0] == 'd' && f[1] == 0)
+                            || ((f[0] == '=' || f[0] == '@' || f[0] == '<') && f[1] == 'd' && f[2] == 0));
+    if (b->itemsize != 8 || !dbl || b->len != n * 8) {
         PyBuffer_Release(b);
         PyErr_Format(PyExc_ValueError, "_reach.passes: %s must be %zd contiguous float64", name, n);
         return -1;

@@ -79,6 +79,12 @@ def solve(
     """
     gp = np.asarray(gridpoints, dtype=float)
     N = gp.size - 1
+    for name, v in (("a", a), ("b", b)):
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{name}: the constraint rows' coefficients must be finite")
+    for name, v in (("lo", lo), ("hi", hi), ("xmax", xmax)):
+        if np.any(np.isnan(v)):
+            raise ValueError(f"{name}: contains NaN")
     if a.shape[1] == 0:  # velocity limits only: one row that never binds keeps shapes simple
         a, b = np.ones((N + 1, 1)), np.zeros((N + 1, 1))
         lo, hi = np.full((N + 1, 1), -np.inf), np.full((N + 1, 1), np.inf)

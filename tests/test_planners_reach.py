@@ -265,3 +265,17 @@ def test_compiled_passes_equal_numpy(seed, N, m):
     (x1, K1), (x2, K2) = out
     np.testing.assert_allclose(x1, x2, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(K1, K2, rtol=1e-9, atol=1e-12)
+
+
+def test_nan_in_the_rows_is_refused():
+    gp, a, b, lo, hi, xmax = _random_stages(0, N=5, m=2)
+    for name, arr in (("a", a), ("b", b), ("lo", lo), ("xmax", xmax)):
+        bad = arr.copy()
+        bad.flat[3] = np.nan
+        args = {"a": a, "b": b, "lo": lo, "hi": hi, "xmax": xmax, name: bad}
+        for compiled in (True, False):
+            with pytest.raises(ValueError, match=name):
+                reachability.solve(
+                    gp, args["a"], args["b"], args["lo"], args["hi"], args["xmax"], 0.0, 0.0,
+                    compiled=compiled,
+                )
