@@ -16,11 +16,12 @@ gains, then called each control period as
   (``controllers.plant.RobotPlant``: dry friction that sticks, sub-steps for
   stiff damping) or MuJoCo's import of the URDF (``controllers.mujoco``); after
   the reference's end it holds the end position at rest.
-- ``controllers.tune``: gains from specifications with python-control, the
-  discrete-time view, and robust tuning over plant variations.
+- ``controllers.tune``: gains from specifications with python-control and the
+  discrete-time view; ``controllers.robust``: robust tuning over plant
+  variations (also reachable as ``tune.robust``, ``tune.plant_variations``).
 """
 
-from controllers import tune
+from controllers import robust, tune
 from controllers.base import Controller
 from controllers.plant import Plant, RobotPlant
 from controllers.qp import JointQP, TaskQP
@@ -36,6 +37,7 @@ __all__ = [
     "RobotPlant",
     "SimResult",
     "TaskQP",
+    "robust",
     "simulate",
     "tune",
 ]
