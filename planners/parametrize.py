@@ -125,11 +125,12 @@ def _cruise(pp: PPoly, ss: np.ndarray, x: np.ndarray, velocity: Any):
         return none
     ps, pss = pp(ss, 1), pp(ss, 2)
     lo, hi = velocity
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         r = np.where(ps > 0, hi / ps, np.where(ps < 0, lo / ps, np.inf))
     j = np.argmin(r, axis=1)
     rows = np.arange(ss.size)
-    xmax = r[rows, j] ** 2
+    with np.errstate(over="ignore"):  # a tiny p' gives inf: no bound there
+        xmax = r[rows, j] ** 2
     # on the limit to the LP solvers' accuracy (toppra's seidel: ~1e-7 in sd)
     on = np.isfinite(xmax) & (x > 0) & (x >= xmax * (1 - 1e-5))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -169,7 +170,7 @@ def _cruise_times(
     s = np.concatenate([ss[i, None] + h[:, None] * sig, ss[i, None], ss[i + 1, None]], axis=1)
     ps = pp(s.reshape(-1), 1)
     lo, hi = velocity
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         r = np.where(ps > 0, hi / ps, np.where(ps < 0, lo / ps, np.inf))
     sdmax = np.min(r, axis=1).reshape(s.shape)
     rho0, rho1 = sd[i] / sdmax[:, -2], sd[i + 1] / sdmax[:, -1]

@@ -780,9 +780,9 @@ def _xmax(ps: np.ndarray, vb: Any) -> np.ndarray | None:
     if vb is None:
         return None
     lo, hi = vb
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         r = np.where(ps > 0, hi / ps, np.where(ps < 0, lo / ps, np.inf))
-    return np.min(r, axis=1) ** 2
+        return np.min(r, axis=1) ** 2  # a tiny p' gives inf: no bound there
 
 
 def _split_torque(

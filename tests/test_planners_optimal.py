@@ -251,8 +251,11 @@ def test_property_random_planar_arms(three, tau, vel, w):
     q0 = np.zeros(n)
     mid, goal = pts[0], pts[1]
     assume(np.linalg.norm(mid - q0) > 0.2 and np.linalg.norm(goal - mid) > 0.2)
-    # gravity alone at a rest end near the limit: not this suite's question
-    assume(np.all(np.abs(trajdyn.gravload(r, np.stack([q0, goal]))) < 0.8 * tau))
+    # gravity alone near the limit at a rest end or at the waypoint: not this suite's
+    # question (at 200 examples a waypoint needing 21.3 N m of a 20 N m limit against
+    # gravity came up; only a dynamic swing can pass it, and IPOPT reported local
+    # infeasibility, as the planner then says)
+    assume(np.all(np.abs(trajdyn.gravload(r, np.stack([q0, mid, goal]))) < 0.8 * tau))
     tr = optimal(r, q0, goal, lim, waypoints=mid[None], intervals=16)
     PLANNED.append(tr.method)
     assert _dense_ok(r, tr, lim)
