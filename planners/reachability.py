@@ -1,4 +1,11 @@
-"""TOPP-RA's two passes (Pham & Pham 2018) over all gridpoints at once, in NumPy.
+"""TOPP-RA's two passes (Pham & Pham 2018): in C where a compiler works, else NumPy.
+
+``solve`` runs the compiled passes of ``planners/_reach.c`` (``compiled_passes``:
+built into trajdyn's cache at first use; per stage Newton steps on the active
+pair of bounds, the next controllable set's two lines among them) and falls
+back to the NumPy implementation below, vectorised over all gridpoints, where
+no C compiler works or ``TRAJDYN_NO_COMPILE`` is set. The two agree to 1e-9
+(``tests/test_planners_reach.py``, with an LP per stage for both).
 
 The problem in the path variables x = sd^2 (squared path velocity) and u = sdd
 (path acceleration, constant over each grid interval): at each gridpoint i
