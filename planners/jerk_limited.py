@@ -81,12 +81,12 @@ def _vscale(lam: float) -> float:
 
 
 _OK = (ruckig.Result.Working, ruckig.Result.Finished)
+_ALPHAS = (1.0, 0.85, 0.7, 0.5, 0.3, 0.0)
 
 
 class _StaticLoad(InfeasibleError):
     """Gravity and Coulomb friction alone exceed a torque limit somewhere on the motion's
     path (no slower timing helps there; another path may)."""
-_ALPHAS = (1.0, 0.85, 0.7, 0.5, 0.3, 0.0)
 
 
 class _Planner:
