@@ -62,10 +62,17 @@ from typing import Any
 
 import numpy as np
 
-from planners import InfeasibleError, JointPath, Limits, jerk_limited, optimal, time_optimal
-from planners.optimal import ConvergenceError
-from planners.time_optimal import make_gridpoints
-from planners.verify import has_friction
+from planners import (
+    ConvergenceError,
+    InfeasibleError,
+    JointPath,
+    Limits,
+    jerk_limited,
+    optimal,
+    time_optimal,
+)
+from planners.limits import has_friction
+from planners.topp.grid import make_gridpoints
 from trajdyn.models import panda, puma560, ur5
 
 GRIDPOINTS = (100, 400, 1000)
@@ -258,7 +265,7 @@ def optimal_rows(
     absent); and through the waypoints, beside ``time_optimal`` along the spline and
     ``jerk_limited``, with and without the jerk limit. Wall and CPU seconds: the shared
     machine's wall time drifts with its load."""
-    from planners import ocp_transcription
+    from planners.ocp import transcription as ocp_transcription
 
     N = 12 if quick else 50
     if rockit is None:
@@ -274,8 +281,9 @@ def optimal_rows(
         row: dict = {"robot": name, "intervals": N}
         ocp_transcription.clear_caches()
         try:
-            w1, c1, oc = _clocked(lambda: optimal(robot, W[0], W[-1], lim, intervals=N))  # noqa: B023
-            w2, c2, oc = _clocked(lambda: optimal(robot, W[0], W[-1], lim, intervals=N))  # noqa: B023
+            ends = W[[0, -1]]
+            w1, c1, oc = _clocked(lambda: optimal(robot, ends, lim, intervals=N))  # noqa: B023
+            w2, c2, oc = _clocked(lambda: optimal(robot, ends, lim, intervals=N))  # noqa: B023
         except (InfeasibleError, ConvergenceError) as exc:
             row["optimal_error"] = str(exc)
         else:
@@ -325,13 +333,13 @@ def optimal_rows(
             torque=lim.torque,
         )
         along = time_optimal(robot, W, lim)
-        jerk = jerk_limited(W, jl, robot=robot)
+        jerk = jerk_limited(robot, W, jl)
         row["waypoints_time_optimal_duration"] = along.duration
         row["waypoints_jerk_limited_duration"] = jerk.duration
         for key, L in (("waypoints_optimal", lim), ("waypoints_optimal_jerk", jl)):
             try:
                 w, c, tr = _clocked(
-                    lambda: optimal(robot, W[0], W[-1], L, waypoints=W[1:-1], intervals=N)  # noqa: B023
+                    lambda: optimal(robot, W, L, intervals=N)  # noqa: B023
                 )
             except (InfeasibleError, ConvergenceError) as exc:
                 row[key + "_error"] = str(exc)
@@ -415,8 +423,8 @@ def run(
             torque=lim.torque,
         )
         kin = Limits(velocity=lim.velocity, acceleration=lim.acceleration, jerk=jl.jerk)
-        t_kin, tk = _best(lambda: jerk_limited(W, kin), repeats)  # noqa: B023
-        t_tq, tt = _best(lambda: jerk_limited(W, jl, robot=robot), repeats)  # noqa: B023
+        t_kin, tk = _best(lambda: jerk_limited(None, W, kin), repeats)  # noqa: B023
+        t_tq, tt = _best(lambda: jerk_limited(robot, W, jl), repeats)  # noqa: B023
         row = {
             "robot": name,
             "n": n,
@@ -525,7 +533,7 @@ def third_order_reference(robot: Any, path: Any, limits: Limits, gridpoints: int
     from the second-order profile. Returns its duration, wall time and IPOPT's status."""
     import casadi as ca
 
-    from planners import topp3
+    from planners.topp import third_order as topp3
 
     n = robot.n
     prob, gp = topp3.build_problem(robot, path, limits, gridpoints)
@@ -635,11 +643,11 @@ def third_order(
         (t2, t3), (tr2, tr3), times = _interleaved(
             [
                 lambda: time_optimal(robot, path, lim, gridpoints=gp),  # noqa: B023
-                lambda: time_optimal(robot, path, jl, gridpoints=gp),  # noqa: B023
+                lambda: time_optimal(robot, path, jl, order=3, gridpoints=gp),  # noqa: B023
             ],
             repeats,
         )
-        t_jl, trj = _best(lambda: jerk_limited(W, jl, robot=robot), repeats)  # noqa: B023
+        t_jl, trj = _best(lambda: jerk_limited(robot, W, jl), repeats)  # noqa: B023
         row = {
             "robot": name,
             "n": n,

@@ -5,16 +5,18 @@ any trajectory densely against ``planners.Limits``; a planner that finds no
 feasible motion raises ``planners.InfeasibleError`` (never returns None).
 """
 
-from planners.check import CheckReport, Violation, check
-from planners.jerk_limited import jerk_limited
-from planners.limits import InfeasibleError, Limits
-from planners.optimal import optimal
+from planners.errors import ConvergenceError, InfeasibleError
+from planners.interpolation import jerk_limited
+from planners.limits import Limits
+from planners.ocp.planner import optimal
 from planners.path import JointPath
-from planners.time_optimal import time_optimal
+from planners.topp.planner import time_optimal
 from planners.trajectory import Sample, Trajectory
+from planners.verification.report import CheckReport, Violation, check
 
 __all__ = [
     "CheckReport",
+    "ConvergenceError",
     "InfeasibleError",
     "JointPath",
     "Limits",

@@ -1,4 +1,4 @@
-"""Per-joint kinematic and torque limits, and the planners' infeasibility error."""
+"""Per-joint kinematic and torque limits, and how messages name a joint."""
 
 from __future__ import annotations
 
@@ -9,25 +9,6 @@ import numpy as np
 
 KINDS = ("velocity", "acceleration", "jerk", "torque")
 _UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m"}
-
-
-class InfeasibleError(ValueError):
-    """No trajectory satisfies the limits; the message says which limit failed where.
-
-    Attributes (``None`` where they do not apply): ``limit`` (``"torque"``,
-    ``"velocity"``, ...), ``joint`` (index from 0; the message counts joints
-    from 1 and names them, ``"joint 2 (shoulder)"``, as the command line
-    does), ``where`` (a path position, a waypoint index from 0 or a time, as
-    the message says; waypoints in messages count from 1).
-    """
-
-    def __init__(
-        self, message: str, *, limit: str | None = None, joint: int | None = None, where: Any = None
-    ) -> None:
-        super().__init__(message)
-        self.limit = limit
-        self.joint = joint
-        self.where = where
 
 
 def _bound(value: Any, name: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -184,3 +165,20 @@ class Limits:
 
 def unit(kind: str) -> str:
     return _UNITS.get(kind, "")
+
+
+def joint_label(j: int, names: Any = None) -> str:
+    """``"joint 2 (shoulder)"``: joint index ``j`` (from 0) counted from 1, with its name
+    where ``names`` (all joints' names, or this joint's as a str) gives one."""
+    name = None
+    if isinstance(names, str):
+        name = names
+    elif names is not None and 0 <= j < len(names):
+        name = str(names[j])
+    return f"joint {j + 1} ({name})" if name else f"joint {j + 1}"
+
+
+def has_friction(robot: Any) -> bool:
+    """Whether any joint has viscous or Coulomb friction. (Not ``without_friction() is
+    robot``: that cache returns an equal robot built earlier, not always this one.)"""
+    return any(lk.B != 0 or tuple(lk.Tc) != (0.0, 0.0) for lk in robot.links)

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
 
-from planners.limits import InfeasibleError
+from planners.errors import InfeasibleError
 
 KINDS = ("cubic", "pchip")
 

@@ -309,7 +309,7 @@ def _planner(method: str) -> Callable[..., Any]:
     import planners
 
     if method == "optimal":
-        from planners.optimal import optimal
+        from planners import optimal
 
         return optimal
     return getattr(planners, method)

@@ -59,14 +59,13 @@ def plan_trajectory(robot: Any, spec: dict) -> Any:
     opts = dict(spec.get("options") or {})
     method = spec.get("method", "time_optimal")
     if method == "time_optimal":
+        # a jerk limit in a case asks for it to hold: third order unless the options say
+        opts.setdefault("order", 3 if lim.jerk is not None else 2)
         return planners.time_optimal(robot, W, lim, **opts)
     if method == "jerk_limited":
-        return planners.jerk_limited(W, lim, robot, **opts)
+        return planners.jerk_limited(robot, W, lim, **opts)
     if method == "optimal":
-        from planners.optimal import optimal
-
-        mid = W[1:-1] if W.shape[0] > 2 else None
-        return optimal(robot, W[0], W[-1], lim, waypoints=mid, **opts)
+        return planners.optimal(robot, W, lim, **opts)
     raise ValueError(f"method: unknown {method!r}")
 
 

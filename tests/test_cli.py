@@ -89,7 +89,7 @@ def test_plan_default_files_and_table_agree_with_api(planned):
     assert m, planned["stdout"]
     robot = models.puma560()
     lim = planners.Limits(**{k: meta["limits"][k] for k in meta["enforced"]})
-    traj = planners.jerk_limited(np.array(meta["waypoints"]), lim, robot)
+    traj = planners.jerk_limited(robot, np.array(meta["waypoints"]), lim)
     assert float(m.group(1)) == pytest.approx(traj.duration, abs=5e-5)
     assert meta["duration"] == traj.duration  # deterministic: the same number, bit for bit
     rep = planners.check(robot, traj, lim)
@@ -380,7 +380,7 @@ def test_sweep_user_mistake_is_one_line_exit_2(tmp_path):
 
 def test_optimal_that_does_not_converge_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
     import planners
-    from planners.optimal import ConvergenceError
+    from planners import ConvergenceError
     from trajdyn.cli import main
 
     def stuck(*args, **kwargs):

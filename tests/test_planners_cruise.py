@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from planners import JointPath, Limits, check, time_optimal
-from planners.parametrize import parametrize
-from planners.time_optimal import _MARGIN
+from planners.topp.second_order import _MARGIN
+from planners.topp.timelaw import parametrize
 from planners.trajectory import Trajectory
 from trajdyn import models
 

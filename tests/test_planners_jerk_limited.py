@@ -30,7 +30,7 @@ def fd_jerk(tr, m=100_001):
 
 
 def test_kinematic_limits_and_waypoints():
-    tr = jerk_limited(W, KIN)
+    tr = jerk_limited(None, W, KIN)
     assert tr.method == "jerk_limited"
     ts = waypoint_times(tr)
     assert np.max(np.abs(tr.sample(ts).q - W)) < 1e-8
@@ -49,14 +49,14 @@ def test_kinematic_limits_and_waypoints():
 
 def test_torque_limited_puma():
     r = models.puma560()
-    tr = jerk_limited(W, FULL, robot=r)
+    tr = jerk_limited(r, W, FULL)
     ts = waypoint_times(tr)
     assert np.max(np.abs(tr.sample(ts).q - W)) < 1e-8
     rep = check(r, tr, FULL)
     assert rep.ok, str(rep)
     assert np.all(fd_jerk(tr) <= 600.0 * (1 + 1e-6))
     # without the torque scaling the same kinematic plan breaks the torque limit
-    assert not check(r, jerk_limited(W, KIN), FULL).ok
+    assert not check(r, jerk_limited(None, W, KIN), FULL).ok
     # no slower than necessary: within a stated factor of the time-optimal duration
     topt = time_optimal(
         r, W, Limits(velocity=KIN.velocity, acceleration=KIN.acceleration, torque=PUMA_TAU)
@@ -73,24 +73,24 @@ def test_seven_joint_panda_rest_to_rest_and_explicit_velocities():
     lim = Limits.from_robot(r, acceleration=np.full(7, 40.0), jerk=np.full(7, 1000.0))
     q0 = np.array([0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.5])
     q1 = np.array([1.0, 0.3, -0.5, -1.2, 0.6, 2.2, -0.5])
-    tr = jerk_limited(np.stack([q0, q1]), lim, robot=r)
+    tr = jerk_limited(r, np.stack([q0, q1]), lim)
     assert np.allclose(tr.sample(tr.duration).q, q1, atol=1e-8)
     assert check(r, tr, lim).ok
     W3 = np.stack([q0, (q0 + q1) / 2, q1])
     v = np.zeros((3, 7))
     v[1] = (q1 - q0) / np.max(np.abs(q1 - q0)) * 1.0
-    tr = jerk_limited(W3, lim, robot=r, velocities=v)
+    tr = jerk_limited(r, W3, lim, velocities=v)
     assert np.allclose(tr.sample(waypoint_times(tr)[1]).q, W3[1], atol=1e-8)
     assert check(r, tr, lim).ok
 
 
 def test_bad_arguments():
     with pytest.raises(ValueError, match="jerk"):
-        jerk_limited(W, Limits(velocity=np.ones(6), acceleration=np.ones(6)))
+        jerk_limited(None, W, Limits(velocity=np.ones(6), acceleration=np.ones(6)))
     with pytest.raises(ValueError):
-        jerk_limited(W[:, :5], KIN)
+        jerk_limited(None, W[:, :5], KIN)
     with pytest.raises(ValueError):
-        jerk_limited(W[:1], KIN)
+        jerk_limited(None, W[:1], KIN)
     r = models.puma560()
     weak = Limits(
         velocity=KIN.velocity,
@@ -99,7 +99,7 @@ def test_bad_arguments():
         torque=np.array([97.6, 20.0, 89.4, 24.2, 20.1, 21.3]),
     )
     with pytest.raises(InfeasibleError) as e:
-        jerk_limited(W, weak, robot=r)
+        jerk_limited(r, W, weak)
     assert e.value.limit == "torque" and e.value.joint == 1
 
 
@@ -129,7 +129,7 @@ def test_stopping_at_the_waypoints_scales_the_torque_again():
     )
     lim = Limits(velocity=vel, acceleration=acc, jerk=jerk, torque=tau)
     robot = models.panda()
-    tr = jerk_limited(W7, lim, robot=robot, gridpoints=40)
+    tr = jerk_limited(robot, W7, lim, gridpoints=40)
     rep = check(robot, tr, lim)  # the exact verifier, every limit and the joint limits
     assert rep.ok, str(rep)
     assert np.allclose(tr.sample(waypoint_times(tr)).qd, 0.0, atol=1e-9)  # it stops there
@@ -156,7 +156,7 @@ def test_a_path_where_gravity_breaks_a_limit_is_left_for_straight_lines():
     )
     lim = Limits(velocity=vel, acceleration=acc, jerk=jerk, torque=tau)
     robot = models.ur5()
-    tr = jerk_limited(W3, lim, robot=robot, gridpoints=40)
+    tr = jerk_limited(robot, W3, lim, gridpoints=40)
     assert check(robot, tr, lim).ok
     # it stops at the waypoints and moves on the straight lines between them
     ts = waypoint_times(tr)

@@ -9,8 +9,15 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import trajdyn
-from planners import InfeasibleError, Limits, check, jerk_limited, optimal, time_optimal
-from planners.optimal import ConvergenceError
+from planners import (
+    ConvergenceError,
+    InfeasibleError,
+    Limits,
+    check,
+    jerk_limited,
+    optimal,
+    time_optimal,
+)
 from trajdyn import models
 from trajdyn.robot import Link, Robot
 
@@ -32,14 +39,14 @@ def test_double_integrator_minimum_time_is_the_closed_form_bang_bang():
     D, tau = 1.2, 4.0
     # torque only: accelerate at tau / I for half the time, T = 2 sqrt(D I / tau);
     # an even number of intervals puts the switch on a node, so the NLP is exact
-    tr = optimal(ARM1, [0.0], [D], Limits(torque=[tau]), intervals=20, fallback=False)
+    tr = optimal(ARM1, np.vstack([[0.0], [D]]), Limits(torque=[tau]), intervals=20, fallback=False)
     assert tr.method == "optimal"
     assert tr.duration == pytest.approx(2 * np.sqrt(D * I1 / tau), rel=2e-5)
     # with a velocity limit v: T = D / v + v I / tau (cruise); 19 intervals of 0.1 s
     # put both switches (0.4 s, 1.5 s) on nodes
     v = 0.8
     lim = Limits(torque=[tau], velocity=[v])
-    tr = optimal(ARM1, [0.0], [D], lim, intervals=19, fallback=False)
+    tr = optimal(ARM1, np.vstack([[0.0], [D]]), lim, intervals=19, fallback=False)
     assert tr.duration == pytest.approx(D / v + v * I1 / tau, rel=2e-5)
     assert check(ARM1, tr, lim).ok
 
@@ -48,19 +55,19 @@ def test_double_integrator_jerk_limited_minimum_time_is_the_closed_form():
     # jerk only binding: +J, -J, -J, +J for t each, D = 2 J t^3, T = 4 t
     D, J = 1.2, 5.0
     lim = Limits(torque=[100.0], velocity=[10.0], acceleration=[50.0], jerk=[J])
-    tr = optimal(ARM1, [0.0], [D], lim, intervals=20, fallback=False)
+    tr = optimal(ARM1, np.vstack([[0.0], [D]]), lim, intervals=20, fallback=False)
     assert tr.info["order"] == 3 and tr.pp.c.shape[0] == 4  # piecewise cubic
     assert tr.duration == pytest.approx(4 * (D / (2 * J)) ** (1 / 3), rel=2e-5)
     rep = check(ARM1, tr, lim)
     assert rep.ok, str(rep)
     # ruckig (through jerk_limited) agrees
-    ref = jerk_limited(np.array([[0.0], [D]]), lim)
+    ref = jerk_limited(None, np.array([[0.0], [D]]), lim)
     assert tr.duration == pytest.approx(ref.duration, rel=2e-5)
 
 
 @pytest.fixture(scope="module")
 def min_time_2r():
-    return optimal(models.planar2r(), Q0, Q1, LIM_2R, intervals=30)
+    return optimal(models.planar2r(), np.vstack([Q0, Q1]), LIM_2R, intervals=30)
 
 
 def test_planar_2r_minimum_time_is_bang_bang(min_time_2r):
@@ -99,7 +106,7 @@ def test_six_joint_through_waypoints_beats_time_optimal_and_jerk_limited():
             [1.5, 0.2, -0.3, -0.6, 0.6, 2.0],
         ]
     )
-    tr = optimal(r, W[0], W[-1], lim, waypoints=W[1:-1], intervals=24)
+    tr = optimal(r, W, lim, intervals=24)
     assert tr.method == "optimal"
     along = time_optimal(r, W, lim)
     assert tr.duration < 0.95 * along.duration
@@ -116,8 +123,8 @@ def test_six_joint_through_waypoints_beats_time_optimal_and_jerk_limited():
         jerk=np.full(6, 600.0),
         torque=lim.torque,
     )
-    tj = optimal(r, W[0], W[-1], jl, waypoints=W[1:-1], intervals=24)
-    ref = jerk_limited(W, jl, r)
+    tj = optimal(r, W, jl, intervals=24)
+    ref = jerk_limited(r, W, jl)
     assert tj.method == "optimal" and tj.duration < 0.9 * ref.duration
     rep = check(r, tj, jl)  # jerk included (an acceleration jump would count as infinite)
     assert rep.ok, str(rep)
@@ -127,7 +134,7 @@ def test_six_joint_through_waypoints_beats_time_optimal_and_jerk_limited():
 def test_effort_fixed_time_and_waypoint(min_time_2r):
     r = models.planar2r()
     T = 1.6 * min_time_2r.duration
-    tr = optimal(r, Q0, Q1, LIM_2R, objective="effort", duration=T, intervals=20)
+    tr = optimal(r, np.vstack([Q0, Q1]), LIM_2R, objective="effort", duration=T, intervals=20)
     assert tr.duration == pytest.approx(T)
     rep = check(r, tr, LIM_2R)
     assert rep.ok and np.max(rep.utilisation["torque"]) < 1.0
@@ -139,7 +146,7 @@ def test_effort_fixed_time_and_waypoint(min_time_2r):
     assert tr.info["objective_value"] < effort_slow
     # an intermediate waypoint: passed exactly, the total time still T
     w = np.array([[0.8, -0.3]])
-    tr = optimal(r, Q0, Q1, LIM_2R, objective="effort", duration=T, intervals=20, waypoints=w)
+    tr = optimal(r, np.vstack([Q0, w, Q1]), LIM_2R, objective="effort", duration=T, intervals=20)
     assert tr.duration == pytest.approx(T)
     assert np.allclose(tr.sample(tr.info["waypoint_times"][1]).q, w[0], atol=1e-8)
     assert check(r, tr, LIM_2R).ok
@@ -147,7 +154,7 @@ def test_effort_fixed_time_and_waypoint(min_time_2r):
     jl = Limits(
         torque=TAU_2R, velocity=[20.0, 20.0], acceleration=[100.0, 100.0], jerk=[2000.0, 2000.0]
     )
-    tj = optimal(r, Q0, Q1, jl, objective="effort", duration=T, intervals=20, waypoints=w)
+    tj = optimal(r, np.vstack([Q0, w, Q1]), jl, objective="effort", duration=T, intervals=20)
     assert tj.info["order"] == 3 and tj.duration == pytest.approx(T)
     assert check(r, tj, jl).ok
 
@@ -155,39 +162,41 @@ def test_effort_fixed_time_and_waypoint(min_time_2r):
 def test_bad_arguments_and_infeasible():
     r = models.planar2r()
     with pytest.raises(ValueError, match="objective"):
-        optimal(r, Q0, Q1, LIM_2R, objective="fast")
+        optimal(r, np.vstack([Q0, Q1]), LIM_2R, objective="fast")
     with pytest.raises(ValueError, match="duration"):
-        optimal(r, Q0, Q1, LIM_2R, objective="effort")
+        optimal(r, np.vstack([Q0, Q1]), LIM_2R, objective="effort")
     with pytest.raises(ValueError, match="torque"):
-        optimal(r, Q0, Q1, Limits(velocity=[1.0, 1.0]))
-    with pytest.raises(ValueError, match="start"):
-        optimal(r, Q0[:1], Q1, LIM_2R)
+        optimal(r, np.vstack([Q0, Q1]), Limits(velocity=[1.0, 1.0]))
+    with pytest.raises(ValueError, match=r"waypoints: expected shape \(K, 2\)"):
+        optimal(r, np.array([[0.1], [0.2]]), LIM_2R)
+    with pytest.raises(ValueError, match="K >= 2"):
+        optimal(r, np.vstack([Q0]), LIM_2R)
     with pytest.raises(ValueError, match="intervals"):
-        optimal(r, Q0, Q1, LIM_2R, intervals=1)
+        optimal(r, np.vstack([Q0, Q1]), LIM_2R, intervals=1)
     with pytest.raises(ValueError, match="waypoints"):
-        optimal(r, Q0, Q1, LIM_2R, waypoints=[[np.nan, 0.0]])
+        optimal(r, np.vstack([Q0, [[np.nan, 0.0]], Q1]), LIM_2R)
     with pytest.raises(ValueError, match="waypoints"):
-        optimal(r, Q0, Q1, LIM_2R, waypoints=[Q0])
+        optimal(r, np.vstack([Q0, [Q0], Q1]), LIM_2R)
     with pytest.raises(InfeasibleError, match="gravity") as err:
-        optimal(r, Q0, np.array([1.5, 0.0]), Limits(torque=[5.0, 5.0]))
+        optimal(r, np.vstack([Q0, np.array([1.5, 0.0])]), Limits(torque=[5.0, 5.0]))
     assert err.value.limit == "torque"
     p = models.puma560()
     q = np.zeros(6)
     q[1] = 10.0
     with pytest.raises(InfeasibleError, match="position") as err:
-        optimal(p, np.zeros(6), q, Limits(torque=np.full(6, 100.0)))
+        optimal(p, np.vstack([np.zeros(6), q]), Limits(torque=np.full(6, 100.0)))
     assert err.value.limit == "position" and err.value.joint == 1
     # IPOPT proves it infeasible
     with pytest.raises(InfeasibleError):
-        optimal(r, Q0, Q1, LIM_2R, objective="effort", duration=0.05, intervals=10)
+        optimal(r, np.vstack([Q0, Q1]), LIM_2R, objective="effort", duration=0.05, intervals=10)
     # stopped by the iteration limit: not "infeasible", a RuntimeError that says so
     with pytest.raises(ConvergenceError, match="did not converge") as cerr:
-        optimal(r, Q0, Q1, LIM_2R, intervals=10, max_iter=2)
+        optimal(r, np.vstack([Q0, Q1]), LIM_2R, intervals=10, max_iter=2)
     assert isinstance(cerr.value, RuntimeError) and not isinstance(cerr.value, InfeasibleError)
     assert cerr.value.status == "Maximum_Iterations_Exceeded"
-    assert optimal.ConvergenceError is ConvergenceError
     with pytest.raises(ValueError, match="friction_eps"):
-        optimal(p, np.zeros(6), np.full(6, 0.1), Limits(torque=np.full(6, 200.0)), friction_eps=-1)
+        ends = np.vstack([np.zeros(6), np.full(6, 0.1)])
+        optimal(p, ends, Limits(torque=np.full(6, 200.0)), friction_eps=-1)
 
 
 def test_coulomb_friction_is_smoothed_in_the_nlp_and_checked_exactly():
@@ -195,7 +204,7 @@ def test_coulomb_friction_is_smoothed_in_the_nlp_and_checked_exactly():
     lim = Limits(velocity=np.full(6, 4.0), torque=[97.6, 186.4, 89.4, 24.2, 20.1, 21.3])
     q0 = np.array([0.0, 0.3, -0.5, 0.0, 0.2, 0.0])
     q1 = np.array([0.8, 0.6, -0.9, 0.3, 0.0, 0.5])
-    tr = optimal(r, q0, q1, lim, intervals=16, fallback=False)
+    tr = optimal(r, np.vstack([q0, q1]), lim, intervals=16, fallback=False)
     assert tr.info["friction_eps"] == 0.05
     rep = check(r, tr, lim)  # the exact sign(qd) friction
     assert rep.ok, str(rep)
@@ -206,7 +215,7 @@ def test_coulomb_friction_is_smoothed_in_the_nlp_and_checked_exactly():
 def test_moving_ends_start_from_a_straight_guess():
     r = models.planar2r()
     v0 = np.array([0.5, -0.2])
-    tr = optimal(r, Q0, Q1, LIM_2R, intervals=16, start_velocity=v0)
+    tr = optimal(r, np.vstack([Q0, Q1]), LIM_2R, intervals=16, start_velocity=v0)
     assert np.allclose(tr.sample(0.0).qd, v0, atol=1e-8)
     assert tr.info["warm_start_method"] == "straight line"
     assert check(r, tr, LIM_2R).ok
@@ -256,7 +265,7 @@ def test_property_random_planar_arms(three, tau, vel, w):
     # gravity came up; only a dynamic swing can pass it, and IPOPT reported local
     # infeasibility, as the planner then says)
     assume(np.all(np.abs(trajdyn.gravload(r, np.stack([q0, mid, goal]))) < 0.8 * tau))
-    tr = optimal(r, q0, goal, lim, waypoints=mid[None], intervals=16)
+    tr = optimal(r, np.vstack([q0, mid[None], goal]), lim, intervals=16)
     PLANNED.append(tr.method)
     assert _dense_ok(r, tr, lim)
     assert check(r, tr, lim).ok
@@ -280,7 +289,7 @@ def test_rockit_formulation_agrees_on_the_double_integrator():
     lim = Limits(torque=[tau], velocity=[10.0])
     guess = time_optimal(ARM1, np.array([[0.0], [D]]), lim)
     T_rockit, _ = rockit_min_time(ARM1, np.zeros(1), np.array([D]), lim, 10, guess)
-    ours = optimal(ARM1, [0.0], [D], lim, intervals=10, fallback=False)
+    ours = optimal(ARM1, np.vstack([[0.0], [D]]), lim, intervals=10, fallback=False)
     assert T_rockit == pytest.approx(2 * np.sqrt(D * I1 / tau), rel=1e-5)
     assert ours.duration == pytest.approx(T_rockit, rel=2e-5)
 
@@ -294,7 +303,8 @@ def test_a_position_limit_crossed_between_nodes_is_repaired_not_reported():
     links[0] = dataclasses.replace(links[0], qlim=(-0.5, 1.01))
     links[1] = dataclasses.replace(links[1], qlim=(-3.0, 3.0))
     arm = r.with_links(links)
-    tr = optimal(arm, Q0, [0.2, -1.0], LIM_2R, waypoints=[[1.0, -0.5]], intervals=8, fallback=False)
+    W = np.vstack([Q0, [[1.0, -0.5]], [0.2, -1.0]])
+    tr = optimal(arm, W, LIM_2R, intervals=8, fallback=False)
     assert max(s["repair"] for s in tr.info["solves"]) >= 1
     assert tr.info["time_scale"] == 1.0
     rep = check(arm, tr, LIM_2R)
@@ -310,7 +320,7 @@ def test_assembled_constraint_jacobian_is_casadis(order, intervals, objective):
     # the per-stage Jacobians placed into the NLP's against CasADi's own AD of g
     import casadi as ca
 
-    from planners import ocp_transcription as T
+    from planners.ocp import transcription as T
 
     r = models.puma560()
     L = T.Layout(6, order, intervals, objective, 0.05)

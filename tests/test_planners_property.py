@@ -222,7 +222,7 @@ def test_jerk_limited_within_limits_or_statically_infeasible(prob, with_torque):
             return
         lim = Limits(velocity=vel, acceleration=acc, jerk=jerk, torque=tau)
     try:
-        tr = jerk_limited(W, lim, robot=robot(name), gridpoints=40)
+        tr = jerk_limited(robot(name), W, lim, gridpoints=40)
     except InfeasibleError as exc:
         assert with_torque, f"kinematic jerk_limited raised: {exc}"
         # the motion's path is ruckig's, not fixed: gravity + friction must come near
@@ -254,7 +254,7 @@ def test_two_point_duration_is_ruckigs(prob):
     _, W, vel, acc, jerk, _ = prob
     W2 = W[:2]
     n = W2.shape[1]
-    tr = jerk_limited(W2, Limits(velocity=vel, acceleration=acc, jerk=jerk))
+    tr = jerk_limited(None, W2, Limits(velocity=vel, acceleration=acc, jerk=jerk))
     otg = ruckig.Ruckig(n)
     inp = ruckig.InputParameter(n)
     inp.current_position, inp.target_position = W2[0], W2[1]
@@ -273,7 +273,7 @@ def test_two_point_duration_is_ruckigs(prob):
 def test_second_order_duration_within_half_a_percent_of_toppra(prob):
     _, W, vel, acc, _, _ = prob
     path = JointPath(W)
-    from planners.time_optimal import make_gridpoints
+    from planners.topp.grid import make_gridpoints
 
     gp = make_gridpoints(path, 100)
     lim = Limits(velocity=vel, acceleration=acc)

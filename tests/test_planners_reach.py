@@ -6,9 +6,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
-from planners import InfeasibleError, JointPath, Limits, check, reachability, time_optimal
-from planners.reachability import _Envelope, _stage_intervals, _u_lines
-from planners.time_optimal import make_gridpoints
+from planners import InfeasibleError, JointPath, Limits, check, time_optimal
+from planners.topp import passes as reachability
+from planners.topp.grid import make_gridpoints
+from planners.topp.passes import _Envelope, _stage_intervals, _u_lines
 from trajdyn import models
 
 W_PUMA = np.array(

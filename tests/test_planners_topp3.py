@@ -40,7 +40,7 @@ def ruckig_duration(d, v, a, j):
 def test_single_joint_straight_line_matches_ruckig(d, v, a, j):
     # one joint on a straight line: the path-constrained problem is ruckig's
     lim = Limits(velocity=[v], acceleration=[a], jerk=[j])
-    tr = time_optimal(None, JointPath(np.array([[0.0], [d]])), lim, gridpoints=400)
+    tr = time_optimal(None, JointPath(np.array([[0.0], [d]])), lim, gridpoints=400, order=3)
     T = ruckig_duration(d, v, a, j)
     # ruckig is the exact optimum: never beaten; the grid costs at most 1 % here
     # (measured 0.03-0.96 %, the most on the jerk-only move)
@@ -133,7 +133,7 @@ def test_random_paths_stay_on_the_path_within_limits(name, seed, k, jerk_scale, 
         torque=lim2.torque,
     )
     second = time_optimal(robot, path, lim2, gridpoints=80)
-    tr = time_optimal(robot, path, lim, gridpoints=80)
+    tr = time_optimal(robot, path, lim, gridpoints=80, order=3)
     # the jerk limit can only cost time (grid effects aside, 0.2 %)
     assert tr.duration >= second.duration * (1 - 2e-3)
     assert check(robot, tr, lim).ok
@@ -162,7 +162,7 @@ def test_kink_in_curvature_is_a_rest_point():
     W = np.array([[0.0, 0.0], [0.6, 0.3], [1.0, -0.2]])
     lim = Limits(velocity=[2.0, 2.0], acceleration=[10.0, 10.0], jerk=[100.0, 100.0])
     path = JointPath(W, kind="pchip")
-    tr = time_optimal(None, path, lim, gridpoints=90)
+    tr = time_optimal(None, path, lim, gridpoints=90, order=3)
     assert check(None, tr, lim).ok
     assert np.isclose(tr.info["rest_points"][1], path.ss_waypoints[1])
     t_mid = tr.info["t_gridpoints"][tr.info["gridpoints"].index(tr.info["rest_points"][1])]
@@ -175,13 +175,21 @@ def test_infeasible_and_bad_arguments_are_named():
     weak = Limits(velocity=np.full(6, 3.0), acceleration=np.full(6, 15.0), jerk=np.full(6, 100.0),
                   torque=np.full(6, 5.0))  # fmt: skip
     with pytest.raises(InfeasibleError, match="torque") as exc:
-        time_optimal(puma, W, weak)
+        time_optimal(puma, W, weak, order=3)
     assert exc.value.limit == "torque"
     ok = Limits(velocity=np.full(6, 3.0), jerk=np.full(6, 100.0))
     with pytest.raises(ValueError, match="sd_start"):
-        time_optimal(puma, W, ok, sd_start=0.1)
+        time_optimal(puma, W, ok, sd_start=0.1, order=3)
     with pytest.raises(ValueError, match="limits: give at least one"):
-        time_optimal(puma, W, Limits(jerk=np.full(6, 100.0)))
+        time_optimal(puma, W, Limits(jerk=np.full(6, 100.0)), order=3)
+    # the order is chosen, never switched on by the limits: a jerk limit at order 2 is
+    # an error, and order 3 without one too
+    with pytest.raises(ValueError, match="order=2 does not enforce it"):
+        time_optimal(puma, W, ok)
+    with pytest.raises(ValueError, match="order=3 needs a jerk limit"):
+        time_optimal(puma, W, Limits(velocity=np.full(6, 3.0)), order=3)
+    with pytest.raises(ValueError, match="order: expected 2 or 3"):
+        time_optimal(puma, W, Limits(velocity=np.full(6, 3.0)), order=4)
 
 
 def test_without_jerk_the_second_order_result_is_unchanged():
@@ -190,7 +198,7 @@ def test_without_jerk_the_second_order_result_is_unchanged():
     lim = Limits(velocity=np.full(6, 4.0), acceleration=np.full(6, 60.0))
     a = time_optimal(puma, W, lim, gridpoints=60)
     b = time_optimal(puma, W, Limits(velocity=lim.velocity, acceleration=lim.acceleration,
-                                     jerk=np.full(6, 600.0)), gridpoints=60)  # fmt: skip
+                                     jerk=np.full(6, 600.0)), gridpoints=60, order=3)  # fmt: skip
     assert "order" not in a.info and b.info["order"] == 3
     assert b.info["second_order_duration"] == pytest.approx(a.info["topp_duration"], rel=1e-3)
     assert b.duration > a.duration
@@ -203,7 +211,7 @@ def test_row_generation_lp_is_the_all_rows_lp(name):
     at the first linearisation and at the second (after the in-place update)."""
     from scipy.optimize import linprog
 
-    from planners import topp3
+    from planners.topp import third_order as topp3
 
     if name == "puma":
         robot = models.puma560()  # viscous friction: the torque rows change too

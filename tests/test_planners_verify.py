@@ -3,7 +3,6 @@ reproductions of issue 16's nine defect classes, each checked independently."""
 
 import dataclasses
 import os
-import sys
 
 import numpy as np
 import pytest
@@ -14,9 +13,11 @@ from scipy.interpolate import PPoly
 
 import trajdyn
 from planners import InfeasibleError, JointPath, Limits, check, jerk_limited, time_optimal
-from planners import verify as V
-from planners.jerk_limited import _Planner
-from planners.time_optimal import make_gridpoints
+from planners.interpolation import _Planner
+from planners.limits import has_friction
+from planners.topp.grid import make_gridpoints
+from planners.verification import exact as V
+from planners.verification import polynomials as VP
 from trajdyn import models
 
 # ------------------------------------------------------------------ the verifier
@@ -32,8 +33,8 @@ def _random_pp(seed, pieces=60, deg=6, n=3):
 def test_piece_extremes_are_exact(order):
     pp = _random_pp(order)
     n = pp.c.shape[2]
-    rng = V.piece_range(pp, order, np.full(n, -np.inf), np.full(n, np.inf))
-    g = V.theta_coefficients(pp, order)
+    rng = VP.piece_range(pp, order, np.full(n, -np.inf), np.full(n, np.inf))
+    g = VP.theta_coefficients(pp, order)
     theta = np.linspace(0, 1, 20001)
     dense = np.polynomial.polynomial.polyval(theta, g.transpose(2, 0, 1))  # (P, n, T)
     scale = np.abs(dense).max(axis=-1)
@@ -42,7 +43,7 @@ def test_piece_extremes_are_exact(order):
     assert np.all(dense.min(axis=-1) >= rng.vmin - 1e-13 * scale)
     assert np.all(rng.vmax - dense.max(axis=-1) <= 1e-8 * scale)
     # the default thresholds make each joint's peak exact with far fewer roots
-    peak = V.piece_range(pp, order)
+    peak = VP.piece_range(pp, order)
     assert np.allclose(peak.vmax.max(axis=0), rng.vmax.max(axis=0), rtol=1e-14, atol=0)
     assert np.allclose(peak.vmin.min(axis=0), rng.vmin.min(axis=0), rtol=1e-14, atol=0)
 
@@ -130,11 +131,11 @@ def _dense_util(tr, lim, kind, robot=None, m=300_001):
 
 
 def test_H_waypoint_states_are_jointly_stoppable():
-    tr = jerk_limited(W_H, LIM_H)  # was: joint 2 at 124.6 % of its velocity limit
+    tr = jerk_limited(None, W_H, LIM_H)  # was: joint 2 at 124.6 % of its velocity limit
     rep = check(None, tr, LIM_H)
     assert rep.ok, str(rep)
     # the waypoints keep moving states: faster than stopping at each of them
-    stop = jerk_limited(W_H, LIM_H, velocities=np.zeros_like(W_H))
+    stop = jerk_limited(None, W_H, LIM_H, velocities=np.zeros_like(W_H))
     assert any(tr.info["waypoint_scales"][1:-1]) and tr.duration < 0.95 * stop.duration
     assert np.all(_dense_util(tr, LIM_H, "velocity") <= 1 + 1e-9)
     # every interior waypoint state: v + a^2 / (2 j) within the velocity limit
@@ -174,7 +175,7 @@ def test_G_ruckig_position_limits_are_enforced_here():
     Vw = np.zeros((3, 3))
     Vw[1, 0] = 1.0
     lim = Limits(velocity=np.ones(3), acceleration=np.ones(3), jerk=np.ones(3))
-    tr = jerk_limited(W, lim, robot=robot, velocities=Vw)
+    tr = jerk_limited(robot, W, lim, velocities=Vw)
     rep = check(robot, tr, lim)
     assert rep.ok, str(rep)
     assert tr.sample(np.linspace(0, tr.duration, 100001)).q[:, 0].max() <= 0.6
@@ -243,7 +244,7 @@ def test_B_viscous_friction_is_no_static_load():
     assert check(r, tr, lim).ok
     assert np.all(_dense_util(tr, lim, "torque", r, 100_001) <= 1 + 1e-6)
     # measure (the uniform fallback) splits viscous from static: slowing down helps
-    from planners.repair import measure
+    from planners.topp.slowdowns import measure
 
     k, _ = measure(r, tr.scaled(0.7), lim)
     assert 1.0 < k < 1.5
@@ -264,7 +265,7 @@ def test_F_jerk_limited_torque_holds_between_samples():
     lim = Limits.from_robot(
         r, acceleration=np.full(6, 40.0), jerk=np.full(6, 800.0), scale={"torque": 0.5}
     )
-    tr = jerk_limited(UR5_W, lim, robot=r)
+    tr = jerk_limited(r, UR5_W, lim)
     assert check(r, tr, lim).ok
     assert np.all(_dense_util(tr, lim, "torque", r, 100_001) <= 1 + 1e-6)
 
@@ -272,9 +273,7 @@ def test_F_jerk_limited_torque_holds_between_samples():
 def test_I_seed_falls_back_when_the_spline_is_infeasible(monkeypatch):
     # the cubic through the waypoints is torque-infeasible (simulated: time_optimal on
     # the cubic raises); the seed then comes from another path and the plan holds
-    import sys
-
-    to = sys.modules["planners.time_optimal"]
+    from planners import interpolation as to
 
     calls = []
     real = to.time_optimal
@@ -290,7 +289,7 @@ def test_I_seed_falls_back_when_the_spline_is_infeasible(monkeypatch):
     lim = Limits.from_robot(
         r, acceleration=np.full(6, 40.0), jerk=np.full(6, 800.0), scale={"torque": 0.5}
     )
-    tr = jerk_limited(UR5_W, lim, robot=r)
+    tr = jerk_limited(r, UR5_W, lim)
     assert calls[0] == "cubic" and len(calls) >= 2
     assert check(r, tr, lim).ok
 
@@ -322,7 +321,7 @@ def test_rest_is_exact_and_needs_gravity_only(planner):
     if planner == "time_optimal":
         tr = time_optimal(r, W, Limits(velocity=lim.velocity, torque=lim.torque))
     else:
-        tr = jerk_limited(W, lim, robot=r)
+        tr = jerk_limited(r, W, lim)
     s = tr.sample([0.0, tr.duration])
     assert np.all(s.qd == 0.0)  # exactly: no round-off velocity to switch friction on
     # at rest the drive needs gravity and inertia only (no Coulomb friction)
@@ -401,7 +400,7 @@ def test_gravity_at_a_rest_end_above_the_limit_is_infeasible_up_front():
     assert abs(trajdyn.gravload(r, W[-1])[2]) > 6.8284087
     for plan in (
         lambda: time_optimal(r, W, lim, gridpoints=60),
-        lambda: jerk_limited(W, Limits(**{**_kw(lim), "jerk": np.full(6, 100.0)}), robot=r),
+        lambda: jerk_limited(r, W, Limits(**{**_kw(lim), "jerk": np.full(6, 100.0)})),
     ):
         with pytest.raises(InfeasibleError, match=r"joint 3 \(joint3\) needs -7.80\d+ N m to hold"):
             plan()
@@ -419,7 +418,7 @@ def test_friction_is_read_from_the_links_not_from_a_cache():
     r1, r2 = models.planar2r(), models.planar2r()
     r2.without_friction()
     assert r1.without_friction() is not r1  # the cache hands back an equal robot
-    assert not V.has_friction(r1) and V.has_friction(models.puma560())
+    assert not has_friction(r1) and has_friction(models.puma560())
     W = np.array([[0.0196, 0.6943], [0.2794, 0.4835], [-0.817, 0.0823]])
     lim = Limits(velocity=2.0, acceleration=5.0, torque=[40.0, 20.0])
     a = time_optimal(r1, W, lim, gridpoints=12)
@@ -568,7 +567,7 @@ def test_a_round_off_velocity_at_a_rest_end_keeps_its_friction_sign():
 def test_a_repair_that_cannot_be_solved_falls_back_to_the_uniform_slow_down(monkeypatch):
     # a windowed re-solve that is infeasible over the whole path (limits tightened past
     # what the profile can hold) hands over to the last resort instead of raising
-    to = sys.modules["planners.time_optimal"]  # the module (the package exports the function)
+    from planners.topp import second_order as to
     r = models.puma560()
     W = np.array(
         [

@@ -357,7 +357,7 @@ def test_jerk_limited_table_says_what_it_compares():
     robot = models.planar2r()
     W = np.array([[0.0, 0.0], [0.8, -0.5], [1.2, 0.3]])
     lim = planners.Limits(velocity=[2, 2], acceleration=[8, 8], jerk=[80, 80])
-    traj = planners.jerk_limited(W, lim, robot)
+    traj = planners.jerk_limited(robot, W, lim)
     wp = _common.Waypoints(W, "rad", "test")
     text = cli_plan.table(
         {

@@ -136,7 +136,7 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     method = args.method
     enforced = {
         "jerk": ("velocity", "acceleration", "jerk", "torque"),
-        # with a jerk limit, third order (planners.topp3): jerk-limited along the path
+        # with a jerk limit, third order (planners.topp.third_order) along the path
         "time-optimal": ("velocity", "acceleration", "jerk", "torque"),
         "optimal": ("velocity", "acceleration", "jerk", "torque"),
     }[method]
@@ -159,7 +159,7 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     except planners.InfeasibleError as exc:  # its message counts joints from 1 and names them
         raise c.UserError(f"infeasible ({method}): {exc}") from None
     except RuntimeError as exc:
-        from planners.optimal import ConvergenceError
+        from planners import ConvergenceError
 
         if not isinstance(exc, ConvergenceError):
             raise
@@ -188,15 +188,16 @@ def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any) -> Any:
     import planners
 
     if method == "jerk":
-        return planners.jerk_limited(wp.q, limits, robot, gridpoints=args.gridpoints)
+        return planners.jerk_limited(robot, wp.q, limits, gridpoints=args.gridpoints)
     if method == "time-optimal":
-        return planners.time_optimal(robot, wp.q, limits, gridpoints=args.gridpoints)
-    optimal = getattr(planners, "optimal", None)
-    if optimal is None:  # not exported by planners/__init__.py yet
-        from planners.optimal import optimal
+        # the jerk limits given are meant to hold: third order along the path
+        order = 3 if limits.jerk is not None else 2
+        return planners.time_optimal(
+            robot, wp.q, limits, order=order, gridpoints=args.gridpoints
+        )
     if args.intervals < 2:
         raise c.UserError(f"--intervals: expected at least 2, got {args.intervals}")
-    return optimal(robot, wp.q[0], wp.q[-1], limits, waypoints=wp.q[1:-1], intervals=args.intervals)
+    return planners.optimal(robot, wp.q, limits, intervals=args.intervals)
 
 
 def waypoint_times(traj: Any, waypoints: np.ndarray | None = None) -> list[float] | None:

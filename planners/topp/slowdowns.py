@@ -18,10 +18,10 @@ import numpy as np
 from scipy.interpolate import PPoly
 
 import trajdyn
-from planners.check import per_piece
-from planners.limits import KINDS, InfeasibleError, Limits
+from planners.errors import InfeasibleError
+from planners.limits import KINDS, Limits, has_friction, joint_label
 from planners.trajectory import Trajectory
-from planners.verify import has_friction, joint_label
+from planners.verification.exact import samples_per_piece
 
 _MARGIN = 1e-4  # repairs aim this far below a limit
 _PER_PIECE = 5  # torque samples per grid interval for verification (the error bound refines)
@@ -71,7 +71,7 @@ def repair(
     ends). Returns a trajectory that passes the verifier, else raises
     ``InfeasibleError``.
     """
-    from planners.verify import verify
+    from planners.verification.exact import verify
 
     n = traj.n
     N = gp.size - 1
@@ -187,7 +187,7 @@ def _uniform(
 ) -> Trajectory:
     """Last resort: a uniform time scale (rest-to-rest) or limits tightened everywhere
     (moving ends), verified again; raises ``InfeasibleError`` if neither holds."""
-    from planners.verify import verify
+    from planners.verification.exact import verify
 
     target = 1.0 - _MARGIN
     for attempt in range(6):
@@ -321,4 +321,4 @@ def _peak(v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> float:
 
 def dense_samples(traj: Trajectory) -> tuple[np.ndarray, Any]:
     """``check``'s default samples: times (T,) and a ``Sample`` of (T, n) (no jerk)."""
-    return traj.piece_samples(per_piece(traj), orders=3)
+    return traj.piece_samples(samples_per_piece(traj), orders=3)

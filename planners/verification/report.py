@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from planners.limits import KINDS, Limits, unit
+from planners.limits import KINDS, Limits, joint_label, unit
 from planners.trajectory import Trajectory
-from planners.verify import KIN_RTOL, TORQUE_RTOL, joint_label
+from planners.verification.exact import (
+    KIN_RTOL,
+    TORQUE_RTOL,
+    accel_jumps,
+    default_samples,
+    samples_per_piece,
+    verify,
+)
 
 
 @dataclass(frozen=True)
@@ -84,21 +90,6 @@ class CheckReport:
         return "\n".join(lines)
 
 
-def per_piece(trajectory: Trajectory, samples: int | None = None) -> int:
-    """Samples per polynomial piece for about ``samples`` in all (default
-    ``default_samples``), both ends of each piece included."""
-    if samples is None:
-        samples = default_samples(trajectory)
-    return max(2, math.ceil(samples / (len(trajectory.pp.x) - 1)) + 1)
-
-
-def default_samples(trajectory: Trajectory) -> int:
-    """10x the planner's own grid (``info["grid"]``, else the number of pieces), >= 1000."""
-    grid = int(trajectory.info.get("grid", 0) or 0)
-    pieces = len(trajectory.pp.x) - 1
-    return max(1000, 10 * max(grid, pieces))
-
-
 def check(
     robot: Any,
     trajectory: Trajectory,
@@ -134,9 +125,7 @@ def check(
     samples = int(samples)
     if samples < 2:
         raise ValueError(f"samples: expected at least 2, got {samples}")
-    from planners.verify import verify
-
-    ver = verify(robot, trajectory, limits, per_piece=per_piece(trajectory, samples))
+    ver = verify(robot, trajectory, limits, per_piece=samples_per_piece(trajectory, samples))
     violations: list[Violation] = []
     extra: dict = {}
     names = tuple(trajectory.joint_names)
@@ -159,33 +148,8 @@ def check(
                 )
             )
     if "jerk" in ver.util:
-        extra["accel_jump"] = _accel_jumps(trajectory)[0]
+        extra["accel_jump"] = accel_jumps(trajectory)[0]
     util = {k: ver.util[k] for k in ("position", *KINDS) if k in ver.util}
     peak_t = {k: ver.time[k] for k in util}
     count = ver.samples or 2 * (len(trajectory.pp.x) - 1)
     return CheckReport(util, peak_t, violations, int(count), rtol, extra)
-
-
-def robot_torques(robot: Any, smp: Any) -> np.ndarray:
-    import trajdyn
-
-    return trajdyn.rne(robot, smp.q, smp.qd, smp.qdd)
-
-
-def _accel_jumps(trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint: the largest jump of acceleration at an interior breakpoint and its time."""
-    x = np.asarray(trajectory.pp.x)
-    n = trajectory.n
-    if x.size < 3:
-        return np.zeros(n), np.zeros(n)
-    d2 = trajectory.derivatives()[1]
-    c = np.asarray(d2.c)
-    h = np.diff(x)[:-1]
-    deg = c.shape[0] - 1
-    left = np.zeros((h.size, n))
-    for i in range(deg + 1):
-        left = left * h[:, None] + c[i, :-1, :]
-    right = c[-1, 1:, :]
-    jump = np.abs(right - left)
-    k = np.argmax(jump, axis=0)
-    return jump[k, np.arange(n)], x[1:-1][k]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import PPoly
 
-from planners.limits import InfeasibleError
+from planners.errors import InfeasibleError
 from planners.path import as_ppoly, hermite_resample
 
 

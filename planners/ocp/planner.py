@@ -43,29 +43,14 @@ import numpy as np
 from scipy.interpolate import PPoly
 
 import trajdyn
-from planners import ocp_phases, ocp_transcription, ocp_verify, ocp_warmstart
-from planners.limits import InfeasibleError, Limits
+from planners.errors import ConvergenceError, InfeasibleError
+from planners.limits import Limits, joint_label
+from planners.ocp import phases, transcription, verification, warmstart
 from planners.trajectory import Trajectory
-from planners.verify import joint_label
 from trajdyn.chain import chain
 
 OBJECTIVES = ("time", "effort")
 _AUTO_EPS = 0.05  # rad/s (m/s): the Coulomb smoothing of "auto"
-
-
-class ConvergenceError(RuntimeError):
-    """IPOPT stopped without a solution and without proving the problem infeasible
-    (iteration limit, failed restoration, ...): the motion may well exist.
-
-    Attributes: ``status`` (IPOPT's return status), ``solves`` (one dict per
-    NLP solved: status, iterations). Also reachable as
-    ``planners.optimal.ConvergenceError``.
-    """
-
-    def __init__(self, message: str, *, status: str = "", solves: list | None = None) -> None:
-        super().__init__(message)
-        self.status = status
-        self.solves = solves or []
 
 
 _INFEASIBLE = ("Infeasible_Problem_Detected",)
@@ -156,14 +141,12 @@ def _check_inputs(
 
 def optimal(
     robot: Any,
-    start: Any,
-    goal: Any,
+    waypoints: Any,
     limits: Limits,
+    *,
     objective: str = "time",
     intervals: int = 50,
-    *,
     duration: float | None = None,
-    waypoints: Any = None,
     start_velocity: Any = None,
     goal_velocity: Any = None,
     margin: float = 1e-5,
@@ -179,12 +162,12 @@ def optimal(
     expand: bool = False,
     ipopt_options: dict | None = None,
 ) -> Trajectory:
-    """The minimum-time (or minimum-effort) motion of ``robot`` from ``start`` to ``goal``.
+    """The minimum-time (or minimum-effort) motion of ``robot`` through ``waypoints``.
 
-    ``start``, ``goal``: joint positions (n,); ``start_velocity``,
-    ``goal_velocity``: (n,), default rest. ``waypoints``: (M, n) positions to
-    pass in order, each segment with its own free duration (velocities there
-    free). ``limits``: ``planners.Limits`` with a torque limit (required) and
+    ``waypoints``: (K, n) joint positions, K >= 2: the start, the positions to
+    pass in order (each segment with its own free duration, velocities there
+    free) and the goal. ``start_velocity``, ``goal_velocity``: (n,), default
+    rest. ``limits``: ``planners.Limits`` with a torque limit (required) and
     optional velocity, acceleration and jerk limits (with jerk the motion is
     piecewise cubic with continuous acceleration, else piecewise quadratic).
     ``objective``: ``"time"`` (minimise the duration) or ``"effort"`` (the
@@ -214,8 +197,8 @@ def optimal(
     Raises ``ValueError`` for bad arguments, ``InfeasibleError`` (a
     ``ValueError``) when a start, goal or waypoint is outside the position
     limits, gravity exceeds the torque limits at a rest end, or IPOPT proves the
-    NLP infeasible, and ``ConvergenceError`` (a ``RuntimeError``, also
-    ``optimal.ConvergenceError``) when IPOPT stops without a verdict.
+    NLP infeasible, and ``planners.ConvergenceError`` (a ``RuntimeError``)
+    when IPOPT stops without a verdict.
     """
     t_start = time.perf_counter()
     n = robot.n
@@ -240,20 +223,19 @@ def optimal(
         raise ValueError('duration: only for objective="effort" (minimum time chooses it)')
     if not (0 <= margin < 0.5):
         raise ValueError(f"margin: expected a number in [0, 0.5), got {margin}")
-    q0, q1 = _vector(start, n, "start"), _vector(goal, n, "goal")
+    points = np.asarray(waypoints, dtype=float)
+    if points.ndim != 2 or points.shape[0] < 2 or points.shape[1] != n:
+        raise ValueError(
+            f"waypoints: expected shape (K, {n}) with K >= 2 (start ... goal), "
+            f"got {points.shape}"
+        )
+    if not np.all(np.isfinite(points)):
+        raise ValueError("waypoints: contains NaN or infinite values")
+    q0, q1 = points[0], points[-1]
     v0 = np.zeros(n) if start_velocity is None else _vector(start_velocity, n, "start_velocity")
     v1 = np.zeros(n) if goal_velocity is None else _vector(goal_velocity, n, "goal_velocity")
-    W = np.zeros((0, n))
-    if waypoints is not None:
-        W = np.asarray(waypoints, dtype=float)
-        if W.size and (W.ndim != 2 or W.shape[1] != n):
-            raise ValueError(f"waypoints: expected shape (M, {n}), got {W.shape}")
-        W = W.reshape(-1, n)
-        if not np.all(np.isfinite(W)):
-            raise ValueError("waypoints: contains NaN or infinite values")
-    points = np.vstack([q0, W, q1])
     if np.any(np.linalg.norm(np.diff(points, axis=0), axis=1) <= 1e-12):
-        raise ValueError("waypoints: two consecutive points (start, waypoints, goal) coincide")
+        raise ValueError("waypoints: two consecutive points coincide")
     _check_inputs(robot, points, v0, v1, tb)
     eps = _friction_eps(robot, friction_eps)
     jerk = limits.jerk is not None
@@ -268,26 +250,26 @@ def optimal(
     base, base_err = None, None
     if warm_start and rest:
         try:
-            base, tw = ocp_warmstart.plan(robot, points, limits, jerk)
+            base, tw = warmstart.plan(robot, points, limits, jerk)
         except InfeasibleError as exc:
             base_err = str(exc)
     if base is not None:
         seg = np.diff(tw)
-        ivs = ocp_phases.allocate(seg, N, minimum=max(2, min(4, N // P)))
+        ivs = phases.allocate(seg, N, minimum=max(2, min(4, N // P)))
         Tg = base.duration
         src = base if objective == "time" else base.scaled(duration / Tg)
         tw_use = tw if objective == "time" else tw * duration / Tg
-        tn = ocp_warmstart.node_times(ivs, tw_use)
-        guess = ocp_warmstart.sample(src, tn, order)
+        tn = warmstart.node_times(ivs, tw_use)
+        guess = warmstart.sample(src, tn, order)
     else:
         if P > 1 and not rest:
             raise ValueError("waypoints with moving ends: give start and goal at rest")
         Tg = duration if duration is not None else 1.0
-        ivs = ocp_phases.allocate(np.ones(P), N)
+        ivs = phases.allocate(np.ones(P), N)
         K = int(sum(ivs))
-        guess = ocp_warmstart.straight(q0, q1, v0, v1, Tg, K)
+        guess = warmstart.straight(q0, q1, v0, v1, Tg, K)
         if P > 1:  # a straight guess through the waypoints would need times: spread evenly
-            guess["q"][ocp_transcription.Layout(n, order, ivs, objective, eps).node_offsets()] = (
+            guess["q"][transcription.Layout(n, order, ivs, objective, eps).node_offsets()] = (
                 points
             )
         tn = guess["t"]
@@ -300,9 +282,9 @@ def optimal(
     # exact verifier counts it without friction; issue 11's review found IPOPT landing
     # 5 % over it, beyond what the interval repairs reach)
     coulomb = bool(np.any(chain(robot).Tc))
-    layout = ocp_transcription.Layout(n, order, ivs, objective, eps, order == 2 and coulomb)
+    layout = transcription.Layout(n, order, ivs, objective, eps, order == 2 and coulomb)
     tref = np.diff(tw_use)
-    p, sc = ocp_phases.scales(layout, limits, guess, tref)
+    p, sc = phases.scales(layout, limits, guess, tref)
     base_opts = {
         "print_time": bool(verbose),
         "ipopt.print_level": 5 if verbose else 0,
@@ -342,27 +324,27 @@ def optimal(
 
     chain_ = _strategies(hessian, int(max_iter))
     t0 = time.perf_counter()
-    ocp_transcription.solver(robot, layout, options(*chain_[0]))
+    transcription.solver(robot, layout, options(*chain_[0]))
     t_setup = time.perf_counter() - t0
 
     Z0 = [guess["q"].T, (guess["qd"] / sc["vsc"]).T]
     if order == 3:
         Z0.append((guess["qdd"] / sc["asc"]).T)
-    x0 = ocp_transcription.pack(np.vstack(Z0), (guess["u"] / sc["csc"]).T, np.ones(P))
-    tight = ocp_phases.Tightening(layout)
+    x0 = transcription.pack(np.vstack(Z0), (guess["u"] / sc["csc"]).T, np.ones(P))
+    tight = phases.Tightening(layout)
     runs: list[dict] = []
     lam: dict = {}
     t0 = time.perf_counter()
     traj, report = None, None
     for attempt in range(int(repairs) + 1):
-        bnd = ocp_phases.bounds(
+        bnd = phases.bounds(
             layout, robot, limits, points, v0, v1, sc, tref, duration, margin, tight
         )
         x0 = np.clip(x0, bnd["lbx"], bnd["ubx"])
         # the strategies in turn until one converges: a repair first warm-started
         tries = ([(*chain_[0], True)] if attempt else []) + [(*c, False) for c in chain_]
         for hess, mu, iters, warm in tries:
-            solver = ocp_transcription.solver(robot, layout, options(hess, mu, iters, warm)).solver
+            solver = transcription.solver(robot, layout, options(hess, mu, iters, warm)).solver
             sol = solver(x0=x0, p=p, **bnd, **(lam if warm else {}))
             st = solver.stats()
             status = st.get("return_status", "")
@@ -384,12 +366,12 @@ def optimal(
         traj = _trajectory(robot, layout, x0, p, sc)
         if not verify:
             break
-        peaks = ocp_verify.interval_peaks(robot, traj, limits)
-        if not ocp_verify.repair(tight, peaks, margin) or attempt == repairs:
+        peaks = verification.interval_peaks(robot, traj, limits)
+        if not verification.repair(tight, peaks, margin) or attempt == repairs:
             break
     t_solve = time.perf_counter() - t0
 
-    _, _, S = ocp_transcription.unpack(layout, x0)
+    _, _, S = transcription.unpack(layout, x0)
     T_ph = S * tref
     info = {
         "grid": layout.K,
@@ -416,9 +398,9 @@ def optimal(
     if verify:
         t0 = time.perf_counter()
         if rest:
-            traj, report = ocp_verify.slow_down(robot, traj, limits)
+            traj, report = verification.slow_down(robot, traj, limits)
         else:
-            report = ocp_verify.verify(robot, traj, limits)
+            report = verification.verify(robot, traj, limits)
         traj.info["verify_s"] = time.perf_counter() - t0
         if not report.ok:
             failed = (
@@ -477,11 +459,11 @@ def _strategies(hessian: str, max_iter: int) -> list[tuple[str, str, int]]:
 
 
 def _trajectory(
-    robot: Any, layout: ocp_transcription.Layout, x: np.ndarray, p: np.ndarray, sc: dict
+    robot: Any, layout: transcription.Layout, x: np.ndarray, p: np.ndarray, sc: dict
 ) -> Trajectory:
     """The NLP's piecewise polynomial: per interval the Taylor polynomial of its node state."""
     n, order = layout.n, layout.order
-    Z, U, S = ocp_transcription.unpack(layout, x)
+    Z, U, S = transcription.unpack(layout, x)
     tref = p[: layout.P]
     h = np.repeat(S * tref / np.asarray(layout.intervals), layout.intervals)
     t = np.concatenate([[0.0], np.cumsum(h)])
@@ -503,4 +485,3 @@ def _effort(robot: Any, traj: Trajectory, samples: int = 2001) -> float:
     return float(np.trapezoid(np.sum(tau**2, axis=1), t))
 
 
-optimal.ConvergenceError = ConvergenceError  # type: ignore[attr-defined]

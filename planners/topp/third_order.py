@@ -1,7 +1,7 @@
 """Jerk-limited time-optimal path parametrization (third-order TOPP) by sequential
 linear programming on the second-order solution.
 
-``planners.time_optimal`` calls ``time_optimal_jerk`` when ``limits.jerk`` is
+``planners.time_optimal`` calls ``plan`` when ``limits.jerk`` is
 given: the fastest motion that stays exactly on the path, q(t) = p(s(t)), under
 joint velocity, acceleration, jerk and torque limits, at rest with zero
 acceleration at both ends. toppra has no jerk limit (toppra issues 126, 133);
@@ -76,7 +76,6 @@ dynamic / k^2), which keeps the ends at rest.
 
 from __future__ import annotations
 
-import importlib
 import time
 from typing import Any
 
@@ -85,16 +84,20 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.interpolate import PPoly
 
-from planners.check import check
-from planners.limits import InfeasibleError, Limits
+from planners.errors import InfeasibleError
+from planners.limits import Limits
 from planners.path import as_ppoly, hermite_resample
+from planners.topp import second_order
+from planners.topp.coefficients import torque_coefficients
+from planners.topp.grid import make_gridpoints
 from planners.trajectory import Trajectory
+from planners.verification.report import check
 
 _GAUSS = np.polynomial.legendre.leggauss(6)
 COARSE_STEP = 4  # the coarse pre-solve keeps every 4th gridpoint
 
 
-def time_optimal_jerk(
+def plan(
     robot: Any,
     path: Any,
     gp: np.ndarray,
@@ -114,8 +117,6 @@ def time_optimal_jerk(
     (relative). Returns a ``Trajectory`` (method ``"time_optimal"``, ``info["order"]
     = 3``); raises ``InfeasibleError`` naming the limit when no motion exists.
     """
-    to = importlib.import_module("planners.time_optimal")  # the second order (imports us)
-
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
     n = len(names)
@@ -127,7 +128,7 @@ def time_optimal_jerk(
     rest = prob.rest
     timings["setup_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    second = to.time_optimal(robot, path, second_limits, gridpoints=gp, verify=False)
+    second = second_order.plan(robot, path, second_limits, names=names, gridpoints=gp, verify=False)
     timings["second_order_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -180,16 +181,14 @@ def time_optimal_jerk(
 
 def build_problem(robot: Any, path: Any, limits: Limits, gridpoints: Any) -> tuple:
     """The LP data (``_Problem``) and final gridpoints (rest and ramp points added) for
-    ``gridpoints`` (a count or an array), as ``time_optimal_jerk`` builds them; for the
+    ``gridpoints`` (a count or an array), as ``plan`` builds them; for the
     benchmark's NLP reference."""
-    to = importlib.import_module("planners.time_optimal")
-    gp = to.make_gridpoints(path, gridpoints)
+    gp = make_gridpoints(path, gridpoints)
     _, gp, prob = _setup(robot, path, gp, limits, path.dof)
     return prob, gp
 
 
 def _setup(robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int) -> tuple:
-    to = importlib.import_module("planners.time_optimal")
     pp = as_ppoly(path)
     if pp is None:
         fine = np.interp(np.linspace(0, gp.size - 1, 4 * (gp.size - 1) + 1), np.arange(gp.size), gp)
@@ -207,9 +206,9 @@ def _setup(robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int) -> tup
     tb = limits.bounds("torque", n)
     coef = None
     if tb is not None:
-        coef = to.torque_coefficients(robot, path, gp)
+        coef = torque_coefficients(robot, path, gp)
         coef["ps"], coef["pss"] = ps, pss
-    xmax = to._xmax(ps, limits.bounds("velocity", n))
+    xmax = second_order._xmax(ps, limits.bounds("velocity", n))
     jb = limits.bounds("jerk", n)
     ab = limits.bounds("acceleration", n)
     return pp, gp, _Problem(gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax)
@@ -730,7 +729,7 @@ def _tightest(val: np.ndarray, key: np.ndarray) -> np.ndarray:
 def _compose(pp: PPoly, gp: np.ndarray, x: np.ndarray, u: np.ndarray, rest: np.ndarray):
     """The exact q(t) = p(s(t)) PPoly for the quintic Hermite time law, and the
     gridpoint times (N + 1,)."""
-    from planners.parametrize import _polymul, _taylor
+    from planners.topp.timelaw import _polymul, _taylor
 
     gp_in = gp
     gp, x, u, rest = _subdivide(gp, x, u, rest)
@@ -811,7 +810,7 @@ def _scale_needed(
     ``measure``'s static + dynamic / k^2 split, only where it is over), and the
     sampled peak utilisations before scaling. One dense pass unless the torque
     (or a position) is over."""
-    from planners.repair import measure
+    from planners.topp.slowdowns import measure
 
     rep = check(robot, traj, limits)
     peaks = {kd: float(np.max(v)) for kd, v in rep.utilisation.items()}

@@ -62,10 +62,12 @@ import ruckig
 from scipy.interpolate import PPoly
 
 import trajdyn
-from planners.limits import InfeasibleError, Limits
+from planners.errors import InfeasibleError
+from planners.limits import Limits, joint_label
 from planners.path import JointPath, waypoint_array
+from planners.topp.planner import time_optimal
 from planners.trajectory import Trajectory, exact_rest
-from planners.verify import infeasible, joint_label, verify
+from planners.verification.exact import infeasible, verify
 
 
 def _vscale(lam: float) -> float:
@@ -211,9 +213,9 @@ class _Planner:
 
 
 def jerk_limited(
+    robot: Any,
     waypoints: Any,
     limits: Limits,
-    robot: Any = None,
     *,
     velocities: Any = None,
     accelerations: Any = None,
@@ -227,9 +229,10 @@ def jerk_limited(
 ) -> Trajectory:
     """A jerk-limited trajectory through ``waypoints`` (K, n), at rest at both ends.
 
+    ``robot``: a ``trajdyn.Robot`` (or ``None`` for kinematic limits only).
     ``limits``: ``planners.Limits`` with velocity, acceleration and jerk (all
-    required); with ``robot`` (a ``trajdyn.Robot``) and a torque limit the
-    result is also torque-feasible (module docstring). ``velocities``,
+    required); with a robot and a torque limit the result is also
+    torque-feasible (module docstring). ``velocities``,
     ``accelerations``: (K, n) states at the waypoints to use instead of the
     time-optimal ones (first and last rows are ignored: rest). ``gridpoints``,
     ``path_kind``: of the time-optimal profile that seeds the waypoint
@@ -245,7 +248,10 @@ def jerk_limited(
     W = waypoint_array(waypoints)
     K, n = W.shape
     if not isinstance(limits, Limits):
-        raise ValueError(f"limits: expected planners.Limits, got {type(limits).__name__}")
+        raise ValueError(
+            f"limits: expected planners.Limits, got {type(limits).__name__} "
+            "(the planners take robot, waypoints, limits in that order)"
+        )
     limits.check_n(n)
     missing = [k for k in ("velocity", "acceleration", "jerk") if getattr(limits, k) is None]
     if missing:
@@ -290,7 +296,6 @@ def jerk_limited(
     pl = _Planner(W, limits, qlim)
 
     # 1. seed states at the waypoints
-    from planners.time_optimal import time_optimal
 
     topt = None
     t0 = time.perf_counter()
@@ -628,7 +633,8 @@ def _torque_factor(robot: Any, pp: PPoly, limits: Limits, margin: float, samples
     friction falls with the speed, so it counts as dynamic, issue 16 E) and the
     dynamic part d of the worst samples, (limit - s) / d.
     """
-    from planners.verify import joint_label, torque_check
+    from planners.limits import joint_label
+    from planners.verification.exact import torque_check
 
     n = pp.c.shape[2]
     tr = Trajectory(pp, tuple(f"joint{k + 1}" for k in range(n)))

@@ -26,8 +26,11 @@ from typing import Any
 
 import numpy as np
 
-from planners.limits import InfeasibleError, Limits
+from planners.errors import InfeasibleError
+from planners.limits import Limits
+from planners.interpolation import jerk_limited
 from planners.path import JointPath
+from planners.topp.planner import time_optimal
 from planners.trajectory import Trajectory
 
 
@@ -39,14 +42,11 @@ def plan(
     Raises ``InfeasibleError`` when neither planner finds a motion.
     """
     if jerk:
-        from planners.jerk_limited import jerk_limited
-
-        tr = jerk_limited(points, limits, robot)
+        tr = jerk_limited(robot, points, limits)
         seg = np.asarray(tr.info["segment_durations"], dtype=float)
         times = np.concatenate([[0.0], np.cumsum(seg)])
         times[-1] = tr.duration
         return tr, times
-    from planners.time_optimal import time_optimal
 
     kin = Limits(velocity=limits.velocity, acceleration=limits.acceleration, torque=limits.torque)
     ql = np.asarray(robot.qlim, dtype=float)

@@ -28,10 +28,11 @@ from typing import Any
 import numpy as np
 
 import trajdyn
-from planners.check import CheckReport, check, per_piece
 from planners.limits import Limits
-from planners.ocp_phases import Tightening
+from planners.ocp.phases import Tightening
 from planners.trajectory import Trajectory
+from planners.verification.exact import samples_per_piece
+from planners.verification.report import CheckReport, check
 
 
 def verify(robot: Any, traj: Trajectory, limits: Limits) -> CheckReport:
@@ -41,7 +42,7 @@ def verify(robot: Any, traj: Trajectory, limits: Limits) -> CheckReport:
 
 def _dense(robot: Any, traj: Trajectory) -> tuple[np.ndarray, Any, np.ndarray]:
     """``check``'s samples, piece by piece: times (P, k), a Sample of (P, k, n) arrays, torques."""
-    k = per_piece(traj)
+    k = samples_per_piece(traj)
     t, smp = traj.piece_samples(k)
     tau = trajdyn.rne(robot, smp.q, smp.qd, smp.qdd)
     P = len(traj.pp.x) - 1

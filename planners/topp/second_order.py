@@ -57,7 +57,6 @@ planner raises ``InfeasibleError``; a rest at either end is exact (zero
 velocity, ``trajectory.exact_rest``), so the torque there is gravity and
 inertia only, without a round-off sign switching on Coulomb friction.
 """
-
 from __future__ import annotations
 
 import time
@@ -67,339 +66,49 @@ from typing import Any, NamedTuple
 import numpy as np
 import toppra.algorithm as talgo
 import toppra.constraint as tc
-from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
-import trajdyn
-from planners import reachability
-from planners.limits import InfeasibleError, Limits
-from planners.parametrize import _parametrize, parametrize  # noqa: F401  (parametrize: API)
-from planners.path import JointPath, as_ppoly
-from planners.repair import repair
+from planners.errors import InfeasibleError
+from planners.limits import Limits, has_friction
+from planners.path import JointPath
+from planners.topp import passes
+from planners.topp.coefficients import (
+    DISCRETIZATIONS,
+    TorqueCoefficients,
+    _static_check,
+    torque_coefficients,
+    with_crossings,
+)
+from planners.topp.grid import _duration, auto_gridpoints, make_gridpoints
+from planners.topp.slowdowns import repair
+from planners.topp.timelaw import _parametrize
 from planners.trajectory import Trajectory, exact_rest
-from planners.verify import has_friction, joint_label
 
 _MARGIN = 1e-4  # plan this far inside every limit when verifying (see _repair)
 
 SOLVERS = ("trajdyn", "seidel", "hotqpoases", "qpoases", "ecos", "cvxpy")  # ours, then toppra's
-_DISCRETIZATION = {
-    "interpolation": tc.DiscretizationType.Interpolation,
-    "collocation": tc.DiscretizationType.Collocation,
-}
 
 
-class TorqueCoefficients(tc.LinearConstraint):
-    """A toppra constraint with precomputed coefficients at the gridpoints.
 
-    ``a``, ``b``, ``c``: (N + 1, m); the constraint is ``F (a u + b x + c) <= g``
-    with the constant ``F`` (k, m) and ``g`` (k,). Built for one gridpoint array
-    only: ``compute_constraint_params`` raises if asked for another.
-    """
-
-    def __init__(
-        self,
-        gridpoints: np.ndarray,
-        a: np.ndarray,
-        b: np.ndarray,
-        c: np.ndarray,
-        F: np.ndarray,
-        g: np.ndarray,
-        discretization: str = "interpolation",
-    ) -> None:
-        super().__init__()
-        self.gridpoints = np.asarray(gridpoints, dtype=float)
-        self.a, self.b, self.c, self.F, self.g = a, b, c, F, g
-        self.dof = a.shape[1]
-        self.identical = True
-        self.set_discretization_type(_DISCRETIZATION[discretization])
-
-    def compute_constraint_params(self, path: Any, gridpoints: np.ndarray, *args, **kwargs):
-        gp = np.asarray(gridpoints, dtype=float)
-        if gp.shape != self.gridpoints.shape or not np.allclose(gp, self.gridpoints, 0, 1e-12):
-            raise ValueError("TorqueCoefficients: built for other gridpoints")
-        if self.discretization_type == tc.DiscretizationType.Collocation:
-            return self.a, self.b, self.c, self.F, self.g, None, None
-        return canlinear_colloc_to_interpolate(
-            self.a, self.b, self.c, self.F, self.g, None, None, gp, identical=True
-        )
-
-
-def torque_coefficients(
-    robot: Any, path: Any, gridpoints: np.ndarray, reuse: tuple | None = None
-) -> dict:
-    """a, b, c, beta (N + 1, n) of the torque along ``path`` at ``gridpoints`` (see module doc).
-
-    Two batched trajdyn calls: ``path_torque`` (a, b and gravity from one
-    kernel) and ``friction`` at p' and 2 p' (viscous and Coulomb apart).
-    ``reuse``: (gridpoints, coefficients) of an earlier call; the gridpoints they
-    share are copied, only the others evaluated (the auto grid's refinement).
-    """
-    gp = np.asarray(gridpoints, dtype=float)
-    if reuse is None:
-        raw = _raw_coefficients(robot, path, gp)
-    else:
-        gp_old, old = reuse
-        j = np.minimum(np.searchsorted(gp_old, gp), gp_old.size - 1)
-        hit = gp_old[j] == gp
-        fresh = _raw_coefficients(robot, path, gp[~hit]) if not hit.all() else None
-        raw = {}
-        for k in _RAW:
-            v = np.empty((gp.size, *old[k].shape[1:]))
-            v[hit] = old[k][j[hit]]
-            if fresh is not None:
-                v[~hit] = fresh[k]
-            raw[k] = v
-    ps, G = raw["ps"], raw["G"]
-    c = G + raw["coulomb"]
-    c_hi, c_lo = c, c
-    if has_friction(robot):
-        # where p'_j changes sign (a joint velocity crosses zero, gridpoints added by
-        # _with_crossings) or vanishes, Coulomb friction takes either sign on the two
-        # sides: both rows take the worse one (one-sided limits of the motion)
-        scale = np.max(np.abs(ps), axis=0) + 1e-300
-        flip = np.abs(ps) <= 1e-9 * scale
-        flip[1:] |= np.sign(ps[1:]) * np.sign(ps[:-1]) < 0
-        if np.any(flip):
-            tiny = np.full(ps.shape[1], 1e-300)
-            c_pos, c_neg = trajdyn.friction(robot, tiny), trajdyn.friction(robot, -tiny)
-            c_hi = np.where(flip, G + np.maximum(c_pos, c_neg), c)
-            c_lo = np.where(flip, G + np.minimum(c_pos, c_neg), c)
-    return {**raw, "c": c, "c_hi": c_hi, "c_lo": c_lo}
-
-
-_RAW = ("p", "ps", "pss", "a", "b", "G", "beta", "coulomb")  # per gridpoint, independent
-
-
-def _raw_coefficients(robot: Any, path: Any, gp: np.ndarray) -> dict:
-    p, ps, pss = path(gp, 0), path(gp, 1), path(gp, 2)
-    a, b, G = trajdyn.path_torque(robot, p, ps, pss)
-    if not has_friction(robot):
-        beta = coulomb = np.zeros_like(a)
-    else:
-        N1 = p.shape[0]
-        F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
-        F1, F2 = F[:N1], F[N1:]
-        beta = F2 - F1  # B p'
-        coulomb = F1 - beta
-    return {"p": p, "ps": ps, "pss": pss, "a": a, "b": b, "G": G, "beta": beta, "coulomb": coulomb}
-
-
-def with_crossings(path: Any, gp: np.ndarray) -> np.ndarray:
-    """``gp`` with the path positions where some p'_j(s) changes sign added (there a joint
-    velocity crosses zero and its Coulomb friction flips; issue 16 C)."""
-    from planners.verify import velocity_roots
-
-    pp = as_ppoly(path)
-    if pp is None:
-        return gp
-    pi, th = velocity_roots(pp)
-    if pi.size == 0:
-        return gp
-    x = np.asarray(pp.x, dtype=float)
-    s = x[pi] + th * np.diff(x)[pi]
-    s = s[(s > gp[0]) & (s < gp[-1])]
-    if s.size == 0:
-        return gp
-    out = np.union1d(gp, s)
-    keep = np.concatenate([[True], np.diff(out) > 1e-9 * (gp[-1] - gp[0])])
-    keep[-1] = True
-    out = out[keep]
-    out[0], out[-1] = gp[0], gp[-1]
-    return out
-
-
-def _as_path(robot: Any, waypoints_or_path: Any, path_kind: str) -> Any:
-    if isinstance(waypoints_or_path, np.ndarray | list | tuple):
-        qlim = np.asarray(robot.qlim, dtype=float) if robot is not None else np.array([np.inf])
-        return JointPath(
-            waypoints_or_path, kind=path_kind, qlim=qlim if np.all(np.isfinite(qlim)) else None
-        )
-    if not (hasattr(waypoints_or_path, "path_interval") and callable(waypoints_or_path)):
-        raise ValueError(
-            "waypoints_or_path: expected a (K, n) array, a planners.JointPath or a toppra "
-            f"interpolator, got {type(waypoints_or_path).__name__}"
-        )
-    return waypoints_or_path
-
-
-def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
-    """Gridpoints: an explicit increasing array, or a count spread uniformly over the
-    path interval with the path's own breakpoints (its waypoints) added."""
-    s0, s1 = (float(x) for x in path.path_interval)
-    if np.ndim(gridpoints) == 0:
-        N = int(gridpoints)
-        if N < 2:
-            raise ValueError(f"gridpoints: expected at least 2, got {gridpoints}")
-        gp = np.linspace(s0, s1, N)
-        pp = as_ppoly(path)
-        if pp is not None:
-            # the path's breakpoints join the grid (each grid interval then lies on
-            # one polynomial piece); a uniform point closer than a hundredth of the
-            # spacing to one of them is dropped
-            bx = np.asarray(pp.x, dtype=float)
-            bx = bx[(bx > s0) & (bx < s1)]
-            near = np.zeros(gp.size, dtype=bool)
-            if bx.size:
-                j = np.clip(np.searchsorted(bx, gp), 1, bx.size) - 1
-                gap = np.minimum(
-                    np.abs(gp - bx[j]), np.abs(gp - bx[np.minimum(j + 1, bx.size - 1)])
-                )
-                near = gap <= 1e-2 * (s1 - s0) / N
-                near[[0, -1]] = False
-            gp = np.union1d(gp[~near], bx)
-        return gp
-    gp = np.asarray(gridpoints, dtype=float)
-    if gp.ndim != 1 or gp.size < 2 or np.any(np.diff(gp) <= 0):
-        raise ValueError("gridpoints: expected a count or a strictly increasing array")
-    if abs(gp[0] - s0) > 1e-12 or abs(gp[-1] - s1) > 1e-12:
-        raise ValueError(f"gridpoints: must span the path interval [{s0}, {s1}]")
-    gp = gp.copy()
-    gp[0], gp[-1] = s0, s1
-    return gp
-
-
-AUTO_START = 201  # gridpoints of the estimating solve
-AUTO_TOLERANCE = 6e-4  # the local split's target excess (it over-delivers: 0.01-0.06 %)
-AUTO_MAX = 4001
-THIRD_ORDER_GRIDPOINTS = 400  # "auto" with a jerk limit (planners.topp3: an LP per plan)
-
-
-def auto_gridpoints(
-    path: Any,
-    grid: Callable[[int], np.ndarray],
-    coefficients: Callable[..., dict | None],
-    topp_sd: Callable[[np.ndarray, dict | None], np.ndarray],
-) -> tuple[np.ndarray, dict | None, dict]:
-    """Gridpoints where the duration needs them, for a duration within about 0.1 %
-    of the converged one (the limit of ever finer grids).
-
-    TOPP-RA's interpolation discretization holds u = sdd constant over each
-    interval with the constraints at both of its ends (and, when verifying, the
-    velocity limit also inside each interval), which costs time: T(N) ~ T* + C / N
-    overall. A uniform grid of ``AUTO_START`` points (the waypoints and friction
-    reversals added, ``grid``) and its every other point (the same coefficients,
-    no new dynamics) measure where: loss_j, the coarse time of coarse interval j
-    less the fine time of its two halves. Splitting those halves into m_j parts
-    each brings their excess to about loss_j / m_j; m_j ~ sqrt(loss_j) minimises
-    the points for a total of ``AUTO_TOLERANCE`` T (at most ``AUTO_MAX``). The
-    grid never gets coarser than the uniform one. Measured (``python -m
-    benchmarks.planning --default-grid``): 281-423 points, 0.007-0.06 % over
-    the converged duration on the benchmark arms and a Puma with friction. Tried
-    and dropped: a non-uniform grid equidistributing the measured excess with
-    fewer points (2-30 % slow: sparse stretches lose more than the model says),
-    and a uniform refinement to the estimate (the same accuracy with 2-10x the
-    points). ``coefficients(gp, reuse=None)``: the torque coefficients (None
-    without torque limits; ``reuse``: an earlier grid's, see ``torque_coefficients``);
-    ``topp_sd(gp, coef)``: TOPP-RA's path velocities with the plan's
-    bounds. Returns the gridpoints, their coefficients and ``info``: the estimated
-    excess of the uniform grid and (``"_x_first"``) the first pass's x = sd^2 on
-    the returned grid (the uniform grid's, linear in s in between): the viscous
-    tangent pass starts from it rather than from a first pass of its own.
-    """
-    gp = grid(AUTO_START)
-    coef = coefficients(gp)
-    keep = np.zeros(gp.size, dtype=bool)
-    keep[::2] = True
-    keep[-1] = True
-    pp = as_ppoly(path)
-    if pp is not None:  # the waypoints stay in the coarse grid too
-        keep[np.isin(gp, np.asarray(pp.x, dtype=float))] = True
-    sd_f = topp_sd(gp, coef)
-    sub = None if coef is None else {k: v[keep] for k, v in coef.items()}
-    sd_c = topp_sd(gp[keep], sub)
-    T, T_coarse = _duration(gp, sd_f), _duration(gp[keep], sd_c)
-    if not (np.isfinite(T) and T > 0 and np.isfinite(T_coarse)):
-        return gp, coef, {"grid_estimate": None, "grid_tolerance": AUTO_TOLERANCE, "_x_first": None}
-    estimate = max(0.0, (T_coarse - T) / T)
-    dt_f = 2 * np.diff(gp) / (sd_f[:-1] + sd_f[1:])
-    dt_c = 2 * np.diff(gp[keep]) / (sd_c[:-1] + sd_c[1:])
-    pair = np.cumsum(keep)[:-1] - 1  # the coarse interval of each fine one
-    loss = np.maximum(dt_c - np.bincount(pair, weights=dt_f, minlength=dt_c.size), 0.0)
-    root = np.sqrt(loss)
-    m = np.ceil(root * np.sum(root) / (AUTO_TOLERANCE * T))[pair]
-    m = np.clip(m, 1, None)
-    m = np.maximum(1, np.floor(m / max(1.0, float(np.sum(m)) / AUTO_MAX))).astype(int)
-    x_first = sd_f**2
-    if np.any(m > 1):
-        frac = (np.arange(m.sum()) - np.repeat(np.cumsum(m) - m, m)) / np.repeat(m, m)
-        gp_new = np.append(np.repeat(gp[:-1], m) + frac * np.repeat(np.diff(gp), m), gp[-1])
-        x_first = np.interp(gp_new, gp, x_first)  # x is linear in s between gridpoints
-        coef = coefficients(gp_new, None if coef is None else (gp, coef))
-        gp = gp_new
-    info = {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE, "_x_first": x_first}
-    return gp, coef, info
-
-
-def time_optimal(
+def plan(
     robot: Any,
-    waypoints_or_path: Any,
+    path: Any,
     limits: Limits,
     *,
+    names: tuple[str, ...],
     gridpoints: Any = "auto",
+    verify: bool = True,
     sd_start: float = 0.0,
     sd_end: float = 0.0,
-    path_kind: str = "cubic",
     discretization: str = "interpolation",
     viscous_passes: int = 1,
     solver: str = "trajdyn",
-    verify: bool = True,
+    t_start: float | None = None,
 ) -> Trajectory:
-    """The fastest motion along a path under joint velocity, acceleration and torque limits.
-
-    ``robot``: a ``trajdyn.Robot`` (torques from its dynamics, friction and motor
-    inertia included; ``None`` for kinematic limits only).
-    ``waypoints_or_path``: a (K, n) array of waypoints (made
-    into ``JointPath(waypoints, kind=path_kind)`` with the robot's position
-    limits checked), a ``JointPath``, or any toppra interpolator (used as
-    given). ``limits``: ``planners.Limits``; velocity, acceleration and torque
-    are enforced (jerk is not: use ``jerk_limited``). ``gridpoints``: ``"auto"``
-    (default: as dense as the duration needs to be within about 0.1 % of the
-    converged one, ``auto_gridpoints``), a count (spread uniformly, the
-    waypoints added) or an explicit array over ``path.path_interval``.
-    ``sd_start``, ``sd_end``: path velocities ds/dt at the ends (joint
-    velocity = p'(s) sd). ``discretization``: toppra's
-    ``"interpolation"`` (default, both ends of each interval) or
-    ``"collocation"``. ``solver``: ``"trajdyn"`` (default: ``planners.reachability``,
-    both passes vectorised) or one of toppra's solver wrappers (``"seidel"``,
-    ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same constraints;
-    they agree to round-off (tests/test_planners_reach.py) with ``verify=False``.
-    ``verify``: plan 1e-4 inside the limits, verify exactly with
-    ``planners.verify`` and repair locally where a piece still exceeds a limit
-    (module docstring); ``False`` returns TOPP-RA's profile on the given
-    limits unchecked.
-
-    Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
-    gridpoints, the path velocities, the duration before verification
-    (``topp_duration``), the verified peak utilisations (``verified``), the
-    number of repair rounds and the timings. Raises ``InfeasibleError``
-    (which limit, joint, path position) when no parametrization exists, e.g.
-    where gravity alone needs more torque than the limit.
-    """
-    t_start = time.perf_counter()
-    if not isinstance(limits, Limits):
-        raise ValueError(f"limits: expected planners.Limits, got {type(limits).__name__}")
-    if robot is None and limits.torque is not None:
-        raise ValueError("robot: needed for torque limits")
-    if solver not in SOLVERS:
-        raise ValueError(f"solver: expected one of {SOLVERS}, got {solver!r}")
-    if discretization not in _DISCRETIZATION:
-        raise ValueError(f"discretization: expected one of {tuple(_DISCRETIZATION)}")
-    for name, v in (("sd_start", sd_start), ("sd_end", sd_end)):
-        if not np.isfinite(v) or v < 0:
-            raise ValueError(f"{name}: expected a non-negative path velocity, got {v}")
-    path = _as_path(robot, waypoints_or_path, path_kind)
-    n = path.dof if robot is None else robot.n
-    limits.check_n(n)
-    if path.dof != n:
-        raise ValueError(f"path has {path.dof} joints, robot {n}")
-    if isinstance(gridpoints, str) and gridpoints != "auto":
-        raise ValueError(f"gridpoints: expected a count, an array or 'auto', got {gridpoints!r}")
-    if limits.jerk is not None:  # third order: planners.topp3
-        auto = isinstance(gridpoints, str)
-        gp = make_gridpoints(path, THIRD_ORDER_GRIDPOINTS if auto else gridpoints)
-        return _third_order(robot, path, gp, limits, sd_start, sd_end, verify)
-    if not limits.given() or limits.given() == ["jerk"]:
-        raise ValueError("limits: give at least one of velocity, acceleration, torque")
-    names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
+    """The second-order plan along ``path`` (a toppra-style path with ``dof``), inputs
+    checked by ``planners.time_optimal`` (whose docstring says what each option means).
+    ``names``: the joint names; ``t_start``: the ``perf_counter`` the timings count from."""
+    t_start = time.perf_counter() if t_start is None else t_start
+    n = len(names)
     timings: dict[str, float] = {}
     tb = limits.bounds("torque", n)
     crossings = tb is not None and has_friction(robot)
@@ -470,7 +179,7 @@ def time_optimal(
         timings["parametrize_s"] = timings.get("parametrize_s", 0.0) + time.perf_counter() - t0
         return Trajectory(pp, names, "time_optimal", info)
 
-    def plan(lim: Limits) -> Trajectory:
+    def replan(lim: Limits) -> Trajectory:
         t0 = time.perf_counter()
         sd, passes, x0, solve = _solve(
             path,
@@ -490,14 +199,14 @@ def time_optimal(
         timings["solve_s"] += time.perf_counter() - t0
         return build(sd, passes, lim)
 
-    state["replan"] = plan
+    state["replan"] = replan
     state["path_checked"] = (
         isinstance(path, JointPath)
         and getattr(path, "qlim", None) is not None
         and robot is not None
         and np.array_equal(np.asarray(path.qlim), np.asarray(robot.qlim))
     )
-    traj = plan(limits)
+    traj = replan(limits)
     if verify:
         t0 = time.perf_counter()
         traj = repair(robot, traj, limits, gp, state, build, sd_start, sd_end, solver)
@@ -505,16 +214,6 @@ def time_optimal(
     traj.info["timings"] = {**timings, "total_s": time.perf_counter() - t_start}
     return traj
 
-
-def _third_order(robot, path, gp, limits, sd_start, sd_end, verify) -> Trajectory:
-    from planners.topp3 import time_optimal_jerk
-
-    if sd_start or sd_end:
-        raise ValueError("sd_start, sd_end: with a jerk limit the motion is rest to rest (0, 0)")
-    if limits.given() == ["jerk"]:
-        raise ValueError("limits: give at least one of velocity, acceleration, torque")
-    names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(path.dof)]))
-    return time_optimal_jerk(robot, path, gp, limits, names=names, verify=verify)
 
 
 def _solve(
@@ -602,7 +301,7 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable:
     if ab is not None:
         constraints.append(
             tc.JointAccelerationConstraint(
-                np.stack(ab, axis=1), discretization_scheme=_DISCRETIZATION[discretization]
+                np.stack(ab, axis=1), discretization_scheme=DISCRETIZATIONS[discretization]
             )
         )
     tb = limits.bounds("torque", n)
@@ -700,7 +399,7 @@ def _own_pass(problem: _Problem) -> Callable:
             sl, xs, xe = slice(None), sd_start**2, sd_end**2
         else:
             sl, (xs, xe) = slice(window[0], window[1] + 1), ends
-        x, _ = reachability.solve(
+        x, _ = passes.solve(
             gp[sl],
             *(r[sl] for r in rows),
             xm[sl],
@@ -769,10 +468,6 @@ def _between(
     return out
 
 
-def _duration(gp: np.ndarray, sd: np.ndarray) -> float:
-    v = sd[:-1] + sd[1:]
-    with np.errstate(divide="ignore"):
-        return float(np.sum(2 * np.diff(gp) / v))
 
 
 def _xmax(ps: np.ndarray, vb: Any) -> np.ndarray | None:
@@ -827,58 +522,6 @@ def _split_torque(
     return TorqueCoefficients(gp, A, B, C, F, g, discretization)
 
 
-def _static_check(
-    path: Any,
-    gp: np.ndarray,
-    coef: dict,
-    tb: tuple,
-    names: Any = None,
-    rest: tuple = (False, False),
-) -> None:
-    """Gravity and Coulomb friction alone must fit the torque limits everywhere on the
-    path: moving however slowly, the drive needs them (leaving a rest waypoint
-    included: the one-sided limit of the motion that follows). At a rest end
-    (``rest``: start, end) the drive holds gravity alone: friction helps no
-    joint at rest (one model everywhere, as ``rne`` at qd = 0)."""
-    lo, hi = tb
-    c_hi, c_lo = coef.get("c_hi", coef["c"]), coef.get("c_lo", coef["c"])
-    G = coef["G"]
-    for end, at_rest in ((0, rest[0]), (-1, rest[1])):
-        if not at_rest:
-            continue
-        over = np.maximum((G[end] - hi) / hi, (lo - G[end]) / -lo)
-        if np.any(over > 0):
-            j = int(np.argmax(over))
-            k = 1 if end == 0 else len(getattr(path, "waypoints", [])) or "the last"
-            raise InfeasibleError(
-                f"torque: {joint_label(j, names)} needs {G[end, j]:.6g} N m to hold still "
-                f"against gravity at rest at waypoint {k}; its limit is "
-                f"{hi[j] if G[end, j] > 0 else lo[j]:.6g} N m",
-                limit="torque",
-                joint=j,
-                where=float(gp[end]),
-            )
-    over = np.maximum((c_hi - hi) / hi, (lo - c_lo) / -lo)
-    if np.all(over <= 0):
-        return
-    i, j = np.unravel_index(int(np.argmax(over)), over.shape)
-    s = float(gp[i])
-    where = f"at path position s = {s:.6g} (gridpoint {i})"
-    ss_w = getattr(path, "ss_waypoints", None)
-    if ss_w is not None:
-        k = int(np.argmin(np.abs(np.asarray(ss_w) - s)))
-        if abs(ss_w[k] - s) < 1e-9:
-            where = f"at waypoint {k + 1} (s = {s:.6g})"
-    up = (c_hi[i, j] - hi[j]) / hi[j] >= (lo[j] - c_lo[i, j]) / -lo[j]
-    need, lim = (c_hi[i, j], hi[j]) if up else (c_lo[i, j], lo[j])
-    raise InfeasibleError(
-        f"torque: {joint_label(int(j), names)} needs {need:.6g} N m against gravity "
-        f"and Coulomb friction to move however slowly {where}; its limit is {lim:.6g} N m",
-        limit="torque",
-        joint=int(j),
-        where=s,
-    )
-
 
 def _diagnose(data: Any, gp: np.ndarray, sd_start: float, sd_end: float) -> None:
     K = data.K
@@ -900,3 +543,4 @@ def _diagnose(data: Any, gp: np.ndarray, sd_start: float, sd_end: float) -> None
         f"that can reach the end with sd_end = {sd_end:.6g}",
         where=float(gp[bad]),
     )
+

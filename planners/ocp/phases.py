@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from planners.limits import Limits
-from planners.ocp_transcription import KIN_THETAS, Layout
+from planners.ocp.transcription import KIN_THETAS, Layout
 
 # relative back-off of the limits that the transcription holds exactly (node
 # bounds): IPOPT's bound_relax_factor is set to 0, this keeps round-off inside

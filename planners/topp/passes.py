@@ -39,7 +39,7 @@ from types import ModuleType
 
 import numpy as np
 
-from planners.limits import InfeasibleError
+from planners.errors import InfeasibleError
 from trajdyn import native
 
 _SOURCE = Path(__file__).with_name("_reach.c")

@@ -1,0 +1,194 @@
+"""TOPP constraint coefficients: the torque rows along a path and their static check."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import toppra.constraint as tc
+from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
+
+import trajdyn
+from planners.errors import InfeasibleError
+from planners.limits import has_friction, joint_label
+from planners.path import as_ppoly
+
+DISCRETIZATIONS = {
+    "interpolation": tc.DiscretizationType.Interpolation,
+    "collocation": tc.DiscretizationType.Collocation,
+}
+
+
+class TorqueCoefficients(tc.LinearConstraint):
+    """A toppra constraint with precomputed coefficients at the gridpoints.
+
+    ``a``, ``b``, ``c``: (N + 1, m); the constraint is ``F (a u + b x + c) <= g``
+    with the constant ``F`` (k, m) and ``g`` (k,). Built for one gridpoint array
+    only: ``compute_constraint_params`` raises if asked for another.
+    """
+
+    def __init__(
+        self,
+        gridpoints: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+        c: np.ndarray,
+        F: np.ndarray,
+        g: np.ndarray,
+        discretization: str = "interpolation",
+    ) -> None:
+        super().__init__()
+        self.gridpoints = np.asarray(gridpoints, dtype=float)
+        self.a, self.b, self.c, self.F, self.g = a, b, c, F, g
+        self.dof = a.shape[1]
+        self.identical = True
+        self.set_discretization_type(DISCRETIZATIONS[discretization])
+
+    def compute_constraint_params(self, path: Any, gridpoints: np.ndarray, *args, **kwargs):
+        gp = np.asarray(gridpoints, dtype=float)
+        if gp.shape != self.gridpoints.shape or not np.allclose(gp, self.gridpoints, 0, 1e-12):
+            raise ValueError("TorqueCoefficients: built for other gridpoints")
+        if self.discretization_type == tc.DiscretizationType.Collocation:
+            return self.a, self.b, self.c, self.F, self.g, None, None
+        return canlinear_colloc_to_interpolate(
+            self.a, self.b, self.c, self.F, self.g, None, None, gp, identical=True
+        )
+
+
+def torque_coefficients(
+    robot: Any, path: Any, gridpoints: np.ndarray, reuse: tuple | None = None
+) -> dict:
+    """a, b, c, beta (N + 1, n) of the torque along ``path`` at ``gridpoints`` (see module doc).
+
+    Two batched trajdyn calls: ``path_torque`` (a, b and gravity from one
+    kernel) and ``friction`` at p' and 2 p' (viscous and Coulomb apart).
+    ``reuse``: (gridpoints, coefficients) of an earlier call; the gridpoints they
+    share are copied, only the others evaluated (the auto grid's refinement).
+    """
+    gp = np.asarray(gridpoints, dtype=float)
+    if reuse is None:
+        raw = _raw_coefficients(robot, path, gp)
+    else:
+        gp_old, old = reuse
+        j = np.minimum(np.searchsorted(gp_old, gp), gp_old.size - 1)
+        hit = gp_old[j] == gp
+        fresh = _raw_coefficients(robot, path, gp[~hit]) if not hit.all() else None
+        raw = {}
+        for k in _RAW:
+            v = np.empty((gp.size, *old[k].shape[1:]))
+            v[hit] = old[k][j[hit]]
+            if fresh is not None:
+                v[~hit] = fresh[k]
+            raw[k] = v
+    ps, G = raw["ps"], raw["G"]
+    c = G + raw["coulomb"]
+    c_hi, c_lo = c, c
+    if has_friction(robot):
+        # where p'_j changes sign (a joint velocity crosses zero, gridpoints added by
+        # _with_crossings) or vanishes, Coulomb friction takes either sign on the two
+        # sides: both rows take the worse one (one-sided limits of the motion)
+        scale = np.max(np.abs(ps), axis=0) + 1e-300
+        flip = np.abs(ps) <= 1e-9 * scale
+        flip[1:] |= np.sign(ps[1:]) * np.sign(ps[:-1]) < 0
+        if np.any(flip):
+            tiny = np.full(ps.shape[1], 1e-300)
+            c_pos, c_neg = trajdyn.friction(robot, tiny), trajdyn.friction(robot, -tiny)
+            c_hi = np.where(flip, G + np.maximum(c_pos, c_neg), c)
+            c_lo = np.where(flip, G + np.minimum(c_pos, c_neg), c)
+    return {**raw, "c": c, "c_hi": c_hi, "c_lo": c_lo}
+
+
+_RAW = ("p", "ps", "pss", "a", "b", "G", "beta", "coulomb")  # per gridpoint, independent
+
+
+def _raw_coefficients(robot: Any, path: Any, gp: np.ndarray) -> dict:
+    p, ps, pss = path(gp, 0), path(gp, 1), path(gp, 2)
+    a, b, G = trajdyn.path_torque(robot, p, ps, pss)
+    if not has_friction(robot):
+        beta = coulomb = np.zeros_like(a)
+    else:
+        N1 = p.shape[0]
+        F = trajdyn.friction(robot, np.concatenate([ps, 2.0 * ps]))
+        F1, F2 = F[:N1], F[N1:]
+        beta = F2 - F1  # B p'
+        coulomb = F1 - beta
+    return {"p": p, "ps": ps, "pss": pss, "a": a, "b": b, "G": G, "beta": beta, "coulomb": coulomb}
+
+
+def with_crossings(path: Any, gp: np.ndarray) -> np.ndarray:
+    """``gp`` with the path positions where some p'_j(s) changes sign added (there a joint
+    velocity crosses zero and its Coulomb friction flips; issue 16 C)."""
+    from planners.verification.polynomials import velocity_roots
+
+    pp = as_ppoly(path)
+    if pp is None:
+        return gp
+    pi, th = velocity_roots(pp)
+    if pi.size == 0:
+        return gp
+    x = np.asarray(pp.x, dtype=float)
+    s = x[pi] + th * np.diff(x)[pi]
+    s = s[(s > gp[0]) & (s < gp[-1])]
+    if s.size == 0:
+        return gp
+    out = np.union1d(gp, s)
+    keep = np.concatenate([[True], np.diff(out) > 1e-9 * (gp[-1] - gp[0])])
+    keep[-1] = True
+    out = out[keep]
+    out[0], out[-1] = gp[0], gp[-1]
+    return out
+
+
+
+def _static_check(
+    path: Any,
+    gp: np.ndarray,
+    coef: dict,
+    tb: tuple,
+    names: Any = None,
+    rest: tuple = (False, False),
+) -> None:
+    """Gravity and Coulomb friction alone must fit the torque limits everywhere on the
+    path: moving however slowly, the drive needs them (leaving a rest waypoint
+    included: the one-sided limit of the motion that follows). At a rest end
+    (``rest``: start, end) the drive holds gravity alone: friction helps no
+    joint at rest (one model everywhere, as ``rne`` at qd = 0)."""
+    lo, hi = tb
+    c_hi, c_lo = coef.get("c_hi", coef["c"]), coef.get("c_lo", coef["c"])
+    G = coef["G"]
+    for end, at_rest in ((0, rest[0]), (-1, rest[1])):
+        if not at_rest:
+            continue
+        over = np.maximum((G[end] - hi) / hi, (lo - G[end]) / -lo)
+        if np.any(over > 0):
+            j = int(np.argmax(over))
+            k = 1 if end == 0 else len(getattr(path, "waypoints", [])) or "the last"
+            raise InfeasibleError(
+                f"torque: {joint_label(j, names)} needs {G[end, j]:.6g} N m to hold still "
+                f"against gravity at rest at waypoint {k}; its limit is "
+                f"{hi[j] if G[end, j] > 0 else lo[j]:.6g} N m",
+                limit="torque",
+                joint=j,
+                where=float(gp[end]),
+            )
+    over = np.maximum((c_hi - hi) / hi, (lo - c_lo) / -lo)
+    if np.all(over <= 0):
+        return
+    i, j = np.unravel_index(int(np.argmax(over)), over.shape)
+    s = float(gp[i])
+    where = f"at path position s = {s:.6g} (gridpoint {i})"
+    ss_w = getattr(path, "ss_waypoints", None)
+    if ss_w is not None:
+        k = int(np.argmin(np.abs(np.asarray(ss_w) - s)))
+        if abs(ss_w[k] - s) < 1e-9:
+            where = f"at waypoint {k + 1} (s = {s:.6g})"
+    up = (c_hi[i, j] - hi[j]) / hi[j] >= (lo[j] - c_lo[i, j]) / -lo[j]
+    need, lim = (c_hi[i, j], hi[j]) if up else (c_lo[i, j], lo[j])
+    raise InfeasibleError(
+        f"torque: {joint_label(int(j), names)} needs {need:.6g} N m against gravity "
+        f"and Coulomb friction to move however slowly {where}; its limit is {lim:.6g} N m",
+        limit="torque",
+        joint=int(j),
+        where=s,
+    )
+

@@ -1,0 +1,127 @@
+"""TOPP gridpoints: uniform, explicit or chosen where the duration needs them."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planners.path import as_ppoly
+
+
+def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
+    """Gridpoints: an explicit increasing array, or a count spread uniformly over the
+    path interval with the path's own breakpoints (its waypoints) added."""
+    s0, s1 = (float(x) for x in path.path_interval)
+    if np.ndim(gridpoints) == 0:
+        N = int(gridpoints)
+        if N < 2:
+            raise ValueError(f"gridpoints: expected at least 2, got {gridpoints}")
+        gp = np.linspace(s0, s1, N)
+        pp = as_ppoly(path)
+        if pp is not None:
+            # the path's breakpoints join the grid (each grid interval then lies on
+            # one polynomial piece); a uniform point closer than a hundredth of the
+            # spacing to one of them is dropped
+            bx = np.asarray(pp.x, dtype=float)
+            bx = bx[(bx > s0) & (bx < s1)]
+            near = np.zeros(gp.size, dtype=bool)
+            if bx.size:
+                j = np.clip(np.searchsorted(bx, gp), 1, bx.size) - 1
+                gap = np.minimum(
+                    np.abs(gp - bx[j]), np.abs(gp - bx[np.minimum(j + 1, bx.size - 1)])
+                )
+                near = gap <= 1e-2 * (s1 - s0) / N
+                near[[0, -1]] = False
+            gp = np.union1d(gp[~near], bx)
+        return gp
+    gp = np.asarray(gridpoints, dtype=float)
+    if gp.ndim != 1 or gp.size < 2 or np.any(np.diff(gp) <= 0):
+        raise ValueError("gridpoints: expected a count or a strictly increasing array")
+    if abs(gp[0] - s0) > 1e-12 or abs(gp[-1] - s1) > 1e-12:
+        raise ValueError(f"gridpoints: must span the path interval [{s0}, {s1}]")
+    gp = gp.copy()
+    gp[0], gp[-1] = s0, s1
+    return gp
+
+
+AUTO_START = 201  # gridpoints of the estimating solve
+AUTO_TOLERANCE = 6e-4  # the local split's target excess (it over-delivers: 0.01-0.06 %)
+AUTO_MAX = 4001
+THIRD_ORDER_GRIDPOINTS = 400  # "auto" with a jerk limit (planners.topp3: an LP per plan)
+
+
+def auto_gridpoints(
+    path: Any,
+    grid: Callable[[int], np.ndarray],
+    coefficients: Callable[..., dict | None],
+    topp_sd: Callable[[np.ndarray, dict | None], np.ndarray],
+) -> tuple[np.ndarray, dict | None, dict]:
+    """Gridpoints where the duration needs them, for a duration within about 0.1 %
+    of the converged one (the limit of ever finer grids).
+
+    TOPP-RA's interpolation discretization holds u = sdd constant over each
+    interval with the constraints at both of its ends (and, when verifying, the
+    velocity limit also inside each interval), which costs time: T(N) ~ T* + C / N
+    overall. A uniform grid of ``AUTO_START`` points (the waypoints and friction
+    reversals added, ``grid``) and its every other point (the same coefficients,
+    no new dynamics) measure where: loss_j, the coarse time of coarse interval j
+    less the fine time of its two halves. Splitting those halves into m_j parts
+    each brings their excess to about loss_j / m_j; m_j ~ sqrt(loss_j) minimises
+    the points for a total of ``AUTO_TOLERANCE`` T (at most ``AUTO_MAX``). The
+    grid never gets coarser than the uniform one. Measured (``python -m
+    benchmarks.planning --default-grid``): 281-423 points, 0.007-0.06 % over
+    the converged duration on the benchmark arms and a Puma with friction. Tried
+    and dropped: a non-uniform grid equidistributing the measured excess with
+    fewer points (2-30 % slow: sparse stretches lose more than the model says),
+    and a uniform refinement to the estimate (the same accuracy with 2-10x the
+    points). ``coefficients(gp, reuse=None)``: the torque coefficients (None
+    without torque limits; ``reuse``: an earlier grid's, see ``torque_coefficients``);
+    ``topp_sd(gp, coef)``: TOPP-RA's path velocities with the plan's
+    bounds. Returns the gridpoints, their coefficients and ``info``: the estimated
+    excess of the uniform grid and (``"_x_first"``) the first pass's x = sd^2 on
+    the returned grid (the uniform grid's, linear in s in between): the viscous
+    tangent pass starts from it rather than from a first pass of its own.
+    """
+    gp = grid(AUTO_START)
+    coef = coefficients(gp)
+    keep = np.zeros(gp.size, dtype=bool)
+    keep[::2] = True
+    keep[-1] = True
+    pp = as_ppoly(path)
+    if pp is not None:  # the waypoints stay in the coarse grid too
+        keep[np.isin(gp, np.asarray(pp.x, dtype=float))] = True
+    sd_f = topp_sd(gp, coef)
+    sub = None if coef is None else {k: v[keep] for k, v in coef.items()}
+    sd_c = topp_sd(gp[keep], sub)
+    T, T_coarse = _duration(gp, sd_f), _duration(gp[keep], sd_c)
+    if not (np.isfinite(T) and T > 0 and np.isfinite(T_coarse)):
+        return gp, coef, {"grid_estimate": None, "grid_tolerance": AUTO_TOLERANCE, "_x_first": None}
+    estimate = max(0.0, (T_coarse - T) / T)
+    dt_f = 2 * np.diff(gp) / (sd_f[:-1] + sd_f[1:])
+    dt_c = 2 * np.diff(gp[keep]) / (sd_c[:-1] + sd_c[1:])
+    pair = np.cumsum(keep)[:-1] - 1  # the coarse interval of each fine one
+    loss = np.maximum(dt_c - np.bincount(pair, weights=dt_f, minlength=dt_c.size), 0.0)
+    root = np.sqrt(loss)
+    m = np.ceil(root * np.sum(root) / (AUTO_TOLERANCE * T))[pair]
+    m = np.clip(m, 1, None)
+    m = np.maximum(1, np.floor(m / max(1.0, float(np.sum(m)) / AUTO_MAX))).astype(int)
+    x_first = sd_f**2
+    if np.any(m > 1):
+        frac = (np.arange(m.sum()) - np.repeat(np.cumsum(m) - m, m)) / np.repeat(m, m)
+        gp_new = np.append(np.repeat(gp[:-1], m) + frac * np.repeat(np.diff(gp), m), gp[-1])
+        x_first = np.interp(gp_new, gp, x_first)  # x is linear in s between gridpoints
+        coef = coefficients(gp_new, None if coef is None else (gp, coef))
+        gp = gp_new
+    info = {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE, "_x_first": x_first}
+    return gp, coef, info
+
+
+
+def _duration(gp: np.ndarray, sd: np.ndarray) -> float:
+    v = sd[:-1] + sd[1:]
+    with np.errstate(divide="ignore"):
+        return float(np.sum(2 * np.diff(gp) / v))
+
+

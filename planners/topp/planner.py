@@ -1,0 +1,146 @@
+"""``time_optimal``: the fastest motion along a path under joint velocity, acceleration,
+jerk and torque limits (TOPP-RA at second order, an SLP at third order).
+
+The mathematics of each step is in its module: ``planners.topp.coefficients`` (the
+torque rows along the path), ``planners.topp.grid`` (the gridpoints),
+``planners.topp.passes`` (TOPP-RA's passes), ``planners.topp.second_order`` (the
+plan, its viscous tangent passes and its verification), ``planners.topp.slowdowns``
+(the repair of an interval the exact verifier rejects), ``planners.topp.timelaw``
+(s(t) composed exactly with the path) and ``planners.topp.third_order``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from planners.limits import Limits
+from planners.path import JointPath
+from planners.topp import second_order, third_order
+from planners.topp.grid import THIRD_ORDER_GRIDPOINTS, make_gridpoints
+from planners.trajectory import Trajectory
+
+ORDERS = (2, 3)
+
+
+def time_optimal(
+    robot: Any,
+    path: Any,
+    limits: Limits,
+    *,
+    order: int = 2,
+    gridpoints: Any = "auto",
+    verify: bool = True,
+    sd_start: float = 0.0,
+    sd_end: float = 0.0,
+    path_kind: str = "cubic",
+    discretization: str = "interpolation",
+    viscous_passes: int = 1,
+    solver: str = "trajdyn",
+) -> Trajectory:
+    """The fastest motion along a path under joint velocity, acceleration, jerk and
+    torque limits.
+
+    ``robot``: a ``trajdyn.Robot`` (torques from its dynamics, friction and motor
+    inertia included; ``None`` for kinematic limits only).
+    ``path``: a (K, n) array of waypoints (made into ``JointPath(waypoints,
+    kind=path_kind)`` with the robot's position limits checked), a ``JointPath``,
+    or any toppra interpolator (used as given). ``limits``: ``planners.Limits``.
+    ``order``: 2 (default: velocity, acceleration and torque; TOPP-RA) or 3 (also
+    the jerk, rest to rest; ``planners.topp.third_order``). A jerk limit with
+    ``order=2`` is an error rather than a limit silently left out.
+    ``gridpoints``: ``"auto"`` (default: at second order as dense as the duration
+    needs to be within about 0.1 % of the converged one,
+    ``planners.topp.grid.auto_gridpoints``; at third order
+    ``THIRD_ORDER_GRIDPOINTS``), a count (spread uniformly, the waypoints added) or
+    an explicit array over ``path.path_interval``. ``verify``: plan inside the
+    limits, verify exactly (``planners.verification``) and repair where a piece
+    still exceeds a limit; ``False`` returns the profile on the given limits
+    unchecked. ``sd_start``, ``sd_end``: path velocities ds/dt at the ends (joint
+    velocity = p'(s) sd; zero at third order). ``discretization``: toppra's
+    ``"interpolation"`` (default, both ends of each interval) or
+    ``"collocation"``. ``solver``: ``"trajdyn"`` (default:
+    ``planners.topp.passes``) or one of toppra's solver wrappers (``"seidel"``,
+    ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same
+    constraints. ``viscous_passes``: tangent passes for viscous friction.
+
+    Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
+    gridpoints, the path velocities, the duration before verification
+    (``topp_duration``), the verified peak utilisations (``verified``), the
+    repair rounds and the timings. Raises ``InfeasibleError`` (which limit,
+    joint, path position) when no timing meets the limits, e.g. where gravity
+    alone needs more torque than the limit, and ``ValueError`` for bad input.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(limits, Limits):
+        raise ValueError(
+            f"limits: expected planners.Limits, got {type(limits).__name__} "
+            "(the planners take robot, path, limits in that order)"
+        )
+    if order not in ORDERS:
+        raise ValueError(f"order: expected 2 or 3, got {order!r}")
+    if robot is None and limits.torque is not None:
+        raise ValueError("robot: needed for torque limits")
+    if solver not in second_order.SOLVERS:
+        raise ValueError(f"solver: expected one of {second_order.SOLVERS}, got {solver!r}")
+    if discretization not in second_order.DISCRETIZATIONS:
+        raise ValueError(
+            f"discretization: expected one of {tuple(second_order.DISCRETIZATIONS)}, "
+            f"got {discretization!r}"
+        )
+    for name, v in (("sd_start", sd_start), ("sd_end", sd_end)):
+        if not np.isfinite(v) or v < 0:
+            raise ValueError(f"{name}: expected a non-negative path velocity, got {v}")
+    path = _as_path(robot, path, path_kind)
+    n = path.dof if robot is None else robot.n
+    limits.check_n(n)
+    if path.dof != n:
+        raise ValueError(f"path has {path.dof} joints, robot {n}")
+    if isinstance(gridpoints, str) and gridpoints != "auto":
+        raise ValueError(f"gridpoints: expected a count, an array or 'auto', got {gridpoints!r}")
+    if not [k for k in limits.given() if k != "jerk"]:
+        raise ValueError("limits: give at least one of velocity, acceleration, torque")
+    names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
+    if order == 3:
+        if limits.jerk is None:
+            raise ValueError("limits: order=3 needs a jerk limit")
+        if sd_start or sd_end:
+            raise ValueError("sd_start, sd_end: at third order the motion is rest to rest (0, 0)")
+        auto = isinstance(gridpoints, str)
+        gp = make_gridpoints(path, THIRD_ORDER_GRIDPOINTS if auto else gridpoints)
+        return third_order.plan(robot, path, gp, limits, names=names, verify=verify)
+    if limits.jerk is not None:
+        raise ValueError(
+            "limits: a jerk limit is given but order=2 does not enforce it; "
+            "pass order=3 (or planners.jerk_limited), or leave the jerk out"
+        )
+    return second_order.plan(
+        robot,
+        path,
+        limits,
+        names=names,
+        gridpoints=gridpoints,
+        verify=verify,
+        sd_start=sd_start,
+        sd_end=sd_end,
+        discretization=discretization,
+        viscous_passes=viscous_passes,
+        solver=solver,
+        t_start=t_start,
+    )
+
+
+def _as_path(robot: Any, waypoints_or_path: Any, path_kind: str) -> Any:
+    if isinstance(waypoints_or_path, np.ndarray | list | tuple):
+        qlim = np.asarray(robot.qlim, dtype=float) if robot is not None else np.array([np.inf])
+        return JointPath(
+            waypoints_or_path, kind=path_kind, qlim=qlim if np.all(np.isfinite(qlim)) else None
+        )
+    if not (hasattr(waypoints_or_path, "path_interval") and callable(waypoints_or_path)):
+        raise ValueError(
+            "waypoints_or_path: expected a (K, n) array, a planners.JointPath or a toppra "
+            f"interpolator, got {type(waypoints_or_path).__name__}"
+        )
+    return waypoints_or_path
