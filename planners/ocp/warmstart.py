@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from planners.errors import InfeasibleError
-from planners.limits import Limits
 from planners.interpolation import jerk_limited
+from planners.limits import Limits
 from planners.path import JointPath
 from planners.topp.planner import time_optimal
 from planners.trajectory import Trajectory
