@@ -90,6 +90,7 @@ from planners.path import as_ppoly, hermite_resample
 from planners.topp import second_order
 from planners.topp.coefficients import torque_coefficients
 from planners.topp.grid import make_gridpoints
+from planners.topp.timelaw import compose, quintic_step
 from planners.trajectory import Trajectory
 from planners.verification.report import check
 
@@ -729,8 +730,6 @@ def _tightest(val: np.ndarray, key: np.ndarray) -> np.ndarray:
 def _compose(pp: PPoly, gp: np.ndarray, x: np.ndarray, u: np.ndarray, rest: np.ndarray):
     """The exact q(t) = p(s(t)) PPoly for the quintic Hermite time law, and the
     gridpoint times (N + 1,)."""
-    from planners.topp.timelaw import _polymul, _taylor
-
     gp_in = gp
     gp, x, u, rest = _subdivide(gp, x, u, rest)
     sd = np.sqrt(x)
@@ -751,30 +750,11 @@ def _compose(pp: PPoly, gp: np.ndarray, x: np.ndarray, u: np.ndarray, rest: np.n
             f"the path velocity is zero on a whole interval at s = {gp[k]:.6g}", where=float(gp[k])
         )
     t = np.concatenate([[0.0], np.cumsum(dt)])
-    # quintic Hermite of s(tau) on each interval: ascending coefficients (N, 6)
-    T = dt[:, None]
-    y0, y1 = gp[:-1], gp[1:]
-    v0, v1 = sd[:-1] * dt, sd[1:] * dt
-    a0, a1 = u[:-1] * dt**2, u[1:] * dt**2
-    dy = y1 - y0
-    c3 = 10 * dy - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
-    c4 = -15 * dy + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
-    c5 = 6 * dy - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
-    step = np.stack([np.zeros_like(y0), v0, a0 / 2, c3, c4, c5], axis=1) / T ** np.arange(
-        6
-    )  # Delta(tau) = s(tau) - s_i, ascending in tau
-    deg = pp.c.shape[0] - 1
-    taylor = _taylor(pp, gp[:-1])  # (N, deg + 1, n)
-    P = gp.size - 1
-    powers = np.zeros((P, 5 * deg + 1, deg + 1))
-    power = np.ones((P, 1))
-    for k in range(deg + 1):
-        powers[:, : power.shape[1], k] = power
-        if k < deg:
-            power = _polymul(power, step)
-    out = np.matmul(powers, taylor)  # (P, 5 deg + 1, n)
+    # s(tau) - s_i on each interval: the quintic Hermite of (s, sd, sdd) at its ends
+    step = quintic_step(np.diff(gp), dt, sd[:-1], sd[1:], u[:-1], u[1:])
+    pq = compose(pp, gp[:-1], step, t)
     t_in = t[np.searchsorted(gp, gp_in)]  # at the LP's gridpoints
-    return PPoly(np.ascontiguousarray(out[:, ::-1, :].transpose(1, 0, 2)), t), t_in
+    return pq, t_in
 
 
 def _subdivide(gp, x, u, rest, ratio: float = 1.05, most: int = 32):

@@ -96,24 +96,33 @@ def _parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray, velocity: An
     if not keep.all():
         T0, S0, V0, U0, I0 = T0[keep], S0[keep], V0[keep], U0[keep], I0[keep]
     breaks = np.concatenate([T0, [t[-1]]])
-    deg = pp.c.shape[0] - 1
-    taylor = _taylor(pp, S0)  # (P, deg+1, n): p's Taylor coefficients at S0
     P = S0.size
-    # powers of ds(tau) = V0 tau + U0 tau^2 / 2, ascending coefficients, (P, 2 deg + 1, deg + 1)
+    # ds(tau) = V0 tau + U0 tau^2 / 2, ascending coefficients (P, 3); a cruise piece's
+    # is its quintic time law (a cruise interval is one piece)
     step = np.stack([np.zeros(P), V0, U0 / 2], axis=1)
-    if cruise.any():  # the cruise pieces' quintic time law (a cruise interval is one piece)
+    if cruise.any():
         step = np.concatenate([step, np.zeros((P, 3))], axis=1)
         k = np.flatnonzero(cruise[I0])
         i = I0[k]
-        step[k] = _quintic_step(ds[i], dt[i], sd[i], sd[i + 1], sdd[i], sdd[i + 1])
+        step[k] = quintic_step(ds[i], dt[i], sd[i], sd[i + 1], sdd[i], sdd[i + 1])
+    return compose(pp, S0, step, breaks), cruise, sdd
+
+
+def compose(pp: PPoly, s0: np.ndarray, step: np.ndarray, breaks: np.ndarray) -> PPoly:
+    """q(t) = p(s(t)) exactly, piece by piece: p's Taylor expansion at ``s0`` (P,) in
+    powers of ``step`` (P, m), the ascending coefficients in the piece's local time of
+    s(tau) - s0; ``breaks`` (P + 1,) the pieces' times."""
+    deg = pp.c.shape[0] - 1
+    taylor = _taylor(pp, s0)  # (P, deg+1, n): p's Taylor coefficients at s0
+    P = s0.size
     powers = np.zeros((P, (step.shape[1] - 1) * deg + 1, deg + 1))
     power = np.ones((P, 1))
     for k in range(deg + 1):
         powers[:, : power.shape[1], k] = power
         if k < deg:
             power = _polymul(power, step)
-    out = np.matmul(powers, taylor)  # (P, 2 deg + 1, n), ascending powers of tau
-    return PPoly(np.ascontiguousarray(out[:, ::-1, :].transpose(1, 0, 2)), breaks), cruise, sdd
+    out = np.matmul(powers, taylor)  # (P, (m - 1) deg + 1, n), ascending powers of tau
+    return PPoly(np.ascontiguousarray(out[:, ::-1, :].transpose(1, 0, 2)), breaks)
 
 
 def _cruise(pp: PPoly, ss: np.ndarray, x: np.ndarray, velocity: Any):
@@ -178,7 +187,7 @@ def _cruise_times(
     return h * np.sum(weights / 2 / (rho * sdmax[:, :-2]), axis=1)
 
 
-def _quintic_step(h, T, v0, v1, a0, a1) -> np.ndarray:
+def quintic_step(h, T, v0, v1, a0, a1) -> np.ndarray:
     """Ascending coefficients in tau (K, 6) of s(tau) - s_0 for the quintic with
     s(T) - s_0 = h, sd = v0, v1 and sdd = a0, a1 at tau = 0, T."""
     V0, V1, A0, A1 = v0 * T, v1 * T, a0 * T**2, a1 * T**2
