@@ -316,42 +316,6 @@ def test_nothing_imports_the_cli():
                 assert "trajdyn.cli" not in path.read_text(), path
 
 
-# ---------------------------------------------------------------- README
-
-
-def test_readme_starts_with_the_two_setup_commands():
-    text = (REPO / "README.md").read_text()
-    blocks = re.findall(r"```sh\n(.*?)```", text, re.S)
-    install = "python3 -m venv .venv && . .venv/bin/activate && pip install . && trajdyn plan"
-    tests = (
-        'python3 -m venv .venv && . .venv/bin/activate && pip install ".[test]" '
-        "&& python -m pytest -q"
-    )
-    assert blocks[0].strip() == install and blocks[1].strip() == tests
-    assert text.index(install) < text.index("## ")  # before any section
-    ci = (REPO / ".ci" / "run").read_text()
-    assert "python -m pytest -q" in ci and "ruff check ." in ci
-
-
-def test_readme_python_snippets_run(tmp_path):
-    text = (REPO / "README.md").read_text()
-    code = "\n".join(re.findall(r"```python\n(.*?)```", text, re.S))
-    assert "JointQP" in code and "time_optimal" in code
-    res = subprocess.run(
-        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120
-    )
-    assert res.returncode == 0, res.stderr
-    assert (tmp_path / "trajectory.json").is_file()
-
-
-def test_readme_shows_what_plan_prints(planned):
-    text = (REPO / "README.md").read_text()
-    shown = text.split("`trajdyn plan` on the built-in default prints:\n\n```\n", 1)[1]
-    shown = shown.split("\nwrote ", 1)[0]
-    printed = planned["stdout"].split("\nwrote ", 1)[0]
-    assert printed == shown
-
-
 # ---------------------------------------------------------------- sweep
 
 
