@@ -595,3 +595,24 @@ def test_a_repair_that_cannot_be_solved_falls_back_to_the_uniform_slow_down(monk
     tr = time_optimal(r, W, lim, gridpoints=40)
     assert tr.info["time_scale"] > 1.0  # uniformly slowed
     assert check(r, tr, lim).ok
+
+
+def test_a_toppra_solver_profile_is_repaired_locally_like_ours():
+    # the exact verifier rejects a few intervals of toppra's seidel profile; the local
+    # repair re-solves windows with our passes on the same rows, so the plan ends as
+    # close to the default solver's as the profiles are (the uniform slow-down, the
+    # last resort, cost 6.4 % here)
+    W = np.array([[0.1568, -3.0373, 1.7516, -0.8055, -2.87, -2.1243],
+                  [-2.2959, 0.706, 2.0043, -0.2489, 1.2343, 1.4517],
+                  [2.3474, -1.0951, 3.046, -3.0344, -2.1257, 1.1513],
+                  [1.2029, -3.0969, -2.8665, -0.6431, 2.8259, 1.5052],
+                  [0.0831, 1.4961, 2.3628, 2.1534, 2.1097, -0.9085]])  # fmt: skip
+    lim = Limits(velocity=[2.6279, 2.4292, 1.5947, 2.1004, 1.2877, 1.6369],
+                 acceleration=[12.604, 5.2725, 5.4529, 13.2029, 21.5815, 22.2797],
+                 torque=[17.0934, 65.3918, 20.1848, 1.6283, 0.4072, 0.486])  # fmt: skip
+    r = models.ur5()
+    a = time_optimal(r, W, lim)
+    b = time_optimal(r, W, lim, solver="seidel", gridpoints=np.array(a.info["gridpoints"]))
+    assert b.info["repairs"] >= 1 and b.info["time_scale"] == 1.0
+    assert b.duration == pytest.approx(a.duration, rel=1e-3)
+    assert check(r, b, lim).ok

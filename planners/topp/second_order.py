@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -106,114 +107,170 @@ def plan(
 ) -> Trajectory:
     """The second-order plan along ``path`` (a toppra-style path with ``dof``), inputs
     checked by ``planners.time_optimal`` (whose docstring says what each option means).
-    ``names``: the joint names; ``t_start``: the ``perf_counter`` the timings count from."""
+    ``names``: the joint names; ``t_start``: the ``perf_counter`` the timings count from.
+
+    Three steps: the gridpoints and their torque coefficients (``_grid``), the
+    profile on them (``Plan.solve``: TOPP-RA's passes, the viscous tangent passes),
+    and with ``verify`` the exact verification and its local repairs
+    (``planners.topp.slowdowns.repair``)."""
     t_start = time.perf_counter() if t_start is None else t_start
-    n = len(names)
-    timings: dict[str, float] = {}
-    tb = limits.bounds("torque", n)
-    crossings = tb is not None and has_friction(robot)
-
-    def grid(count: Any) -> np.ndarray:
-        gp = make_gridpoints(path, count)
-        return with_crossings(path, gp) if crossings and np.ndim(count) == 0 else gp
-
-    def coefficients(gp: np.ndarray, reuse: tuple | None = None) -> dict | None:
-        if tb is None:
-            return None
+    pl = Plan(robot, path, names, sd_start, sd_end, discretization, viscous_passes, solver, verify)
+    pl.grid(limits, gridpoints)
+    traj, profile = pl.solve(limits)
+    if verify:
         t0 = time.perf_counter()
-        coef = torque_coefficients(robot, path, gp, reuse)
-        if sd_start == 0 and has_friction(robot):
+        traj = repair(robot, traj, limits, pl, profile)
+        pl.timings["verify_s"] = time.perf_counter() - t0
+    traj.info["timings"] = {**pl.timings, "total_s": time.perf_counter() - t_start}
+    return traj
+
+
+class Profile(NamedTuple):
+    """A solved profile: path velocities sd at the gridpoints (N + 1,), the duration of
+    each pass, the viscous tangent point of the last pass (``None`` without viscous
+    friction) and the windowed pass (``_own_pass``'s ``solve``) that re-solves it
+    locally, whichever solver produced it."""
+
+    sd: np.ndarray
+    passes: list[float]
+    x0: np.ndarray | None
+    resolve: Callable
+
+
+@dataclass
+class Plan:
+    """One second-order plan's fixed inputs and what its steps share: the gridpoints
+    (``gp``), their torque coefficients (``coef``), the first pass the auto grid
+    solved (``x_first``) and the timings. Scratch space of one ``plan`` call."""
+
+    robot: Any
+    path: Any
+    names: tuple[str, ...]
+    sd_start: float
+    sd_end: float
+    discretization: str
+    viscous_passes: int
+    solver: str
+    verify: bool
+    gp: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    coef: dict | None = None
+    grid_info: dict = field(default_factory=dict)
+    x_first: np.ndarray | None = None
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    @property
+    def viscous(self) -> bool:
+        return self.coef is not None and bool(np.any(self.coef["beta"] != 0))
+
+    @property
+    def path_checked(self) -> bool:
+        """A ``JointPath`` built with the robot's joint limits has checked its exact
+        position extremes already (positions depend on the path only)."""
+        path, robot = self.path, self.robot
+        return (
+            isinstance(path, JointPath)
+            and getattr(path, "qlim", None) is not None
+            and robot is not None
+            and np.array_equal(np.asarray(path.qlim), np.asarray(robot.qlim))
+        )
+
+    def grid(self, limits: Limits, gridpoints: Any) -> None:
+        """The gridpoints (auto or given) and their torque coefficients."""
+        tb = limits.bounds("torque", self.n)
+        crossings = tb is not None and has_friction(self.robot)
+
+        def grid(count: Any) -> np.ndarray:
+            gp = make_gridpoints(self.path, count)
+            return with_crossings(self.path, gp) if crossings and np.ndim(count) == 0 else gp
+
+        def coefficients(gp: np.ndarray, reuse: tuple | None = None) -> dict | None:
+            return None if tb is None else self._coefficients(gp, tb, reuse)
+
+        def topp_sd(gp: np.ndarray, coef: dict | None) -> np.ndarray:
+            # the first pass alone (no viscous tangent pass): where the grid loses
+            # time is what the estimate needs
+            return _solve(
+                self.path, gp, limits, coef, False, self.sd_start, self.sd_end,
+                self.discretization, 0, self.solver, inner=self.verify,
+            ).sd  # fmt: skip
+
+        t0 = time.perf_counter()
+        if isinstance(gridpoints, str):
+            self.gp, self.coef, info = auto_gridpoints(self.path, grid, coefficients, topp_sd)
+            self.x_first = info.pop("_x_first")
+            self.grid_info = info
+            self.timings["grid_s"] = time.perf_counter() - t0
+        else:
+            self.gp = grid(gridpoints)
+            self.coef = coefficients(self.gp)
+
+    def _coefficients(self, gp: np.ndarray, tb: tuple, reuse: tuple | None) -> dict:
+        t0 = time.perf_counter()
+        coef = torque_coefficients(self.robot, self.path, gp, reuse)
+        if self.sd_start == 0 and has_friction(self.robot):
             # starting from rest: at t = 0 itself the joints have no friction yet (the
             # instant after, they have the motion's), so both rows hold G alone too
             coef["c_hi"] = coef["c_hi"].copy()
             coef["c_lo"] = coef["c_lo"].copy()
             coef["c_hi"][0] = np.maximum(coef["c_hi"][0], coef["G"][0])
             coef["c_lo"][0] = np.minimum(coef["c_lo"][0], coef["G"][0])
-        timings["coefficients_s"] = timings.get("coefficients_s", 0.0) + time.perf_counter() - t0
-        _static_check(path, gp, coef, tb, names, rest=(sd_start == 0, sd_end == 0))
+        dt = time.perf_counter() - t0
+        self.timings["coefficients_s"] = self.timings.get("coefficients_s", 0.0) + dt
+        rest = (self.sd_start == 0, self.sd_end == 0)
+        _static_check(self.path, gp, coef, tb, self.names, rest=rest)
         return coef
 
-    def topp_sd(gp: np.ndarray, coef: dict | None) -> np.ndarray:
-        # the first pass alone (no viscous tangent pass): where the grid loses
-        # time is what the estimate needs
-        return _solve(
-            path, gp, limits, coef, False, sd_start, sd_end, discretization, 0, solver,
-            inner=verify,
-        )[0]
-
-    if isinstance(gridpoints, str):
+    def solve(self, limits: Limits) -> tuple[Trajectory, Profile]:
+        """TOPP-RA's profile under ``limits`` on the plan's grid, and its trajectory."""
         t0 = time.perf_counter()
-        gp, coef, grid_info = auto_gridpoints(path, grid, coefficients, topp_sd)
-        x_first = grid_info.pop("_x_first")
-        timings["grid_s"] = time.perf_counter() - t0
-    else:
-        gp = grid(gridpoints)
-        coef, grid_info, x_first = coefficients(gp), {}, None
-    viscous = coef is not None and bool(np.any(coef["beta"] != 0))
-    timings["solve_s"] = 0.0
+        profile = _solve(
+            self.path,
+            self.gp,
+            limits,
+            self.coef,
+            self.viscous,
+            self.sd_start,
+            self.sd_end,
+            self.discretization,
+            self.viscous_passes,
+            self.solver,
+            inner=self.verify,
+            x_first=self.x_first,
+        )
+        self.timings["solve_s"] = self.timings.get("solve_s", 0.0) + time.perf_counter() - t0
+        return self.build(profile.sd, profile.passes, limits), profile
 
-    state: dict = {}
-
-    def build(sd: np.ndarray, passes: list, lim: Limits) -> Trajectory:
+    def build(self, sd: np.ndarray, passes: list, limits: Limits) -> Trajectory:
+        """The trajectory of path velocities ``sd`` (N + 1,) at the gridpoints."""
         t0 = time.perf_counter()
-        vel = lim.bounds("velocity", n)
-        if verify and vel is not None:  # the passes held it _MARGIN inside (_own_pass)
+        gp = self.gp
+        vel = limits.bounds("velocity", self.n)
+        if self.verify and vel is not None:  # the passes held it _MARGIN inside (_own_pass)
             vel = (vel[0] * (1.0 - _MARGIN), vel[1] * (1.0 - _MARGIN))
-        pp, cruise, sdd = _parametrize(path, gp, sd, vel)
-        if sd_start == 0 or sd_end == 0:
-            pp = exact_rest(pp, start=sd_start == 0, end=sd_end == 0)
+        pp, cruise, sdd = _parametrize(self.path, gp, sd, vel)
+        if self.sd_start == 0 or self.sd_end == 0:
+            pp = exact_rest(pp, start=self.sd_start == 0, end=self.sd_end == 0)
         info = {
             "grid": int(gp.size),
             "gridpoints": gp.tolist(),
             "sd": sd.tolist(),
             "topp_duration": float(pp.x[-1]),
             "pass_durations": passes,
-            "discretization": discretization,
-            "viscous": "tangent bound" if viscous else "none",
+            "discretization": self.discretization,
+            "viscous": "tangent bound" if self.viscous else "none",
             "time_scale": 1.0,
-            **grid_info,
+            **self.grid_info,
         }
-        if cruise.any():  # intervals on the velocity limit: quintic time law (parametrize)
+        if cruise.any():  # intervals on the velocity limit: quintic time law (timelaw)
             info["cruise"] = cruise.tolist()
             info["cruise_sdd"] = sdd.tolist()
-        timings["parametrize_s"] = timings.get("parametrize_s", 0.0) + time.perf_counter() - t0
-        return Trajectory(pp, names, "time_optimal", info)
-
-    def replan(lim: Limits) -> Trajectory:
-        t0 = time.perf_counter()
-        sd, passes, x0, solve = _solve(
-            path,
-            gp,
-            lim,
-            coef,
-            viscous,
-            sd_start,
-            sd_end,
-            discretization,
-            viscous_passes,
-            solver,
-            inner=verify,
-            x_first=x_first,
-        )
-        state.update(sd=sd, x0=x0, solve=solve, passes=passes)
-        timings["solve_s"] += time.perf_counter() - t0
-        return build(sd, passes, lim)
-
-    state["replan"] = replan
-    state["path_checked"] = (
-        isinstance(path, JointPath)
-        and getattr(path, "qlim", None) is not None
-        and robot is not None
-        and np.array_equal(np.asarray(path.qlim), np.asarray(robot.qlim))
-    )
-    traj = replan(limits)
-    if verify:
-        t0 = time.perf_counter()
-        traj = repair(robot, traj, limits, gp, state, build, sd_start, sd_end, solver)
-        timings["verify_s"] = time.perf_counter() - t0
-    traj.info["timings"] = {**timings, "total_s": time.perf_counter() - t_start}
-    return traj
-
+        dt = time.perf_counter() - t0
+        self.timings["parametrize_s"] = self.timings.get("parametrize_s", 0.0) + dt
+        return Trajectory(pp, self.names, "time_optimal", info)
 
 
 def _solve(
@@ -229,10 +286,8 @@ def _solve(
     solver: str,
     inner: bool = False,
     x_first: np.ndarray | None = None,
-) -> tuple[np.ndarray, list[float], np.ndarray | None, Callable]:
-    """Path velocities at the gridpoints, (N + 1,), the duration of each pass, the
-    viscous tangent point of the last pass (``None`` without viscous friction)
-    and the pass function (for ``_repair``'s windowed re-solves).
+) -> Profile:
+    """The profile (``Profile``) of TOPP-RA's passes with ``solver``.
 
     The first pass leaves viscous friction out; each further pass bounds it by
     tangents at the previous pass's x (module docstring). Tangents at a profile
@@ -272,7 +327,10 @@ def _solve(
                         raise
                     x0 = x0 * 0.1
     passes.append(_duration(gp, sd))
-    return sd, passes, x0, solve
+    # the local repairs re-solve windows with our passes on the same rows, whichever
+    # solver produced the profile: they join it where it is kept
+    resolve = solve if solver == "trajdyn" else _own_pass(problem)
+    return Profile(sd, passes, x0, resolve)
 
 
 class _Problem(NamedTuple):

@@ -11,7 +11,6 @@ overshoot was; only the re-solved intervals are verified again.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -21,7 +20,7 @@ import trajdyn
 from planners.errors import InfeasibleError
 from planners.limits import KINDS, Limits, has_friction, joint_label
 from planners.trajectory import Trajectory
-from planners.verification.exact import samples_per_piece
+from planners.verification.exact import samples_per_piece, verify
 
 _MARGIN = 1e-4  # repairs aim this far below a limit
 _PER_PIECE = 5  # torque samples per grid interval for verification (the error bound refines)
@@ -48,17 +47,7 @@ def _grid_interval(traj: Trajectory, gp: np.ndarray, sd: np.ndarray) -> np.ndarr
     return np.clip(np.searchsorted(tg, mid, side="right") - 1, 0, gp.size - 2)
 
 
-def repair(
-    robot: Any,
-    traj: Trajectory,
-    limits: Limits,
-    gp: np.ndarray,
-    state: dict,
-    build: Callable,
-    sd_start: float,
-    sd_end: float,
-    solver: str,
-) -> Trajectory:
+def repair(robot: Any, traj: Trajectory, limits: Limits, plan: Any, profile: Any) -> Trajectory:
     """Verify (``planners.verify``) and, where a piece exceeds a limit, slow down only
     there: the exceeded limit is tightened at the two gridpoints of that interval
     by the factor the piece exceeded it by, and TOPP-RA re-solves a window of
@@ -66,21 +55,21 @@ def repair(
     fixed; the window widens when they cannot be joined). Only the re-solved
     intervals are verified again (a piece's utilisation does not depend on when
     it starts; position depends on the path only). Repeats until every piece
-    holds; a last resort for toppra's solvers (or if that does not converge) is
+    holds; the last resort where that does not converge is
     a uniform time scale (rest-to-rest) or tightened limits everywhere (moving
     ends). Returns a trajectory that passes the verifier, else raises
-    ``InfeasibleError``.
+    ``InfeasibleError``. ``plan``: the ``planners.topp.second_order.Plan`` (its grid
+    ``gp``, ``build`` and ``solve``), ``profile``: its solved ``Profile`` (sd, passes,
+    the viscous tangent point x0 and the windowed ``resolve``, which serves the
+    profile of every solver).
     """
-    from planners.verification.exact import verify
-
+    gp = plan.gp
     n = traj.n
     N = gp.size - 1
-    sd = state["sd"]
+    sd = profile.sd
     tight: dict[str, np.ndarray] = {}
     target = 1.0 - _MARGIN
-    # positions depend on the path only: a JointPath built with the joint limits has
-    # checked its exact extremes already
-    pos = not bool(state.get("path_checked"))
+    pos = not plan.path_checked
     ver = verify(robot, traj, limits, position=pos, per_piece=_PER_PIECE, exact_peak=False)
     if "position" in ver.util and ver.util["position"].max() > 1 + ver.tol["position"]:
         j = int(np.argmax(ver.util["position"]))
@@ -103,9 +92,9 @@ def repair(
         over = {k: util[k] > 1.0 + ver.tol[k] for k in kinds}
         if not any(o.any() for o in over.values()):
             break
-        if solver != "trajdyn" or windows >= 10:
+        if windows >= 10:
             ver = verify(robot, traj, limits, target=target)
-            return _uniform(robot, traj, limits, ver, state, build, sd_start, sd_end)
+            return _uniform(robot, traj, limits, ver, plan)
         bad = np.zeros(N, dtype=bool)
         for kind, o in over.items():
             i, j = np.nonzero(o)
@@ -122,7 +111,7 @@ def repair(
         w0 = 8
         starts = np.concatenate([[0], np.flatnonzero(np.diff(idx) > 2 * w0) + 1])
         stops = np.concatenate([starts[1:], [idx.size]])
-        solve = state["solve"]
+        solve = profile.resolve
         changed = np.zeros(N, dtype=bool)
         stuck = False
         for a_, b_ in zip(starts, stops, strict=True):
@@ -130,7 +119,7 @@ def repair(
             while True:
                 lo_, hi_ = max(0, i0 - w), min(N, i1 + w)
                 try:
-                    x[lo_ : hi_ + 1] = solve(state["x0"], tight, (lo_, hi_), (x[lo_], x[hi_]))
+                    x[lo_ : hi_ + 1] = solve(profile.x0, tight, (lo_, hi_), (x[lo_], x[hi_]))
                     break
                 except InfeasibleError:
                     if lo_ == 0 and hi_ == N:
@@ -144,10 +133,10 @@ def repair(
             changed[lo_:hi_] = True
         if stuck:
             ver = verify(robot, traj, limits, target=target)
-            return _uniform(robot, traj, limits, ver, state, build, sd_start, sd_end)
+            return _uniform(robot, traj, limits, ver, plan)
         windows += 1
         sd = np.sqrt(np.maximum(x, 0.0))
-        traj = build(sd, state["passes"], limits)
+        traj = plan.build(sd, profile.passes, limits)
         iv = _grid_interval(traj, gp, sd)
         sel = np.flatnonzero(changed[iv])
         sub = _pieces(traj, sel)
@@ -175,23 +164,12 @@ def _pieces(traj: Trajectory, sel: np.ndarray) -> Trajectory:
     return Trajectory(PPoly(c, np.concatenate([[0.0], np.cumsum(h)])), traj.joint_names)
 
 
-def _uniform(
-    robot: Any,
-    traj: Trajectory,
-    limits: Limits,
-    ver: Any,
-    state: dict,
-    build: Callable,
-    sd_start: float,
-    sd_end: float,
-) -> Trajectory:
+def _uniform(robot: Any, traj: Trajectory, limits: Limits, ver: Any, plan: Any) -> Trajectory:
     """Last resort: a uniform time scale (rest-to-rest) or limits tightened everywhere
     (moving ends), verified again; raises ``InfeasibleError`` if neither holds."""
-    from planners.verification.exact import verify
-
     target = 1.0 - _MARGIN
     for attempt in range(6):
-        if sd_start == 0 and sd_end == 0:
+        if plan.sd_start == 0 and plan.sd_end == 0:
             k = 1.0
             for kind, power in (("velocity", 1.0), ("acceleration", 2.0)):
                 if kind in ver.util:
@@ -205,7 +183,7 @@ def _uniform(
             lim = limits.scaled(
                 **{kd: target / pk for kd, pk in peaks.items() if pk > target and kd in KINDS}
             )
-            traj = state["replan"](lim)
+            traj = plan.solve(lim)[0]
         ver = verify(robot, traj, limits, target=target)
         if ver.ok:
             traj.info["verified"] = {k: v.tolist() for k, v in ver.util.items()}
