@@ -269,12 +269,9 @@ def jerk_limited(
             bad = np.argwhere((W < ql[:, 0]) | (W > ql[:, 1]))
             if bad.size:
                 k, j = bad[0]
-                raise InfeasibleError(
+                raise ValueError(
                     f"waypoint {k + 1}: {joint_label(int(j), robot.joint_names)} at "
-                    f"{W[k, j]:.6g} is outside its limits {ql[j].tolist()}",
-                    limit="position",
-                    joint=int(j),
-                    where=int(k),
+                    f"{W[k, j]:.6g} is outside its limits {ql[j].tolist()}"
                 )
     names = (
         tuple(robot.joint_names) if robot is not None else tuple(f"joint{k + 1}" for k in range(n))

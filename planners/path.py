@@ -125,12 +125,10 @@ class JointPath:
             bad = np.flatnonzero((q < lo) | (q > hi))
             if bad.size:
                 j = int(bad[0])
-                raise InfeasibleError(
+                # bad input, not an infeasible timing: no timing moves a waypoint
+                raise ValueError(
                     f"waypoint {k + 1}: joint {j + 1} at {q[j]:.6g} is outside its limits "
-                    f"[{lo[j]:.6g}, {hi[j]:.6g}]",
-                    limit="position",
-                    joint=j,
-                    where=k,
+                    f"[{lo[j]:.6g}, {hi[j]:.6g}]"
                 )
         qmin, qmax, smin, smax = self.extrema()
         for j in range(n):

@@ -183,9 +183,10 @@ def test_bad_arguments_and_infeasible():
     p = models.puma560()
     q = np.zeros(6)
     q[1] = 10.0
-    with pytest.raises(InfeasibleError, match="position") as err:
+    goal = r"waypoint 2 \(goal\): joint 2 \(\w+\) at 10 is outside"
+    with pytest.raises(ValueError, match=goal) as err:
         optimal(p, np.vstack([np.zeros(6), q]), Limits(torque=np.full(6, 100.0)))
-    assert err.value.limit == "position" and err.value.joint == 1
+    assert not isinstance(err.value, InfeasibleError)
     # IPOPT proves it infeasible
     with pytest.raises(InfeasibleError):
         optimal(r, np.vstack([Q0, Q1]), LIM_2R, objective="effort", duration=0.05, intervals=10)

@@ -89,8 +89,9 @@ def test_path_overshoot_raises_and_pchip_does_not():
     p = JointPath(W, kind="pchip", qlim=qlim)
     qmin, qmax, _, _ = p.extrema()
     assert qmax[0] <= 1.0 + 1e-12 and qmin[0] >= -1e-12
-    with pytest.raises(InfeasibleError, match="waypoint 2: joint 1 "):  # counted from 1
+    with pytest.raises(ValueError, match="waypoint 2: joint 1 ") as e:  # counted from 1
         JointPath(W, qlim=np.array([[-0.1, 0.9], [-1.0, 2.0]]))
+    assert not isinstance(e.value, InfeasibleError)  # bad input, not an infeasible timing
 
 
 def test_path_rejects_bad_input():
@@ -215,3 +216,28 @@ def test_check_reports_utilisation_and_violations():
     # jerk: the quartic has finite jerk; an acceleration jump would be infinite
     rep = check(None, tr, Limits(jerk=[100.0, 100.0]))
     assert rep.ok
+
+
+def test_a_waypoint_outside_the_joint_range_is_bad_input_in_every_planner():
+    # infeasible means no timing meets the limits; a waypoint outside the joint range is
+    # wrong as written: a plain ValueError that names the waypoint and the joint
+    import dataclasses
+
+    import planners
+
+    r = models.puma560()
+    W = np.array([[0.0, 0.3, -0.5, 0.0, 0.2, 0.0], [0.4, 0.9, -1.2, 0.5, -0.4, 1.0],
+                  [0.8, 0.3, -0.5, 0.0, 0.2, 0.0]])  # fmt: skip
+    W[1, 1] = np.asarray(r.qlim)[1, 1] + 0.1
+    lim = Limits(velocity=np.full(6, 2.0), acceleration=np.full(6, 20.0),
+                 jerk=np.full(6, 200.0), torque=[97.6, 186.4, 89.4, 24.2, 20.1, 21.3])  # fmt: skip
+    calls = {
+        "time_optimal": lambda: planners.time_optimal(r, W, dataclasses.replace(lim, jerk=None)),
+        "third order": lambda: planners.time_optimal(r, W, lim, order=3),
+        "jerk_limited": lambda: planners.jerk_limited(r, W, lim),
+        "optimal": lambda: planners.optimal(r, W, lim, intervals=8),
+    }
+    for name, call in calls.items():
+        with pytest.raises(ValueError, match=r"^waypoint 2: joint 2 .*is outside its") as e:
+            call()
+        assert not isinstance(e.value, InfeasibleError), name

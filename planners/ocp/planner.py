@@ -26,9 +26,9 @@ should the optimised motion come out longer after verification (it has not in
 the benchmarks), the warm start's plan is returned under its own method, with
 ``info["optimal"]`` saying why.
 
-Failures: a start, goal or waypoint outside the position limits, or gravity
-that the torque limits cannot hold at a rest end, raises ``InfeasibleError``
-naming the limit; IPOPT proving the NLP infeasible raises ``InfeasibleError``
+Failures: a waypoint outside the position limits is bad input (``ValueError``);
+gravity that the torque limits cannot hold at a rest end raises
+``InfeasibleError`` naming the limit; IPOPT proving the NLP infeasible raises ``InfeasibleError``
 (with its status); IPOPT stopping otherwise (iteration limit, restoration
 failure) raises ``ConvergenceError`` with IPOPT's status. Nothing unconverged
 or unverified is returned.
@@ -110,19 +110,18 @@ def _friction_eps(robot: Any, friction_eps: Any) -> float | None:
 def _check_inputs(
     robot: Any, points: np.ndarray, v0: np.ndarray, v1: np.ndarray, tb: tuple
 ) -> None:
-    """Positions inside the limits; gravity holdable at the rest ends (else InfeasibleError)."""
+    """Positions inside the limits (else ValueError); gravity holdable at the rest ends
+    (else InfeasibleError)."""
     ql = np.asarray(robot.qlim, dtype=float)
-    names = ["start", *(f"waypoints[{i}]" for i in range(len(points) - 2)), "goal"]
-    for name, q in zip(names, points, strict=True):
+    K = len(points)
+    for k, q in enumerate(points):
+        name = f"waypoint {k + 1}" + (" (start)" if k == 0 else " (goal)" if k == K - 1 else "")
         bad = np.flatnonzero((q < ql[:, 0]) | (q > ql[:, 1]))
         if bad.size:
             j = int(bad[0])
-            raise InfeasibleError(
+            raise ValueError(
                 f"{name}: {joint_label(j, robot.joint_names)} at {q[j]:.6g} is outside its "
-                f"position limits {ql[j].tolist()}",
-                limit="position",
-                joint=j,
-                where=name,
+                f"position limits {ql[j].tolist()}"
             )
     for name, q, v in (("start", points[0], v0), ("goal", points[-1], v1)):
         if not np.any(v):
@@ -194,11 +193,11 @@ def optimal(
     (``solves``), the warm start's method and duration, ``time_scale`` (the
     final slow-down, 1 when the repairs sufficed), the timings and the check.
 
-    Raises ``ValueError`` for bad arguments, ``InfeasibleError`` (a
-    ``ValueError``) when a start, goal or waypoint is outside the position
-    limits, gravity exceeds the torque limits at a rest end, or IPOPT proves the
-    NLP infeasible, and ``planners.ConvergenceError`` (a ``RuntimeError``)
-    when IPOPT stops without a verdict.
+    Raises ``ValueError`` for bad arguments (a waypoint outside the position
+    limits included), ``InfeasibleError`` (a ``ValueError``) when gravity
+    exceeds the torque limits at a rest end or IPOPT proves the NLP infeasible,
+    and ``planners.ConvergenceError`` (a ``RuntimeError``) when IPOPT stops
+    without a verdict.
     """
     t_start = time.perf_counter()
     n = robot.n
