@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy import polynomial as P
 from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
 
 from planners.errors import InfeasibleError
@@ -206,6 +207,14 @@ def as_ppoly(path: Any) -> PPoly | None:
         return PPoly(cspl.c, cspl.x)
     if isinstance(path, PPoly):
         return path
+    coeff = getattr(path, "coeff", None)  # toppra's PolynomialPath: one polynomial in s
+    if coeff is not None and hasattr(path, "s_start") and hasattr(path, "s_end"):
+        c = np.atleast_2d(np.asarray(coeff, dtype=float))  # (n, deg + 1), ascending in s
+        s0, s1 = float(path.s_start), float(path.s_end)
+        # re-expand about s0: PPoly's pieces are polynomials in s - s0
+        local = np.stack([P.Polynomial(ci)(P.Polynomial([s0, 1.0])).coef for ci in c])
+        local = np.pad(local, ((0, 0), (0, c.shape[1] - local.shape[1])))
+        return PPoly(local[:, ::-1].T[:, None, :], np.array([s0, s1]))
     return None
 
 

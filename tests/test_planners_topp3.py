@@ -254,3 +254,52 @@ def test_row_generation_lp_is_the_all_rows_lp(name):
         x_lin = np.maximum(z[: prob.M], 0.0)
         cap = x_lin * 1.5 + 1e-9 * x_lin.max()
     assert model.stats["rows"] < 0.6 * b.size  # the point: most rows never enter
+
+
+class _SmoothPath:
+    """A path that exposes no polynomial pieces: a line plus a sine, in closed form."""
+
+    dof = 6
+    path_interval = np.array([0.0, 1.0])
+    duration = 1.0
+    W = np.array([[0, -1.2, 1.0, -1.4, -1.5, 0], [1.4, -1.3, 0.9, -1.1, -1.6, 1.2]])
+
+    def __call__(self, s, order=0):
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        d = self.W[1] - self.W[0]
+        wave = 0.05 * 3.0**order * np.sin(3 * s + order * np.pi / 2)
+        base = self.W[0] + np.outer(s, d) if order == 0 else np.outer(s**0, d) * (order == 1)
+        return base + wave[:, None]
+
+
+def test_third_order_on_every_path_form():
+    # toppra's polynomial paths of any degree and a path of our own with no exposed
+    # polynomial: each plans within every limit (jerk included, checked exactly), and
+    # the straight line takes the same time as the waypoints through its two ends
+    # (a time-optimal duration does not depend on how the path is parametrised)
+    import toppra as ta
+
+    W = _SmoothPath.W
+    lim = Limits(velocity=[2] * 6, acceleration=[8] * 6, jerk=[60] * 6,
+                 torque=[120, 120, 120, 24, 24, 24])  # fmt: skip
+    r = models.ur5()
+    d = W[1] - W[0]
+    paths = {
+        "line": ta.PolynomialPath(np.stack([W[0], d], axis=1)),
+        "quadratic": ta.PolynomialPath(np.stack([W[0], d, np.full(6, 0.1)], axis=1)),
+        "cubic": ta.PolynomialPath(np.stack([W[0], d, np.full(6, 0.1), np.full(6, 0.05)], 1)),
+        "smooth": _SmoothPath(),
+    }
+    ref = time_optimal(r, W, lim, order=3)
+    for name, path in paths.items():
+        tr = time_optimal(r, path, lim, order=3)
+        rep = check(r, tr, lim)
+        assert rep.ok, (name, rep)
+        s = np.linspace(0, 1, 7)
+        if name == "line":
+            assert tr.duration == pytest.approx(ref.duration, rel=1e-6)
+        # the motion stays on the given path: q(t) at the grid's times is p(s)
+        gp = np.asarray(tr.info["gridpoints"])
+        tg = np.asarray(tr.info["t_gridpoints"])
+        k = np.searchsorted(gp, s).clip(0, gp.size - 1)
+        assert np.allclose(tr.sample(tg[k]).q, path(gp[k]), atol=1e-9), name

@@ -192,13 +192,17 @@ def build_problem(robot: Any, path: Any, limits: Limits, gridpoints: Any) -> tup
 def _setup(robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int) -> tuple:
     pp = as_ppoly(path)
     if pp is None:
-        fine = np.interp(np.linspace(0, gp.size - 1, 4 * (gp.size - 1) + 1), np.arange(gp.size), gp)
-        pp = hermite_resample(path, fine)
+        # a path that exposes no polynomial pieces: the quintic Hermite interpolant of
+        # (p, p', p'') at the gridpoints (C2: its curvature does not jump; error
+        # O(h^6)), its breakpoints the grid's own
+        pp = hermite_resample(path, gp)
     d1 = pp.derivative(1)
     stops = _stops(pp, gp)
     gp = np.union1d(gp, stops)
-    gp = np.union1d(gp, _inner_breaks(pp, gp))
     gp = _ramp_gridpoints(gp, np.concatenate([[gp[0]], stops, [gp[-1]]]), d1, limits, n)
+    # every breakpoint of the path is a gridpoint (after the ramps, which drop some
+    # gridpoints): the time law composes one polynomial piece per grid interval
+    gp = np.union1d(gp, _inner_breaks(pp, gp))
     rest = np.isin(gp, stops)
     rest[[0, -1]] = True
     _check_segments(gp, rest)
