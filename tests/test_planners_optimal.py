@@ -335,3 +335,17 @@ def test_assembled_constraint_jacobian_is_casadis(order, intervals, objective):
     rng = np.random.default_rng(1)
     mine, ref = (np.array(ca.densify(v)) for v in f(rng.random(L.nx), rng.random(L.n_params) + 0.5))
     assert np.allclose(mine, ref, rtol=0, atol=1e-12 * max(1.0, np.abs(ref).max()))
+
+
+def test_a_planned_rest_is_exact():
+    # at a rest end the velocity is exactly zero (a round-off velocity of 1e-10 would
+    # switch on the full Coulomb friction in rne at the goal)
+    r = models.puma560()
+    W = np.array([[0.0, 0.3, -0.5, 0.0, 0.2, 0.0], [0.8, 0.9, -1.2, 0.5, -0.4, 1.0]])
+    lim = Limits(velocity=np.full(6, 3.0), torque=[97.6, 186.4, 89.4, 24.2, 20.1, 21.3])
+    tr = optimal(r, W, lim, intervals=16, fallback=False)
+    assert tr.method == "optimal"
+    for t in (0.0, tr.duration):
+        s = tr.sample(t)
+        assert np.all(s.qd == 0.0), (t, s.qd)
+    assert np.allclose(tr.sample(tr.duration).q, W[-1], atol=1e-9)

@@ -36,6 +36,7 @@ or unverified is returned.
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any
 
@@ -46,7 +47,7 @@ import trajdyn
 from planners.errors import ConvergenceError, InfeasibleError
 from planners.limits import Limits, joint_label
 from planners.ocp import phases, transcription, verification, warmstart
-from planners.trajectory import Trajectory
+from planners.trajectory import Trajectory, exact_rest
 from trajdyn.chain import chain
 
 OBJECTIVES = ("time", "effort")
@@ -230,7 +231,6 @@ def optimal(
         )
     if not np.all(np.isfinite(points)):
         raise ValueError("waypoints: contains NaN or infinite values")
-    q0, q1 = points[0], points[-1]
     v0 = np.zeros(n) if start_velocity is None else _vector(start_velocity, n, "start_velocity")
     v1 = np.zeros(n) if goal_velocity is None else _vector(goal_velocity, n, "goal_velocity")
     if np.any(np.linalg.norm(np.diff(points, axis=0), axis=1) <= 1e-12):
@@ -244,156 +244,39 @@ def optimal(
         raise ValueError(f"intervals: expected at least {2 * P} for {P} segments, got {N}")
     rest = not np.any(v0) and not np.any(v1)
 
-    # warm start
-    t0 = time.perf_counter()
-    base, base_err = None, None
-    if warm_start and rest:
-        try:
-            base, tw = warmstart.plan(robot, points, limits, jerk)
-        except InfeasibleError as exc:
-            base_err = str(exc)
-    if base is not None:
-        seg = np.diff(tw)
-        ivs = phases.allocate(seg, N, minimum=max(2, min(4, N // P)))
-        Tg = base.duration
-        src = base if objective == "time" else base.scaled(duration / Tg)
-        tw_use = tw if objective == "time" else tw * duration / Tg
-        tn = warmstart.node_times(ivs, tw_use)
-        guess = warmstart.sample(src, tn, order)
-    else:
-        if P > 1 and not rest:
-            raise ValueError("waypoints with moving ends: give start and goal at rest")
-        Tg = duration if duration is not None else 1.0
-        ivs = phases.allocate(np.ones(P), N)
-        K = int(sum(ivs))
-        guess = warmstart.straight(q0, q1, v0, v1, Tg, K)
-        if P > 1:  # a straight guess through the waypoints would need times: spread evenly
-            guess["q"][transcription.Layout(n, order, ivs, objective, eps).node_offsets()] = (
-                points
-            )
-        tn = guess["t"]
-        h = np.diff(tn)[:, None]
-        guess["u"] = np.diff(guess["qd" if order == 2 else "qdd"], axis=0) / h
-        tw_use = tn[np.concatenate([[0], np.cumsum(ivs)])]
-    t_guess = time.perf_counter() - t0
+    t_guess = time.perf_counter()
+    guess = warmstart.initial_guess(
+        robot, points, v0, v1, limits, order, N, objective, duration, eps, warm=warm_start
+    )
+    t_guess = time.perf_counter() - t_guess
 
-    # order 2 with Coulomb friction: the torque at the rest ends' instants too (the
-    # exact verifier counts it without friction; issue 11's review found IPOPT landing
-    # 5 % over it, beyond what the interval repairs reach)
+    # order 2 with Coulomb friction: the torque at the rest ends' instants is an NLP row
+    # too (the exact verifier counts it without friction there; the stage samples hold
+    # only the one-sided limit of the motion)
     coulomb = bool(np.any(chain(robot).Tc))
-    layout = transcription.Layout(n, order, ivs, objective, eps, order == 2 and coulomb)
-    tref = np.diff(tw_use)
-    p, sc = phases.scales(layout, limits, guess, tref)
-    base_opts = {
-        "print_time": bool(verbose),
-        "ipopt.print_level": 5 if verbose else 0,
-        "ipopt.sb": "yes",
-        "expand": bool(expand),
-        "ipopt.tol": float(tol),
-        "ipopt.constr_viol_tol": 1e-8,
-        "ipopt.acceptable_tol": 1e-4,
-        "ipopt.acceptable_iter": 5,
-        "ipopt.acceptable_constr_viol_tol": 1e-7,
-        "ipopt.bound_relax_factor": 0.0,
-    }
-    user = {
-        f"ipopt.{k}" if not k.startswith("ipopt.") else k: v
-        for k, v in (ipopt_options or {}).items()
-    }
+    layout = transcription.Layout(n, order, guess.intervals, objective, eps, order == 2 and coulomb)
+    tref = np.diff(guess.waypoint_times)
+    p, sc = phases.scales(layout, limits, guess.state, tref)
+    ipopt = _IpoptOptions(verbose, expand, tol, ipopt_options)
+    strategies = _strategies(hessian, int(max_iter))
+    t_setup = time.perf_counter()
+    transcription.solver(robot, layout, ipopt(*strategies[0]))
+    t_setup = time.perf_counter() - t_setup
 
-    def options(hess: str, mu: str, iters: int, warm: bool = False) -> dict:
-        o = {
-            **base_opts,
-            "ipopt.hessian_approximation": hess,
-            "ipopt.mu_strategy": mu,
-            "ipopt.max_iter": int(iters),
-        }
-        if warm:
-            # a repair re-solves from the last solution and its multipliers
-            o.update(
-                {
-                    "ipopt.warm_start_init_point": "yes",
-                    "ipopt.warm_start_bound_push": 1e-9,
-                    "ipopt.warm_start_slack_bound_push": 1e-9,
-                    "ipopt.warm_start_mult_bound_push": 1e-9,
-                    "ipopt.mu_init": 1e-6,
-                }
-            )
-        return {**o, **user}
+    t_solve = time.perf_counter()
+    bounds = functools.partial(
+        phases.bounds, layout, robot, limits, points, v0, v1, sc, tref, duration, margin
+    )
+    x, traj, runs = _solve(
+        robot, layout, guess, p, sc, bounds, ipopt, strategies, objective, limits, margin,
+        repairs=int(repairs), verify=verify,
+    )  # fmt: skip
+    t_solve = time.perf_counter() - t_solve
 
-    chain_ = _strategies(hessian, int(max_iter))
-    t0 = time.perf_counter()
-    transcription.solver(robot, layout, options(*chain_[0]))
-    t_setup = time.perf_counter() - t0
-
-    Z0 = [guess["q"].T, (guess["qd"] / sc["vsc"]).T]
-    if order == 3:
-        Z0.append((guess["qdd"] / sc["asc"]).T)
-    x0 = transcription.pack(np.vstack(Z0), (guess["u"] / sc["csc"]).T, np.ones(P))
-    tight = phases.Tightening(layout)
-    runs: list[dict] = []
-    lam: dict = {}
-    t0 = time.perf_counter()
-    traj, report = None, None
-    for attempt in range(int(repairs) + 1):
-        bnd = phases.bounds(
-            layout, robot, limits, points, v0, v1, sc, tref, duration, margin, tight
-        )
-        x0 = np.clip(x0, bnd["lbx"], bnd["ubx"])
-        # the strategies in turn until one converges: a repair first warm-started
-        tries = ([(*chain_[0], True)] if attempt else []) + [(*c, False) for c in chain_]
-        for hess, mu, iters, warm in tries:
-            solver = transcription.solver(robot, layout, options(hess, mu, iters, warm)).solver
-            sol = solver(x0=x0, p=p, **bnd, **(lam if warm else {}))
-            st = solver.stats()
-            status = st.get("return_status", "")
-            runs.append(
-                {
-                    "status": status,
-                    "iterations": int(st.get("iter_count", -1)),
-                    "repair": attempt,
-                    "hessian": hess,
-                    "mu_strategy": mu,
-                }
-            )
-            if status in _OK or status in _INFEASIBLE:
-                break
-        if status not in _OK:
-            raise _failure(status, objective, runs)
-        x0 = np.asarray(sol["x"]).reshape(-1)
-        lam = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
-        traj = _trajectory(robot, layout, x0, p, sc)
-        if not verify:
-            break
-        peaks = verification.interval_peaks(robot, traj, limits)
-        if not verification.repair(tight, peaks, margin) or attempt == repairs:
-            break
-    t_solve = time.perf_counter() - t0
-
-    _, _, S = transcription.unpack(layout, x0)
-    T_ph = S * tref
-    info = {
-        "grid": layout.K,
-        "order": order,
-        "objective": objective,
-        "status": runs[-1]["status"],
-        "iterations": sum(r["iterations"] for r in runs),
-        "solves": runs,
-        "intervals": list(ivs),
-        "segment_durations": T_ph.tolist(),
-        "node_times": np.asarray(traj.pp.x).tolist(),
-        "waypoint_times": np.concatenate([[0.0], np.cumsum(T_ph)]).tolist(),
-        "warm_start_method": base.method if base is not None else "straight line",
-        "warm_start_duration": base.duration if base is not None else None,
-        "friction_eps": eps,
-        "margin": margin,
-        "time_scale": 1.0,
-    }
-    if base_err:
-        info["warm_start_error"] = base_err
-    # minimum time: the duration (s); effort: the integrated squared torque (N^2 m^2 s)
-    info["objective_value"] = traj.duration if objective == "time" else _effort(robot, traj)
-    traj = Trajectory(traj.pp, tuple(robot.joint_names), "optimal", info)
+    traj = _result(robot, layout, traj, x, tref, runs, guess, objective, eps, margin)
+    if rest:  # a planned rest is exact: no round-off velocity to switch Coulomb friction on
+        traj = Trajectory(exact_rest(traj.pp), traj.joint_names, traj.method, traj.info)
+    base = guess.base
     if verify:
         t0 = time.perf_counter()
         if rest:
@@ -426,6 +309,151 @@ def optimal(
         )
         return _warm_start_result(base, reason, runs, traj)
     return traj
+
+
+class _IpoptOptions:
+    """IPOPT's options for one strategy (Hessian, barrier strategy, iteration cap), a
+    repair warm-started from the last solution and its multipliers; the user's
+    options override."""
+
+    def __init__(self, verbose: bool, expand: bool, tol: float, user: dict | None) -> None:
+        self.base = {
+            "print_time": bool(verbose),
+            "ipopt.print_level": 5 if verbose else 0,
+            "ipopt.sb": "yes",
+            "expand": bool(expand),
+            "ipopt.tol": float(tol),
+            "ipopt.constr_viol_tol": 1e-8,
+            "ipopt.acceptable_tol": 1e-4,
+            "ipopt.acceptable_iter": 5,
+            "ipopt.acceptable_constr_viol_tol": 1e-7,
+            "ipopt.bound_relax_factor": 0.0,
+        }
+        self.user = {
+            f"ipopt.{k}" if not k.startswith("ipopt.") else k: v for k, v in (user or {}).items()
+        }
+
+    def __call__(self, hess: str, mu: str, iters: int, warm: bool = False) -> dict:
+        o = {
+            **self.base,
+            "ipopt.hessian_approximation": hess,
+            "ipopt.mu_strategy": mu,
+            "ipopt.max_iter": int(iters),
+        }
+        if warm:
+            o.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-9,
+                    "ipopt.warm_start_slack_bound_push": 1e-9,
+                    "ipopt.warm_start_mult_bound_push": 1e-9,
+                    "ipopt.mu_init": 1e-6,
+                }
+            )
+        return {**o, **self.user}
+
+
+def _solve(
+    robot: Any,
+    layout: transcription.Layout,
+    guess: warmstart.Guess,
+    p: np.ndarray,
+    sc: dict,
+    bounds: Any,
+    ipopt: _IpoptOptions,
+    strategies: list,
+    objective: str,
+    limits: Limits,
+    margin: float,
+    *,
+    repairs: int,
+    verify: bool,
+) -> tuple[np.ndarray, Trajectory, list[dict]]:
+    """The NLP solved from the warm start, then re-solved (warm) where the dense check
+    finds a limit exceeded between samples (``verification.repair`` tightens there),
+    at most ``repairs`` times. Each solve tries the strategies in turn until one
+    converges (a repair first warm-started). Returns the solution vector, its
+    trajectory and one record per IPOPT run."""
+    order, P = layout.order, layout.P
+    g = guess.state
+    Z0 = [g["q"].T, (g["qd"] / sc["vsc"]).T]
+    if order == 3:
+        Z0.append((g["qdd"] / sc["asc"]).T)
+    x0 = transcription.pack(np.vstack(Z0), (g["u"] / sc["csc"]).T, np.ones(P))
+    tight = phases.Tightening(layout)
+    runs: list[dict] = []
+    lam: dict = {}
+    for attempt in range(repairs + 1):
+        bnd = bounds(tight)
+        x0 = np.clip(x0, bnd["lbx"], bnd["ubx"])
+        tries = ([(*strategies[0], True)] if attempt else []) + [(*c, False) for c in strategies]
+        for hess, mu, iters, warm in tries:
+            solver = transcription.solver(robot, layout, ipopt(hess, mu, iters, warm)).solver
+            sol = solver(x0=x0, p=p, **bnd, **(lam if warm else {}))
+            st = solver.stats()
+            status = st.get("return_status", "")
+            runs.append(
+                {
+                    "status": status,
+                    "iterations": int(st.get("iter_count", -1)),
+                    "repair": attempt,
+                    "hessian": hess,
+                    "mu_strategy": mu,
+                }
+            )
+            if status in _OK or status in _INFEASIBLE:
+                break
+        if status not in _OK:
+            raise _failure(status, objective, runs)
+        x0 = np.asarray(sol["x"]).reshape(-1)
+        lam = {"lam_x0": sol["lam_x"], "lam_g0": sol["lam_g"]}
+        traj = _trajectory(robot, layout, x0, p, sc)
+        if not verify:
+            break
+        peaks = verification.interval_peaks(robot, traj, limits)
+        if not verification.repair(tight, peaks, margin) or attempt == repairs:
+            break
+    return x0, traj, runs
+
+
+def _result(
+    robot: Any,
+    layout: transcription.Layout,
+    traj: Trajectory,
+    x: np.ndarray,
+    tref: np.ndarray,
+    runs: list[dict],
+    guess: warmstart.Guess,
+    objective: str,
+    eps: float | None,
+    margin: float,
+) -> Trajectory:
+    """The ``"optimal"`` trajectory with its ``info`` (module docstring)."""
+    _, _, S = transcription.unpack(layout, x)
+    T_ph = S * tref
+    base = guess.base
+    info = {
+        "grid": layout.K,
+        "order": layout.order,
+        "objective": objective,
+        "status": runs[-1]["status"],
+        "iterations": sum(r["iterations"] for r in runs),
+        "solves": runs,
+        "intervals": list(layout.intervals),
+        "segment_durations": T_ph.tolist(),
+        "node_times": np.asarray(traj.pp.x).tolist(),
+        "waypoint_times": np.concatenate([[0.0], np.cumsum(T_ph)]).tolist(),
+        "warm_start_method": base.method if base is not None else "straight line",
+        "warm_start_duration": base.duration if base is not None else None,
+        "friction_eps": eps,
+        "margin": margin,
+        "time_scale": 1.0,
+    }
+    if guess.error:
+        info["warm_start_error"] = guess.error
+    # minimum time: the duration (s); effort: the integrated squared torque (N^2 m^2 s)
+    info["objective_value"] = traj.duration if objective == "time" else _effort(robot, traj)
+    return Trajectory(traj.pp, tuple(robot.joint_names), "optimal", info)
 
 
 def _warm_start_result(

@@ -22,13 +22,14 @@ IPOPT has to make feasible itself.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from planners.errors import InfeasibleError
 from planners.interpolation import jerk_limited
 from planners.limits import Limits
+from planners.ocp import phases, transcription
 from planners.path import JointPath
 from planners.topp.planner import time_optimal
 from planners.trajectory import Trajectory
@@ -122,3 +123,62 @@ def straight(
         dd10[:, None] * v0 + dd11[:, None] * v1
     ) / T
     return {"q": q, "qd": qd, "qdd": qdd, "t": t}
+
+
+class Guess(NamedTuple):
+    """The NLP's starting point: ``state`` (node times ``t``, ``q``, ``qd``, ``qdd``,
+    controls ``u``), the ``intervals`` per segment, the ``waypoint_times`` (P + 1,),
+    the warm-start plan ``base`` (None for the straight line) and why it failed
+    (``error``)."""
+
+    state: dict
+    intervals: tuple[int, ...]
+    waypoint_times: np.ndarray
+    base: Trajectory | None
+    error: str | None
+
+
+def initial_guess(
+    robot: Any,
+    points: np.ndarray,
+    v0: np.ndarray,
+    v1: np.ndarray,
+    limits: Limits,
+    order: int,
+    intervals: int,
+    objective: str,
+    duration: float | None,
+    eps: float | None,
+    *,
+    warm: bool = True,
+) -> Guess:
+    """The starting point through ``points`` (P + 1, n): the warm-start plan (``plan``)
+    sampled at the nodes where one exists (rest to rest, ``warm``), else the straight
+    line (with the waypoints at evenly spread segment ends); ``intervals`` in all
+    are allocated by the segments' durations (at least 4 each)."""
+    n, P = points.shape[1], len(points) - 1
+    rest = not np.any(v0) and not np.any(v1)
+    base, error = None, None
+    if warm and rest:
+        try:
+            base, tw = plan(robot, points, limits, order == 3)
+        except InfeasibleError as exc:
+            error = str(exc)
+    if base is not None:
+        ivs = phases.allocate(np.diff(tw), intervals, minimum=max(2, min(4, intervals // P)))
+        Tg = base.duration
+        src = base if objective == "time" else base.scaled(duration / Tg)
+        tw_use = tw if objective == "time" else tw * duration / Tg
+        state = sample(src, node_times(ivs, tw_use), order)
+        return Guess(state, ivs, tw_use, base, error)
+    if P > 1 and not rest:
+        raise ValueError("waypoints with moving ends: give start and goal at rest")
+    Tg = duration if duration is not None else 1.0
+    ivs = phases.allocate(np.ones(P), intervals)
+    state = straight(points[0], points[-1], v0, v1, Tg, int(sum(ivs)))
+    if P > 1:  # a straight guess through the waypoints would need times: spread evenly
+        offsets = transcription.Layout(n, order, ivs, objective, eps).node_offsets()
+        state["q"][offsets] = points
+    tn = state["t"]
+    state["u"] = np.diff(state["qd" if order == 2 else "qdd"], axis=0) / np.diff(tn)[:, None]
+    return Guess(state, ivs, tn[np.concatenate([[0], np.cumsum(ivs)])], None, error)
