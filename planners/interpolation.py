@@ -54,8 +54,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 import ruckig
@@ -291,141 +291,18 @@ def jerk_limited(
                 where=0 if e == 0 else K - 1,
             )
     pl = _Planner(W, limits, qlim)
-
-    # 1. seed states at the waypoints
-
-    topt = None
     t0 = time.perf_counter()
+    topt = None
     if velocities is None or K > 2:
-        kin = Limits(
-            velocity=limits.velocity,
-            acceleration=limits.acceleration,
-            torque=limits.torque if torque else None,
-        )
-        # the seed only gives waypoint states: where the spline through the waypoints
-        # is itself infeasible (a cubic overshoots where gravity needs more than the
-        # limit, issue 16 I), try a shape-preserving path, then kinematic limits only,
-        # then rest at every waypoint; the torque scaling below holds the limits
-        kin_only = Limits(velocity=limits.velocity, acceleration=limits.acceleration)
-        for kind, lim_seed in ((path_kind, kin), ("pchip", kin), ("pchip", kin_only)):
-            try:
-                topt = time_optimal(
-                    robot if lim_seed.torque is not None else None,
-                    JointPath(W, kind=kind),
-                    lim_seed,
-                    gridpoints=gridpoints,
-                )
-                break
-            except InfeasibleError:
-                continue
+        topt = _seed(robot if torque else None, W, limits, path_kind, gridpoints)
     t_seed = time.perf_counter() - t0
-    V = np.zeros((K, n))
-    A = np.zeros((K, n))
-    if velocities is not None:
-        V[1:-1] = waypoint_array(velocities, n, "velocities")[1:-1]
-        if accelerations is not None:
-            A[1:-1] = waypoint_array(accelerations, n, "accelerations")[1:-1]
-    elif topt is not None and K > 2:
-        V[1:-1], A[1:-1] = _waypoint_states(topt, W)
-
-    lam = np.ones(K - 1)
-
-    alpha = np.ones(K)
-    alpha[[0, -1]] = 0.0
-    acc_on = np.ones(K, dtype=bool)
-
-    def states() -> list[tuple]:
-        """(v, a) at every waypoint from the seeds, the scales and the segment lambdas."""
-        out = []
-        for k in range(K):
-            if k in (0, K - 1):
-                out.append((np.zeros(n), np.zeros(n)))
-                continue
-            lk = min(lam[k - 1], lam[k])
-            v = V[k] * alpha[k] * _vscale(lk)
-            a = A[k] * alpha[k] ** 2 * lk if acc_on[k] else np.zeros(n)
-            out.append(pl.clip_state(v, a, lk))
-        return out
-
-    def seg_time(k: int, st: list) -> float:
-        tr = pl.segment(k, st[k], st[k + 1], lam[k])
-        return math.inf if tr is None else tr.duration
-
-    def descend(sweeps: int) -> None:
-        """Coordinate descent on the waypoint scales (alpha_k, acceleration on/off)."""
-        for _ in range(sweeps):
-            changed = False
-            for k in range(1, K - 1):
-                best = (math.inf, alpha[k], acc_on[k])
-                for use_acc in (True, False):
-                    for al in _ALPHAS:
-                        alpha[k], acc_on[k] = al, use_acc
-                        st = states()
-                        cost = seg_time(k - 1, st) + seg_time(k, st)
-                        if cost < best[0] - 1e-12:
-                            best = (cost, al, use_acc)
-                changed |= best[1] != alpha[k] or best[2] != acc_on[k]
-                alpha[k], acc_on[k] = best[1], best[2]
-            if not changed:
-                break
-
-    # 3. plan, verify torque per segment, rescale
-    def scaled_pieces(descent: bool) -> tuple[list[PPoly], int]:
-        """Every segment planned, each lambda lowered until its torques hold (and raised
-        again by ``_refine``), with the coordinate descent on the waypoint scales
-        where ``descent``; the pieces and the iterations taken."""
-        iterations = 0
-        while True:
-            iterations += 1
-            if descent and K > 2 and (iterations == 1 or redescend):
-                descend(2 if iterations == 1 else 1)
-            pieces = plan_once()
-            if pieces is None:
-                continue
-            if not torque:
-                return pieces, iterations
-            factors = [
-                _torque_factor(robot, pp, limits, margin, samples_per_segment) for pp in pieces
-            ]
-            if all(f >= 1.0 for f in factors):
-                break
-            if iterations >= max_iterations:
-                raise InfeasibleError(
-                    f"jerk_limited: the torque scaling did not converge in {max_iterations} "
-                    "iterations",
-                    limit="torque",
-                )
-            for k, f in enumerate(factors):
-                if f < 1.0:
-                    lam[k] *= max(f, 0.05)
-        if refine > 0:
-            pieces = _refine(pl, W, lam, states, robot, limits, margin, samples_per_segment, refine)
-        return pieces, iterations
-
-    def plan_once() -> list[PPoly] | None:
-        """The segments at the current scales, or None after stopping at the ends of a
-        segment ruckig could not plan (the caller plans again)."""
-        st = states()
-        segs = []
-        for k in range(K - 1):
-            tr = pl.piece(k, st[k], st[k + 1], lam[k])
-            if tr is None:
-                if alpha[k] == 0 and alpha[k + 1] == 0:
-                    raise InfeasibleError(
-                        f"ruckig finds no motion from waypoint {k + 1} to {k + 2} within the "
-                        "limits (even from rest to rest, inside the position limits)",
-                        where=k,
-                    )
-                # stop at this segment's ends and plan again
-                alpha[[k, k + 1]] = 0.0
-                return None
-            segs.append(tr)
-        return segs
+    sc = _Scales.start(W, velocities, accelerations, topt, pl)
+    opts = _Options(torque, margin, max_iterations, samples_per_segment, refine, redescend)
 
     check_lim = limits if torque else replace(limits, torque=None)
     static: _StaticLoad | None = None
     try:
-        pieces, iterations = scaled_pieces(descent=True)
+        pieces, iterations = _scaled_pieces(pl, sc, robot, limits, opts, descent=True)
         pp = exact_rest(_join(pieces))
         ver = verify(robot, Trajectory(pp, names), check_lim)
         again = not ver.ok and K > 2
@@ -435,14 +312,14 @@ def jerk_limited(
         # a waypoint state that ruckig planned through a limit, or a path where gravity
         # alone exceeds a torque limit: stop at every waypoint and move on the straight
         # lines between them (inside the joint limits when the waypoints are: the box is
-        # convex), and scale their torques again: stopping changes them (the property
-        # suite found a Panda case 7 % over the torque limit when the old scales were
-        # kept, and a UR5 case whose curved path needed 1.0007 of a wrist's limit
-        # against gravity where the straight lines need 0.91)
-        alpha[:] = 0.0
+        # convex), and scale their torques again: stopping changes them (a Panda case
+        # of the property suite was 7 % over the torque limit with the scales kept, and
+        # a UR5 case's curved path needed 1.0007 of a wrist's limit against gravity
+        # where the straight lines need 0.91)
+        sc.alpha[:] = 0.0
         pl.straight = True
         try:
-            pieces, more = scaled_pieces(descent=False)
+            pieces, more = _scaled_pieces(pl, sc, robot, limits, opts, descent=False)
         except _StaticLoad:
             if static is not None:
                 raise static from None
@@ -455,9 +332,9 @@ def jerk_limited(
     info: dict = {
         "grid": int(sum(len(p.x) - 1 for p in pieces)),
         "segment_durations": [float(p.x[-1]) for p in pieces],
-        "segment_scales": lam.tolist(),
-        "waypoint_scales": alpha.tolist(),
-        "waypoint_velocities": [x[0].tolist() for x in states()],
+        "segment_scales": sc.lam.tolist(),
+        "waypoint_scales": sc.alpha.tolist(),
+        "waypoint_velocities": [x[0].tolist() for x in sc.states()],
         "iterations": iterations,
         "ruckig_calls": pl.calls,
         "torque": bool(torque),
@@ -468,6 +345,174 @@ def jerk_limited(
         info["vs_time_optimal"] = float(pp.x[-1]) / topt.duration
     info["timings"] = {"seed_s": t_seed, "total_s": time.perf_counter() - t_start}
     return Trajectory(pp, names, "jerk_limited", info)
+
+
+def _seed(
+    robot: Any, W: np.ndarray, limits: Limits, path_kind: str, gridpoints: Any
+) -> Trajectory | None:
+    """The time-optimal profile through ``W`` whose waypoint states seed the segments
+    (``robot`` None: kinematic limits only). The seed only gives waypoint states:
+    where the spline through the waypoints is itself infeasible (a cubic overshoots
+    where gravity needs more than the limit) a shape-preserving path is tried, then
+    kinematic limits only; None when none plans (rest at every waypoint then); the
+    torque scaling holds the limits in any case."""
+    kin = Limits(
+        velocity=limits.velocity,
+        acceleration=limits.acceleration,
+        torque=limits.torque if robot is not None else None,
+    )
+    kin_only = Limits(velocity=limits.velocity, acceleration=limits.acceleration)
+    for kind, lim_seed in ((path_kind, kin), ("pchip", kin), ("pchip", kin_only)):
+        try:
+            return time_optimal(
+                robot if lim_seed.torque is not None else None,
+                JointPath(W, kind=kind),
+                lim_seed,
+                gridpoints=gridpoints,
+            )
+        except InfeasibleError:
+            continue
+    return None
+
+
+class _Options(NamedTuple):
+    torque: bool
+    margin: float
+    max_iterations: int
+    samples: int
+    refine: int
+    redescend: bool
+
+
+@dataclass
+class _Scales:
+    """The waypoint states and their scales that the segments are planned from: seed
+    velocities ``V`` and accelerations ``A`` (K, n), each segment's limit scale
+    ``lam`` (K - 1,), each waypoint's state scale ``alpha`` (K,; 0 at the rest ends)
+    and whether its acceleration is kept (``acc_on``)."""
+
+    pl: _Planner
+    V: np.ndarray
+    A: np.ndarray
+    lam: np.ndarray
+    alpha: np.ndarray
+    acc_on: np.ndarray
+
+    @classmethod
+    def start(
+        cls, W: np.ndarray, velocities: Any, accelerations: Any, topt: Any, pl: _Planner
+    ) -> _Scales:
+        K, n = W.shape
+        V = np.zeros((K, n))
+        A = np.zeros((K, n))
+        if velocities is not None:
+            V[1:-1] = waypoint_array(velocities, n, "velocities")[1:-1]
+            if accelerations is not None:
+                A[1:-1] = waypoint_array(accelerations, n, "accelerations")[1:-1]
+        elif topt is not None and K > 2:
+            V[1:-1], A[1:-1] = _waypoint_states(topt, W)
+        alpha = np.ones(K)
+        alpha[[0, -1]] = 0.0
+        return cls(pl, V, A, np.ones(K - 1), alpha, np.ones(K, dtype=bool))
+
+    def states(self) -> list[tuple]:
+        """(v, a) at every waypoint from the seeds, the scales and the segment lambdas."""
+        K, n = self.V.shape
+        lam, alpha = self.lam, self.alpha
+        out = []
+        for k in range(K):
+            if k in (0, K - 1):
+                out.append((np.zeros(n), np.zeros(n)))
+                continue
+            lk = min(lam[k - 1], lam[k])
+            v = self.V[k] * alpha[k] * _vscale(lk)
+            a = self.A[k] * alpha[k] ** 2 * lk if self.acc_on[k] else np.zeros(n)
+            out.append(self.pl.clip_state(v, a, lk))
+        return out
+
+
+def _segment_time(sc: _Scales, k: int, st: list) -> float:
+    tr = sc.pl.segment(k, st[k], st[k + 1], sc.lam[k])
+    return math.inf if tr is None else tr.duration
+
+
+def _descend(sc: _Scales, sweeps: int) -> None:
+    """Coordinate descent on the waypoint scales (alpha_k, acceleration on/off)."""
+    K = sc.alpha.size
+    for _ in range(sweeps):
+        changed = False
+        for k in range(1, K - 1):
+            best = (math.inf, sc.alpha[k], sc.acc_on[k])
+            for use_acc in (True, False):
+                for al in _ALPHAS:
+                    sc.alpha[k], sc.acc_on[k] = al, use_acc
+                    st = sc.states()
+                    cost = _segment_time(sc, k - 1, st) + _segment_time(sc, k, st)
+                    if cost < best[0] - 1e-12:
+                        best = (cost, al, use_acc)
+            changed |= best[1] != sc.alpha[k] or best[2] != sc.acc_on[k]
+            sc.alpha[k], sc.acc_on[k] = best[1], best[2]
+        if not changed:
+            break
+
+
+def _plan_once(sc: _Scales) -> list[PPoly] | None:
+    """The segments at the current scales, or None after stopping at the ends of a
+    segment ruckig could not plan (the caller plans again)."""
+    st = sc.states()
+    segs = []
+    for k in range(sc.lam.size):
+        tr = sc.pl.piece(k, st[k], st[k + 1], sc.lam[k])
+        if tr is None:
+            if sc.alpha[k] == 0 and sc.alpha[k + 1] == 0:
+                raise InfeasibleError(
+                    f"ruckig finds no motion from waypoint {k + 1} to {k + 2} within the "
+                    "limits (even from rest to rest, inside the position limits)",
+                    where=k,
+                )
+            # stop at this segment's ends and plan again
+            sc.alpha[[k, k + 1]] = 0.0
+            return None
+        segs.append(tr)
+    return segs
+
+
+def _scaled_pieces(
+    pl: _Planner, sc: _Scales, robot: Any, limits: Limits, opts: _Options, *, descent: bool
+) -> tuple[list[PPoly], int]:
+    """Every segment planned, each lambda lowered until its torques hold (and raised
+    again by ``_refine``), with the coordinate descent on the waypoint scales where
+    ``descent``; the pieces and the iterations taken."""
+    K = sc.alpha.size
+    iterations = 0
+    while True:
+        iterations += 1
+        if descent and K > 2 and (iterations == 1 or opts.redescend):
+            _descend(sc, 2 if iterations == 1 else 1)
+        pieces = _plan_once(sc)
+        if pieces is None:
+            continue
+        if not opts.torque:
+            return pieces, iterations
+        factors = [
+            _torque_factor(robot, pp, limits, opts.margin, opts.samples) for pp in pieces
+        ]
+        if all(f >= 1.0 for f in factors):
+            break
+        if iterations >= opts.max_iterations:
+            raise InfeasibleError(
+                f"jerk_limited: the torque scaling did not converge in {opts.max_iterations} "
+                "iterations",
+                limit="torque",
+            )
+        for k, f in enumerate(factors):
+            if f < 1.0:
+                sc.lam[k] *= max(f, 0.05)
+    if opts.refine > 0:
+        pieces = _refine(
+            pl, pl.W, sc.lam, sc.states, robot, limits, opts.margin, opts.samples, opts.refine
+        )
+    return pieces, iterations
 
 
 def _plan_pieces(pl: _Planner, W: np.ndarray, lam: np.ndarray, st: list, ks: Any) -> dict:
