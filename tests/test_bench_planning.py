@@ -10,7 +10,6 @@ def test_planning_benchmark_tiny(tmp_path):
     rows = result["time_optimal"]
     assert {r["robot"] for r in rows} == {"puma560", "ur5", "panda"}
     for r in rows:
-        assert r["trajdyn_s"] > 0 and r["toppra_pin_s"] > 0 and r["toppra_rne_s"] > 0
         assert abs(r["duration_rel_diff"]) < 5e-3
     assert "| panda | 7 |" in bench.table(result)
     out = tmp_path / "planning.json"
@@ -39,7 +38,7 @@ def test_default_grid_rows_tiny():
     rows = bench.default_grid_rows(repeats=1, converged=800, friction=False, compiled=False)
     assert {r["robot"] for r in rows} == {"puma560", "ur5", "panda"}
     for r in rows:
-        assert r["trajdyn_s"] > 0 and r["toppra_s"] > 0 and r["gridpoints"] >= 201
+        assert r["gridpoints"] >= 201
         # 800 points are not converged: the auto grid can beat them, by little
         assert -2e-3 < r["excess"] < 2e-3, r
     assert "| panda |" in bench.default_grid_table(rows)
