@@ -16,11 +16,14 @@ from trajdyn.dynamics import (
     itorque,
     path_torque,
 )
+from trajdyn.inverse_kinematics import IKError, IKResult, ik
 from trajdyn.kinematics import Resolution, fkine, jacobian, jacobian_dot, resolution
 from trajdyn.rne import rne
 from trajdyn.robot import Link, Robot
 
 __all__ = [
+    "IKError",
+    "IKResult",
     "Link",
     "Resolution",
     "Robot",
@@ -31,6 +34,7 @@ __all__ = [
     "fkine",
     "friction",
     "gravload",
+    "ik",
     "inertia",
     "itorque",
     "jacobian",

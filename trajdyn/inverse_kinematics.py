@@ -1,0 +1,432 @@
+"""Inverse kinematics: the joint positions that put the tool at a pose, batched.
+
+``ik(robot, target)`` solves ``fkine(q) @ tool = target`` numerically for any
+serial arm by damped least squares (Levenberg-Marquardt), the method of the
+Robotics Toolbox's ``ik_LM`` family and of TRAC-IK's KDL half:
+
+- error ``e = (p* - p, log(R* R^T))`` (6,), world frame, so that the geometric
+  Jacobian ``J`` (``trajdyn.jacobian``, world frame, linear rows first) is its
+  derivative to first order; ``E = e^T e / 2``;
+- step ``(J^T J + lambda I) dq = J^T e`` with Sugihara's damping
+  ``lambda = E + lambda_min`` (Sugihara, "Solvability-unconcerned inverse
+  kinematics by the Levenberg-Marquardt method", IEEE T-RO 27(5), 2011):
+  Gauss-Newton's quadratic convergence near a solution, a gradient step far
+  from one, and a bounded step at singular configurations;
+- joint limits by projection: every iterate is clipped into ``qlim`` (a joint
+  without limits is wrapped into [-pi, pi) when revolute), so every answer is
+  inside the limits;
+- a search stops when both residuals are within tolerance (``ok``), after
+  ``iterations`` steps or when a step no longer moves ``q``; then it restarts
+  from a uniform random configuration inside the limits (TRAC-IK's and
+  ``ik_LM``'s remedy for local minima and limit stalls), at most ``searches``
+  times in all.
+
+The first search starts at ``q0`` when given: a target near ``fkine(q0)``
+converges to the solution on ``q0``'s branch, and a revolute joint whose range
+spans more than a turn is moved by whole turns to lie nearest ``q0`` (the tool
+does not see it). The batch is solved together: each step evaluates
+``trajdyn.fkine`` and ``trajdyn.jacobian`` on the (N, n) batch of the targets
+still searching (the compiled module of ``trajdyn.native`` where one is built)
+and solves the N damped normal equations at once.
+
+Closed forms for the Puma 560 and the UR5, every branch: ``trajdyn.ik_closed_form``
+(``trajdyn.closed_form``).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from trajdyn import _checks, _ik_compiled
+from trajdyn.kinematics import fkine, jacobian
+from trajdyn.robot import Robot
+
+_TWO_PI = 2.0 * np.pi
+_K = 1.0
+_LAM_MIN = 1e-9
+
+
+class IKError(ValueError):
+    """A single target that ``ik(..., strict=True)`` could not reach within tolerance."""
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Joint positions and how well they reach the target(s).
+
+    ``q``: (n,) or (N, n) joint positions (rad, m), inside the joint limits;
+    ``ok``: bool or (N,), both residuals within tolerance (position only with
+    ``position_only``); ``position_error``: (,) or (N,) distance of the tool
+    point from the target's (m); ``orientation_error``: (,) or (N,) angle of the
+    rotation from the tool's orientation to the target's (rad);
+    ``iterations``: int or (N,) damped least-squares steps over all searches;
+    ``searches``: int or (N,) searches started (restarts + 1).
+    """
+
+    q: np.ndarray
+    ok: Any
+    position_error: Any
+    orientation_error: Any
+    iterations: Any
+    searches: Any
+
+
+def check_poses(value: Any, name: str = "target") -> tuple[np.ndarray, bool]:
+    """``value`` as an (N, 4, 4) array of rigid transforms and whether it was one (4, 4).
+
+    Raises ``ValueError`` naming ``name`` for a wrong shape, NaN, a last row
+    other than (0, 0, 0, 1) or a rotation block that is not orthonormal with
+    determinant +1 (to 1e-6).
+    """
+    T = _checks.finite_array(value, name)
+    if T.shape == (4, 4):
+        # one pose: Python floats cost less than NumPy's calls
+        rows = T.tolist()
+        R = [r[:3] for r in rows[:3]]
+        gram = max(
+            abs(sum(a * b for a, b in zip(R[i], R[j], strict=True)) - (i == j))
+            for i in range(3)
+            for j in range(i, 3)
+        )
+        det = (
+            R[0][0] * (R[1][1] * R[2][2] - R[1][2] * R[2][1])
+            - R[0][1] * (R[1][0] * R[2][2] - R[1][2] * R[2][0])
+            + R[0][2] * (R[1][0] * R[2][1] - R[1][1] * R[2][0])
+        )
+        bottom = max(abs(a - b) for a, b in zip(rows[3], (0.0, 0.0, 0.0, 1.0), strict=True))
+        _pose_errors(name, np.array([bottom]), np.array([gram]), np.array([det]), True)
+        return np.ascontiguousarray(T[None]), True
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or T.shape[0] == 0:
+        raise ValueError(f"{name}: expected shape (4, 4) or (N, 4, 4), got {T.shape}")
+    bottom = np.abs(T[:, 3] - (0.0, 0.0, 0.0, 1.0)).max(axis=1)
+    R = T[:, :3, :3]
+    gram = np.abs(R @ R.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(R)
+    _pose_errors(name, bottom, gram, det, False)
+    return np.ascontiguousarray(T), False
+
+
+def _pose_errors(
+    name: str, bottom: np.ndarray, gram: np.ndarray, det: np.ndarray, single: bool
+) -> None:
+    for bad, what in (
+        (bottom > 1e-9, "last row is not (0, 0, 0, 1)"),
+        (gram > 1e-6, "rotation block is not orthonormal (R R^T != I to 1e-6)"),
+        (det < 0, "rotation block has determinant -1 (a reflection)"),
+    ):
+        if bad.any():
+            k = int(np.argmax(bad))
+            where = name if single else f"{name}[{k}]"
+            raise ValueError(f"{where}: {what}")
+
+
+def _check_tool(tool: Any) -> np.ndarray | None:
+    if tool is None:
+        return None
+    T, single = check_poses(tool, "tool")
+    if not single:
+        raise ValueError(f"tool: expected shape (4, 4), got {T.shape}")
+    return T[0]
+
+
+def rotation_error(R_target: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``log(R_target R^T)`` as rotation vectors (N, 3), world frame; norm = angle (rad).
+
+    Uses the skew part away from a half turn and the symmetric part near it,
+    where ``sin(angle)`` no longer fixes the axis.
+    """
+    E = R_target @ R.transpose(0, 2, 1)
+    skew = (E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0], E[:, 1, 0] - E[:, 0, 1])
+    v = 0.5 * np.stack(skew, 1)
+    s = np.linalg.norm(v, axis=1)
+    c = 0.5 * (E[:, 0, 0] + E[:, 1, 1] + E[:, 2, 2] - 1.0)
+    angle = np.arctan2(s, c)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scale = np.where(s > 1e-12, angle / s, 1.0)  # angle / sin(angle) -> 1 at 0
+    out = v * scale[:, None]
+    near_pi = c < -0.99
+    if near_pi.any():
+        # R = I + sin(a) K + (1 - cos(a)) K^2: (R + R^T)/2 - cos(a) I = (1 - cos(a)) u u^T
+        Ek = E[near_pi]
+        ck = c[near_pi]
+        S = 0.5 * (Ek + Ek.transpose(0, 2, 1)) - ck[:, None, None] * np.eye(3)
+        col = np.argmax(np.einsum("kii->ki", S), axis=1)
+        u = S[np.arange(len(col)), :, col]
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        sign = np.sign(np.einsum("ki,ki->k", u, v[near_pi]))
+        sign[sign == 0] = 1.0
+        out[near_pi] = u * (sign * angle[near_pi])[:, None]
+    return out
+
+
+@functools.lru_cache(maxsize=64)
+def _limits(robot: Robot) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(lo, hi) to clip into, (lo, hi) to sample from, per joint (n,)."""
+    qlim = robot.qlim
+    revolute = np.array([link.revolute for link in robot.links])
+    lo, hi = qlim[:, 0].copy(), qlim[:, 1].copy()
+    slo = np.where(np.isfinite(lo), lo, np.where(revolute, -np.pi, -1.0))
+    shi = np.where(np.isfinite(hi), hi, np.where(revolute, np.pi, 1.0))
+    return lo, hi, slo, shi
+
+
+def _wrap_free(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Revolute joints without limits into [-pi, pi); others untouched."""
+    qlim = robot.qlim
+    free = np.array([link.revolute for link in robot.links]) & ~np.isfinite(qlim).any(axis=1)
+    if free.any():
+        q[:, free] = (q[:, free] + np.pi) % _TWO_PI - np.pi
+    return q
+
+
+def _nearest_turns(robot: Robot, q: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """Each revolute joint moved by whole turns to lie nearest ``q0`` inside its limits."""
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    revolute = np.array([link.revolute for link in robot.links])
+    k = np.round((q0 - q) / _TWO_PI)
+    cand = q + k * _TWO_PI
+    # step back towards q by a turn while outside the limits (at most one turn needed
+    # when q itself is inside)
+    over = cand > hi
+    cand = np.where(over, cand - _TWO_PI, cand)
+    under = cand < lo
+    cand = np.where(under, cand + _TWO_PI, cand)
+    inside = (cand >= lo) & (cand <= hi)
+    return np.where(revolute & inside, cand, q)
+
+
+def _into_limits(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """Revolute joints moved by whole turns into their limits where that is possible."""
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    revolute = np.array([link.revolute for link in robot.links])
+    lo_f = np.where(np.isfinite(lo), lo, -np.pi)
+    k = np.ceil((lo_f - q) / _TWO_PI)  # the smallest shift landing at or above lo
+    cand = q + k * _TWO_PI
+    ok = cand <= hi
+    return np.where(revolute & ok & ((q < lo) | (q > hi)), cand, q)
+
+
+def residuals(
+    robot: Robot, q: np.ndarray, target: np.ndarray, tool: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Position (m) and orientation (rad) errors (N,) of ``fkine(q) @ tool`` against (N, 4, 4)."""
+    T = fkine(robot, q)
+    if T.ndim == 2:
+        T = T[None]
+    if tool is not None:
+        T = T @ tool
+    dp = np.linalg.norm(target[:, :3, 3] - T[:, :3, 3], axis=1)
+    dr = np.linalg.norm(rotation_error(target[:, :3, :3], T[:, :3, :3]), axis=1)
+    return dp, dr
+
+
+def ik(
+    robot: Robot,
+    target: Any,
+    *,
+    q0: Any = None,
+    tool: Any = None,
+    position_only: bool = False,
+    strict: bool = False,
+    tol: float = 1e-6,
+    tol_orientation: float | None = None,
+    iterations: int = 30,
+    searches: int = 100,
+    seed: int | np.random.Generator | None = 0,
+    compiled: bool = True,
+) -> IKResult:
+    """Joint positions putting the tool at ``target``: (4, 4) or a batch (N, 4, 4).
+
+    ``q0``: (n,) or (N, n) start (clipped into the limits), default a random
+    configuration; the solution is then the one reached from ``q0`` (its branch)
+    with revolute joints at the turn nearest ``q0``. ``tool``: (4, 4) offset
+    after the robot's tool (the pose solved for is ``fkine(q) @ tool``).
+    ``position_only``: match the tool point only. ``tol``: position tolerance
+    (m); ``tol_orientation``: orientation tolerance (rad), default ``tol``.
+    ``iterations``: steps per search; ``searches``: searches in all (random
+    restarts + 1); ``seed``: of the restarts' random configurations (one set
+    for the batch, so a target's answer does not depend on the others);
+    ``compiled=False``: the NumPy loop even where the compiled one is available.
+
+    Returns an ``IKResult`` (shapes follow ``target``). A target that is not
+    reached is ``ok=False`` with its residuals said; with ``strict=True`` any
+    such target raises ``IKError`` (a ``ValueError``) naming the residuals.
+    """
+    Tt, single = check_poses(target)
+    N, n = len(Tt), robot.n
+    tool_T = _check_tool(tool)
+    tol_p = _checks.positive(tol, "tol")
+    tol_r = (
+        tol_p if tol_orientation is None else _checks.positive(tol_orientation, "tol_orientation")
+    )
+    it_max = _count(iterations, "iterations")
+    s_max = _count(searches, "searches")
+    lo, hi, slo, shi = _limits(robot)
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        configs = _configs(robot, int(seed), s_max)
+    else:
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        configs = rng.uniform(slo, shi, (s_max, n))
+    if q0 is None:
+        start = np.ascontiguousarray(np.broadcast_to(configs[0], (N, n)))
+        first, q0_arr = 1, None
+    else:
+        q0_arr = _checks.finite_array(q0, "q0")
+        if q0_arr.shape == (n,):
+            q0_arr = np.broadcast_to(q0_arr, (N, n))
+        elif q0_arr.shape != (N, n):
+            raise ValueError(f"q0: expected shape ({n},) or ({N}, {n}), got {q0_arr.shape}")
+        start = _wrap_free(robot, np.clip(q0_arr, lo, hi))
+        first = 0
+    args = (tool_T, position_only, tol_p, tol_r, it_max, s_max)
+    fast = _ik_compiled.module(robot) if compiled else None
+    if fast is not None:
+        q = np.empty((N, n))
+        stats = np.empty((5, N))
+        fast.solve(
+            Tt, start, configs, tool_T, position_only, tol_p, tol_r, _K, _LAM_MIN,
+            it_max, s_max, first, q, stats,
+        )  # fmt: skip
+        dp, dr = stats[1], stats[2]
+        ok, its, nsearch = stats[0] > 0, stats[3].astype(np.int64), stats[4].astype(np.int64)
+    else:
+        q, ok, dp, dr, its, nsearch = _solve(robot, Tt, start, configs, first, *args)
+    if q0_arr is not None:
+        q = _nearest_turns(robot, q, q0_arr)
+    if strict and not ok.all():
+        k = int(np.argmin(ok))
+        where = "target" if single else f"target[{k}]"
+        raise IKError(
+            f"{where}: not reached within tolerance after {int(nsearch[k])} searches: "
+            f"position residual {dp[k]:.3g} m (tol {tol_p:g}), orientation residual "
+            f"{dr[k]:.3g} rad (tol {tol_r:g}{', not required' if position_only else ''})"
+        )
+    if single:
+        return IKResult(q[0], bool(ok[0]), float(dp[0]), float(dr[0]), int(its[0]), int(nsearch[0]))
+    return IKResult(q, ok, dp, dr, its, nsearch)
+
+
+@functools.lru_cache(maxsize=64)
+def _configs(robot: Robot, seed: int, searches: int) -> np.ndarray:
+    """The start configurations of the searches, uniform inside the limits (read-only)."""
+    _, _, slo, shi = _limits(robot)
+    out = np.random.default_rng(seed).uniform(slo, shi, (searches, robot.n))
+    out.flags.writeable = False
+    return out
+
+
+def _count(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+    return int(value)
+
+
+def _solve(
+    robot: Robot,
+    Tt: np.ndarray,
+    start: np.ndarray,
+    configs: np.ndarray,
+    first: int,
+    tool: np.ndarray | None,
+    position_only: bool,
+    tol_p: float,
+    tol_r: float,
+    it_max: int,
+    s_max: int,
+) -> tuple[np.ndarray, ...]:
+    """Batched damped least squares with restarts (module docstring), NumPy.
+
+    Search 0 of target k starts at ``start[k]``, search s >= 1 at
+    ``configs[s - 1 + first]``; ``trajdyn._ik_compiled`` runs the same loop in C.
+    """
+    N, n = start.shape
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    q = start.copy()
+    ok = np.zeros(N, bool)
+    dp = np.full(N, np.inf)
+    dr = np.full(N, np.inf)
+    its = np.zeros(N, np.int64)
+    nsearch = np.ones(N, np.int64)
+    step = np.zeros(N, np.int64)  # steps in the current search
+    best = start.copy()
+    best_E = np.full(N, np.inf)
+    pt, Rt = Tt[:, :3, 3], Tt[:, :3, :3]
+    active = np.arange(N)
+    eye = np.eye(n)
+    m = 3 if position_only else 6
+    while active.size:
+        ep, er, J = _errors(robot, q[active], pt[active], Rt[active], tool)
+        dpa = np.linalg.norm(ep, axis=1)
+        dra = np.linalg.norm(er, axis=1)
+        e = np.concatenate((ep, er), axis=1)[:, :m]
+        E = 0.5 * np.einsum("ki,ki->k", e, e)
+        done = dpa <= tol_p
+        if not position_only:
+            done &= dra <= tol_r
+        restart = np.zeros(active.size, bool)
+        if done.any():
+            di = active[done]
+            qs = _into_limits(robot, q[di])
+            inside = ((qs >= lo) & (qs <= hi)).all(axis=1)
+            q[di[inside]] = qs[inside]
+            dp[di[inside]], dr[di[inside]] = dpa[done][inside], dra[done][inside]
+            ok[di[inside]] = True
+            restart[np.flatnonzero(done)[~inside]] = True
+            done[np.flatnonzero(done)[~inside]] = False
+        better = ~done & ~restart & (E < best_E[active])
+        best[active[better]] = q[active[better]]
+        best_E[active[better]] = E[better]
+        restart |= ~done & (step[active] >= it_max)
+        go = ~done & ~restart
+        idx = active[go]
+        if idx.size:
+            Jm = J[go, :m]
+            Jt = Jm.transpose(0, 2, 1)
+            A = Jt @ Jm + (_K * E[go] + _LAM_MIN)[:, None, None] * eye
+            g = np.einsum("kij,kj->ki", Jt, e[go])
+            qn = _wrap_free(robot, q[idx] + np.linalg.solve(A, g[..., None])[..., 0])
+            finite = np.isfinite(qn).all(axis=1)
+            qn[~finite] = q[idx[~finite]]
+            moved = np.where(finite, np.abs(qn - q[idx]).max(axis=1), 0.0)
+            q[idx] = qn
+            its[idx] += 1
+            step[idx] += 1
+            stuck = moved < 1e-12
+            step[idx[stuck]] = it_max + 1
+        # restarts: the next search where one is left
+        ri = active[restart]
+        redo = ri[nsearch[ri] < s_max]
+        if redo.size:
+            q[redo] = configs[nsearch[redo] - 1 + first]
+            nsearch[redo] += 1
+            step[redo] = 0
+        # targets whose step flagged them stuck restart on the next round's check
+        active = np.concatenate((idx, redo))
+        active.sort()
+    fail = ~ok
+    if fail.any():
+        q[fail] = np.clip(best[fail], lo, hi)
+        dp[fail], dr[fail] = residuals(robot, q[fail], Tt[fail], tool)
+    return q, ok, dp, dr, its, nsearch
+
+
+def _errors(
+    robot: Robot, q: np.ndarray, pt: np.ndarray, Rt: np.ndarray, tool: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position error (N, 3), rotation error (N, 3) and the tool point's Jacobian (N, 6, n)."""
+    T = fkine(robot, q)
+    J = jacobian(robot, q)
+    if T.ndim == 2:
+        T, J = T[None], J[None]
+    p, R = T[:, :3, 3], T[:, :3, :3]
+    if tool is not None:
+        r = R @ tool[:3, 3]
+        p = p + r
+        J = J.copy()
+        J[:, :3] += np.cross(J[:, 3:].transpose(0, 2, 1), r[:, None, :]).transpose(0, 2, 1)
+        R = R @ tool[:3, :3]
+    return pt - p, rotation_error(Rt, R), J
