@@ -16,12 +16,14 @@ from trajdyn.dynamics import (
     itorque,
     path_torque,
 )
+from trajdyn.ik_closed_forms import IKBranches, ik_branches, ik_closed_form
 from trajdyn.inverse_kinematics import IKError, IKResult, ik
 from trajdyn.kinematics import Resolution, fkine, jacobian, jacobian_dot, resolution
 from trajdyn.rne import rne
 from trajdyn.robot import Link, Robot
 
 __all__ = [
+    "IKBranches",
     "IKError",
     "IKResult",
     "Link",
@@ -35,6 +37,8 @@ __all__ = [
     "friction",
     "gravload",
     "ik",
+    "ik_branches",
+    "ik_closed_form",
     "inertia",
     "itorque",
     "jacobian",

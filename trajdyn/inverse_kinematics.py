@@ -29,8 +29,8 @@ does not see it). The batch is solved together: each step evaluates
 still searching (the compiled module of ``trajdyn.native`` where one is built)
 and solves the N damped normal equations at once.
 
-Closed forms for the Puma 560 and the UR5, every branch: ``trajdyn.ik_closed_form``
-(``trajdyn.closed_form``).
+Closed forms for the Puma 560 and UR5 geometries, every branch:
+``trajdyn.ik_closed_form`` and ``trajdyn.ik_branches`` (``trajdyn.ik_closed_forms``).
 """
 
 from __future__ import annotations
