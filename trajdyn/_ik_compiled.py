@@ -284,6 +284,60 @@ static PyObject* py_solve(PyObject* self, PyObject* const* args, Py_ssize_t narg
   Py_END_ALLOW_THREADS
   Py_RETURN_NONE;
 }
+
+/* 1 if T (row-major 4x4) is finite, its last row (0, 0, 0, 1) to 1e-9 and its rotation
+   orthonormal to 1e-6 with determinant > 0: check_poses's tests */
+static int td_pose_ok(const double* T) {
+  double acc = 0.0;
+  for (int i = 0; i < 16; ++i) acc += T[i] * 0.0;
+  if (acc != 0.0) return 0;
+  if (fabs(T[12]) + fabs(T[13]) + fabs(T[14]) + fabs(T[15] - 1.0) > 1e-9) return 0;
+  for (int i = 0; i < 3; ++i)
+    for (int j = i; j < 3; ++j) {
+      double g = T[4 * i] * T[4 * j] + T[4 * i + 1] * T[4 * j + 1] + T[4 * i + 2] * T[4 * j + 2];
+      if (fabs(g - (i == j ? 1.0 : 0.0)) > 1e-6) return 0;
+    }
+  double det = T[0] * (T[5] * T[10] - T[6] * T[9]) - T[1] * (T[4] * T[10] - T[6] * T[8])
+               + T[2] * (T[4] * T[9] - T[5] * T[8]);
+  return det >= 0;
+}
+
+/* solve1(target (4,4), configs (C,n), position_only, tol_p, tol_r, k, lam_min, it_max, s_max)
+   -> (q (n,), ok, position residual, orientation residual, iterations, searches), the
+   search from configs[0], then configs[1:]; None (declined) unless target is an exact
+   float64 C-contiguous ndarray passing check_poses's tests: the caller's general path
+   then gives the documented error */
+static PyObject* py_solve1(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 9) { PyErr_SetString(PyExc_TypeError, "solve1: 9 arguments"); return NULL; }
+  npy_intp s_4[2] = {4, 4}, s_c[2] = {-1, TD_N};
+  const double* T = td_arr(args[0], 2, s_4);
+  const double* cf = td_arr(args[1], 2, s_c);
+  if (T == NULL || !td_pose_ok(T)) Py_RETURN_NONE;
+  if (cf == NULL) { PyErr_SetString(PyExc_TypeError, "solve1: configs"); return NULL; }
+  td_task t;
+  t.Tt = T;
+  t.tool = NULL;
+  t.position_only = PyObject_IsTrue(args[2]);
+  t.tol_p = PyFloat_AsDouble(args[3]);
+  t.tol_r = PyFloat_AsDouble(args[4]);
+  t.k = PyFloat_AsDouble(args[5]);
+  t.lam_min = PyFloat_AsDouble(args[6]);
+  long it_max = PyLong_AsLong(args[7]), s_max = PyLong_AsLong(args[8]);
+  npy_intp C = PyArray_DIMS((PyArrayObject*)args[1])[0];
+  if (PyErr_Occurred()) return NULL;
+  if (C < s_max) { PyErr_SetString(PyExc_TypeError, "solve1: too few configs"); return NULL; }
+  npy_intp dims[1] = {TD_N};
+  PyObject* q = PyArray_SimpleNew(1, dims, NPY_DOUBLE);
+  if (q == NULL) return NULL;
+  long its, searches;
+  double dp, dr;
+  int ok;
+  Py_BEGIN_ALLOW_THREADS
+  ok = td_solve_one(&t, cf, cf, 1, (int)it_max, (int)s_max,
+                    (double*)PyArray_DATA((PyArrayObject*)q), &its, &searches, &dp, &dr);
+  Py_END_ALLOW_THREADS
+  return Py_BuildValue("(NNddll)", q, PyBool_FromLong(ok), dp, dr, its, searches);
+}
 """
 
 
@@ -322,6 +376,7 @@ def source(robot: Robot, module: str) -> str:
             driver,
             "static PyMethodDef td_methods[] = {\n"
             '  {"solve", (PyCFunction)(void(*)(void))py_solve, METH_FASTCALL, NULL},\n'
+            '  {"solve1", (PyCFunction)(void(*)(void))py_solve1, METH_FASTCALL, NULL},\n'
             "  {NULL, NULL, 0, NULL}\n};\n"
             f'static struct PyModuleDef td_module = {{PyModuleDef_HEAD_INIT, "{module}", NULL, -1, '
             "td_methods};\n"

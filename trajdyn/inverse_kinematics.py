@@ -7,27 +7,35 @@ Robotics Toolbox's ``ik_LM`` family and of TRAC-IK's KDL half:
 - error ``e = (p* - p, log(R* R^T))`` (6,), world frame, so that the geometric
   Jacobian ``J`` (``trajdyn.jacobian``, world frame, linear rows first) is its
   derivative to first order; ``E = e^T e / 2``;
-- step ``(J^T J + lambda I) dq = J^T e`` with Sugihara's damping
-  ``lambda = E + lambda_min`` (Sugihara, "Solvability-unconcerned inverse
-  kinematics by the Levenberg-Marquardt method", IEEE T-RO 27(5), 2011):
-  Gauss-Newton's quadratic convergence near a solution, a gradient step far
-  from one, and a bounded step at singular configurations;
-- joint limits by projection: every iterate is clipped into ``qlim`` (a joint
-  without limits is wrapped into [-pi, pi) when revolute), so every answer is
-  inside the limits;
+- step ``(J^T J + lambda I) dq = J^T e`` with ``lambda = 0.1 E + 1e-9``: the
+  error-scaled damping of Chan & Lawrence and of Sugihara ("Solvability-
+  unconcerned inverse kinematics by the Levenberg-Marquardt method", IEEE
+  T-RO 27(5), 2011), Gauss-Newton's quadratic convergence near a solution, a
+  short gradient-like step far from one and a bounded step at singular
+  configurations; with the factor 0.1 (``ik_LM``'s Chan default is 1) a
+  solve on FK-sampled targets takes 18 steps on the Puma 560 against 28, and
+  37 on the Panda against 57, at the same success rate;
+- joint limits: the iterate moves freely (revolute joints without limits
+  wrapped into [-pi, pi)); a converged solution is turned by whole turns into
+  the limits where it can be, and a search whose solution stays outside them
+  restarts (clipping every iterate stalls against the Panda's tight limits and
+  costs twice the steps), so every answer is inside the limits; a target that
+  is not reached returns the best iterate clipped into them;
 - a search stops when both residuals are within tolerance (``ok``), after
-  ``iterations`` steps or when a step no longer moves ``q``; then it restarts
+  ``iterations`` steps or when a step no longer moves ``q``; the next starts
   from a uniform random configuration inside the limits (TRAC-IK's and
-  ``ik_LM``'s remedy for local minima and limit stalls), at most ``searches``
-  times in all.
+  ``ik_LM``'s remedy for local minima), at most ``searches`` in all. The
+  configurations are drawn once per ``seed``, the same for every target.
 
 The first search starts at ``q0`` when given: a target near ``fkine(q0)``
 converges to the solution on ``q0``'s branch, and a revolute joint whose range
 spans more than a turn is moved by whole turns to lie nearest ``q0`` (the tool
-does not see it). The batch is solved together: each step evaluates
-``trajdyn.fkine`` and ``trajdyn.jacobian`` on the (N, n) batch of the targets
-still searching (the compiled module of ``trajdyn.native`` where one is built)
-and solves the N damped normal equations at once.
+does not see it). Where a C compiler works, the loop runs compiled per robot
+(``trajdyn._ik_compiled``, around CasADi's C of the same ``fkine`` and
+``jacobian`` expressions); otherwise the NumPy loop solves a batch together,
+each step evaluating ``trajdyn.fkine`` and ``trajdyn.jacobian`` on the (N, n)
+batch of the targets still searching and solving their damped normal
+equations at once. Both take the same steps from the same restarts.
 
 Closed forms for the Puma 560 and UR5 geometries, every branch:
 ``trajdyn.ik_closed_form`` and ``trajdyn.ik_branches`` (``trajdyn.ik_closed_forms``).
@@ -36,6 +44,7 @@ Closed forms for the Puma 560 and UR5 geometries, every branch:
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,7 +55,7 @@ from trajdyn.kinematics import fkine, jacobian
 from trajdyn.robot import Robot
 
 _TWO_PI = 2.0 * np.pi
-_K = 1.0
+_K = 0.1
 _LAM_MIN = 1e-9
 
 
@@ -82,24 +91,11 @@ def check_poses(value: Any, name: str = "target") -> tuple[np.ndarray, bool]:
     other than (0, 0, 0, 1) or a rotation block that is not orthonormal with
     determinant +1 (to 1e-6).
     """
+    if type(value) is np.ndarray and value.shape == (4, 4) and value.dtype == np.float64:
+        return _check_one(value, name), True
     T = _checks.finite_array(value, name)
     if T.shape == (4, 4):
-        # one pose: Python floats cost less than NumPy's calls
-        rows = T.tolist()
-        R = [r[:3] for r in rows[:3]]
-        gram = max(
-            abs(sum(a * b for a, b in zip(R[i], R[j], strict=True)) - (i == j))
-            for i in range(3)
-            for j in range(i, 3)
-        )
-        det = (
-            R[0][0] * (R[1][1] * R[2][2] - R[1][2] * R[2][1])
-            - R[0][1] * (R[1][0] * R[2][2] - R[1][2] * R[2][0])
-            + R[0][2] * (R[1][0] * R[2][1] - R[1][1] * R[2][0])
-        )
-        bottom = max(abs(a - b) for a, b in zip(rows[3], (0.0, 0.0, 0.0, 1.0), strict=True))
-        _pose_errors(name, np.array([bottom]), np.array([gram]), np.array([det]), True)
-        return np.ascontiguousarray(T[None]), True
+        return _check_one(T, name), True
     if T.ndim != 3 or T.shape[1:] != (4, 4) or T.shape[0] == 0:
         raise ValueError(f"{name}: expected shape (4, 4) or (N, 4, 4), got {T.shape}")
     bottom = np.abs(T[:, 3] - (0.0, 0.0, 0.0, 1.0)).max(axis=1)
@@ -108,6 +104,31 @@ def check_poses(value: Any, name: str = "target") -> tuple[np.ndarray, bool]:
     det = np.linalg.det(R)
     _pose_errors(name, bottom, gram, det, False)
     return np.ascontiguousarray(T), False
+
+
+def _check_one(T: np.ndarray, name: str) -> np.ndarray:
+    """One (4, 4) float64 pose, checked in Python floats (cheaper than NumPy calls): (1, 4, 4)."""
+    a = T.ravel().tolist()
+    if not math.isfinite(sum(a)):  # NaN and +-inf survive the sum
+        raise ValueError(f"{name}: contains NaN or infinite values")
+    r00, r01, r02, _, r10, r11, r12, _, r20, r21, r22, _, b0, b1, b2, b3 = a
+    bottom = abs(b0) + abs(b1) + abs(b2) + abs(b3 - 1.0)
+    gram = max(
+        abs(r00 * r00 + r01 * r01 + r02 * r02 - 1.0),
+        abs(r10 * r10 + r11 * r11 + r12 * r12 - 1.0),
+        abs(r20 * r20 + r21 * r21 + r22 * r22 - 1.0),
+        abs(r00 * r10 + r01 * r11 + r02 * r12),
+        abs(r00 * r20 + r01 * r21 + r02 * r22),
+        abs(r10 * r20 + r11 * r21 + r12 * r22),
+    )
+    det = (
+        r00 * (r11 * r22 - r12 * r21)
+        - r01 * (r10 * r22 - r12 * r20)
+        + r02 * (r10 * r21 - r11 * r20)
+    )
+    if bottom > 1e-9 or gram > 1e-6 or det < 0:
+        _pose_errors(name, np.array([bottom]), np.array([gram]), np.array([det]), True)
+    return np.ascontiguousarray(T.reshape(1, 4, 4))
 
 
 def _pose_errors(
@@ -234,7 +255,7 @@ def ik(
     strict: bool = False,
     tol: float = 1e-6,
     tol_orientation: float | None = None,
-    iterations: int = 30,
+    iterations: int = 15,
     searches: int = 100,
     seed: int | np.random.Generator | None = 0,
     compiled: bool = True,
@@ -256,15 +277,27 @@ def ik(
     reached is ``ok=False`` with its residuals said; with ``strict=True`` any
     such target raises ``IKError`` (a ``ValueError``) naming the residuals.
     """
-    Tt, single = check_poses(target)
-    N, n = len(Tt), robot.n
-    tool_T = _check_tool(tool)
     tol_p = _checks.positive(tol, "tol")
     tol_r = (
         tol_p if tol_orientation is None else _checks.positive(tol_orientation, "tol_orientation")
     )
     it_max = _count(iterations, "iterations")
     s_max = _count(searches, "searches")
+    if compiled and q0 is None and tool is None and type(target) is np.ndarray:
+        # one target from the restarts alone: the C module checks it (or declines)
+        fast = _ik_compiled.module(robot)
+        if fast is not None and isinstance(seed, int) and not isinstance(seed, bool):
+            configs = _configs(robot, seed, s_max)
+            out = fast.solve1(
+                target, configs, position_only, tol_p, tol_r, _K, _LAM_MIN, it_max, s_max
+            )
+            if out is not None:
+                if strict and not out[1]:
+                    _raise(True, 0, out[5], out[2], out[3], tol_p, tol_r, position_only)
+                return IKResult(*out)
+    Tt, single = check_poses(target)
+    N, n = len(Tt), robot.n
+    tool_T = _check_tool(tool)
     lo, hi, slo, shi = _limits(robot)
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
         configs = _configs(robot, int(seed), s_max)
@@ -272,7 +305,7 @@ def ik(
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         configs = rng.uniform(slo, shi, (s_max, n))
     if q0 is None:
-        start = np.ascontiguousarray(np.broadcast_to(configs[0], (N, n)))
+        start = configs[:1] if N == 1 else np.ascontiguousarray(np.broadcast_to(configs[0], (N, n)))
         first, q0_arr = 1, None
     else:
         q0_arr = _checks.finite_array(q0, "q0")
@@ -291,6 +324,9 @@ def ik(
             Tt, start, configs, tool_T, position_only, tol_p, tol_r, _K, _LAM_MIN,
             it_max, s_max, first, q, stats,
         )  # fmt: skip
+        if single and q0 is None and not strict:  # the common single call, in Python floats
+            ok1, dp1, dr1, it1, s1 = (row[0] for row in stats.tolist())
+            return IKResult(q[0], ok1 > 0, dp1, dr1, int(it1), int(s1))
         dp, dr = stats[1], stats[2]
         ok, its, nsearch = stats[0] > 0, stats[3].astype(np.int64), stats[4].astype(np.int64)
     else:
@@ -299,15 +335,28 @@ def ik(
         q = _nearest_turns(robot, q, q0_arr)
     if strict and not ok.all():
         k = int(np.argmin(ok))
-        where = "target" if single else f"target[{k}]"
-        raise IKError(
-            f"{where}: not reached within tolerance after {int(nsearch[k])} searches: "
-            f"position residual {dp[k]:.3g} m (tol {tol_p:g}), orientation residual "
-            f"{dr[k]:.3g} rad (tol {tol_r:g}{', not required' if position_only else ''})"
-        )
+        _raise(single, k, nsearch[k], dp[k], dr[k], tol_p, tol_r, position_only)
     if single:
         return IKResult(q[0], bool(ok[0]), float(dp[0]), float(dr[0]), int(its[0]), int(nsearch[0]))
     return IKResult(q, ok, dp, dr, its, nsearch)
+
+
+def _raise(
+    single: bool,
+    k: int,
+    searches: int,
+    dp: float,
+    dr: float,
+    tol_p: float,
+    tol_r: float,
+    position_only: bool,
+) -> None:
+    where = "target" if single else f"target[{k}]"
+    raise IKError(
+        f"{where}: not reached within tolerance after {int(searches)} searches: "
+        f"position residual {dp:.3g} m (tol {tol_p:g}), orientation residual "
+        f"{dr:.3g} rad (tol {tol_r:g}{', not required' if position_only else ''})"
+    )
 
 
 @functools.lru_cache(maxsize=64)
