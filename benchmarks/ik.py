@@ -18,14 +18,17 @@ tolerance that ``|e| <= 1e-6`` means. The two loops alternate in chunks of
 targets, so a change in the machine's load (it is shared) hits both alike.
 
 Then the batch: ``trajdyn.ik`` on all ``--batch`` Panda targets in one call
-(best of three), and the same call on the NumPy loop (``compiled=False``: what
-runs without a C compiler).
+(best of three, wall and CPU time: on a shared machine the wall time carries
+the other processes' load, said as the load average), and the same call on
+the NumPy loop (``compiled=False``: what runs without a C compiler) on the
+first ``NUMPY_TARGETS`` of them.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -41,6 +44,7 @@ from trajdyn.models import panda, puma560, ur5
 
 TOL = 1e-6
 CHUNK = 250
+NUMPY_TARGETS = 2000  # the NumPy loop's batch (it takes ~10x the compiled one)
 
 
 def robots() -> dict[str, td.Robot]:
@@ -154,20 +158,24 @@ def _batch_row(robot: td.Robot, N: int) -> dict:
     T = targets(robot, N, seed=1)
     model = robot.to_pinocchio()
     td.ik(robot, T[:2])
-    best, sol = float("inf"), None
+    best, cpu, sol = float("inf"), float("inf"), None
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = td.ik(robot, T)
         best = min(best, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    m = min(N, NUMPY_TARGETS)
     t0 = time.perf_counter()
-    slow = td.ik(robot, T, compiled=False)
+    slow = td.ik(robot, T[:m], compiled=False)
     t_numpy = time.perf_counter() - t0
     return {
         "targets": N,
         "trajdyn_s": best,
+        "trajdyn_cpu_s": cpu,
         "trajdyn_success": float(success(robot, model, sol.q, T).mean()),
+        "numpy_targets": m,
         "numpy_s": t_numpy,
-        "numpy_success": float(success(robot, model, slow.q, T).mean()),
+        "numpy_success": float(success(robot, model, slow.q, T[:m]).mean()),
     }
 
 
@@ -178,7 +186,7 @@ def run(
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """Measure every robot and the Panda batch; returns a JSON-serialisable dict."""
-    out: dict = {"benchmark": "ik", "tol": TOL, "robots": {}}
+    out: dict = {"benchmark": "ik", "tol": TOL, "load_before": os.getloadavg()[0], "robots": {}}
     have_peer = peer and peer_ets(puma560()) is not None
     out["peer"] = "roboticstoolbox ETS.ik_LM" if have_peer else None
     if peer and not have_peer:
@@ -190,6 +198,7 @@ def run(
     if progress:
         progress("ik panda batch")
     out["batch"] = _batch_row(panda(), batch)
+    out["load_after"] = os.getloadavg()[0]
     return out
 
 
@@ -213,12 +222,15 @@ def table(result: dict) -> str:
     b = result["batch"]
     lines += [
         "",
-        "| Panda batch | targets | seconds | success |",
-        "|---|---:|---:|---:|",
+        "| Panda batch | targets | seconds (wall) | CPU seconds | success |",
+        "|---|---:|---:|---:|---:|",
         f"| trajdyn.ik, one call | {b['targets']} | {b['trajdyn_s']:.3f} "
-        f"| {100 * b['trajdyn_success']:.2f} % |",
-        f"| the same, NumPy loop | {b['targets']} | {b['numpy_s']:.3f} "
+        f"| {b['trajdyn_cpu_s']:.3f} | {100 * b['trajdyn_success']:.2f} % |",
+        f"| the same, NumPy loop | {b['numpy_targets']} | {b['numpy_s']:.3f} | "
         f"| {100 * b['numpy_success']:.2f} % |",
+        "",
+        f"load average (1 min) before / after: {result['load_before']:.1f} / "
+        f"{result['load_after']:.1f} on {os.cpu_count()} cores",
     ]
     compiled = [name for name, r in result["robots"].items() if r.get("compiled")]
     lines += ["", f"compiled IK loop: {', '.join(compiled) or 'none'}"]

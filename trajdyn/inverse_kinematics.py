@@ -256,7 +256,7 @@ def ik(
     tol: float = 1e-6,
     tol_orientation: float | None = None,
     iterations: int = 15,
-    searches: int = 100,
+    searches: int = 300,
     seed: int | np.random.Generator | None = 0,
     compiled: bool = True,
 ) -> IKResult:
