@@ -208,7 +208,13 @@ def test_ik_from_q0_nearby_returns_its_configuration(name, seed):
     q = samples(robot, seed, 8)
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
     q = np.clip(q, lo + 0.05, hi - 0.05)
+    # isolated solutions: away from singular configurations (near one, q0's basin of
+    # attraction can hold another solution within 0.03 rad)
+    smin = np.linalg.svd(td.jacobian(robot, q), compute_uv=False)[:, -1]
+    q = q[smin > 0.02]
     q0 = q + np.random.default_rng(seed).uniform(-0.03, 0.03, q.shape)
+    if not len(q):
+        return
     sol = td.ik(robot, oracle(robot, q), q0=q0)
     assert sol.ok.all() and (sol.searches == 1).all()
     # q's configuration, not another branch

@@ -1,0 +1,469 @@
+"""A joint path that keeps the tool on lines and arcs: ``CartesianPath``.
+
+Segments, from the start configuration ``q0`` on, as MoveIt's Pilz planner
+names its moves: ``("line", T)`` (LIN, to pose T), ``("arc", via, T)`` (CIRC,
+through the position ``via`` to pose T) and ``("joint", q)`` (PTP, a straight
+line in joint space). Poses are 4x4 of the tool frame ``fkine(q) @ tool``.
+
+Parameter. Segment k occupies ``s`` in ``[s_k, s_k + L_k]`` (its arc length
+``L_k``: m, rad for a pure turn, the joint-space length for a joint move) and
+its arc length is ``u = L_k sigma((s - s_k) / L_k)`` with the quintic
+smoothstep ``sigma(x) = 10x^3 - 15x^4 + 6x^5``: the geometry is the segment's
+by arc length (position along the line or circle, orientation by slerp on the
+same ``u``), and ``du/ds = d2u/ds2 = 0`` at every segment end, so the joint
+path is C2 and the tool is at rest at each junction, as Pilz's LIN/CIRC without
+blending stop at each goal. A time-optimal plan over ``s`` is the same motion
+as over ``u`` inside a segment (the time scaling absorbs any
+reparameterisation).
+
+Joint path. IK continuation on ``q0``'s branch: each sample's ``trajdyn.ik``
+starts from the previous sample's Taylor step ``q + q' h + q'' h^2 / 2``, one
+search, no restarts, so the solution never jumps to another branch (and a
+redundant arm's samples follow the pseudo-inverse flow that q' and q'' are
+taken from); a step that moves a joint by more than
+``max_step`` is halved until it does not (a jump that remains raises). The
+joint velocity and acceleration along ``s`` at each sample come from the
+differential kinematics, ``J q' = x'``, ``J q'' = x'' - Jdot(q, q') q'``
+(minimum norm on a redundant arm), and ``q(s)`` is the quintic Hermite
+interpolant of (q, q', q'') over the samples: a ``scipy`` ``PPoly`` (``cspl``),
+as toppra's ``SplineInterpolator`` exposes it. Each piece is bisected until the
+tool's deviation from the geometric pose (position m, orientation rad), at
+``checks`` interior points per piece, is within ``tolerance``.
+
+Errors (``CartesianPathError``, a ``ValueError``, with ``.s``, ``.arc_length``
+and ``.pose``): a pose out of reach or across a joint limit (the continuation
+does not converge inside the limits), a singular point (no joint velocity
+moves the tool along the path's tangent, or only one above ``max_rate`` per
+unit arc length: the tool cannot be kept on the path at a finite speed), a
+joint-space jump.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import PPoly
+
+import trajdyn as td
+from planners.cartesian import geometry
+from planners.cartesian.geometry import Segment
+
+
+class CartesianPathError(ValueError):
+    """A tool path the arm cannot follow; ``s``, ``arc_length`` (of segment ``segment``)
+    and ``pose`` (4, 4) say where."""
+
+    def __init__(
+        self, message: str, *, s: float, segment: int, arc_length: float, pose: np.ndarray
+    ) -> None:
+        super().__init__(message)
+        self.s, self.segment, self.arc_length, self.pose = s, segment, arc_length, pose
+
+
+def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """sigma, sigma', sigma'' of the quintic smoothstep at x in [0, 1]."""
+    x2 = x * x
+    return (
+        x2 * x * (10 - 15 * x + 6 * x2),
+        30 * x2 * (1 - x) ** 2,
+        60 * x * (1 - x) * (1 - 2 * x),
+    )
+
+
+class CartesianPath:
+    """Joint path ``q = p(s)`` along tool-space segments; see the module docstring.
+
+    ``robot``, ``q0`` (n,) the start configuration (inside the limits),
+    ``segments`` a sequence of ``("line", T)``, ``("arc", via, T)``,
+    ``("joint", q)``; ``tool``: (4, 4) offset after ``robot.tool``;
+    ``blend``: 0 (a rest at each junction; blending is not implemented and any
+    other value raises); ``tolerance``: (m, rad) the tool's largest deviation
+    from the geometric path; ``max_step``: rad, the largest joint move between
+    samples; ``max_rate``: the largest joint rate per unit arc length (rad/m,
+    or rad/rad on a pure turn) before a point counts as singular; ``checks``:
+    deviation check points inside each piece.
+
+    As a path (``planners.time_optimal(robot, path, limits)`` takes it):
+    ``path(s, order)`` for order 0-3 ((n,) or (N, n)), ``path_interval``,
+    ``duration``, ``dof``, ``cspl`` (the ``PPoly``), ``ss_waypoints`` (the
+    segment ends). Geometry: ``pose(s)`` (4, 4) or (N, 4, 4), ``arc_length(s)``
+    (segment index, u); ``max_deviation`` (m, rad) over the check points.
+    """
+
+    def __init__(
+        self,
+        robot: td.Robot,
+        q0: Any,
+        segments: Any,
+        *,
+        tool: Any = None,
+        blend: float = 0.0,
+        tolerance: tuple[float, float] = (1e-6, 1e-5),
+        max_step: float = 0.05,
+        max_rate: float = 100.0,
+        checks: int = 5,
+    ) -> None:
+        n = robot.n
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"q0: expected {n} finite joint positions, got shape {q0.shape}")
+        lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+        if np.any((q0 < lo) | (q0 > hi)):
+            j = int(np.flatnonzero((q0 < lo) | (q0 > hi))[0])
+            raise ValueError(f"q0: joint {j + 1} at {q0[j]:.6g} is outside its limits")
+        if not (np.isscalar(blend) and float(blend) == 0.0):
+            raise ValueError(f"blend: only 0 (a rest at each junction) is supported, got {blend!r}")
+        tol = np.asarray(tolerance, dtype=float)
+        if tol.shape != (2,) or not np.all(np.isfinite(tol)) or np.any(tol <= 0):
+            raise ValueError(f"tolerance: expected (m, rad), both positive, got {tolerance!r}")
+        if not (np.isfinite(max_step) and max_step > 0):
+            raise ValueError(f"max_step: expected a positive number, got {max_step!r}")
+        if isinstance(checks, bool) or not isinstance(checks, int) or checks < 1:
+            raise ValueError(f"checks: expected a positive integer, got {checks!r}")
+        if tool is not None:
+            T_tool = np.asarray(tool, dtype=float)
+            if T_tool.shape != (4, 4):
+                raise ValueError(f"tool: expected shape (4, 4), got {T_tool.shape}")
+            # the robot with the tool folded in: fkine, jacobian, ik then all mean the tool
+            robot = dataclasses.replace(robot, tool=np.asarray(robot.tool) @ T_tool)
+        self.robot = robot
+        self.q0 = q0
+        self.tolerance = (float(tol[0]), float(tol[1]))
+        self._max_step = float(max_step)
+        if not (np.isfinite(max_rate) and max_rate > 0):
+            raise ValueError(f"max_rate: expected a positive number, got {max_rate!r}")
+        self._max_rate = float(max_rate)
+        self._checks = checks
+        self._segments: list[Segment | np.ndarray] = []
+        self._parse(segments)
+        self._build()
+
+    # --- segments ---------------------------------------------------------------
+
+    def _parse(self, segments: Any) -> None:
+        robot = self.robot
+        if isinstance(segments, (str, bytes)) or not hasattr(segments, "__len__"):
+            raise ValueError("segments: expected a sequence of ('line', T), ('arc', via, T), ...")
+        if len(segments) == 0:
+            raise ValueError("segments: expected at least one segment")
+        T = td.fkine(robot, self.q0)
+        q = self.q0
+        for k, seg in enumerate(segments):
+            where = f"segments[{k}]"
+            kinds = ("line", "arc", "joint")
+            if not isinstance(seg, (tuple, list)) or not seg or seg[0] not in kinds:
+                raise ValueError(
+                    f"{where}: expected ('line', T), ('arc', via, T) or ('joint', q), got {seg!r}"
+                )
+            kind = seg[0]
+            need = {"line": 2, "arc": 3, "joint": 2}[kind]
+            if len(seg) != need:
+                raise ValueError(f"{where}: a {kind!r} segment has {need - 1} argument(s)")
+            if kind == "joint":
+                qk = np.asarray(seg[1], dtype=float)
+                if qk.shape != (robot.n,) or not np.all(np.isfinite(qk)):
+                    raise ValueError(f"{where}: expected {robot.n} finite joint positions")
+                lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+                if np.any((qk < lo) | (qk > hi)):
+                    raise ValueError(f"{where}: joint positions outside the limits")
+                if q is not None and float(np.linalg.norm(qk - q)) <= 1e-12:
+                    raise ValueError(f"{where}: the joint target equals the start (no motion)")
+                self._segments.append(qk)
+                q, T = qk, td.fkine(robot, qk)
+            else:
+                T1 = _pose(seg[-1], f"{where}: T")
+                if kind == "line":
+                    g = geometry.line(T, T1, where)
+                else:
+                    via = np.asarray(seg[1], dtype=float)
+                    if via.shape != (3,) or not np.all(np.isfinite(via)):
+                        raise ValueError(f"{where}: via: expected a finite position (3,)")
+                    g = geometry.arc(T, via, T1, where)
+                self._segments.append(g)
+                T, q = T1, None
+
+    # --- geometry ---------------------------------------------------------------
+
+    def arc_length(self, s: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(segment index, arc length u within it) at path positions ``s`` (N,)."""
+        s = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), *self.path_interval)
+        last = len(self._segments) - 1
+        k = np.clip(np.searchsorted(self.ss_waypoints, s, side="right") - 1, 0, last)
+        L = np.diff(self.ss_waypoints)[k]
+        sig, _, _ = _smoothstep((s - self.ss_waypoints[k]) / L)
+        return k, L * sig
+
+    def pose(self, s: Any) -> np.ndarray:
+        """The geometric tool pose(s) at ``s``: (4, 4) or (N, 4, 4); on a joint
+        segment, ``fkine`` of the joint line."""
+        scalar = np.ndim(s) == 0
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        k, u = self.arc_length(s)
+        out = np.zeros((s.size, 4, 4))
+        for j in np.unique(k):
+            m = k == j
+            seg = self._segments[j]
+            if isinstance(seg, Segment):
+                out[m] = seg.pose(u[m])
+            else:
+                qa, qb = self._joint_ends[j]
+                L = np.linalg.norm(qb - qa)
+                out[m] = td.fkine(self.robot, qa + np.outer(u[m] / L, qb - qa))
+        return out[0] if scalar else out
+
+    # --- the joint path -----------------------------------------------------------
+
+    def _build(self) -> None:
+        pieces_x, pieces_c = [], []
+        q = self.q0
+        ss = [0.0]
+        self._joint_ends: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for k, seg in enumerate(self._segments):
+            s0 = ss[-1]
+            if isinstance(seg, Segment):
+                s1 = s0 + seg.length
+                x, c = self._follow(k, seg, q, s0, s1)
+                q = _eval_end(x, c)
+            else:
+                L = float(np.linalg.norm(seg - q))
+                if L <= 1e-12:
+                    raise ValueError(f"segments[{k}]: the joint target equals its start")
+                s1 = s0 + L
+                self._joint_ends[k] = (q, seg)
+                x, c = _joint_piece(q, seg, s0, s1)
+                q = seg
+            ss.append(s1)
+            pieces_x.append(x if not pieces_x else x[1:])
+            pieces_c.append(c)
+        self.ss_waypoints = np.array(ss)
+        self.cspl = PPoly(np.concatenate(pieces_c, axis=1), np.concatenate(pieces_x))
+        self._d = [self.cspl] + [self.cspl.derivative(m) for m in (1, 2, 3)]
+        self._check_limits()
+
+    def _error(self, k: int, s: float, u: float, seg: Segment, why: str) -> CartesianPathError:
+        pose = seg.pose(np.array([u]))[0]
+        return CartesianPathError(
+            f"segments[{k}]: {why} at arc length {u:.6g} of {seg.length:.6g} (s = {s:.6g}), "
+            f"pose position {np.round(pose[:3, 3], 6).tolist()}",
+            s=float(s),
+            segment=k,
+            arc_length=float(u),
+            pose=pose,
+        )
+
+    def _sample(self, k: int, seg: Segment, s0: float, s1: float, s: float, q_prev: np.ndarray):
+        """IK from q_prev at s, with q' and q'' along s: (q, q', q'') or raise."""
+        robot = self.robot
+        L = s1 - s0
+        x = (s - s0) / L
+        sig, d1s, d2s = _smoothstep(np.array([x]))
+        u = float(L * sig[0])
+        target = seg.pose(np.array([u]))[0]
+        sol = td.ik(robot, target, q0=q_prev, searches=1, iterations=50)
+        if not sol.ok:
+            raise self._error(
+                k, s, u, seg,
+                "the pose is out of reach or beyond a joint limit from the previous "
+                f"configuration (residual {sol.position_error:.3g} m, "
+                f"{sol.orientation_error:.3g} rad)",
+            )  # fmt: skip
+        q = sol.q
+        J = td.jacobian(robot, q)
+        t1, t2 = seg.twist(np.array([u]))
+        Jp = np.linalg.pinv(J)
+        rate = Jp @ t1[0]  # joint velocity per unit arc length
+        miss = float(np.linalg.norm(J @ rate - t1[0]))
+        top = float(np.abs(rate).max())
+        if miss > 1e-6 * float(np.linalg.norm(t1[0])) or top > self._max_rate:
+            raise self._error(
+                k, s, u, seg,
+                f"a singular point (joint rate {top:.3g} per unit arc length, "
+                f"tangent missed by {miss:.2g})",
+            )  # fmt: skip
+        # per unit s: du/ds = sigma', d2u/ds2 = sigma'' / L
+        v1 = t1[0] * d1s[0]
+        v2 = t2[0] * d1s[0] ** 2 + t1[0] * d2s[0] / L
+        qd = Jp @ v1
+        qdd = Jp @ (v2 - td.jacobian_dot(robot, q, qd))
+        return q, qd, qdd, u, s
+
+    def _follow(self, k: int, seg: Segment, q_start: np.ndarray, s0: float, s1: float):
+        """Samples along segment k from q_start, refined; returns (breakpoints, coefficients)."""
+        L = s1 - s0
+        start = self._sample(k, seg, s0, s1, s0, q_start)
+        # initial samples: at most ~5 mm or 0.05 rad of arc apart (u is a smoothstep of s)
+        m0 = int(np.clip(np.ceil(seg.length / 0.005), 4, 400))
+        ss = list(np.linspace(s0, s1, m0 + 1))
+        samples = [start]
+        for s in ss[1:]:
+            samples.append(self._reach(k, seg, s0, s1, samples[-1], s))
+        # refine: bisect every piece whose deviation exceeds the tolerance
+        xs = [float(x) for x in ss]
+        for _ in range(12):
+            x, c = _hermite(xs, samples)
+            bad = self._deviating(k, seg, x, c, s0, L)
+            if not bad.size:
+                return x, c
+            new_x, new_s = [], []
+            for i in range(len(xs) - 1):
+                new_x.append(xs[i])
+                new_s.append(samples[i])
+                if i in set(bad.tolist()):
+                    mid = 0.5 * (xs[i] + xs[i + 1])
+                    new_x.append(mid)
+                    new_s.append(self._reach(k, seg, s0, s1, samples[i], mid))
+            new_x.append(xs[-1])
+            new_s.append(samples[-1])
+            xs, samples = new_x, new_s
+        i = int(bad[0])
+        raise self._error(
+            k, xs[i], samples[i][3], seg, "the tool deviation stays above the tolerance"
+        )
+
+    def _reach(self, k, seg, s0, s1, prev, s, depth: int = 0):
+        """The sample at s continued from ``prev``; a step that moves a joint by more than
+        ``max_step`` goes through the midpoint first (the midpoint only a stepping stone)."""
+        q_prev, s_prev = prev[0], prev[4]
+        # predictor: the Taylor step along (q', q''); the IK corrects from there by
+        # minimum-norm steps, so a redundant arm's samples follow the same flow as
+        # the pseudo-inverse derivatives the Hermite pieces use
+        h = s - s_prev
+        guess = q_prev + prev[1] * h + 0.5 * prev[2] * h * h
+        lo, hi = self.robot.qlim[:, 0], self.robot.qlim[:, 1]
+        smp = self._sample(k, seg, s0, s1, s, np.clip(guess, lo, hi))
+        jump = float(np.abs(smp[0] - q_prev).max())
+        if jump <= self._max_step:
+            return smp
+        if depth >= 10:
+            raise self._error(
+                k, s, smp[3], seg,
+                f"a joint-space jump of {jump:.3g} rad (the continuation would leave the "
+                "start configuration's branch)",
+            )  # fmt: skip
+        mid = self._reach(k, seg, s0, s1, prev, 0.5 * (s_prev + s), depth + 1)
+        return self._reach(k, seg, s0, s1, mid, s, depth + 1)
+
+    def _deviating(self, k, seg, x, c, s0, L) -> np.ndarray:
+        """Indices of the pieces whose check points deviate beyond the tolerance."""
+        frac = (np.arange(1, self._checks + 1) / (self._checks + 1))[None, :]
+        sc = (x[:-1, None] + frac * np.diff(x)[:, None]).ravel()
+        pp = PPoly(c, x)
+        q = pp(sc)
+        T = td.fkine(self.robot, q)
+        sig, _, _ = _smoothstep((sc - s0) / L)
+        G = seg.pose(L * sig)
+        dp = np.linalg.norm(T[:, :3, 3] - G[:, :3, 3], axis=1)
+        R = np.swapaxes(T[:, :3, :3], 1, 2) @ G[:, :3, :3]
+        dr = np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1))
+        worst_p = dp.reshape(-1, self._checks).max(axis=1)
+        worst_r = dr.reshape(-1, self._checks).max(axis=1)
+        self._dev = getattr(self, "_dev", [0.0, 0.0])
+        ok = (worst_p <= self.tolerance[0]) & (worst_r <= self.tolerance[1])
+        if ok.all():
+            self._dev = [max(self._dev[0], float(dp.max())), max(self._dev[1], float(dr.max()))]
+        return np.flatnonzero(~ok)
+
+    @property
+    def max_deviation(self) -> tuple[float, float]:
+        """The largest tool deviation (m, rad) at the check points of the line and arc pieces."""
+        d = getattr(self, "_dev", [0.0, 0.0])
+        return float(d[0]), float(d[1])
+
+    def _check_limits(self) -> None:
+        lo, hi = self.robot.qlim[:, 0], self.robot.qlim[:, 1]
+        x = self.cspl.x
+        d = self.cspl.derivative()
+        for j in range(self.dof):
+            pj = PPoly(self.cspl.c[:, :, j], x)
+            dj = PPoly(d.c[:, :, j], x)
+            roots = dj.roots(extrapolate=False)
+            cand = np.concatenate([x, roots[np.isfinite(roots)]])
+            vals = pj(cand)
+            for bad, bound in ((vals < lo[j], lo[j]), (vals > hi[j], hi[j])):
+                if bad.any():
+                    s = float(cand[np.argmax(bad)])
+                    k, u = self.arc_length(s)
+                    pose = self.pose(s)
+                    raise CartesianPathError(
+                        f"segments[{int(k[0])}]: joint {j + 1} crosses its limit {bound:.6g} at "
+                        f"arc length {float(u[0]):.6g} (s = {s:.6g}), pose position "
+                        f"{np.round(pose[:3, 3], 6).tolist()}",
+                        s=s,
+                        segment=int(k[0]),
+                        arc_length=float(u[0]),
+                        pose=pose,
+                    )
+
+    # --- the path interface (toppra's interpolators, planners.JointPath) --------------
+
+    @property
+    def dof(self) -> int:
+        return self.robot.n
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([self.ss_waypoints[0], self.ss_waypoints[-1]])
+
+    @property
+    def duration(self) -> float:
+        return float(self.ss_waypoints[-1] - self.ss_waypoints[0])
+
+    def __call__(self, path_positions: Any, order: int = 0) -> np.ndarray:
+        if order not in (0, 1, 2, 3):
+            raise ValueError(f"order: expected 0, 1, 2 or 3, got {order}")
+        return self._d[order](path_positions)
+
+    def eval(self, ss: Any) -> np.ndarray:
+        return self(ss, 0)
+
+    def evald(self, ss: Any) -> np.ndarray:
+        return self(ss, 1)
+
+    def evaldd(self, ss: Any) -> np.ndarray:
+        return self(ss, 2)
+
+
+def _pose(value: Any, name: str) -> np.ndarray:
+    T = np.asarray(value, dtype=float) if not isinstance(value, str) else None
+    if T is None or T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ValueError(f"{name}: expected a finite (4, 4) pose")
+    R = T[:3, :3]
+    if (
+        np.abs(R @ R.T - np.eye(3)).max() > 1e-6
+        or np.linalg.det(R) < 0
+        or np.abs(T[3] - (0, 0, 0, 1)).max() > 1e-9
+    ):
+        raise ValueError(f"{name}: not a rigid transform (orthonormal rotation, det +1)")
+    return T
+
+
+def _hermite(xs: list[float], samples: list) -> tuple[np.ndarray, np.ndarray]:
+    """Quintic Hermite pieces through (q, q', q'') at xs: (breakpoints, PPoly coefficients)."""
+    x = np.asarray(xs)
+    Q = np.array([s[0] for s in samples])
+    V = np.array([s[1] for s in samples])
+    A = np.array([s[2] for s in samples])
+    h = np.diff(x)[:, None]
+    y0, y1 = Q[:-1], Q[1:]
+    v0, v1 = V[:-1] * h, V[1:] * h
+    a0, a1 = A[:-1] * h**2, A[1:] * h**2
+    c3 = 10 * (y1 - y0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
+    c4 = -15 * (y1 - y0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
+    c5 = 6 * (y1 - y0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
+    c = np.stack([c5 / h**5, c4 / h**4, c3 / h**3, a0 / 2 / h**2, v0 / h, y0])
+    return x, c
+
+
+def _joint_piece(qa: np.ndarray, qb: np.ndarray, s0: float, s1: float):
+    """q = qa + (qb - qa) sigma((s - s0) / L) as one quintic piece."""
+    L = s1 - s0
+    dq = qb - qa
+    # sigma(x) = 10 x^3 - 15 x^4 + 6 x^5 in powers of d = s - s0
+    c = np.stack([6 * dq / L**5, -15 * dq / L**4, 10 * dq / L**3, 0 * dq, 0 * dq, qa.astype(float)])
+    return np.array([s0, s1]), c[:, None, :]
+
+
+def _eval_end(x: np.ndarray, c: np.ndarray) -> np.ndarray:
+    return PPoly(c, x)(x[-1])

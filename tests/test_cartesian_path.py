@@ -1,0 +1,243 @@
+"""planners.cartesian.CartesianPath against Pinocchio's frame placement.
+
+The oracle: ``robot.to_pinocchio()`` and its ``tool`` frame placed by
+``pin.framesForwardKinematics`` (not ``trajdyn.fkine``, which the path uses),
+and the segment geometry written out here (a line's points, a circle's
+centre and radius, the slerp angle). Start configurations are drawn away
+from the limits and the wrist singularities, moves of a few centimetres and
+tenths of a radian, so every drawn path is followable.
+
+A few examples by default; ``TRAJDYN_PROPERTY_EXAMPLES=200`` for more.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import os
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import planners
+import trajdyn as td
+from planners.cartesian import CartesianPath, CartesianPathError
+from trajdyn import models
+
+EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0)
+SETTINGS = settings(
+    max_examples=EXAMPLES or 6,
+    deadline=None,
+    derandomize=not EXAMPLES,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+DEV_P, DEV_R = 1e-5, 1e-4  # the issue's bound on the tool's deviation (m, rad)
+
+
+@functools.cache
+def arm(name: str):
+    robot = {"ur5": models.ur5, "panda": models.panda}[name]()
+    model = robot.to_pinocchio()
+    return robot, model, model.createData(), model.getFrameId("tool")
+
+
+def placements(name: str, q: np.ndarray) -> np.ndarray:
+    _, model, data, fid = arm(name)
+    out = np.empty((len(q), 4, 4))
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, qk)
+        out[k] = data.oMf[fid].homogeneous
+    return out
+
+
+def angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    R = np.swapaxes(Ra, -1, -2) @ Rb
+    return np.abs(np.array([np.linalg.norm(pin.log3(r)) for r in R.reshape(-1, 3, 3)]))
+
+
+def rot(axis, a):
+    return pin.exp3(np.asarray(axis, float) / np.linalg.norm(axis) * a)
+
+
+def start(name: str, rng: np.random.Generator) -> np.ndarray:
+    """A configuration inside the limits, the elbow bent, the wrist away from singular."""
+    if name == "ur5":
+        return np.array(
+            [
+                rng.uniform(-2, 2),
+                rng.uniform(-2.2, -0.8),
+                rng.uniform(1.0, 2.2),
+                rng.uniform(-2.5, -0.5),
+                rng.choice([-1, 1]) * rng.uniform(0.8, 2.3),
+                rng.uniform(-2, 2),
+            ]
+        )
+    robot = arm(name)[0]
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    q = rng.uniform(lo + 0.3 * (hi - lo), hi - 0.3 * (hi - lo))
+    q[3] = rng.uniform(-2.5, -1.0)  # elbow bent
+    q[5] = rng.uniform(1.0, 2.5)
+    return q
+
+
+@SETTINGS
+@given(name=st.sampled_from(("ur5", "panda")), seed=st.integers(0, 2**31 - 1))
+def test_line_arc_joint_follow_the_geometry(name, seed):
+    robot = arm(name)[0]
+    rng = np.random.default_rng(seed)
+    q0 = start(name, rng)
+    T0 = td.fkine(robot, q0)
+    # the ends are poses of configurations near q0: inside the workspace
+    q1 = q0 + rng.uniform(-0.15, 0.15, robot.n)
+    q2 = q1 + rng.uniform(-0.15, 0.15, robot.n)
+    T1, T2 = td.fkine(robot, q1), td.fkine(robot, q2)
+    # away from singular configurations (there the path raises, by design)
+    smin = np.linalg.svd(td.jacobian(robot, np.stack((q0, q1, q2))), compute_uv=False)[:, -1]
+    assume(smin.min() > 0.05)
+    mid = 0.5 * (T1[:3, 3] + T2[:3, 3])
+    bulge = np.cross(T2[:3, 3] - T1[:3, 3], rng.normal(size=3))
+    via = mid + 0.3 * np.linalg.norm(T2[:3, 3] - T1[:3, 3]) * bulge / np.linalg.norm(bulge)
+    path = CartesianPath(robot, q0, [("line", T1), ("arc", via, T2), ("joint", q0)])
+    s3 = path.ss_waypoints[-1]
+    assert np.allclose(path(0.0), q0) and np.allclose(path(s3), q0)
+    # dense in every piece, not only at the check points
+    x = path.cspl.x
+    ss = np.unique(np.concatenate([np.linspace(a, b, 12) for a, b in itertools.pairwise(x)]))
+    q = path(ss)
+    P = placements(name, q)
+    # the line: on the segment from T0 to T1, orientation by slerp, at arc length u(s)
+    seg, u = path.arc_length(ss)
+    on = seg == 0
+    L1 = np.linalg.norm(T1[:3, 3] - T0[:3, 3])
+    expect = T0[:3, 3] + (u[on] / L1)[:, None] * (T1[:3, 3] - T0[:3, 3])
+    assert np.abs(P[on, :3, 3] - expect).max() <= DEV_P
+    w = pin.log3(T0[:3, :3].T @ T1[:3, :3])
+    R_expect = np.array([T0[:3, :3] @ pin.exp3(w * ui / L1) for ui in u[on]])
+    assert angle(P[on, :3, :3], R_expect).max() <= DEV_R
+    # the arc: on the circle through T1, via, T2 (centre and radius by the oracle)
+    arc = seg == 1
+    a, b = via - T1[:3, 3], T2[:3, 3] - T1[:3, 3]
+    n = np.cross(a, b)
+    A = np.array([a, b, n])
+    rhs = np.array([a @ a / 2, b @ b / 2, 0.0])
+    c = T1[:3, 3] + np.linalg.solve(A, rhs)
+    r = np.linalg.norm(T1[:3, 3] - c)
+    pts = P[arc, :3, 3]
+    assert np.abs(np.linalg.norm(pts - c, axis=1) - r).max() <= DEV_P
+    assert np.abs((pts - c) @ (n / np.linalg.norm(n))).max() <= DEV_P
+    # through the via point (not round the other way): within a sample spacing of it
+    spacing = np.linalg.norm(np.diff(pts, axis=0), axis=1).max()
+    assert np.linalg.norm(pts - via, axis=1).min() <= spacing
+    # continuity on the branch: no jump between neighbouring dense points of the
+    # line and the arc (the joint move is one quintic piece, sampled coarsely here)
+    cart = seg < 2
+    assert np.abs(np.diff(q[cart], axis=0)).max() < 0.05
+    assert path.max_deviation[0] <= 1e-6 and path.max_deviation[1] <= 1e-5
+    # at rest (in s) at every junction: the planners stop there
+    assert np.abs(path(path.ss_waypoints, 1)).max() < 1e-9
+
+
+def test_time_optimal_along_a_line_keeps_the_tool_on_it():
+    name = "ur5"
+    robot = arm(name)[0]
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    T0 = td.fkine(robot, q0)
+    T1 = T0.copy()
+    T1[:3, 3] += (0.2, -0.1, 0.05)
+    T1[:3, :3] = rot((0, 0, 1), 0.4) @ T0[:3, :3]
+    path = CartesianPath(robot, q0, [("line", T1)])
+    limits = planners.Limits(
+        velocity=robot.qd_max, acceleration=np.full(6, 4.0), torque=robot.tau_max
+    )
+    traj = planners.time_optimal(robot, path, limits)
+    assert planners.check(robot, traj, limits).ok
+    t = np.linspace(0, traj.duration, 4001)
+    P = placements(name, traj.sample(t).q)[:, :3, 3]
+    d = (T1[:3, 3] - T0[:3, 3]) / np.linalg.norm(T1[:3, 3] - T0[:3, 3])
+    off = (P - T0[:3, 3]) - np.outer((P - T0[:3, 3]) @ d, d)
+    # the time scaling samples the path's PPoly; the tool stays on the line
+    assert np.linalg.norm(off, axis=1).max() <= DEV_P
+    assert np.allclose(P[-1], T1[:3, 3], atol=DEV_P)
+
+
+def test_tool_offset_is_the_frame_followed():
+    robot = arm("ur5")[0]
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    tool = np.eye(4)
+    tool[:3, 3] = (0.0, 0.05, 0.12)
+    T0 = td.fkine(robot, q0) @ tool
+    T1 = T0.copy()
+    T1[:3, 3] += (0.0, 0.0, -0.08)
+    path = CartesianPath(robot, q0, [("line", T1)], tool=tool)
+    ss = np.linspace(*path.path_interval, 301)
+    P = placements("ur5", path(ss)) @ tool
+    assert np.allclose(path.pose(0.0), T0)
+    assert np.abs(P[:, :3, 3] - path.pose(ss)[:, :3, 3]).max() <= DEV_P
+    assert np.abs(P[:, :2, 3] - T0[:2, 3]).max() <= DEV_P  # straight down
+
+
+def test_pure_turn_is_parameterised_by_its_angle():
+    robot = arm("panda")[0]
+    q0 = np.array([0.2, -0.3, 0.1, -2.0, 0.1, 1.8, 0.5])
+    T0 = td.fkine(robot, q0)
+    T1 = T0.copy()
+    T1[:3, :3] = T0[:3, :3] @ rot((1, 0, 0), 0.5)
+    path = CartesianPath(robot, q0, [("line", T1)])
+    assert np.isclose(path.duration, 0.5)
+    P = placements("panda", path(np.linspace(0, 0.5, 101)))
+    assert np.abs(P[:, :3, 3] - T0[:3, 3]).max() <= DEV_P
+    assert angle(P[-1:, :3, :3], T1[None, :3, :3]).max() <= DEV_R
+
+
+def test_unreachable_and_singular_poses_name_the_arc_length():
+    robot = arm("ur5")[0]
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    T0 = td.fkine(robot, q0)
+    far = T0.copy()
+    far[:3, 3] = T0[:3, 3] + 2.0 * T0[:3, 3] / np.linalg.norm(T0[:3, 3])
+    with pytest.raises(CartesianPathError, match=r"segments\[0\]: .*out of reach.*arc length") as e:
+        CartesianPath(robot, q0, [("line", far)])
+    err = e.value
+    assert isinstance(err, ValueError) and 0 < err.arc_length < 2.0
+    assert err.pose.shape == (4, 4) and err.segment == 0
+    # the reach: beyond a point on the line the arm is out of reach, so the point of
+    # failure lies at the workspace boundary, by the oracle: the last reachable pose
+    # is at most one sample beyond the tool's largest distance from the shoulder
+    assert np.linalg.norm(err.pose[:3, 3] - T0[:3, 3]) > 0.1
+    # a line ending at the straight-elbow singularity (q3 = 0)
+    q_end = np.array([0.3, -0.9, 0.0, -1.6, -1.5, 0.2])
+    with pytest.raises(CartesianPathError, match="singular"):
+        CartesianPath(
+            robot, np.array([0.3, -1.0, 0.4, -1.6, -1.5, 0.2]), [("line", td.fkine(robot, q_end))]
+        )
+
+
+def test_bad_input():
+    robot = arm("ur5")[0]
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    T0 = td.fkine(robot, q0)
+    T1 = T0.copy()
+    T1[:3, 3] += (0.05, 0, 0)
+    bad = T1.copy()
+    bad[:3, :3] *= 1.1
+    for args, kwargs, match in (
+        (([("line", bad)],), {}, r"segments\[0\]: T: not a rigid transform"),
+        (([("arc", T1[:3, 3] + (0.1, 0, 0), T1)],), {}, r"segments\[0\]: .*collinear"),
+        (([("line", T0)],), {}, r"segments\[0\]: .*equals the start"),
+        (([("circle", T1)],), {}, r"segments\[0\]: expected"),
+        (([("line", T1), ("joint", np.zeros(5))],), {}, r"segments\[1\]: expected 6"),
+        (([],), {}, "segments: expected at least one"),
+        (([("line", T1)],), {"blend": 0.01}, "blend"),
+        (([("line", T1)],), {"tool": np.eye(3)}, "tool"),
+        (([("line", T1)],), {"tolerance": (0, 1e-5)}, "tolerance"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            CartesianPath(robot, q0, *args, **kwargs)
+    with pytest.raises(ValueError, match="q0"):
+        CartesianPath(robot, np.full(6, 7.0), [("line", T1)])
+    path = CartesianPath(robot, q0, [("line", T1)])
+    with pytest.raises(ValueError, match="order"):
+        path(0.0, 4)
