@@ -470,3 +470,16 @@ def test_closed_form_wrist_singularity():
         reach = (dp <= 1e-9) & (dr <= 1e-9)
         assert reach.any()
         assert np.all(np.isfinite(sol.q))
+
+
+def test_threads_share_nothing():
+    """The compiled loop releases the GIL: two threads at once give the serial answers."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    robot = arm("panda")
+    targets = [oracle(robot, samples(robot, k, 40)) for k in (11, 12)]
+    serial = [td.ik(robot, T).q for T in targets]
+    with ThreadPoolExecutor(2) as pool:
+        threaded = list(pool.map(lambda T: td.ik(robot, T).q, targets))
+    for a, b in zip(serial, threaded, strict=True):
+        assert np.array_equal(a, b)

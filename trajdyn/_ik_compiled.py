@@ -33,14 +33,14 @@ static const int td_free[TD_N] = {@FREE@};   /* revolute without limits: wrapped
 static const int td_rev[TD_N] = {@REV@};
 static const double td_lo[TD_N] = {@LO@};
 static const double td_hi[TD_N] = {@HI@};
-static casadi_real td_w[@SZW@];
-static casadi_int td_iw[@SZIW@];
-
-/* T (col-major 4x4) and J (col-major 6 x n) at q */
+/* T (col-major 4x4) and J (col-major 6 x n) at q; the work arrays on the stack, so that
+   calls in several threads (the loops release the GIL) share nothing */
 static void td_fkjac(const double* q, double* T, double* J) {
+  casadi_real w[@SZW@];
+  casadi_int iw[@SZIW@];
   const casadi_real* arg[@SZARG@] = {q};
   casadi_real* res[@SZRES@] = {T, J};
-  td_fkjac_fn(arg, res, td_iw, td_w, 0);
+  td_fkjac_fn(arg, res, iw, w, 0);
 }
 
 /* rotation vector of Rt R^T (both row-major 3x3); see rotation_error */
