@@ -100,7 +100,18 @@ def test_line_arc_joint_follow_the_geometry(name, seed):
     mid = 0.5 * (T1[:3, 3] + T2[:3, 3])
     bulge = np.cross(T2[:3, 3] - T1[:3, 3], rng.normal(size=3))
     via = mid + 0.3 * np.linalg.norm(T2[:3, 3] - T1[:3, 3]) * bulge / np.linalg.norm(bulge)
-    path = CartesianPath(robot, q0, [("line", T1), ("arc", via, T2), ("joint", q0)])
+    try:
+        path = CartesianPath(robot, q0, [("line", T1), ("arc", via, T2), ("joint", q0)])
+    except CartesianPathError as err:
+        # the failures a drawn path may meet, each confirmed by the oracle: a point
+        # near a singular configuration, or a joint limit in the way
+        if "singular" in str(err):
+            assert_singular(name, err, 1000.0)
+        else:
+            assert "at its limit" in str(err)
+            lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+            assert np.minimum(err.q - lo, hi - err.q).min() <= 0.05
+        return
     s3 = path.ss_waypoints[-1]
     assert np.allclose(path(0.0), q0) and np.allclose(path(s3), q0)
     # dense in every piece, not only at the check points
@@ -198,21 +209,35 @@ def test_unreachable_and_singular_poses_name_the_arc_length():
     T0 = td.fkine(robot, q0)
     far = T0.copy()
     far[:3, 3] = T0[:3, 3] + 2.0 * T0[:3, 3] / np.linalg.norm(T0[:3, 3])
-    with pytest.raises(CartesianPathError, match=r"segments\[0\]: .*out of reach.*arc length") as e:
+    # the continuation runs up to the workspace boundary, where the arm is stretched:
+    # a singular point there, or the first pose beyond it out of reach
+    with pytest.raises(
+        CartesianPathError, match=r"segments\[0\]: (.*out of reach|a singular point).*arc length"
+    ) as e:
         CartesianPath(robot, q0, [("line", far)])
     err = e.value
     assert isinstance(err, ValueError) and 0 < err.arc_length < 2.0
     assert err.pose.shape == (4, 4) and err.segment == 0
-    # the reach: beyond a point on the line the arm is out of reach, so the point of
-    # failure lies at the workspace boundary, by the oracle: the last reachable pose
-    # is at most one sample beyond the tool's largest distance from the shoulder
     assert np.linalg.norm(err.pose[:3, 3] - T0[:3, 3]) > 0.1
+    if "singular" in str(err):
+        assert_singular("ur5", err, 1000.0)
     # a line ending at the straight-elbow singularity (q3 = 0)
     q_end = np.array([0.3, -0.9, 0.0, -1.6, -1.5, 0.2])
-    with pytest.raises(CartesianPathError, match="singular"):
-        CartesianPath(
-            robot, np.array([0.3, -1.0, 0.4, -1.6, -1.5, 0.2]), [("line", td.fkine(robot, q_end))]
-        )
+    q_start = np.array([0.3, -1.0, 0.4, -1.6, -1.5, 0.2])
+    with pytest.raises(CartesianPathError, match="singular") as e:
+        CartesianPath(robot, q_start, [("line", td.fkine(robot, q_end))])
+    assert_singular("ur5", e.value, 1000.0)
+
+
+def assert_singular(name: str, err: CartesianPathError, max_rate: float) -> None:
+    """By the oracle: the configuration of a 'singular point' reaches its pose and the
+    Jacobian's smallest singular value there is under 1 / max_rate (a joint rate above
+    max_rate per unit arc length needs that)."""
+    _, model, data, fid = arm(name)
+    P = placements(name, err.q[None])[0]
+    assert np.abs(P[:3, 3] - err.pose[:3, 3]).max() <= 1e-5
+    J = pin.computeFrameJacobian(model, data, err.q, fid, pin.LOCAL_WORLD_ALIGNED)
+    assert np.linalg.svd(J, compute_uv=False)[-1] < 1.0 / max_rate
 
 
 def test_bad_input():

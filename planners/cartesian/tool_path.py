@@ -53,13 +53,22 @@ from planners.cartesian.geometry import Segment
 
 class CartesianPathError(ValueError):
     """A tool path the arm cannot follow; ``s``, ``arc_length`` (of segment ``segment``)
-    and ``pose`` (4, 4) say where."""
+    and ``pose`` (4, 4) say where; ``q`` (n,) is the configuration there (at a singular
+    point or a limit crossing) or the last one reached before it."""
 
     def __init__(
-        self, message: str, *, s: float, segment: int, arc_length: float, pose: np.ndarray
+        self,
+        message: str,
+        *,
+        s: float,
+        segment: int,
+        arc_length: float,
+        pose: np.ndarray,
+        q: np.ndarray | None = None,
     ) -> None:
         super().__init__(message)
         self.s, self.segment, self.arc_length, self.pose = s, segment, arc_length, pose
+        self.q = q
 
 
 def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -102,7 +111,7 @@ class CartesianPath:
         blend: float = 0.0,
         tolerance: tuple[float, float] = (1e-6, 1e-5),
         max_step: float = 0.05,
-        max_rate: float = 100.0,
+        max_rate: float = 1000.0,
         checks: int = 5,
     ) -> None:
         n = robot.n
@@ -242,7 +251,9 @@ class CartesianPath:
         self._d = [self.cspl] + [self.cspl.derivative(m) for m in (1, 2, 3)]
         self._check_limits()
 
-    def _error(self, k: int, s: float, u: float, seg: Segment, why: str) -> CartesianPathError:
+    def _error(
+        self, k: int, s: float, u: float, seg: Segment, why: str, q: np.ndarray | None
+    ) -> CartesianPathError:
         pose = seg.pose(np.array([u]))[0]
         return CartesianPathError(
             f"segments[{k}]: {why} at arc length {u:.6g} of {seg.length:.6g} (s = {s:.6g}), "
@@ -251,10 +262,21 @@ class CartesianPath:
             segment=k,
             arc_length=float(u),
             pose=pose,
+            q=q,
         )
 
-    def _sample(self, k: int, seg: Segment, s0: float, s1: float, s: float, q_prev: np.ndarray):
-        """IK from q_prev at s, with q' and q'' along s: (q, q', q'') or raise."""
+    def _sample(
+        self,
+        k: int,
+        seg: Segment,
+        s0: float,
+        s1: float,
+        s: float,
+        q_prev: np.ndarray,
+        final: bool = True,
+    ):
+        """IK from q_prev at s, with q' and q'' along s: (q, q', q'', u, s). A pose the
+        search does not reach raises (``final``) or gives None; a singular point raises."""
         robot = self.robot
         L = s1 - s0
         x = (s - s0) / L
@@ -262,13 +284,21 @@ class CartesianPath:
         u = float(L * sig[0])
         target = seg.pose(np.array([u]))[0]
         sol = td.ik(robot, target, q0=q_prev, searches=1, iterations=50)
+        if not sol.ok and not final:
+            return None
         if not sol.ok:
-            raise self._error(
-                k, s, u, seg,
-                "the pose is out of reach or beyond a joint limit from the previous "
-                f"configuration (residual {sol.position_error:.3g} m, "
-                f"{sol.orientation_error:.3g} rad)",
-            )  # fmt: skip
+            lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+            margin = np.minimum(q_prev - lo, hi - q_prev)
+            j = int(np.argmin(margin))
+            residual = f"residual {sol.position_error:.3g} m, {sol.orientation_error:.3g} rad"
+            bound = lo[j] if q_prev[j] - lo[j] < hi[j] - q_prev[j] else hi[j]
+            why = (
+                f"joint {j + 1} at its limit {bound:.6g} and the path goes on beyond it "
+                f"({residual})"
+                if margin[j] <= self._max_step
+                else f"the pose is out of reach from the previous configuration ({residual})"
+            )
+            raise self._error(k, s, u, seg, why, q_prev)
         q = sol.q
         J = td.jacobian(robot, q)
         t1, t2 = seg.twist(np.array([u]))
@@ -281,6 +311,7 @@ class CartesianPath:
                 k, s, u, seg,
                 f"a singular point (joint rate {top:.3g} per unit arc length, "
                 f"tangent missed by {miss:.2g})",
+                q,
             )  # fmt: skip
         # per unit s: du/ds = sigma', d2u/ds2 = sigma'' / L
         v1 = t1[0] * d1s[0]
@@ -319,7 +350,12 @@ class CartesianPath:
             xs, samples = new_x, new_s
         i = int(bad[0])
         raise self._error(
-            k, xs[i], samples[i][3], seg, "the tool deviation stays above the tolerance"
+            k,
+            xs[i],
+            samples[i][3],
+            seg,
+            "the tool deviation stays above the tolerance",
+            samples[i][0],
         )
 
     def _reach(self, k, seg, s0, s1, prev, s, depth: int = 0):
@@ -331,8 +367,17 @@ class CartesianPath:
         # the pseudo-inverse derivatives the Hermite pieces use
         h = s - s_prev
         guess = q_prev + prev[1] * h + 0.5 * prev[2] * h * h
+        if np.abs(guess - q_prev).max() > self._max_step:  # a predictor gone wild
+            guess = q_prev
         lo, hi = self.robot.qlim[:, 0], self.robot.qlim[:, 1]
-        smp = self._sample(k, seg, s0, s1, s, np.clip(guess, lo, hi))
+        smp = self._sample(k, seg, s0, s1, s, np.clip(guess, lo, hi), final=False)
+        if smp is None and guess is not q_prev:
+            smp = self._sample(k, seg, s0, s1, s, q_prev, final=False)
+        if smp is None:
+            if depth < 10:  # a shorter step first; a pose out of reach stays so
+                mid = self._reach(k, seg, s0, s1, prev, 0.5 * (s_prev + s), depth + 1)
+                return self._reach(k, seg, s0, s1, mid, s, depth + 1)
+            return self._sample(k, seg, s0, s1, s, q_prev)  # raises, naming the pose
         jump = float(np.abs(smp[0] - q_prev).max())
         if jump <= self._max_step:
             return smp
@@ -341,6 +386,7 @@ class CartesianPath:
                 k, s, smp[3], seg,
                 f"a joint-space jump of {jump:.3g} rad (the continuation would leave the "
                 "start configuration's branch)",
+                q_prev,
             )  # fmt: skip
         mid = self._reach(k, seg, s0, s1, prev, 0.5 * (s_prev + s), depth + 1)
         return self._reach(k, seg, s0, s1, mid, s, depth + 1)
@@ -394,6 +440,7 @@ class CartesianPath:
                         segment=int(k[0]),
                         arc_length=float(u[0]),
                         pose=pose,
+                        q=self.cspl(s),
                     )
 
     # --- the path interface (toppra's interpolators, planners.JointPath) --------------
