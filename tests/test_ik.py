@@ -79,19 +79,27 @@ def _rot(axis, a):
 
 
 def oracle(robot: td.Robot, q: np.ndarray) -> np.ndarray:
-    """Tool pose(s) from the link fields, (4, 4) or (N, 4, 4)."""
+    """Tool pose(s) from the link fields, (4, 4) or (N, 4, 4) (the urdf joint about or
+    along ``axis`` after ``origin``)."""
     qs = np.atleast_2d(q)
     out = []
     for row in qs:
         T = np.array(robot.base)
         for link, qi in zip(robot.links, row, strict=True):
-            th = link.theta + link.offset + qi
+            # revolute: theta = theta + offset + q; prismatic: d = d + offset + q
+            th = link.theta + (link.offset + qi if link.revolute else 0.0)
+            d = link.d + (0.0 if link.revolute else link.offset + qi)
             if link.convention == "sdh":
-                T = T @ _rz(th) @ _tr(0, 0, link.d) @ _tr(link.a, 0, 0) @ _rx(link.alpha)
+                T = T @ _rz(th) @ _tr(0, 0, d) @ _tr(link.a, 0, 0) @ _rx(link.alpha)
             elif link.convention == "mdh":
-                T = T @ _rx(link.alpha) @ _tr(link.a, 0, 0) @ _rz(th) @ _tr(0, 0, link.d)
+                T = T @ _rx(link.alpha) @ _tr(link.a, 0, 0) @ _rz(th) @ _tr(0, 0, d)
             else:
-                T = T @ np.array(link.origin) @ _rot(link.axis, th)
+                T = (
+                    T
+                    @ np.array(link.origin)
+                    @ _rot(link.axis, th)
+                    @ _tr(*(d * np.array(link.axis)))
+                )
         out.append(T @ np.array(robot.tool))
     out = np.array(out)
     return out[0] if np.ndim(q) == 1 else out
@@ -483,3 +491,18 @@ def test_threads_share_nothing():
         threaded = list(pool.map(lambda T: td.ik(robot, T).q, targets))
     for a, b in zip(serial, threaded, strict=True):
         assert np.array_equal(a, b)
+
+
+def test_position_only_with_prismatic_and_continuous_joints():
+    """A 4-joint URDF arm (a prismatic and a continuous joint) reaches sampled tool points."""
+    robot = from_urdf(DATA / "testbot.urdf", tool="tool0")
+    assert [x.joint for x in robot.links].count("prismatic") == 1
+    assert not np.isfinite(robot.qlim[1]).any()  # the continuous joint
+    q = samples(robot, 8, 30)
+    target = oracle(robot, q)
+    for compiled in (True, False):
+        sol = td.ik(robot, target, position_only=True, compiled=compiled)
+        assert sol.ok.all() and inside(robot, sol.q).all()
+        dp, _ = errors(oracle(robot, sol.q), target)
+        assert dp.max() <= TOL
+        assert (np.abs(sol.q[:, 1]) <= np.pi).all()  # the continuous joint wrapped
