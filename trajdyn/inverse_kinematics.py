@@ -69,9 +69,9 @@ class IKResult:
 
     ``q``: (n,) or (N, n) joint positions (rad, m), inside the joint limits;
     ``ok``: bool or (N,), both residuals within tolerance (position only with
-    ``position_only``); ``position_error``: (,) or (N,) distance of the tool
-    point from the target's (m); ``orientation_error``: (,) or (N,) angle of the
-    rotation from the tool's orientation to the target's (rad);
+    ``position_only``); ``position_error``: float or (N,), the distance of the
+    tool point from the target's (m); ``orientation_error``: float or (N,), the
+    angle of the rotation from the tool's orientation to the target's (rad);
     ``iterations``: int or (N,) damped least-squares steps over all searches;
     ``searches``: int or (N,) searches started (restarts + 1).
     """
