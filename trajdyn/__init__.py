@@ -16,11 +16,16 @@ from trajdyn.dynamics import (
     itorque,
     path_torque,
 )
+from trajdyn.ik_closed_forms import IKBranches, ik_branches, ik_closed_form
+from trajdyn.inverse_kinematics import IKError, IKResult, ik
 from trajdyn.kinematics import Resolution, fkine, jacobian, jacobian_dot, resolution
 from trajdyn.rne import rne
 from trajdyn.robot import Link, Robot
 
 __all__ = [
+    "IKBranches",
+    "IKError",
+    "IKResult",
     "Link",
     "Resolution",
     "Robot",
@@ -31,6 +36,9 @@ __all__ = [
     "fkine",
     "friction",
     "gravload",
+    "ik",
+    "ik_branches",
+    "ik_closed_form",
     "inertia",
     "itorque",
     "jacobian",
