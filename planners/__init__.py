@@ -5,6 +5,7 @@ any trajectory densely against ``planners.Limits``; a planner that finds no
 feasible motion raises ``planners.InfeasibleError`` (never returns None).
 """
 
+from planners.cartesian import CartesianPath, CartesianPathError
 from planners.errors import ConvergenceError, InfeasibleError
 from planners.interpolation import jerk_limited
 from planners.limits import Limits
@@ -15,6 +16,8 @@ from planners.trajectory import Sample, Trajectory
 from planners.verification.report import CheckReport, Violation, check
 
 __all__ = [
+    "CartesianPath",
+    "CartesianPathError",
     "CheckReport",
     "ConvergenceError",
     "InfeasibleError",
