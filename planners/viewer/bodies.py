@@ -14,6 +14,7 @@ a prismatic link is drawn at the length it has in that configuration.
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
@@ -55,9 +56,7 @@ def link_bodies(robot: Any, q: Any) -> list[dict]:
                 pts = [p0, p1]
             joints.append(p0)
         polys.append(pts)
-    reach = sum(
-        float(np.linalg.norm(b - a)) for pts in polys for a, b in zip(pts[:-1], pts[1:])
-    )
+    reach = sum(float(np.linalg.norm(b - a)) for pts in polys for a, b in itertools.pairwise(pts))
     if robot.links[0].convention != "sdh":  # the base-to-joint-1 offset belongs to the base
         reach += float(np.linalg.norm(origin[1] - origin[0]))
     radius = max(0.03 * reach, 0.005)
@@ -67,7 +66,7 @@ def link_bodies(robot: Any, q: Any) -> list[dict]:
         local = [Finv[:3, :3] @ p + Finv[:3, 3] for p in pts]
         segs = [
             [a.tolist(), b.tolist()]
-            for a, b in zip(local[:-1], local[1:])
+            for a, b in itertools.pairwise(local)
             if np.linalg.norm(b - a) > _TINY
         ]
         j = Finv[:3, :3] @ joints[i] + Finv[:3, 3]
@@ -92,22 +91,29 @@ def base_body(robot: Any, radius: float) -> dict:
         "name": "base",
         "segments": segs,
         "radius": radius,
-        "pedestal": {"centre": (o - 0.5 * radius * z).tolist(), "axis": z.tolist(),
-                     "radius": 2.2 * radius, "height": radius},
+        "pedestal": {
+            "centre": (o - 0.5 * radius * z).tolist(),
+            "axis": z.tolist(),
+            "radius": 2.2 * radius,
+            "height": radius,
+        },
     }
 
 
-def obstacles(scene: Any) -> list[dict]:
+def obstacles(scene: Any, base: Any = None) -> list[dict]:
     """The obstacles of ``scene`` (anything with ``.obstacles``, or a sequence of
     obstacles), each duck-typed: ``name``, ``kind`` (box, sphere, cylinder, capsule,
     mesh), ``dimensions`` (box: full sides x, y, z; sphere: radius; cylinder and
     capsule: height, radius, axis along local z), ``pose`` (4, 4) in the robot's
-    base frame, ``vertices`` (V, 3) and ``faces`` (F, 3) for a mesh.
+    base frame, ``vertices`` (V, 3) and ``faces`` (F, 3) for a mesh. The poses
+    returned are in the world: ``base @ pose`` (``base``: the robot's base pose,
+    default identity).
 
     Raises ``ValueError`` naming the obstacle and what is wrong with it.
     """
     if scene is None:
         return []
+    B = np.eye(4) if base is None else np.asarray(base, float)
     items = getattr(scene, "obstacles", scene)
     try:
         items = list(items)
@@ -131,8 +137,12 @@ def obstacles(scene: Any) -> list[dict]:
             raise ValueError(
                 f"{where}: a {kind} needs {need} positive dimensions, got {dims.tolist()}"
             )
-        item = {"name": name, "kind": kind, "dimensions": dims.tolist(),
-                "pose": pose.reshape(-1).tolist()}
+        item = {
+            "name": name,
+            "kind": kind,
+            "dimensions": dims.tolist(),
+            "pose": (B @ pose).reshape(-1).tolist(),
+        }
         if kind == "mesh":
             V = np.asarray(getattr(ob, "vertices", None), float)
             Fc = np.asarray(getattr(ob, "faces", None))

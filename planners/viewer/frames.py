@@ -58,9 +58,7 @@ def sample_motion(trajectory: Any, robot: Any, limits: Any = None, *, fps: float
     with the robot's drive terms (``Trajectory.torques``).
     """
     if robot.n != trajectory.n:
-        raise ValueError(
-            f"robot: {robot.name} has {robot.n} joints, the trajectory {trajectory.n}"
-        )
+        raise ValueError(f"robot: {robot.name} has {robot.n} joints, the trajectory {trajectory.n}")
     t = frame_times(trajectory.duration, float(fps))
     s = trajectory.sample(t)
     frames = trajdyn.fkine(robot, s.q, frames=True)

@@ -56,8 +56,8 @@ def page_data(
     links = _bodies.link_bodies(robot, motion.q[0])
     radius = links[0]["radius"]
     data: dict[str, Any] = {
-        "title": title or f"{robot.name}: {trajectory.method or 'trajectory'}, "
-        f"{trajectory.duration:.3f} s",
+        "title": title
+        or f"{robot.name}: {trajectory.method or 'trajectory'}, {trajectory.duration:.3f} s",
         "robot": robot.name,
         "joint_names": list(robot.joint_names),
         "n": robot.n,
@@ -75,7 +75,7 @@ def page_data(
         "utilisation": {},
         "limits": {},
     }
-    for ob in _bodies.obstacles(scene):
+    for ob in _bodies.obstacles(scene, robot.base):
         if ob["kind"] == "mesh":
             ob["vertices"] = _b64(ob["vertices"], "f4")
             ob["faces"] = _b64(ob["faces"], "u4")
@@ -97,7 +97,7 @@ def page_data(
     for kind, u in motion.utilisation.items():
         data["utilisation"][kind] = _b64(u, "f4")
         lo, hi = motion.bounds[kind]
-        data["limits"][kind] = [[float(a), float(b)] for a, b in zip(lo, hi)]
+        data["limits"][kind] = [[float(a), float(b)] for a, b in zip(lo, hi, strict=True)]
     return data
 
 

@@ -137,7 +137,9 @@
     return [cam.w / 2 + cam.s * dot(d, B.r), cam.h / 2 - cam.s * dot(d, B.u), dot(d, B.e)];
   }
 
+  let BOUNDS = null;
   function bounds() {
+    if (BOUNDS) return BOUNDS;
     const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
     const grow = (p, r) => { for (let k = 0; k < 3; k++) { lo[k] = Math.min(lo[k], p[k] - r); hi[k] = Math.max(hi[k], p[k] + r); } };
     const r = D.bodies[0].radius;
@@ -159,7 +161,8 @@
         grow([o.matrix[3], o.matrix[7], o.matrix[11]], norm(g.size || [0, 0, 0]) / 2 + (g.r || 0) + (g.h || 0) / 2);
       }
     }
-    return [lo, hi];
+    BOUNDS = [lo, hi];
+    return BOUNDS;
   }
 
   function fit() {

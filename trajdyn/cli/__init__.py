@@ -1,4 +1,5 @@
-"""The ``trajdyn`` command: ``plan``, ``tune``, ``bench``, ``sweep``, ``examples``, ``robots``.
+"""The ``trajdyn`` command: ``plan``, ``show``, ``tune``, ``bench``, ``sweep``, ``examples``,
+``robots``.
 
 The application edge: the one module that uses ``trajdyn``, ``planners`` and
 ``controllers`` together; nothing imports it. Each subcommand imports its heavy
@@ -17,10 +18,11 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from trajdyn.cli import _common, bench, plan, tune
+from trajdyn.cli import _common, bench, plan, show, tune
 
 EPILOG = """start here:
   trajdyn plan               plan the Puma 560 through built-in waypoints, write trajdyn-out/
+  trajdyn show FILE.json     the 3-D page of a trajectory file (motion.html), --open to view
   trajdyn tune               tune gains on that plan over plant variations
   trajdyn bench --quick      the benchmark suite, small sizes (a minute or two)
   trajdyn sweep plan FILE    many planning cases on Dask, results as JSON lines
@@ -209,6 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"trajdyn {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     plan.add_parser(sub)
+    show.add_parser(sub)
     tune.add_parser(sub)
     bench.add_parser(sub)
     _sweep_parser(sub)

@@ -1,5 +1,6 @@
 """``trajdyn plan``: a torque- and jerk-limited trajectory through waypoints, its
-utilisation table, the trajectory as JSON and CSV (ROS JointTrajectory layout) and a plot."""
+utilisation table, the trajectory as JSON and CSV (ROS JointTrajectory layout), a plot
+and the 3-D page."""
 
 from __future__ import annotations
 
@@ -27,8 +28,8 @@ def add_parser(sub: Any) -> None:
         help="plan a limited trajectory through waypoints; table, JSON/CSV, plot",
         description="Plan a trajectory through waypoints under the robot's velocity, "
         "acceleration, jerk and torque limits. Prints the duration and the peak "
-        "utilisation of each limit per joint, and writes trajectory.json, trajectory.csv "
-        "and plan.png into --out.",
+        "utilisation of each limit per joint, and writes trajectory.json, trajectory.csv, "
+        "plan.png and motion.html (the motion in 3-D, for a browser) into --out.",
         epilog=EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -50,6 +51,7 @@ def add_parser(sub: Any) -> None:
         "and torque limits are then the rigid-body torque and motor inertia only)",
     )
     p.add_argument("--no-plot", action="store_true", help="do not write plan.png")
+    p.add_argument("--no-html", action="store_true", help="do not write motion.html (the 3-D page)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -372,10 +374,32 @@ def run(args: Any) -> int:
                 waypoint_times=waypoint_times(traj, plan["waypoints"].q),
                 jerk_limited="jerk" in plan["enforced"],
             )
+        if not args.no_html:
+            paths["html"] = write_page(plan, os.path.join(out, "motion.html"))
         bar.update()
     print(table(plan))
     print("wrote " + ", ".join(paths.values()))
+    if "html" in paths:
+        print(f"motion.html: {os.path.getsize(paths['html']) / 1e6:.2f} MB, open it in a browser")
     return 0 if plan["report"].ok else 1
+
+
+def write_page(plan: dict, path: str) -> str:
+    """The plan's 3-D page (``planners.viewer.write_html``): the arm, the tool path
+    through the waypoints, and the velocity and torque utilisation of the table."""
+    import planners
+    from planners.viewer import write_html
+
+    kinds = {k: v for k, v in plan["limits"].items() if k in ("velocity", "torque")}
+    return str(
+        write_html(
+            path,
+            plan["traj"],
+            plan["robot"],
+            limits=planners.Limits(**kinds),
+            waypoints=plan["waypoints"].q,
+        )
+    )
 
 
 def _gridpoints(text: str) -> int | str:
