@@ -2,14 +2,13 @@
 the scene's obstacles, as plain JSON-ready dictionaries.
 
 Link bodies are capsules along the links, as the Robotics Toolbox draws a DH
-model: for standard DH (frame i at the distal end of link i) link i runs from
-origin i-1 along joint i's axis z_{i-1} by d_i, then along x_i by a_i to
-origin i; for modified DH and URDF links (frame i at joint i) link i runs from
-origin i to origin i+1 (modified DH: along x_i by a_i, then along z_{i+1}), the
-last one to the tool point. Each polyline is computed in the world at one
-configuration and stored in the link's own frame, where it is constant for
-revolute joints (a rotation about an axis leaves the points on it in place);
-a prismatic link is drawn at the length it has in that configuration.
+model: link i runs from joint i to joint i + 1 through the points of the DH
+(or URDF) transforms between them (``link_bodies``). Each polyline is
+computed in the world at one configuration and stored in link i's frame,
+where it is constant for revolute joints: what lies between joints i and i+1
+moves with link i, and joint i+1's own rotation leaves the points on its axis
+in place. A prismatic link is drawn at the length it has in that
+configuration.
 """
 
 from __future__ import annotations
@@ -28,37 +27,40 @@ _TINY = 1e-9
 def link_bodies(robot: Any, q: Any) -> list[dict]:
     """One body per link: ``name``, ``segments`` (list of [p0, p1], m, link frame),
     ``radius`` (m) and ``joint`` (the joint centre in the link frame, m), from the
-    robot's kinematics at configuration ``q`` (n,)."""
+    robot's kinematics at configuration ``q`` (n,).
+
+    Body i runs from joint i to joint i + 1 (the tool point after the last):
+    joint k sits at origin k-1 for a standard DH link k (its axis is z_{k-1})
+    and at origin k otherwise. On the way it passes the points of the
+    transforms between them: for a standard DH link i the point d_i along
+    z_{i-1} and origin i; before a modified DH link i+1, the point a_{i+1}
+    along x_i.
+    """
     q = np.asarray(q, float)
     F = trajdyn.fkine(robot, q, frames=True)  # (n, 4, 4)
     T_tool = trajdyn.fkine(robot, q)
     base = np.asarray(robot.base, float)
-    origin = [base[:3, 3], *F[:, :3, 3]]  # origin[i]: frame i (0: the base)
-    zaxis = [base[:3, 2], *F[:, :3, 2]]
+    frame = [base, *F]  # frame[k]: frame k (0: the base)
     n = robot.n
+    links = robot.links
+
+    def joint(k: int) -> np.ndarray:  # joint k (1-based) in the world; k = n + 1: the tool
+        if k > n:
+            return T_tool[:3, 3]
+        return frame[k - 1][:3, 3] if links[k - 1].convention == "sdh" else frame[k][:3, 3]
+
     polys: list[list[np.ndarray]] = []
-    joints: list[np.ndarray] = []
-    for i, link in enumerate(robot.links):
-        if link.convention == "sdh":
-            p0, p1, z = origin[i], origin[i + 1], zaxis[i]
-            elbow = p0 + float(np.dot(p1 - p0, z)) * z
-            pts = [p0, elbow, p1]
-            if i == n - 1:
-                pts.append(T_tool[:3, 3])
-            joints.append(p0)
-        else:
-            p0 = origin[i + 1]
-            p1 = F[i + 1, :3, 3] if i + 1 < n else T_tool[:3, 3]
-            if link.convention == "mdh" and i + 1 < n:
-                x = F[i, :3, 0]
-                pts = [p0, p0 + float(np.dot(p1 - p0, x)) * x, p1]
-            else:
-                pts = [p0, p1]
-            joints.append(p0)
+    for i in range(1, n + 1):
+        pts = [joint(i)]
+        if links[i - 1].convention == "sdh":
+            p0, p1, z = frame[i - 1][:3, 3], frame[i][:3, 3], frame[i - 1][:3, 2]
+            pts += [p0 + float(np.dot(p1 - p0, z)) * z, p1]
+        if i < n and links[i].convention == "mdh":
+            pts.append(frame[i][:3, 3] + links[i].a * frame[i][:3, 0])
+        pts.append(joint(i + 1))
         polys.append(pts)
     reach = sum(float(np.linalg.norm(b - a)) for pts in polys for a, b in itertools.pairwise(pts))
-    if robot.links[0].convention != "sdh":  # the base-to-joint-1 offset belongs to the base
-        reach += float(np.linalg.norm(origin[1] - origin[0]))
+    reach += float(np.linalg.norm(joint(1) - base[:3, 3]))  # the base's own segment
     radius = max(0.03 * reach, 0.005)
     bodies = []
     for i, pts in enumerate(polys):
@@ -69,24 +71,34 @@ def link_bodies(robot: Any, q: Any) -> list[dict]:
             for a, b in itertools.pairwise(local)
             if np.linalg.norm(b - a) > _TINY
         ]
-        j = Finv[:3, :3] @ joints[i] + Finv[:3, 3]
         bodies.append(
-            {"name": robot.joint_names[i], "segments": segs, "radius": radius, "joint": j.tolist()}
+            {
+                "name": robot.joint_names[i],
+                "segments": segs,
+                "radius": radius,
+                "joint": local[0].tolist(),
+            }
         )
     return bodies
 
 
 def base_body(robot: Any, radius: float) -> dict:
-    """The fixed base: a pedestal under the base origin and, for links whose frame 1
-    sits away from the base (modified DH, URDF), the segment out to joint 1; in the
-    world frame."""
+    """The fixed base, in the world: a pedestal under the base origin and, where
+    joint 1 sits away from it (a modified DH or URDF link 1), the segment out to
+    joint 1 (for modified DH along x_0 by a_1 first)."""
     base = np.asarray(robot.base, float)
     o, z = base[:3, 3], base[:3, 2]
-    segs = []
-    if robot.links[0].convention != "sdh":
-        p1 = trajdyn.fkine(robot, np.zeros(robot.n), frames=True)[0, :3, 3]
-        if np.linalg.norm(p1 - o) > _TINY:
-            segs.append([o.tolist(), p1.tolist()])
+    first = robot.links[0]
+    pts = [o]
+    if first.convention != "sdh":
+        if first.convention == "mdh":
+            pts.append(o + first.a * base[:3, 0])
+        pts.append(trajdyn.fkine(robot, np.zeros(robot.n), frames=True)[0, :3, 3])
+    segs = [
+        [a.tolist(), b.tolist()]
+        for a, b in itertools.pairwise(pts)
+        if np.linalg.norm(b - a) > _TINY
+    ]
     return {
         "name": "base",
         "segments": segs,

@@ -83,6 +83,20 @@ def open_page(
             browser.close()
 
 
+def capture(session: PageSession, png: str | os.PathLike, *, t: float | None = None) -> Path:
+    """A PNG of an open page showing time ``t`` (s; default the middle of the
+    motion); returns the PNG's path. Raises ``RuntimeError`` if the page logged
+    an error."""
+    out = Path(png)
+    page = session.page
+    duration = page.evaluate("trajdyn.duration")
+    page.evaluate(f"trajdyn.setTime({float(duration / 2 if t is None else t)!r})")
+    if session.errors:
+        raise RuntimeError(f"the page logged errors: {session.errors}")
+    page.screenshot(path=str(out))
+    return out
+
+
 def screenshot(
     html: str | os.PathLike,
     png: str | os.PathLike,
@@ -90,17 +104,9 @@ def screenshot(
     t: float | None = None,
     viewport: tuple[int, int] = VIEWPORT,
 ) -> Path:
-    """A PNG of the page ``html`` showing time ``t`` (s; default the middle of the
-    motion); returns the PNG's path. Raises ``RuntimeError`` if the page logged
-    an error."""
-    out = Path(png)
-    with open_page(html, viewport=viewport) as s:
-        duration = s.page.evaluate("trajdyn.duration")
-        s.page.evaluate(f"trajdyn.setTime({float(duration / 2 if t is None else t)!r})")
-        if s.errors:
-            raise RuntimeError(f"{html}: the page logged errors: {s.errors}")
-        s.page.screenshot(path=str(out))
-    return out
+    """``capture`` of the page at ``html`` in a browser of its own."""
+    with open_page(html, viewport=viewport) as session:
+        return capture(session, png, t=t)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
