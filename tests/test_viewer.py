@@ -84,10 +84,16 @@ def puma(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def session(puma):
+def chromium():
     if browser.chromium_path() is None:
         pytest.skip("no Chromium on this machine (Debian: apt-get install chromium; .ci/run does)")
-    with browser.open_page(puma["path"]) as s:
+    with browser.launch() as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def session(puma, chromium):
+    with browser.open_page(puma["path"], chromium=chromium) as s:
         # reported, not asserted (speed is measured, not tested): the issue's goal is < 2 s
         print(
             f"\nmotion.html ({puma['path'].stat().st_size / 1e6:.2f} MB) ready in {s.load_s:.3f} s"
@@ -345,3 +351,171 @@ def test_link_capsules_follow_the_links_at_any_configuration(seed):
         # consecutive segments join
         for a, b in zip(world[1:-1:2], world[2:-1:2], strict=True):
             np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+# ---------------------------------------------------------------- URDF visual meshes
+
+
+def _write_stl(path, V, F):
+    """A binary STL (80-byte header, triangle count, per triangle normal + 3 vertices)."""
+    import struct
+
+    with open(path, "wb") as fh:
+        fh.write(b"trajdyn test mesh".ljust(80, b"\0") + struct.pack("<I", len(F)))
+        for f in F:
+            fh.write(struct.pack("<3f", 0.0, 0.0, 0.0))
+            for k in f:
+                fh.write(struct.pack("<3f", *V[k]))
+            fh.write(b"\0\0")
+
+
+BOX_V = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float) - 0.5
+BOX_F = np.array(
+    [[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+     [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]]
+)  # fmt: skip
+
+INERTIAL = (
+    '<inertial><mass value="1"/><origin xyz="0 0 0.1"/>'
+    '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+)
+URDF = f"""<?xml version="1.0"?>
+<robot name="meshy">
+  <material name="steel"><color rgba="0.5 0.55 0.6 1"/></material>
+  <link name="base_link">
+    <visual><origin xyz="0 0 0.05"/><geometry><cylinder radius="0.1" length="0.1"/></geometry>
+      <material name="steel"/></visual>
+  </link>
+  <link name="upper">{INERTIAL}
+    <visual><origin xyz="0 0 0.2" rpy="0 0 0.3"/>
+      <geometry><mesh filename="../meshes/upper.stl" scale="0.08 0.08 0.4"/></geometry></visual>
+  </link>
+  <link name="fore">{INERTIAL}
+    <visual><origin xyz="0.15 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><mesh filename="package://meshy/meshes/fore.stl" scale="0.06 0.06 0.3"/></geometry>
+    </visual>
+  </link>
+  <link name="camera"><visual><origin xyz="0 0 0.05"/><geometry><box size="0.04 0.05 0.06"/>
+    </geometry></visual></link>
+  <link name="hand">{INERTIAL}
+    <visual><geometry><mesh filename="../meshes/not_there.stl"/></geometry></visual>
+  </link>
+  <joint name="j1" type="revolute"><parent link="base_link"/><child link="upper"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="50" velocity="2"/></joint>
+  <joint name="j2" type="revolute"><parent link="upper"/><child link="fore"/>
+    <origin xyz="0 0 0.4"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="50" velocity="2"/></joint>
+  <joint name="cam" type="fixed"><parent link="fore"/><child link="camera"/>
+    <origin xyz="0.1 0 0.05" rpy="0.2 0 0"/></joint>
+  <joint name="j3" type="revolute"><parent link="fore"/><child link="hand"/>
+    <origin xyz="0.3 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="50" velocity="2"/></joint>
+</robot>
+"""
+
+
+def _rpy(r, p, y):
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", [r, p, y]).as_matrix()  # URDF: Rz Ry Rx, fixed axes
+    return T
+
+
+@pytest.fixture(scope="module")
+def meshy(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pkgs") / "meshy"
+    (root / "urdf").mkdir(parents=True)
+    (root / "meshes").mkdir()
+    _write_stl(root / "meshes" / "upper.stl", BOX_V, BOX_F)
+    _write_stl(root / "meshes" / "fore.stl", BOX_V, BOX_F)
+    urdf = root / "urdf" / "meshy.urdf"
+    urdf.write_text(URDF)
+    robot = trajdyn.Robot.from_urdf(urdf)
+    limits = planners.Limits(velocity=[2.0] * 3, acceleration=[5.0] * 3, jerk=[50.0] * 3)
+    wp = np.array([[0.0, 0.3, -0.5], [1.2, -0.4, 0.8], [-0.5, 0.6, 0.2]])
+    traj = planners.jerk_limited(wp, limits, robot)
+    page = root.parent / "meshy.html"
+    write_html(page, traj, robot, limits=limits, waypoints=wp, urdf=urdf)
+    return {"robot": robot, "traj": traj, "path": page, "urdf": urdf}
+
+
+def _near_sets(A, B, tol):
+    d = np.linalg.norm(A[:, None, :] - B[None, :, :], axis=2)
+    return d.min(axis=1).max() < tol and d.min(axis=0).max() < tol
+
+
+def test_urdf_meshes_ride_on_their_links(meshy):
+    """Each visual, carried by its link's frame (trajdyn.fkine), lands where the URDF
+    chain puts it: joint origins, visual origin, mesh scale (written here, composed
+    independently of the reader)."""
+    import base64
+
+    from planners.viewer.page import page_data
+
+    robot, traj = meshy["robot"], meshy["traj"]
+    data = page_data(traj, robot, urdf=meshy["urdf"])
+    bodies = {b["name"]: b for b in data["bodies"]}
+    q = np.array([0.7, -0.4, 0.3])
+    F = trajdyn.fkine(robot, q, frames=True)
+
+    def world_mesh(body, k=0):
+        g = [v for v in body["visuals"] if v["type"] == "mesh"][k]
+        V = np.frombuffer(base64.b64decode(g["vertices"]), "<f4").reshape(-1, 3)
+        return V, g
+
+    # link 1: F[0] is frame "upper"; visual origin (0 0 0.2, yaw 0.3), scale (0.08 0.08 0.4)
+    V, _ = world_mesh(bodies["j1"])
+    T = F[0] @ _rpy(0, 0, 0.3)
+    T[:3, 3] = F[0][:3, :3] @ [0, 0, 0.2] + F[0][:3, 3]
+    expect = (T[:3, :3] @ (BOX_V * [0.08, 0.08, 0.4]).T).T + T[:3, 3]
+    got = (F[0][:3, :3] @ V.T).T + F[0][:3, 3]
+    assert _near_sets(got, expect, 1e-6)
+    # link 2 (package:// mesh) and the camera box hung on it by a fixed joint
+    V, _ = world_mesh(bodies["j2"])
+    Tv = _rpy(0, math.pi / 2, 0)
+    Tv[:3, 3] = [0.15, 0, 0]
+    expect = ((F[1] @ Tv)[:3, :3] @ (BOX_V * [0.06, 0.06, 0.3]).T).T + (F[1] @ Tv)[:3, 3]
+    got = (F[1][:3, :3] @ V.T).T + F[1][:3, 3]
+    assert _near_sets(got, expect, 1e-6)
+    box = next(v for v in bodies["j2"]["visuals"] if v["type"] == "box")
+    Tc = _rpy(0.2, 0, 0)
+    Tc[:3, 3] = [0.1, 0, 0.05]
+    Tb = np.eye(4)
+    Tb[:3, 3] = [0, 0, 0.05]
+    np.testing.assert_allclose(np.reshape(box["local"], (3, 4)), (Tc @ Tb)[:3], atol=1e-12)
+    np.testing.assert_allclose(box["size"], [0.04, 0.05, 0.06])
+    # link 3's only mesh is not there: drawn as without a URDF (its joint; its capsule
+    # to the tool point has no length here), and the page says what is missing
+    assert "visuals" not in bodies["j3"] and bodies["j3"]["joint"] is not None
+    assert bodies["j3"] == link_bodies(robot, traj.sample(0.0).q)[2] | {"hull": []}
+    assert any("not_there.stl" in m for m in data["missing"])
+    # the base: the URDF's cylinder in the material's colour, no pedestal
+    assert data["base"]["pedestal"] is None
+    (cyl,) = data["base"]["visuals"]
+    assert cyl["type"] == "cylinder" and cyl["color"] == [128, 140, 153]
+
+
+@needs_chromium
+def test_urdf_page_in_the_browser(meshy, chromium, tmp_path):
+    robot, traj = meshy["robot"], meshy["traj"]
+    import matplotlib.image
+
+    with browser.open_page(meshy["path"], chromium=chromium) as s:
+        page = s.page
+        assert [b["name"] for b in page.evaluate("trajdyn.bodies()") if b["kind"] == "link"] == [
+            "j1",
+            "j2",
+            "j3",
+        ]
+        k = page.evaluate("trajdyn.frames") // 3
+        _slide(page, k)
+        t = page.evaluate("trajdyn.time()")
+        tool = np.array(page.evaluate("trajdyn.toolPosition()"))
+        assert np.linalg.norm(tool - trajdyn.fkine(robot, traj.sample(t).q)[:3, 3]) < ARM_TOL
+        png = browser.capture(s, tmp_path / "meshy.png", t=t)
+        assert s.errors == []
+    img = matplotlib.image.imread(png)[..., :3]
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    assert ((r - b > 0.3) & (r > 0.6) & (g > 0.3) & (g < 0.65)).mean() > 0.003  # the meshes

@@ -47,40 +47,55 @@ class PageSession:
 
 
 @contextmanager
-def open_page(
-    path: str | os.PathLike, *, viewport: tuple[int, int] = VIEWPORT
-) -> Iterator[PageSession]:
-    """Open the page at ``path`` (a file) in headless Chromium; yields a ``PageSession``.
-
-    Raises ``ValueError`` when the file does not exist and ``RuntimeError``
-    when no Chromium is installed.
-    """
+def launch() -> Iterator[Any]:
+    """A headless Chromium (a Playwright ``Browser``), closed on exit; one per thread
+    at a time (Playwright's synchronous API). Raises ``RuntimeError`` when no
+    Chromium is installed."""
     from playwright.sync_api import sync_playwright
 
-    html = Path(path).resolve()
-    if not html.is_file():
-        raise ValueError(f"path: no page at {str(html)!r}")
     exe = chromium_path()
     if exe is None:
         raise RuntimeError("no Chromium found: install Debian's chromium or set TRAJDYN_CHROMIUM")
     args = ["--no-sandbox"] if hasattr(os, "geteuid") and os.geteuid() == 0 else []
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=exe, headless=True, args=args)
+        chromium = pw.chromium.launch(executable_path=exe, headless=True, args=args)
         try:
-            page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-            session = PageSession(page)
-            page.on(
-                "console",
-                lambda m: session.errors.append(m.text) if m.type == "error" else None,
-            )
-            page.on("pageerror", lambda exc: session.errors.append(str(exc)))
-            start = time.perf_counter()
-            page.goto(html.as_uri())
-            page.wait_for_function("window.trajdyn && window.trajdyn.ready === true")
-            session.load_s = time.perf_counter() - start
-            yield session
+            yield chromium
         finally:
-            browser.close()
+            chromium.close()
+
+
+@contextmanager
+def open_page(
+    path: str | os.PathLike,
+    *,
+    viewport: tuple[int, int] = VIEWPORT,
+    chromium: Any = None,
+) -> Iterator[PageSession]:
+    """Open the page at ``path`` (a file) in headless Chromium (``chromium``, a
+    browser from ``launch``, or one of its own); yields a ``PageSession``.
+
+    Raises ``ValueError`` when the file does not exist.
+    """
+    html = Path(path).resolve()
+    if not html.is_file():
+        raise ValueError(f"path: no page at {str(html)!r}")
+    if chromium is None:
+        with launch() as own, open_page(html, viewport=viewport, chromium=own) as session:
+            yield session
+        return
+    page = chromium.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+    try:
+        session = PageSession(page)
+        page.on("console", lambda m: session.errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda exc: session.errors.append(str(exc)))
+        start = time.perf_counter()
+        page.goto(html.as_uri())
+        page.wait_for_function("window.trajdyn && window.trajdyn.ready === true")
+        session.load_s = time.perf_counter() - start
+        yield session
+    finally:
+        page.close()
 
 
 def capture(session: PageSession, png: str | os.PathLike, *, t: float | None = None) -> Path:

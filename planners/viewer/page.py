@@ -24,6 +24,7 @@ import numpy as np
 import trajdyn
 from planners.viewer import bodies as _bodies
 from planners.viewer.frames import sample_motion
+from planners.viewer.visuals import urdf_visuals
 
 
 def _b64(a: Any, dtype: str) -> str:
@@ -40,6 +41,32 @@ def _rows(T: np.ndarray) -> np.ndarray:
     return np.asarray(T)[..., :3, :].reshape(*np.shape(T)[:-2], 12)
 
 
+def _encoded(g: dict) -> dict:
+    if g["type"] != "mesh":
+        return g
+    return {**g, "vertices": _b64(g["vertices"], "f4"), "faces": _b64(g["faces"], "u4")}
+
+
+def _hull(body: dict) -> list[list[float]]:
+    """Points (m, body frame) whose images bound the body, for the page's framing:
+    the capsules' ends and the corners of each visual's bounding box."""
+    pts = [p for seg in body["segments"] for p in seg]
+    for g in body.get("visuals", []):
+        if g["type"] == "mesh":
+            V = g["vertices"]
+            lo, hi = V.min(axis=0), V.max(axis=0)
+            pts += [
+                [(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
+                for i in (0, 1)
+                for j in (0, 1)
+                for k in (0, 1)
+            ]
+        else:
+            L = np.asarray(g["local"]).reshape(3, 4)
+            pts.append(L[:, 3])
+    return [np.asarray(p, float).tolist() for p in pts]
+
+
 def page_data(
     trajectory: Any,
     robot: Any,
@@ -50,11 +77,31 @@ def page_data(
     waypoints: Any = None,
     poses: Any = None,
     fps: float = 60.0,
+    urdf: str | os.PathLike | None = None,
+    package_dirs: Any = (),
 ) -> dict:
     """The JSON object the page reads (see the module docstring for its encoding)."""
     motion = sample_motion(trajectory, robot, limits, fps=fps)
     links = _bodies.link_bodies(robot, motion.q[0])
     radius = links[0]["radius"]
+    base = _bodies.base_body(robot, radius)
+    missing: list[str] = []
+    if urdf is not None:
+        vis = urdf_visuals(robot, urdf, package_dirs)
+        missing = vis.missing
+        for i, body in enumerate(links):
+            if i in vis.links:  # drawn as the URDF has it
+                body["segments"], body["joint"] = [], None
+                body["visuals"] = vis.links[i]
+            elif vis.links and i not in vis.has:  # a link the URDF shows nothing of
+                body["segments"], body["joint"] = [], None
+        if -1 in vis.links:
+            base["segments"], base["pedestal"] = [], None
+            base["visuals"] = vis.links[-1]
+    for body in [*links, base]:
+        body["hull"] = _hull(body)
+        if "visuals" in body:
+            body["visuals"] = [_encoded(g) for g in body["visuals"]]
     data: dict[str, Any] = {
         "title": title
         or f"{robot.name}: {trajectory.method or 'trajectory'}, {trajectory.duration:.3f} s",
@@ -68,7 +115,8 @@ def page_data(
         "poses": _b64(_rows(motion.frames), "f8"),
         "tool": _b64(_rows(motion.tool), "f8"),
         "bodies": links,
-        "base": _bodies.base_body(robot, radius),
+        "base": base,
+        "missing": missing,
         "obstacles": [],
         "waypoints": [],
         "commanded": [],
@@ -112,6 +160,8 @@ def write_html(
     waypoints: Any = None,
     poses: Any = None,
     fps: float = 60.0,
+    urdf: str | os.PathLike | None = None,
+    package_dirs: Any = (),
 ) -> Path:
     """Write the page of ``trajectory`` (a ``planners.Trajectory``) on ``robot`` to
     ``path``; returns the path.
@@ -123,7 +173,10 @@ def write_html(
     tool points are marked on the tool path; ``poses``: (K, 4, 4) commanded
     tool poses of a Cartesian plan, drawn as small axes. ``fps``: frames per
     second embedded (the page is exact at each frame and interpolates between
-    them).
+    them). ``urdf``: the URDF file ``robot`` was loaded from, whose visual
+    meshes and shapes are drawn where their files are there (capsules for a
+    link whose files are not; ``package://`` meshes are looked up under
+    ``package_dirs`` and the URDF's folders; see ``planners.viewer.visuals``).
 
     Raises ``ValueError`` for a robot and trajectory of different joint counts,
     malformed waypoints, poses or obstacles, or a folder that does not exist.
@@ -142,6 +195,8 @@ def write_html(
         waypoints=waypoints,
         poses=poses,
         fps=fps,
+        urdf=urdf,
+        package_dirs=package_dirs,
     )
     payload = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     parts = {

@@ -49,6 +49,16 @@
     M[4] * x[0] + M[5] * x[1] + M[6] * x[2],
     M[8] * x[0] + M[9] * x[1] + M[10] * x[2],
   ];
+  // the pose A B of two 3x4 poses
+  const compose = (A, Bm) => {
+    const out = new Float64Array(12);
+    for (let r = 0; r < 3; r++) {
+      for (let c = 0; c < 4; c++) {
+        out[4 * r + c] = A[4 * r] * Bm[c] + A[4 * r + 1] * Bm[4 + c] + A[4 * r + 2] * Bm[8 + c] + (c === 3 ? A[4 * r + 3] : 0);
+      }
+    }
+    return out;
+  };
   const from16 = (m) => Float64Array.from([m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11]]);
 
   // blend of two 3x4 poses with weight w of b; exact copies at w = 0 and w = 1
@@ -70,18 +80,23 @@
   // ------------------------------------------------------------ the scene graph
   // node: {name, kind, matrix (3x4 world pose), geometry: [{type, ...} in the node frame]}
   const scene = { nodes: [], time: 0, frame: 0, weight: 0 };
-  const links = D.bodies.map((b, j) => {
-    const geometry = b.segments.map((s) => ({ type: "capsule", p0: s[0], p1: s[1], r: b.radius }));
-    geometry.push({ type: "sphere", c: b.joint, r: 1.25 * b.radius, joint: true });
-    return { name: b.name, kind: "link", index: j, matrix: new Float64Array(12), geometry };
-  });
+  function visual(v) {
+    if (v.type !== "mesh") return Object.assign({}, v);
+    return { type: "mesh", vertices: f32(v.vertices), faces: u32(v.faces), color: v.color, doubleSided: true };
+  }
+  function bodyGeometry(b) {
+    const g = b.segments.map((s) => ({ type: "capsule", p0: s[0], p1: s[1], r: b.radius }));
+    if (b.joint) g.push({ type: "sphere", c: b.joint, r: 1.25 * b.radius, joint: true });
+    if (b.visuals) for (const v of b.visuals) g.push(visual(v));
+    return g;
+  }
+  const links = D.bodies.map((b, j) => ({ name: b.name, kind: "link", index: j, matrix: new Float64Array(12), geometry: bodyGeometry(b) }));
   const I34 = Float64Array.from([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0]);
-  const baseNode = {
-    name: "base", kind: "base", matrix: I34,
-    geometry: D.base.segments.map((s) => ({ type: "capsule", p0: s[0], p1: s[1], r: D.base.radius }))
-      .concat([{ type: "cylinder", c: D.base.pedestal.centre, axis: D.base.pedestal.axis,
-        r: D.base.pedestal.radius, h: D.base.pedestal.height, color: [90, 96, 106], alpha: 1 }]),
-  };
+  const baseNode = { name: "base", kind: "base", matrix: I34, geometry: bodyGeometry(D.base) };
+  if (D.base.pedestal) {
+    baseNode.geometry.push({ type: "cylinder", c: D.base.pedestal.centre, axis: D.base.pedestal.axis,
+      r: D.base.pedestal.radius, h: D.base.pedestal.height, color: [90, 96, 106], alpha: 1 });
+  }
   const toolNode = { name: "tool", kind: "tool", matrix: new Float64Array(12),
     geometry: [{ type: "axes", len: 2.5 * D.bodies[0].radius }] };
   const obstacleNodes = D.obstacles.map((o) => {
@@ -144,11 +159,13 @@
     const grow = (p, r) => { for (let k = 0; k < 3; k++) { lo[k] = Math.min(lo[k], p[k] - r); hi[k] = Math.max(hi[k], p[k] + r); } };
     const r = D.bodies[0].radius;
     grow([0, 0, 0], 0);
-    grow([D.base.pedestal.centre[0], D.base.pedestal.centre[1], D.base.pedestal.centre[2]], D.base.pedestal.radius);
+    if (D.base.pedestal) grow(D.base.pedestal.centre, D.base.pedestal.radius);
+    for (const p of D.base.hull) grow(p, r);
     for (let i = 0; i < N; i += Math.max(1, Math.floor(N / 200))) {
       for (let j = 0; j < n; j++) {
-        const o = 12 * (i * n + j);
-        grow([POSES[o + 3], POSES[o + 7], POSES[o + 11]], 2 * r);
+        const M = POSES.subarray(12 * (i * n + j), 12 * (i * n + j) + 12);
+        grow([M[3], M[7], M[11]], r);
+        for (const p of D.bodies[j].hull) grow(apply(M, p), r);
       }
       grow(toolPath[i], 2 * r);
     }
@@ -237,8 +254,11 @@
     });
   }
 
-  function face(pts, normal, color, alpha, L, items) {
-    if (dot(normal, B.e) <= 0) return; // back face
+  function face(pts, normal, color, alpha, L, items, doubleSided) {
+    if (dot(normal, B.e) <= 0) { // back face
+      if (!doubleSided) return;
+      normal = scale(normal, -1);
+    }
     const P = pts.map(project);
     let depth = 0;
     for (const p of P) depth += p[2];
@@ -253,7 +273,7 @@
   }
 
   function collect(node, g, L, items) {
-    const M = node.matrix;
+    const M = g.local ? compose(node.matrix, g.local) : node.matrix;
     const color = g.color || ARM, alpha = g.alpha === undefined ? 1 : g.alpha;
     if (g.type === "capsule") {
       const a = project(apply(M, g.p0)), b = project(apply(M, g.p1));
@@ -314,7 +334,7 @@
         const a = W[F[f]], b = W[F[f + 1]], c = W[F[f + 2]];
         const nr = cross(sub(b, a), sub(c, a));
         if (norm(nr) === 0) continue;
-        face([a, b, c], unit(nr), color, alpha, L, items);
+        face([a, b, c], unit(nr), color, alpha, L, items, g.doubleSided);
       }
     } else if (g.type === "axes") {
       const o = project([M[3], M[7], M[11]]);
@@ -405,6 +425,11 @@
     cctx.stroke();
   }
 
+  if (D.missing.length) {
+    const m = document.getElementById("missing");
+    m.textContent = `drawn as capsules (meshes not found): ${D.missing.length}`;
+    m.title = D.missing.join("\n");
+  }
   const legend = document.getElementById("legend");
   legend.innerHTML = D.joint_names.map((nm, j) => `<span><i style="background:${JOINT_COLORS[j % JOINT_COLORS.length]}"></i>${nm.replace(/[<>&]/g, "")}</span>`).join("")
     + '<span><i style="background:rgba(214,39,40,0.9)"></i>limit (100%)</span>';

@@ -385,12 +385,14 @@ def run(args: Any) -> int:
 
 
 def write_page(plan: dict, path: str) -> str:
-    """The plan's 3-D page (``planners.viewer.write_html``): the arm, the tool path
-    through the waypoints, and the velocity and torque utilisation of the table."""
+    """The plan's 3-D page (``planners.viewer.write_html``): the arm (a URDF robot
+    with its visual meshes), the tool path through the waypoints, and the velocity
+    and torque utilisation of the table."""
     import planners
     from planners.viewer import write_html
 
     kinds = {k: v for k, v in plan["limits"].items() if k in ("velocity", "torque")}
+    arg = str(plan.get("robot_arg") or "")
     return str(
         write_html(
             path,
@@ -398,6 +400,7 @@ def write_page(plan: dict, path: str) -> str:
             plan["robot"],
             limits=planners.Limits(**kinds),
             waypoints=plan["waypoints"].q,
+            urdf=arg if arg.lower().endswith(".urdf") and os.path.isfile(arg) else None,
         )
     )
 

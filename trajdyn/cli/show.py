@@ -99,9 +99,20 @@ def run(args: Any) -> int:
     out = args.out or os.path.join(os.path.dirname(os.path.abspath(args.trajectory)), "motion.html")
     if not os.path.isdir(os.path.dirname(os.path.abspath(out))):
         raise c.UserError(f"--out: folder {os.path.dirname(os.path.abspath(out))} does not exist")
-    path = write_html(
-        out, traj, robot, scene=_scene(args.scene), limits=limits, waypoints=waypoints
-    )
+    spec = str(args.robot or extra.get("robot_arg") or "")
+    urdf = spec if spec.lower().endswith(".urdf") and os.path.isfile(spec) else None
+    try:
+        path = write_html(
+            out,
+            traj,
+            robot,
+            scene=_scene(args.scene),
+            limits=limits,
+            waypoints=waypoints,
+            urdf=urdf,
+        )
+    except ValueError as exc:
+        raise c.UserError(str(exc)) from None
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
     if args.open:
         import webbrowser
