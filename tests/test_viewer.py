@@ -519,3 +519,58 @@ def test_urdf_page_in_the_browser(meshy, chromium, tmp_path):
     img = matplotlib.image.imread(png)[..., :3]
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     assert ((r - b > 0.3) & (r > 0.6) & (g > 0.3) & (g < 0.65)).mean() > 0.003  # the meshes
+
+
+def test_stl_binary_and_ascii_read_alike(tmp_path):
+    from planners.viewer.visuals import read_stl
+
+    _write_stl(tmp_path / "b.stl", BOX_V, BOX_F)
+    lines = ["solid box"]
+    for f in BOX_F:
+        lines += ["facet normal 0 0 0", "outer loop"]
+        lines += ["vertex " + " ".join(repr(float(c)) for c in p) for p in BOX_V[f]]
+        lines += ["endloop", "endfacet"]
+    (tmp_path / "a.stl").write_text("\n".join([*lines, "endsolid box"]))
+    for name in ("a.stl", "b.stl"):
+        V, F = read_stl(str(tmp_path / name))
+        assert V.shape == (8, 3) and F.shape == (12, 3)
+        np.testing.assert_array_equal(V[F], BOX_V[BOX_F])  # the same triangles, in order
+    (tmp_path / "c.stl").write_bytes(b"\0" * 90)
+    with pytest.raises(ValueError, match="neither a binary nor an ASCII STL"):
+        read_stl(str(tmp_path / "c.stl"))
+
+
+def test_decimate_keeps_the_shape_within_budget():
+    from planners.viewer.visuals import decimate
+
+    nu, nv = 60, 80
+    u, v = np.meshgrid(np.linspace(0, np.pi, nu), np.linspace(0, 2 * np.pi, nv, endpoint=False))
+    V = 0.5 * np.stack([np.sin(u) * np.cos(v), np.sin(u) * np.sin(v), np.cos(u)], -1)
+    V = V.transpose(1, 0, 2).reshape(-1, 3)
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    j = np.roll(idx, -1, axis=1)
+    F = np.concatenate(
+        [
+            np.stack([idx[:-1], idx[1:], j[1:]], -1).reshape(-1, 3),
+            np.stack([idx[:-1], j[1:], j[:-1]], -1).reshape(-1, 3),
+        ]
+    )
+    W, G = decimate(V, F, 1000)
+    assert 200 < len(G) <= 1000
+    r = np.linalg.norm(W, axis=1)
+    assert r.max() <= 0.5 + 1e-12 and r.min() > 0.45  # cluster means: inside, near the surface
+    assert G.max() < len(W) and np.all(G[:, 0] != G[:, 1])
+    W2, G2 = decimate(V, F, len(F))
+    assert W2 is V and G2 is F  # within budget: untouched
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(*[st.integers(-3, 3)] * 3), min_size=1, max_size=40))
+def test_unique_rows_is_numpys(rows):
+    from planners.viewer.visuals import _unique_rows
+
+    A = np.array(rows, float)
+    U, inv = _unique_rows(A)
+    U_np, inv_np = np.unique(A, axis=0, return_inverse=True)
+    np.testing.assert_array_equal(U, U_np)
+    np.testing.assert_array_equal(inv, inv_np.reshape(-1))

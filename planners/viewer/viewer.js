@@ -221,7 +221,7 @@
     }
     for (const M of commanded) collect({ matrix: M }, { type: "axes", len: 1.5 * D.bodies[0].radius, thin: true }, L, items);
     items.sort((a, b) => a[0] - b[0]);
-    for (const it of items) it[1]();
+    for (const it of items) it[1](it);
     scene.renders += 1;
   }
   scene.renders = 0;
@@ -252,6 +252,36 @@
       ctx.strokeStyle = a[3]; ctx.lineWidth = 1.5;
       ctx.beginPath(); ctx.moveTo(o[0], o[1]); ctx.lineTo(p[0], p[1]); ctx.stroke();
     });
+  }
+
+  function faceNormals(V, F) {
+    const out = new Float32Array(F.length);
+    for (let f = 0; f < F.length; f += 3) {
+      const a = 3 * F[f], b = 3 * F[f + 1], c = 3 * F[f + 2];
+      const u = [V[b] - V[a], V[b + 1] - V[a + 1], V[b + 2] - V[a + 2]];
+      const v = [V[c] - V[a], V[c + 1] - V[a + 1], V[c + 2] - V[a + 2]];
+      const nr = cross(u, v), l = norm(nr);
+      if (l > 0) { out[f] = nr[0] / l; out[f + 1] = nr[1] / l; out[f + 2] = nr[2] / l; }
+    }
+    return out;
+  }
+  const STYLES = new Map();
+  function styleCache(color, alpha) {
+    const key = `${color}|${alpha}`;
+    let s = STYLES.get(key);
+    if (!s) {
+      s = [];
+      for (let k = 0; k < 32; k++) s.push(shade(color, 0.45 + 0.55 * k / 31, alpha));
+      STYLES.set(key, s);
+    }
+    return s;
+  }
+  function drawTriangle(it) {
+    const X = it[2], a = it[3], b = it[4], c = it[5];
+    ctx.fillStyle = it[6];
+    ctx.beginPath();
+    ctx.moveTo(X[a], X[a + 1]); ctx.lineTo(X[b], X[b + 1]); ctx.lineTo(X[c], X[c + 1]);
+    ctx.closePath(); ctx.fill();
   }
 
   function face(pts, normal, color, alpha, L, items, doubleSided) {
@@ -327,14 +357,33 @@
       face(top, ax, color, alpha, L, items);
       face(bot.slice().reverse(), scale(ax, -1), color, alpha, L, items);
     } else if (g.type === "mesh") {
-      const V = g.vertices, F = g.faces;
-      const W = [];
-      for (let i = 0; i < V.length; i += 3) W.push(apply(M, [V[i], V[i + 1], V[i + 2]]));
-      for (let f = 0; f < F.length; f += 3) {
-        const a = W[F[f]], b = W[F[f + 1]], c = W[F[f + 2]];
-        const nr = cross(sub(b, a), sub(c, a));
-        if (norm(nr) === 0) continue;
-        face([a, b, c], unit(nr), color, alpha, L, items, g.doubleSided);
+      // every vertex projected once; a triangle is an array item drawn by drawTriangle
+      const V = g.vertices, F = g.faces, nv = V.length / 3;
+      if (!g.normals) g.normals = faceNormals(V, F);
+      const X = new Float64Array(3 * nv);
+      const tx = cam.target, s = cam.s, w2 = cam.w / 2, h2 = cam.h / 2;
+      for (let i = 0; i < nv; i++) {
+        const x = V[3 * i], y = V[3 * i + 1], z = V[3 * i + 2];
+        const wx = M[0] * x + M[1] * y + M[2] * z + M[3] - tx[0];
+        const wy = M[4] * x + M[5] * y + M[6] * z + M[7] - tx[1];
+        const wz = M[8] * x + M[9] * y + M[10] * z + M[11] - tx[2];
+        X[3 * i] = w2 + s * (wx * B.r[0] + wy * B.r[1] + wz * B.r[2]);
+        X[3 * i + 1] = h2 - s * (wx * B.u[0] + wy * B.u[1] + wz * B.u[2]);
+        X[3 * i + 2] = wx * B.e[0] + wy * B.e[1] + wz * B.e[2];
+      }
+      const Nm = g.normals, styles = styleCache(color, alpha);
+      for (let f = 0, t = 0; f < F.length; f += 3, t += 3) {
+        const nx = Nm[t], ny = Nm[t + 1], nz = Nm[t + 2];
+        if (nx === 0 && ny === 0 && nz === 0) continue;
+        const n = [M[0] * nx + M[1] * ny + M[2] * nz, M[4] * nx + M[5] * ny + M[6] * nz, M[8] * nx + M[9] * ny + M[10] * nz];
+        let facing = dot(n, B.e), lit = dot(n, L);
+        if (facing <= 0) {
+          if (!g.doubleSided) continue;
+          lit = -lit;
+        }
+        const a = 3 * F[f], b = 3 * F[f + 1], c = 3 * F[f + 2];
+        const level = Math.round(31 * Math.max(0, lit));
+        items.push([(X[a + 2] + X[b + 2] + X[c + 2]) / 3, drawTriangle, X, a, b, c, styles[level]]);
       }
     } else if (g.type === "axes") {
       const o = project([M[3], M[7], M[11]]);
@@ -521,6 +570,8 @@
   const pos = (M) => [M[3], M[7], M[11]];
   window.trajdyn = {
     ready: true,
+    /** When the page became interactive: ms since navigation began (performance.now()). */
+    readyMs: performance.now(),
     duration: D.duration,
     frames: N,
     scene,

@@ -1,5 +1,6 @@
 """A URDF's ``<visual>`` elements as the page's link geometry: meshes (STL, and what
-else coal's assimp-based loader reads: COLLADA, OBJ, ...) and boxes, cylinders
+else coal's assimp-based loader reads: COLLADA, OBJ, ...; decimated by vertex
+clustering to ``MAX_TRIANGLES`` in all) and boxes, cylinders
 and spheres, each in the frame of the trajdyn link that carries it.
 
 trajdyn's link frame i of a URDF robot is the child link frame of URDF joint i
@@ -14,13 +15,14 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-MAX_TRIANGLES = 40_000  # over all meshes: what a Canvas 2D painter redraws at a usable rate
+MAX_TRIANGLES = 6_000  # over all meshes: what the page's Canvas 2D painter redraws at ~30 fps
 
 
 @dataclass
@@ -94,7 +96,49 @@ def resolve(filename: str, urdf_dir: str, package_dirs: Any = ()) -> str | None:
     return path if os.path.isfile(path) else None
 
 
+_STL_RECORD = np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+_STL_VERTEX = re.compile(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)")
+
+
+def read_stl(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) and triangles (F, 3) of a binary or ASCII STL file, equal
+    vertices merged. Raises ``ValueError`` for a file that is neither."""
+    with open(path, "rb") as fh:
+        data = fh.read()
+    count = int.from_bytes(data[80:84], "little") if len(data) >= 84 else -1
+    if count >= 0 and len(data) == 84 + 50 * count:
+        tri = np.frombuffer(data, _STL_RECORD, count=count, offset=84)["v"].astype(float)
+    elif data.lstrip()[:5].lower() == b"solid":
+        try:
+            tri = np.array(_STL_VERTEX.findall(data), dtype=float).reshape(-1, 3, 3)
+        except ValueError:
+            raise ValueError(f"{path}: malformed ASCII STL") from None
+    else:
+        raise ValueError(f"{path}: neither a binary nor an ASCII STL")
+    if not np.all(np.isfinite(tri)):
+        raise ValueError(f"{path}: vertices contain NaN or infinite values")
+    V, inv = _unique_rows(tri.reshape(-1, 3))
+    return V, inv.reshape(-1, 3)
+
+
+def _unique_rows(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of (N, 3) ``A`` and, per row, the index of its distinct row
+    (``np.unique(axis=0)``'s answer, by a lexicographic sort: many times faster)."""
+    order = np.lexsort(A.T[::-1])
+    S = A[order]
+    start = np.ones(len(S), bool)
+    start[1:] = np.any(S[1:] != S[:-1], axis=1)
+    group = np.cumsum(start) - 1
+    inv = np.empty(len(A), np.int64)
+    inv[order] = group
+    return S[start], inv
+
+
 def _load_mesh(path: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """STL read here (fast, numpy); any other format through coal's loader (assimp)."""
+    if path.lower().endswith(".stl"):
+        V, F = read_stl(path)
+        return V * np.asarray(scale, float), F
     import coal
 
     bvh = coal.MeshLoader().load(path, np.asarray(scale, float))
@@ -108,26 +152,26 @@ def _load_mesh(path: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def decimate(V: np.ndarray, F: np.ndarray, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     """Vertex clustering: vertices merged per cell of a grid over the mesh's bounding
-    box, as coarse as needed for at most ``max_faces`` triangles; degenerate and
-    repeated triangles dropped. (V, 3), (F, 3) in, the same out."""
+    box, as coarse as needed for at most ``max_faces`` triangles; degenerate
+    triangles dropped. (V, 3), (F, 3) in, the same out."""
     if len(F) <= max_faces:
         return V, F
     lo = V.min(axis=0)
     size = float(np.max(V.max(axis=0) - lo)) or 1.0
-    cells = 512
+    cells = min(1024, int(4 * math.sqrt(max_faces)))
     while True:
-        key = np.floor((V - lo) / size * cells).astype(np.int64)
-        _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        k = np.minimum(np.floor((V - lo) / size * cells).astype(np.int64), cells - 1)
+        key = (k[:, 0] * cells + k[:, 1]) * cells + k[:, 2]
+        _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
         inv = inv.reshape(-1)
         W = np.zeros((len(counts), 3))
         np.add.at(W, inv, V)
         W /= counts[:, None]
         G = inv[F]
-        keep = (G[:, 0] != G[:, 1]) & (G[:, 1] != G[:, 2]) & (G[:, 0] != G[:, 2])
-        G = np.unique(G[keep], axis=0)
+        G = G[(G[:, 0] != G[:, 1]) & (G[:, 1] != G[:, 2]) & (G[:, 0] != G[:, 2])]
         if len(G) <= max_faces or cells <= 4:
             return W, G
-        cells //= 2
+        cells = max(4, int(0.8 * cells))
 
 
 def _material_colors(root: Any) -> dict[str, list[int]]:
