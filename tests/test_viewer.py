@@ -206,6 +206,31 @@ def test_chart_cursor_follows_the_slider(session, puma):
 
 
 @needs_chromium
+def test_play_pause_and_speed(session):
+    """Playing advances the shown time by speed x the elapsed time (measured in the
+    page; the animation frames can only lag it), pausing holds it."""
+    page = session.page
+    play = """(speed) => new Promise((done) => {
+        trajdyn.setTime(0); trajdyn.setSpeed(speed);
+        document.getElementById('play').click();
+        const t0 = performance.now();
+        setTimeout(() => {
+            const label = document.getElementById('play').textContent;
+            document.getElementById('play').click();
+            done([(performance.now() - t0) / 1000, trajdyn.time(), label, trajdyn.playing()]);
+        }, 400);
+    })"""
+    for speed in (0.25, 1.0):
+        elapsed, advanced, label, playing = page.evaluate(play, speed)
+        assert label == "Pause" and playing is False
+        assert 0.25 * speed * elapsed <= advanced <= speed * elapsed + 1e-9, (speed, elapsed)
+        held = page.evaluate("trajdyn.time()")
+        page.wait_for_timeout(150)
+        assert page.evaluate("trajdyn.time()") == held
+    page.evaluate("trajdyn.setSpeed(1)")
+
+
+@needs_chromium
 def test_screenshot_shows_the_arm_inside_the_frame(session, puma, tmp_path):
     import matplotlib.image
 

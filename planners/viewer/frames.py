@@ -24,8 +24,10 @@ class Motion(NamedTuple):
     ``times`` (T,) s, equally spaced from 0 to the duration; ``q`` (T, n);
     ``frames`` (T, n, 4, 4) link frames in the world; ``tool`` (T, 4, 4);
     ``utilisation``: per limit kind (``"velocity"``, ``"torque"``) a (T, n)
-    array of |value| / limit on the value's side (absent where there is no
-    limit); ``bounds``: the (lower, upper) limits used, per kind.
+    array of |value| / limit on the value's side (the kind absent where no
+    joint has that limit, NaN in the column of a joint that has none: the
+    chart draws no line there); ``bounds``: the (lower, upper) limits used,
+    per kind.
     """
 
     times: np.ndarray

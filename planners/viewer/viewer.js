@@ -526,7 +526,7 @@
   function pause() { playing = false; playBtn.textContent = "Play"; }
   playBtn.addEventListener("click", () => (playing ? pause() : play()));
   document.addEventListener("keydown", (ev) => {
-    if (ev.code === "Space" && ev.target.tagName !== "SELECT") { ev.preventDefault(); playing ? pause() : play(); }
+    if (ev.code === "Space" && !["SELECT", "BUTTON", "INPUT"].includes(ev.target.tagName)) { ev.preventDefault(); playing ? pause() : play(); }
   });
 
   let drag = null;
