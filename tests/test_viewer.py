@@ -77,7 +77,7 @@ def _scene():
 @pytest.fixture(scope="module")
 def puma(tmp_path_factory):
     robot = models.puma560()
-    traj = planners.jerk_limited(PUMA_WAYPOINTS, PUMA_LIMITS, robot)
+    traj = planners.jerk_limited(robot, PUMA_WAYPOINTS, PUMA_LIMITS)
     path = tmp_path_factory.mktemp("viewer") / "motion.html"
     write_html(path, traj, robot, scene=_scene(), limits=PUMA_LIMITS, waypoints=PUMA_WAYPOINTS)
     return {"robot": robot, "traj": traj, "path": path}
@@ -460,7 +460,7 @@ def meshy(tmp_path_factory):
     robot = trajdyn.Robot.from_urdf(urdf)
     limits = planners.Limits(velocity=[2.0] * 3, acceleration=[5.0] * 3, jerk=[50.0] * 3)
     wp = np.array([[0.0, 0.3, -0.5], [1.2, -0.4, 0.8], [-0.5, 0.6, 0.2]])
-    traj = planners.jerk_limited(wp, limits, robot)
+    traj = planners.jerk_limited(robot, wp, limits)
     page = root.parent / "meshy.html"
     write_html(page, traj, robot, limits=limits, waypoints=wp, urdf=urdf)
     return {"robot": robot, "traj": traj, "path": page, "urdf": urdf}
