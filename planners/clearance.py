@@ -28,8 +28,11 @@ A clean report (``ok``) is a proof that every pair kept its clearance at
 every time in [0, duration]; coal's distance error bound
 (``trajdyn.geometry.DIST_TOL``) is taken off every sample. The minimum is
 located too: intervals whose bound is below the smallest sampled distance
-less ``tolerance`` are refined, so the true minimum lies within
-[``lower_bound``, ``min_distance``].
+less ``tolerance + LOCATE_RTOL * (that distance - clearance)`` are refined, so
+the true minimum lies within [``lower_bound``, ``min_distance``], that close
+together (to the millimetre near the clearance, within 10 % of the margin
+far from it: how far a clear motion stays clear matters less than that it
+does).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from trajdyn.chain import chain
 from trajdyn.robot import Robot
 
 _INITIAL = 32  # uniform samples added to the breakpoints before refining
+LOCATE_RTOL = 0.1  # the minimum's location tolerance grows with its margin
 
 
 @dataclass(frozen=True)
@@ -59,7 +63,8 @@ class ClearanceReport:
     (two link names) likewise (``inf``, ``nan`` and empty when nothing is
     checked). ``ok``: every link-obstacle pair proven at least ``clearance``
     apart and every self pair at least ``self_clearance`` at every time.
-    ``violations``: human-readable findings (a sample below its clearance;
+    ``violations``: human-readable findings (a sample below its clearance, or
+    above it by less than coal's tolerance ``trajdyn.geometry.DIST_TOL``;
     intervals the sample budget left unproven: ``unresolved`` (t0, t1)).
     ``samples``: configurations evaluated.
     """
@@ -183,7 +188,7 @@ def clearance_check(
     geometry: _geometry.RobotGeometry | None = None,
     self_collision: bool = True,
     self_clearance: float = 0.0,
-    tolerance: float = 1e-4,
+    tolerance: float = 1e-3,
     max_samples: int = 20_000,
 ) -> ClearanceReport:
     """Prove that ``trajectory`` keeps ``clearance`` (m) from ``scene`` at every time.
@@ -192,7 +197,8 @@ def clearance_check(
     self-collision only). ``geometry``: the robot's ``trajdyn.geometry``
     shapes (default: ``default_geometry``). Self pairs (with
     ``self_collision``) must keep ``self_clearance``. The minimum distance is
-    located to within ``tolerance`` (m); at most ``max_samples``
+    located to within ``tolerance`` (m) plus ``LOCATE_RTOL`` times its margin
+    over the clearance (see the module docstring); at most ``max_samples``
     configurations are evaluated, and intervals still unproven then are
     reported in ``unresolved`` (``ok`` False). See the module docstring for
     the bound. Raises ``ValueError`` for a negative or non-finite clearance,
@@ -247,9 +253,9 @@ def clearance_check(
     while True:
         lb = _bounds(d, V, W)
         group_best = _group_min(d, is_scene)  # (P,): the best sampled distance of the pair's group
-        ends_ok = (d[:-1] >= thr) & (d[1:] >= thr)
-        prove = (lb < thr) & ends_ok
-        locate = lb < group_best - tolerance
+        clear = d - _geometry.DIST_TOL >= thr  # a sample provably clear, coal's error off
+        prove = (lb < thr) & clear[:-1] & clear[1:]
+        locate = lb < group_best - tolerance - LOCATE_RTOL * np.maximum(group_best - thr, 0.0)
         refine = np.any(prove | locate, axis=1) & (np.diff(t) > min_width)
         k = np.flatnonzero(refine)
         if len(k) == 0:
@@ -326,14 +332,15 @@ def _report(
         bound = float(np.where(mask, lb, np.inf).min()) if len(lb) else float(d[m, p])
         groups.append((float(d[m, p]), min(bound, float(d[m, p])), float(t[m]), pm.labels[p]))
     violations = []
-    below = d < thr
+    below = d - _geometry.DIST_TOL < thr
     for p in np.flatnonzero(below.any(axis=0)):
         m = int(np.argmin(d[:, p]))
         a, b = pm.labels[p]
         what = "obstacle" if is_scene[p] else "link"
+        within = "" if d[m, p] < thr[p] else ", not provably above it within coal's tolerance"
         violations.append(
-            f"{a} comes within {d[m, p] * 1e3:.3f} mm of {what} {b} at t = {t[m]:.6g} s "
-            f"(clearance {thr[p] * 1e3:.3f} mm)"
+            f"{a} comes within {d[m, p] * 1e3:.4f} mm of {what} {b} at t = {t[m]:.6g} s "
+            f"(clearance {thr[p] * 1e3:.3f} mm{within})"
         )
     unproven = np.any((lb < thr) & ~(below[:-1] | below[1:]), axis=1) if len(lb) else []
     unresolved = tuple((float(t[k]), float(t[k + 1])) for k in np.flatnonzero(unproven))

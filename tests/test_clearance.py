@@ -87,7 +87,7 @@ def test_sweep_past_a_ball_between_samples(gap):
     assert coarse.min() > 0.0085  # the check's first samples alone would pass the 4.8 mm
     rep = clearance_check(robot, traj, scene, 0.005, geometry=g)
     assert rep.link == "link2" and rep.obstacle == "ball"
-    assert rep.lower_bound <= gap <= rep.min_distance <= gap + 1e-4
+    assert rep.lower_bound <= gap <= rep.min_distance <= gap + 1e-3
     t_star = t[np.argmin(exact)]
     assert rep.time == pytest.approx(t_star, abs=1e-3)
     if gap > 0.005:
@@ -214,8 +214,11 @@ def motions(draw):
 
 
 @SETTINGS
-@given(motions(), st.integers(1, 3), st.floats(-0.01, 0.02))
-def test_property_proven_bound_never_exceeds_dense_minimum(m, n_balls, offset):
+@given(motions(), st.integers(1, 3), st.floats(-0.004, 0.004), st.booleans())
+def test_property_proven_bound_never_exceeds_dense_minimum(m, n_balls, offset, graze):
+    """Balls beside a random link at a random moment; with ``graze`` each ball's radius
+    is then set so that its dense-sampled nearest approach is the clearance + offset
+    (a few mm either side: passes and failures both), else left as drawn."""
     robot, w, duration, radius, seed = m
     if np.any(np.linalg.norm(np.diff(w, axis=0), axis=1) < 1e-6):
         return
@@ -223,8 +226,7 @@ def test_property_proven_bound_never_exceeds_dense_minimum(m, n_balls, offset):
     traj = _traj(w, duration, robot.joint_names)
     g = geometry.capsules(robot, radius=radius)
     clearance = 0.005
-    # each ball beside a point of a random link at a random time, ``offset`` + the
-    # clearance from that point's capsule surface, so passes and failures both occur
+    S = DENSE if EXAMPLES else 20_000
     F = trajdyn.fkine(robot, traj.sample(rng.uniform(0, duration)).q, frames=True)
     balls = []
     for _ in range(n_balls):
@@ -240,17 +242,27 @@ def test_property_proven_bound_never_exceeds_dense_minimum(m, n_balls, offset):
         else:
             centre = T[:3, 3]
         direction /= np.linalg.norm(direction)
-        far = s.dimensions[-1] + rs + clearance + offset
-        balls.append((centre + far * direction, rs))
-    scene = Scene(tuple(Obstacle.sphere(f"ball{k}", r, pose(c)) for k, (c, r) in enumerate(balls)))
+        centre = centre + (s.dimensions[-1] + rs + clearance + offset) * direction
+        if graze:  # distance to a ball is its centre's distance less its radius
+            rs = _capsule_ball_min(robot, g, traj, [(centre, 0.0)], S) - clearance - offset
+            if rs < 0.005:
+                continue
+        balls.append((centre, rs))
+    if not balls:
+        return
+    to_base = np.linalg.inv(np.array(robot.base))  # obstacles are posed in the base frame
+    scene = Scene(
+        tuple(Obstacle.sphere(f"ball{k}", r, to_base @ pose(c)) for k, (c, r) in enumerate(balls))
+    )
     rep = clearance_check(robot, traj, scene, clearance, geometry=g, self_collision=False)
-    dense = _capsule_ball_min(robot, g, traj, balls, DENSE if EXAMPLES else 20_000)
+    dense = _capsule_ball_min(robot, g, traj, balls, S)
     assert rep.lower_bound <= dense + 1e-12
-    event("proven" if rep.ok else "unresolved" if rep.unresolved else "violation found")
+    found = rep.min_distance - geometry.DIST_TOL < clearance
+    event("proven" if rep.ok else "violation found" if found else "unresolved")
     if rep.ok:
         assert dense >= clearance - 1e-12
     else:
-        assert rep.min_distance < clearance or rep.unresolved
+        assert found or rep.unresolved
 
 
 @SETTINGS
@@ -267,6 +279,7 @@ def test_property_self_collision_bound_against_dense_coal(m):
     t = np.linspace(0, duration, 4000)
     dense = geometry.distance(robot, g, traj.sample(t).q).distance.min()
     assert rep.self_lower_bound <= dense + geometry.DIST_TOL
-    event("proven" if rep.ok else "unresolved" if rep.unresolved else "violation found")
+    found = rep.self_distance - geometry.DIST_TOL < 0.002
+    event("proven" if rep.ok else "violation found" if found else "unresolved")
     if rep.ok:
         assert dense >= 0.002 - geometry.DIST_TOL
