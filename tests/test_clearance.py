@@ -214,8 +214,8 @@ def motions(draw):
 
 
 @SETTINGS
-@given(motions(), st.integers(1, 3), st.floats(-0.004, 0.004), st.booleans())
-def test_property_proven_bound_never_exceeds_dense_minimum(m, n_balls, offset, graze):
+@given(motions(), st.integers(1, 3), st.booleans())
+def test_property_proven_bound_never_exceeds_dense_minimum(m, n_balls, graze):
     """Balls beside a random link at a random moment; with ``graze`` each ball's radius
     is then set so that its dense-sampled nearest approach is the clearance + offset
     (a few mm either side: passes and failures both), else left as drawn."""
@@ -223,6 +223,7 @@ def test_property_proven_bound_never_exceeds_dense_minimum(m, n_balls, offset, g
     if np.any(np.linalg.norm(np.diff(w, axis=0), axis=1) < 1e-6):
         return
     rng = np.random.default_rng(seed)
+    offset = rng.uniform(-0.004, 0.004)  # uniform: hypothesis' floats favour the ends
     traj = _traj(w, duration, robot.joint_names)
     g = geometry.capsules(robot, radius=radius)
     clearance = 0.005

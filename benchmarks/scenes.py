@@ -1,0 +1,229 @@
+"""Planning around obstacles: the Panda in MotionBenchMaker's small bookshelf.
+
+The scene is MotionBenchMaker's ``bookshelf small`` (``tests/data``), placed
+as its Panda problem places it (the scene frame 0.2 m behind and 0.7 m below
+the robot's base: ``base_offset``). The robot is the Panda DH model with
+capsules of 6 cm radius along its links (``trajdyn.geometry.capsules``).
+Queries: start and goal drawn uniformly in the joint limits, each at least
+1 cm clear of the shelf and of the arm itself, with the straight joint-space
+line between them within the 5 mm clearance somewhere (200 samples).
+
+- ours: ``planners.pathfinding.collision_free_path`` (OMPL's RRT-Connect with
+  trajdyn's proven motion checks, simplified, smoothed and proven), then
+  ``planners.time_optimal`` under the Panda's velocity and torque limits
+  (acceleration 10 rad/s^2); success when ``clearance_check`` proves the
+  timed motion 5 mm clear;
+- the MoveIt-style peer, run here: OMPL's RRT-Connect with its own discrete
+  motion validator (states checked 5 mm clear at OMPL's default resolution),
+  ``simplifySolution``, then toppra (``TOPPRA`` with the same limits and a
+  per-gridpoint ``trajdyn.rne`` torque constraint) along its cubic spline
+  through the vertices; success judged by the same proven check.
+
+Reported: success rates, median planning time (path + timing, wall, s) and
+median motion duration over the queries both solve.
+
+    python -m benchmarks.scenes [--queries N] [--quick] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import PPoly
+
+import planners
+from benchmarks.planning import toppra_standard
+from planners.clearance import clearance_check
+from planners.pathfinding import collision_free_path
+from planners.scene import Scene, pose
+from trajdyn import geometry, models
+
+SHELF = Path(__file__).resolve().parent.parent / "tests" / "data" / "bookshelf_small.yaml"
+CLEARANCE = 0.005
+RADIUS = 0.06
+
+
+def setup() -> tuple[Any, Any, Scene, planners.Limits]:
+    robot = models.panda()
+    g = geometry.capsules(robot, radius=RADIUS)
+    scene = Scene.from_yaml(SHELF, frames={"base_link": pose([0.2, 0.0, -0.7])})
+    limits = planners.Limits.from_robot(robot, acceleration=np.full(robot.n, 10.0))
+    return robot, g, scene, limits
+
+
+def queries(robot: Any, g: Any, scene: Scene, count: int, seed: int = 0) -> list[np.ndarray]:
+    """``count`` (start, goal) pairs as described in the module docstring."""
+    rng = np.random.default_rng(seed)
+    pm = geometry.pair_model(robot, g, scene.obstacles)
+    lim = robot.qlim
+    out: list[np.ndarray] = []
+    while len(out) < count:
+        pair = rng.uniform(lim[:, 0], lim[:, 1], (2, robot.n))
+        if pm.distances(pair, points=False)[0].min() < 0.01:
+            continue
+        u = np.linspace(0.0, 1.0, 200)[:, None]
+        line = pair[0] + u * (pair[1] - pair[0])
+        if pm.distances(line, points=False)[0].min() < CLEARANCE:
+            out.append(pair)
+    return out
+
+
+def ours(
+    robot: Any, g: Any, scene: Scene, limits: Any, pair: np.ndarray, seed: int, time_limit: float
+) -> dict:
+    t0 = time.perf_counter()
+    try:
+        found = collision_free_path(
+            robot, pair, scene, geometry=g, clearance=CLEARANCE, time_limit=time_limit, seed=seed
+        )
+        t_path = time.perf_counter() - t0
+        traj = planners.time_optimal(robot, found.path, limits)
+    except (planners.InfeasibleError, ValueError) as exc:
+        return {"ok": False, "cause": str(exc)[:160], "s": time.perf_counter() - t0}
+    s = time.perf_counter() - t0
+    rep = clearance_check(robot, traj, scene, CLEARANCE, geometry=g)
+    return {
+        "ok": bool(rep.ok),
+        "cause": "" if rep.ok else str(rep)[:160],
+        "s": s,
+        "path_s": t_path,
+        "duration": traj.duration,
+        "min_distance": rep.min_distance,
+        "legs": list(found.legs),
+        "vertices": len(found.waypoints),
+    }
+
+
+def peer(
+    robot: Any, g: Any, scene: Scene, limits: Any, pair: np.ndarray, seed: int, time_limit: float
+) -> dict:
+    """OMPL with its discrete validator, then toppra on the cubic spline: MoveIt's way."""
+    import toppra
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    pm = geometry.pair_model(robot, g, scene.obstacles)
+    n = robot.n
+    t0 = time.perf_counter()
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(int(seed))
+        space = ob.RealVectorStateSpace(n)
+        rb = ob.RealVectorBounds(n)
+        for j in range(n):
+            rb.setLow(j, float(robot.qlim[j, 0]))
+            rb.setHigh(j, float(robot.qlim[j, 1]))
+        space.setBounds(rb)
+        ss = og.SimpleSetup(space)
+
+        def valid(state: Any) -> bool:
+            q = np.array([[state[j] for j in range(n)]])
+            return bool(pm.distances(q, points=False)[0].min() >= CLEARANCE)
+
+        ss.setStateValidityChecker(valid)
+        start, goal = space.allocState(), space.allocState()
+        for j in range(n):
+            start[j], goal[j] = float(pair[0, j]), float(pair[1, j])
+        ss.setStartAndGoalStates(start, goal)
+        ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
+        ss.solve(float(time_limit))
+        if not ss.haveExactSolutionPath():
+            return {"ok": False, "cause": "no path", "s": time.perf_counter() - t0}
+        ss.simplifySolution(0.5)
+        sol = ss.getSolutionPath()
+        W = np.array([[sol.getState(i)[j] for j in range(n)] for i in range(sol.getStateCount())])
+    finally:
+        ou.setLogLevel(level)
+    s_way = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(W, axis=0), axis=1))])
+    path = toppra.SplineInterpolator(s_way, W)
+    try:
+        out = toppra_standard(robot, path, None, limits, "trajdyn")
+    except RuntimeError as exc:
+        return {"ok": False, "cause": str(exc), "s": time.perf_counter() - t0}
+    s = time.perf_counter() - t0
+    cs = out.cspl
+    traj = planners.Trajectory(PPoly(cs.c, cs.x - cs.x[0]), robot.joint_names, "toppra")
+    rep = clearance_check(robot, traj, scene, CLEARANCE, geometry=g)
+    return {
+        "ok": bool(rep.ok),
+        "cause": "" if rep.ok else str(rep)[:160],
+        "s": s,
+        "duration": traj.duration,
+        "min_distance": rep.min_distance,
+    }
+
+
+def _summary(rows: list[dict]) -> dict:
+    ok = [r for r in rows if r["ok"]]
+    return {
+        "success": len(ok) / len(rows) if rows else math.nan,
+        "median_s": float(np.median([r["s"] for r in ok])) if ok else math.nan,
+        "median_duration": float(np.median([r["duration"] for r in ok])) if ok else math.nan,
+    }
+
+
+def run(queries_count: int = 20, quick: bool = False, time_limit: float = 5.0) -> dict:
+    if quick:
+        queries_count, time_limit = 2, 2.0
+    robot, g, scene, limits = setup()
+    rows = []
+    for k, pair in enumerate(queries(robot, g, scene, queries_count)):
+        rows.append(
+            {
+                "query": k,
+                "ours": ours(robot, g, scene, limits, pair, k, time_limit),
+                "peer": peer(robot, g, scene, limits, pair, k, time_limit),
+            }
+        )
+    both = [r for r in rows if r["ours"]["ok"] and r["peer"]["ok"]]
+    ratio = [r["ours"]["duration"] / r["peer"]["duration"] for r in both]
+    return {
+        "benchmark": "scenes",
+        "python": platform.python_version(),
+        "scene": "bookshelf_small (MotionBenchMaker), Panda capsules r = 6 cm",
+        "clearance": CLEARANCE,
+        "time_limit": time_limit,
+        "queries": len(rows),
+        "ours": _summary([r["ours"] for r in rows]),
+        "peer": _summary([r["peer"] for r in rows]),
+        "median_duration_ratio": float(np.median(ratio)) if ratio else math.nan,
+        "rows": rows,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.scenes", description=__doc__)
+    ap.add_argument("--queries", type=int, default=20, help="start/goal pairs (default 20)")
+    ap.add_argument("--time-limit", type=float, default=5.0, help="OMPL's time per query (s)")
+    ap.add_argument("--quick", action="store_true", help="tiny sizes (for the tests)")
+    ap.add_argument("--out", default=None, help="write the results as JSON here")
+    args = ap.parse_args(argv)
+    res = run(args.queries, args.quick, args.time_limit)
+    print(f"{res['scene']}, {res['queries']} queries, clearance {CLEARANCE * 1e3:g} mm:")
+    for who, label in (("ours", "collision_free_path + time_optimal"), ("peer", "OMPL + toppra")):
+        s = res[who]
+        print(
+            f"  {label:38s} success {s['success']:6.1%}  median {s['median_s']:.3f} s  "
+            f"median duration {s['median_duration']:.3f} s"
+        )
+    print(f"  duration ours / peer (median, both solved): {res['median_duration_ratio']:.3f}")
+    for r in res["rows"]:
+        for who in ("ours", "peer"):
+            if not r[who]["ok"]:
+                print(f"  query {r['query']} {who}: {r[who]['cause']}")
+    if args.out:
+        Path(args.out).write_text(json.dumps(res, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,348 @@
+"""Collision-free joint paths through waypoints: OMPL's RRT-Connect, shortcut, proven.
+
+``collision_free_path(robot, waypoints, scene)`` keeps each leg between two
+consecutive waypoints straight when the straight segment is proven clear, and
+otherwise asks OMPL (``SimpleSetup`` with ``RRTConnect`` on the joint box,
+then ``simplifySolution``: vertex reduction, shortcutting and B-spline
+smoothing, every change re-validated) for a detour, as MoveIt does. OMPL
+validates with trajdyn's own checks:
+
+- a state is valid when every pair keeps its clearance plus ``margin``
+  (``trajdyn.geometry`` distances);
+- a motion (straight joint segment) is valid when the conservative-advancement
+  bound of ``planners.clearance`` proves clearance plus ``margin / 2`` along
+  it: along a straight segment the total variation of q_j over a fraction u
+  of it is u |dq_j|, so the distance bound is ``(d0 + d1 - u W|dq|) / 2`` and
+  halving settles it (few distance queries in free space, unlike OMPL's
+  fixed-resolution discrete validator, which proves nothing between checks).
+
+The polyline through the legs is proven clear with ``margin / 2`` to spare;
+the returned ``JointPath`` (monotone cubic, ``"pchip"``, which stays inside
+the joint box between consecutive vertices) is then proven clear with
+``clearance_check`` along its own parameter, the polyline densified where it
+is not. Own code only for the validity checks: OMPL checks states and
+motions through callbacks, and its discrete motion validator gives no bound
+between its checks.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+import planners
+from planners.clearance import (
+    ClearanceReport,
+    _obstacles,
+    clearance_check,
+    default_geometry,
+    reach,
+)
+from trajdyn import geometry as _geometry
+from trajdyn.robot import Robot
+
+_DENSIFY_ROUNDS = 8
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """A collision-free path through the waypoints.
+
+    ``path``: the ``planners.JointPath`` to time (``planners.time_optimal``);
+    ``waypoints`` (K, n): the polyline vertices it passes through (the given
+    waypoints among them, in order); ``report``: its proven clearance along the
+    path parameter s (``time`` fields are s); ``legs``: per pair of given
+    waypoints, ``"straight"`` or ``"RRTConnect"``; ``planning_time`` (s): wall
+    time spent.
+    """
+
+    path: Any
+    waypoints: np.ndarray
+    report: ClearanceReport
+    legs: tuple[str, ...]
+    planning_time: float
+
+
+class _Checker:
+    """Distances, valid states and proven straight segments for one robot and scene."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        geom: Any,
+        obstacles: tuple,
+        thr_scene: float,
+        thr_self: float,
+        bounds: np.ndarray,
+    ) -> None:
+        self.pm = _geometry.pair_model(robot, geom, obstacles, True)
+        is_scene = self.pm.links[:, 1] < 0
+        self.thr = np.where(is_scene, thr_scene, thr_self)
+        q_abs = np.max(np.abs(bounds), axis=1)
+        r = reach(robot, geom, q_abs)
+        P = len(self.pm.labels)
+        self.W = np.zeros((P, robot.n))
+        for p, (a, b) in enumerate(self.pm.links):
+            if b < 0:
+                self.W[p] = r[a]
+            else:
+                self.W[p, a:b] = r[b, a:b]
+        self.queries = 0
+        self._cache: dict[bytes, np.ndarray] = {}
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """(M, P) distances at (M, n) configurations, cached per configuration."""
+        out = np.empty((len(q), len(self.thr)))
+        todo = []
+        for k, qk in enumerate(q):
+            hit = self._cache.get(qk.tobytes())
+            if hit is None:
+                todo.append(k)
+            else:
+                out[k] = hit
+        if todo:
+            d = self.pm.distances(q[todo], points=False)[0]
+            self.queries += len(todo)
+            for k, dk in zip(todo, d, strict=True):
+                out[k] = dk
+                if len(self._cache) < 200_000:
+                    self._cache[q[k].tobytes()] = dk
+        return out
+
+    def slack(self, q: np.ndarray) -> float:
+        """min over pairs of (distance - clearance) at one configuration (m)."""
+        if not len(self.thr):
+            return math.inf
+        return float(np.min(self.distances(q[None])[0] - self.thr))
+
+    def segment(self, qa: np.ndarray, qb: np.ndarray, extra: float) -> bool:
+        """Whether the straight segment qa -> qb is proven to keep clearance + extra."""
+        if not len(self.thr):
+            return True
+        need = self.thr + extra
+        rate = self.W @ np.abs(qb - qa)  # bound on the distance change per unit of u
+        d = self.distances(np.stack([qa, qb]))
+        if np.any(d < need):
+            return False
+        u0, u1 = np.zeros(1), np.ones(1)
+        d0, d1 = d[:1], d[1:]
+        while True:
+            lb = np.min((d0 + d1 - (u1 - u0)[:, None] * rate) / 2 - need, axis=1)
+            open_ = lb < _geometry.DIST_TOL
+            if not open_.any():
+                return True
+            u0, u1, d0, d1 = u0[open_], u1[open_], d0[open_], d1[open_]
+            if np.any(u1 - u0 < 1e-9):
+                return False
+            um = 0.5 * (u0 + u1)
+            dm = self.distances(qa + um[:, None] * (qb - qa))
+            if np.any(dm < need):
+                return False
+            u0, u1 = np.concatenate([u0, um]), np.concatenate([um, u1])
+            d0, d1 = np.concatenate([d0, dm]), np.concatenate([dm, d1])
+
+    def worst(self, q: np.ndarray) -> tuple[float, str, str]:
+        """(distance, robot link, other) of the pair closest to its clearance at q."""
+        d = self.distances(q[None])[0]
+        p = int(np.argmin(d - self.thr))
+        a, b = self.pm.labels[p]
+        return float(d[p]), a, b
+
+
+def collision_free_path(
+    robot: Robot,
+    waypoints: Any,
+    scene: Any = None,
+    *,
+    geometry: Any = None,
+    clearance: float = 0.005,
+    self_clearance: float = 0.0,
+    margin: float = 0.01,
+    time_limit: float = 5.0,
+    seed: int | None = None,
+    simplify_time: float = 0.5,
+) -> PlannedPath:
+    """A path through ``waypoints`` (K, n) that keeps ``clearance`` (m) from ``scene``.
+
+    ``geometry``: the robot's shapes (default ``planners.clearance.default_geometry``);
+    self pairs keep ``self_clearance``. ``margin`` (m): extra distance OMPL's
+    states keep (half of it along its motions), the room the smooth path uses
+    to round the polyline's corners. ``time_limit`` (s): OMPL's planning time
+    over all legs; ``seed``: OMPL's random seed (deterministic for a seed);
+    ``simplify_time`` (s) per leg for OMPL's simplifier. Joint bounds are the
+    robot's ``qlim`` (where infinite, the waypoints' range widened by pi).
+
+    Raises ``ValueError`` for a waypoint outside the joint limits or in
+    collision (naming it, the pair and the distance), and
+    ``planners.InfeasibleError`` when OMPL finds no path within the time.
+    """
+    t_start = time.perf_counter()
+    w = _checks_waypoints(waypoints, robot.n)
+    for name, value in (
+        ("clearance", clearance),
+        ("self_clearance", self_clearance),
+        ("margin", margin),
+    ):
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ValueError(f"{name}: must be a non-negative distance (m), got {value!r}")
+    if not isinstance(time_limit, (int, float)) or not time_limit > 0:
+        raise ValueError(f"time_limit: must be a positive time (s), got {time_limit!r}")
+    bounds = robot.qlim.copy()
+    lo, hi = w.min(axis=0) - math.pi, w.max(axis=0) + math.pi
+    bounds[:, 0] = np.where(np.isfinite(bounds[:, 0]), bounds[:, 0], lo)
+    bounds[:, 1] = np.where(np.isfinite(bounds[:, 1]), bounds[:, 1], hi)
+    for k, q in enumerate(w):
+        bad = np.flatnonzero((q < bounds[:, 0] - 1e-12) | (q > bounds[:, 1] + 1e-12))
+        if len(bad):
+            j = int(bad[0])
+            raise ValueError(
+                f"waypoints[{k}]: joint {robot.joint_names[j]} at {q[j]:.6g} is outside its "
+                f"limits [{bounds[j, 0]:.6g}, {bounds[j, 1]:.6g}]"
+            )
+    obstacles = _obstacles(scene)
+    geom = default_geometry(robot) if geometry is None else geometry
+    chk = _Checker(robot, geom, obstacles, float(clearance), float(self_clearance), bounds)
+    slack = []
+    for k, q in enumerate(w):
+        s = chk.slack(q)
+        if s < 0:
+            d, a, b = chk.worst(q)
+            which = "the start" if k == 0 else "the goal" if k == len(w) - 1 else "a waypoint"
+            need = clearance if b in {o.name for o in obstacles} else self_clearance
+            raise ValueError(
+                f"waypoints[{k}] ({which}) is in collision: {a} - {b} at {d * 1e3:.3f} mm "
+                f"(clearance {need * 1e3:.3f} mm)"
+            )
+        slack.append(s)
+    legs: list[str] = []
+    vertices = [w[0]]
+    deadline = t_start + float(time_limit)
+    for k in range(len(w) - 1):
+        qa, qb = w[k], w[k + 1]
+        extra = max(0.0, min(margin, slack[k], slack[k + 1]))
+        if chk.segment(qa, qb, extra / 2):
+            legs.append("straight")
+            vertices.append(qb)
+            continue
+        remaining = deadline - time.perf_counter()
+        poly = _ompl_leg(chk, bounds, qa, qb, extra, remaining, seed, simplify_time, k)
+        legs.append("RRTConnect")
+        vertices.extend(poly[1:])
+    poly = np.array(vertices)
+    path, report = _smooth(robot, chk, geom, obstacles, poly, clearance, self_clearance)
+    return PlannedPath(path, path.waypoints, report, tuple(legs), time.perf_counter() - t_start)
+
+
+def _checks_waypoints(waypoints: Any, n: int) -> np.ndarray:
+    try:
+        w = np.array(waypoints, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("waypoints: expected a (K, n) array of joint positions") from None
+    if w.ndim != 2 or w.shape[0] < 2 or w.shape[1] != n:
+        raise ValueError(f"waypoints: expected shape (K, {n}) with K >= 2, got {w.shape}")
+    if not np.all(np.isfinite(w)):
+        raise ValueError("waypoints: contains NaN or infinite values")
+    return w
+
+
+def _ompl_leg(
+    chk: _Checker,
+    bounds: np.ndarray,
+    qa: np.ndarray,
+    qb: np.ndarray,
+    extra: float,
+    remaining: float,
+    seed: int | None,
+    simplify_time: float,
+    k: int,
+) -> np.ndarray:
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    if remaining <= 0:
+        raise planners.InfeasibleError(
+            f"waypoints[{k}] -> waypoints[{k + 1}]: no time left for RRT-Connect "
+            "(time_limit spent on earlier legs)"
+        )
+    n = len(qa)
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)  # OMPL logs re-seeding as an error; it re-seeds as asked
+    try:
+        if seed is not None:
+            ou.RNG.setSeed(int(seed) + k)
+        space = ob.RealVectorStateSpace(n)
+        rb = ob.RealVectorBounds(n)
+        for j in range(n):
+            rb.setLow(j, float(bounds[j, 0]))
+            rb.setHigh(j, float(bounds[j, 1]))
+        space.setBounds(rb)
+        ss = og.SimpleSetup(space)
+        si = ss.getSpaceInformation()
+
+        def values(state: Any) -> np.ndarray:
+            return np.array([state[j] for j in range(n)])
+
+        def valid(state: Any) -> bool:
+            return bool(chk.slack(values(state)) >= extra)
+
+        class Motion(ob.MotionValidator):
+            def checkMotion(self, s1: Any, s2: Any) -> bool:
+                return bool(chk.segment(values(s1), values(s2), extra / 2))
+
+        ss.setStateValidityChecker(valid)
+        motion = Motion(si)
+        si.setMotionValidator(motion)
+        start, goal = space.allocState(), space.allocState()
+        for j in range(n):
+            start[j], goal[j] = float(qa[j]), float(qb[j])
+        ss.setStartAndGoalStates(start, goal)
+        ss.setPlanner(og.RRTConnect(si))
+        status = ss.solve(float(remaining))
+        if not ss.haveExactSolutionPath():
+            raise planners.InfeasibleError(
+                f"waypoints[{k}] -> waypoints[{k + 1}]: RRT-Connect found no collision-free "
+                f"path in {remaining:.3g} s ({status.asString()}; {chk.queries} distance queries)"
+            )
+        ss.simplifySolution(float(simplify_time))
+        sol = ss.getSolutionPath()
+        poly = np.array([values(sol.getState(i)) for i in range(sol.getStateCount())])
+    finally:
+        ou.setLogLevel(level)
+    poly[0], poly[-1] = qa, qb
+    return poly
+
+
+def _smooth(
+    robot: Robot,
+    chk: _Checker,
+    geom: Any,
+    obstacles: tuple,
+    poly: np.ndarray,
+    clearance: float,
+    self_clearance: float,
+) -> tuple[Any, ClearanceReport]:
+    """The pchip JointPath through the polyline, densified until proven clear."""
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(poly, axis=0), axis=1) > 1e-9])
+    poly = poly[keep]
+    report = None
+    for _ in range(_DENSIFY_ROUNDS):
+        path = planners.JointPath(poly, kind="pchip")
+        traj = planners.Trajectory(path.pp, robot.joint_names, "path")
+        report = clearance_check(
+            robot, traj, obstacles, clearance, geometry=geom, self_clearance=self_clearance
+        )
+        if report.ok:
+            return path, report
+        mids = 0.5 * (poly[:-1] + poly[1:])
+        dense = np.empty((2 * len(poly) - 1, poly.shape[1]))
+        dense[0::2], dense[1::2] = poly, mids
+        poly = dense
+    raise planners.InfeasibleError(
+        f"the smooth path through the collision-free polyline ({len(poly)} vertices) is not "
+        f"proven clear: {report}"
+    )

@@ -1,0 +1,36 @@
+"""benchmarks/scenes.py runs at a tiny size and reports both pipelines."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from benchmarks import scenes
+from trajdyn import geometry
+
+
+def test_queries_are_clear_with_the_line_blocked():
+    robot, g, scene, _ = scenes.setup()
+    pairs = scenes.queries(robot, g, scene, 3, seed=1)
+    for pair in pairs:
+        assert geometry.distance(robot, g, pair, scene.obstacles).distance.min() >= 0.01
+        u = np.linspace(0, 1, 200)[:, None]
+        line = pair[0] + u * (pair[1] - pair[0])
+        assert geometry.distance(robot, g, line, scene.obstacles).distance.min() < 0.005
+
+
+def test_run_tiny_and_cli(tmp_path, capsys):
+    res = scenes.run(quick=True)
+    assert res["queries"] == 2 and len(res["rows"]) == 2
+    for row in res["rows"]:
+        for who in ("ours", "peer"):
+            r = row[who]
+            assert r["s"] > 0 and isinstance(r["ok"], bool)
+            assert r["ok"] or r["cause"]  # a failure says why
+            if r["ok"]:
+                assert r["min_distance"] >= scenes.CLEARANCE and r["duration"] > 0
+    out = tmp_path / "scenes.json"
+    assert scenes.main(["--quick", "--out", str(out)]) == 0
+    assert "success" in capsys.readouterr().out
+    assert json.loads(out.read_text())["benchmark"] == "scenes"

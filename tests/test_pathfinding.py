@@ -1,0 +1,187 @@
+"""Collision-free paths through waypoints (OMPL's RRT-Connect, proven by the clearance check).
+
+Every returned path is re-checked independently of ``planners``: 1e5 samples
+along its parameter of the closed-form capsule-ball distance in numpy; and
+timed by ``planners.time_optimal``, the trajectory too.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+
+import planners
+import trajdyn
+from planners.clearance import clearance_check
+from planners.pathfinding import collision_free_path
+from planners.scene import Obstacle, Scene, pose
+from trajdyn import geometry, models
+
+RC, CLEAR = 0.05, 0.005
+
+
+def _arm():
+    robot = models.planar2r()
+    return robot, geometry.capsules(robot, radius=RC)
+
+
+def _ball_min(robot, g, q, balls):
+    """min over configurations (M, n) and (capsule, ball) of the closed-form distance;
+    balls as (centre in the base frame, radius)."""
+    F = trajdyn.fkine(robot, q, frames=True)
+    base = np.array(robot.base)
+    best = np.inf
+    for i in range(1, robot.n + 1):
+        for s in g.links[i]:
+            T = F[:, i - 1] @ s.pose
+            h = s.dimensions[0] / 2
+            a, b = (T @ [0, 0, -h, 1])[:, :3], (T @ [0, 0, h, 1])[:, :3]
+            ab = b - a
+            for c, r in balls:
+                cw = (base @ np.append(c, 1.0))[:3]
+                u = np.clip(np.einsum("ij,ij->i", cw - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
+                d = np.linalg.norm(a + u[:, None] * ab - cw, axis=1) - s.dimensions[1] - r
+                best = min(best, float(d.min()))
+    return best
+
+
+BALL = ((1.2, 0.6, 0.0), 0.2)  # in the base frame: on the sweep of joint 1 from 0 to 1.2 rad
+
+
+def test_detour_around_a_ball_is_clear_and_timed():
+    robot, g = _arm()
+    scene = Scene((Obstacle.sphere("ball", BALL[1], pose(BALL[0])),))
+    w = np.array([[0.0, 0.0], [1.2, 0.0]])
+    u = np.linspace(0, 1, 1000)[:, None]
+    assert _ball_min(robot, g, w[0] + u * (w[1] - w[0]), [BALL]) < 0  # the straight line hits
+    out = collision_free_path(robot, w, scene, geometry=g, clearance=CLEAR, seed=3)
+    assert out.legs == ("RRTConnect",)
+    np.testing.assert_array_equal(out.waypoints[0], w[0])
+    np.testing.assert_array_equal(out.waypoints[-1], w[1])
+    assert out.report.ok and out.report.lower_bound >= CLEAR
+    s = np.linspace(0, out.path.ss_waypoints[-1], 100_000)
+    assert _ball_min(robot, g, out.path(s), [BALL]) >= CLEAR
+    lim = planners.Limits(velocity=[2.0, 2.0], acceleration=[5.0, 5.0])
+    traj = planners.time_optimal(robot, out.path, lim)
+    assert clearance_check(robot, traj, scene, CLEAR, geometry=g).ok
+    t = np.linspace(0, traj.duration, 100_000)
+    assert _ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR
+
+
+def test_free_legs_stay_straight_and_waypoints_are_kept():
+    robot, g = _arm()
+    scene = Scene((Obstacle.sphere("ball", BALL[1], pose(BALL[0])),))
+    w = np.array([[-1.0, 0.5], [-0.2, 0.0], [1.2, 0.0]])  # the first leg is clear
+    out = collision_free_path(robot, w, scene, geometry=g, seed=1)
+    assert out.legs == ("straight", "RRTConnect")
+    for q in w:  # every given waypoint is a vertex, in order
+        assert np.min(np.linalg.norm(out.waypoints - q, axis=1)) < 1e-12
+    assert out.report.ok
+    free = collision_free_path(robot, w[:2], scene, geometry=g)
+    assert free.legs == ("straight",) and len(free.waypoints) == 2
+
+
+def test_same_seed_same_path():
+    robot, g = _arm()
+    scene = Scene((Obstacle.sphere("ball", BALL[1], pose(BALL[0])),))
+    w = [[0.0, 0.0], [1.2, 0.0]]
+    a = collision_free_path(robot, w, scene, geometry=g, seed=7)
+    b = collision_free_path(robot, w, scene, geometry=g, seed=7)
+    np.testing.assert_array_equal(a.waypoints, b.waypoints)
+
+
+def test_start_or_goal_in_collision_names_the_pair():
+    robot, g = _arm()
+    scene = Scene((Obstacle.sphere("ball", 0.2, pose([1.5, 0.0, 0.0])),))
+    with pytest.raises(
+        ValueError, match=r"waypoints\[0\] \(the start\) is in collision: link2 - ball"
+    ):
+        collision_free_path(robot, [[0.0, 0.0], [1.0, 0.0]], scene, geometry=g)
+    with pytest.raises(
+        ValueError, match=r"waypoints\[1\] \(the goal\) is in collision: link\d - ball"
+    ):
+        collision_free_path(robot, [[1.0, 0.0], [0.02, 0.0]], scene, geometry=g)
+
+
+def test_no_path_in_the_time_is_an_infeasible_error():
+    """Walls beside the base on both sides of link 1: it cannot turn from 0 to pi."""
+    robot, g = _arm()
+    walls = Scene(
+        (
+            Obstacle.box("left", (0.2, 0.2, 0.5), pose([0.0, 0.45, 0.0])),
+            Obstacle.box("right", (0.2, 0.2, 0.5), pose([0.0, -0.45, 0.0])),
+        )
+    )
+    with pytest.raises(planners.InfeasibleError, match="RRT-Connect found no collision-free path"):
+        collision_free_path(robot, [[0.0, 0.0], [math.pi, 0.0]], walls, geometry=g, time_limit=0.3)
+
+
+def test_bad_input():
+    robot, g = _arm()
+    with pytest.raises(ValueError, match="waypoints: expected shape"):
+        collision_free_path(robot, [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], None, geometry=g)
+    with pytest.raises(ValueError, match="clearance: must be a non-negative"):
+        collision_free_path(robot, [[0.0, 0.0], [1.0, 0.0]], None, geometry=g, clearance=-0.1)
+    with pytest.raises(ValueError, match="time_limit"):
+        collision_free_path(robot, [[0.0, 0.0], [1.0, 0.0]], None, geometry=g, time_limit=0.0)
+    ur5 = models.ur5()
+    with pytest.raises(ValueError, match=r"waypoints\[1\]: joint shoulder_pan_joint at 7"):
+        collision_free_path(ur5, [np.zeros(6), [7.0, 0, 0, 0, 0, 0]], None)
+
+
+EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0)
+
+
+@settings(
+    max_examples=EXAMPLES or 6,
+    deadline=None,
+    derandomize=not EXAMPLES,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(
+    st.sampled_from(["planar2r", "planar3r"]),
+    st.integers(1, 4),
+    st.integers(0, 2**31 - 1),
+)
+def test_property_returned_paths_never_collide(name, n_balls, seed):
+    """Random balls and collision-free start and goal: a returned path keeps the
+    clearance at 1e5 samples (numpy closed form); a failure is an InfeasibleError."""
+    robot = getattr(models, name)()
+    g = geometry.capsules(robot, radius=RC)
+    rng = np.random.default_rng(seed)
+    reach = 2.0 if name == "planar2r" else 9.0
+    balls = [
+        (
+            (*rng.uniform(-reach, reach, 2), float(rng.uniform(-0.2, 0.2))),
+            float(rng.uniform(0.05, 0.15) * reach),
+        )
+        for _ in range(n_balls)
+    ]
+    scene = Scene(tuple(Obstacle.sphere(f"b{k}", r, pose(c)) for k, (c, r) in enumerate(balls)))
+    ends = []
+    for _ in range(200):
+        q = rng.uniform(-math.pi, math.pi, robot.n)
+        if (
+            _ball_min(robot, g, q[None], balls) > CLEAR + 1e-3
+            and geometry.distance(robot, g, q).distance > 1e-3
+        ):
+            ends.append(q)
+        if len(ends) == 2:
+            break
+    if len(ends) < 2:
+        return
+    try:
+        out = collision_free_path(robot, ends, scene, geometry=g, time_limit=1.0, seed=seed)
+    except planners.InfeasibleError as exc:
+        event("no path: " + str(exc).split(":")[1][:30])
+        return
+    event("path")
+    s = np.linspace(0, out.path.ss_waypoints[-1], 100_000)
+    q = out.path(s)
+    assert _ball_min(robot, g, q, balls) >= CLEAR
+    assert geometry.distance(robot, g, q[::50]).distance.min() >= 0.0
