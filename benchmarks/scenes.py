@@ -6,7 +6,8 @@ the robot's base: ``base_offset``). The robot is the Panda DH model with
 capsules of 6 cm radius along its links (``trajdyn.geometry.capsules``).
 Queries: start and goal drawn uniformly in the joint limits, each at least
 1 cm clear of the shelf and of the arm itself, with the straight joint-space
-line between them within the 5 mm clearance somewhere (200 samples).
+line between them within the 5 mm clearance of an obstacle somewhere (200
+samples).
 
 - ours: ``planners.pathfinding.collision_free_path`` (OMPL's RRT-Connect with
   trajdyn's proven motion checks, simplified, smoothed and proven), then
@@ -62,6 +63,7 @@ def queries(robot: Any, g: Any, scene: Scene, count: int, seed: int = 0) -> list
     """``count`` (start, goal) pairs as described in the module docstring."""
     rng = np.random.default_rng(seed)
     pm = geometry.pair_model(robot, g, scene.obstacles)
+    shelf = pm.obstacle >= 0  # link-obstacle pairs
     lim = robot.qlim
     out: list[np.ndarray] = []
     while len(out) < count:
@@ -70,7 +72,7 @@ def queries(robot: Any, g: Any, scene: Scene, count: int, seed: int = 0) -> list
             continue
         u = np.linspace(0.0, 1.0, 200)[:, None]
         line = pair[0] + u * (pair[1] - pair[0])
-        if pm.distances(line, points=False)[0].min() < CLEARANCE:
+        if pm.distances(line, points=False)[0][:, shelf].min() < CLEARANCE:
             out.append(pair)
     return out
 

@@ -17,7 +17,8 @@ def test_queries_are_clear_with_the_line_blocked():
         assert geometry.distance(robot, g, pair, scene.obstacles).distance.min() >= 0.01
         u = np.linspace(0, 1, 200)[:, None]
         line = pair[0] + u * (pair[1] - pair[0])
-        assert geometry.distance(robot, g, line, scene.obstacles).distance.min() < 0.005
+        shelf = geometry.distance(robot, g, line, scene.obstacles, self_collision=False)
+        assert shelf.distance.min() < 0.005
 
 
 def test_run_tiny_and_cli(tmp_path, capsys):

@@ -638,13 +638,16 @@ class PairModel:
         self._gmodel, self._gdata = gmodel, pin.GeometryData(gmodel)
         for req in self._gdata.distanceRequests:
             req.enable_signed_distance = True
+        # wrappers of the result vector's elements, made once: they read the live
+        # results (the vector is never resized), ten times faster than indexing it
+        self._results = list(self._gdata.distanceResults)
 
     def distances(self, q: np.ndarray, points: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         pin = self._pin
         P = len(self.labels)
         d = np.empty((len(q), P))
         pts = np.empty((len(q), P, 2, 3)) if points else None
-        results = self._gdata.distanceResults
+        results = self._results
         args = (self._model, self._data, self._gmodel, self._gdata)
         for k, qk in enumerate(q):
             pin.computeDistances(*args, qk)
