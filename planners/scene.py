@@ -1,6 +1,6 @@
 """Obstacles around the robot: ``planners.Scene``, built in Python or read from MoveIt's YAML.
 
-A scene is a tuple of ``Obstacle`` s, each a ``trajdyn.geometry.Shape`` with a
+A scene is a tuple of ``Obstacle`` s, each a ``trajdyn.shapes.Shape`` with a
 name, posed in the robot's base frame (the frame ``robot.base`` maps into the
 world; for a URDF robot, its root link). ``Scene.from_yaml`` reads a MoveIt
 planning scene (``moveit_msgs/PlanningScene`` as YAML, the format MoveIt's
@@ -44,14 +44,14 @@ from typing import Any
 
 import numpy as np
 
-from trajdyn import geometry
+from trajdyn import shapes as _shapes
 
 
 @dataclass(frozen=True, eq=False)
-class Obstacle(geometry.Shape):
-    """An obstacle: ``name``, ``kind`` in ``trajdyn.geometry.KINDS``, ``dimensions``,
+class Obstacle(_shapes.Shape):
+    """An obstacle: ``name``, ``kind`` in ``trajdyn.shapes.KINDS``, ``dimensions``,
     ``pose`` (4, 4) in the robot's base frame, and for a mesh ``vertices`` (V, 3)
-    and ``faces`` (F, 3) (see ``trajdyn.geometry``)."""
+    and ``faces`` (F, 3) (see ``trajdyn.shapes``)."""
 
     @classmethod
     def box(cls, name: str, size: Any, pose: Any = None) -> Obstacle:
@@ -77,7 +77,7 @@ class Obstacle(geometry.Shape):
         cls, name: str, path: str | os.PathLike, pose: Any = None, scale: Any = 1.0
     ) -> Obstacle:
         """A mesh read from an STL, OBJ or any file coal's loader reads."""
-        v, f = geometry.load_mesh(path, scale)
+        v, f = _shapes.load_mesh(path, scale)
         return cls(name, "mesh", (), _pose_or_eye(pose), v, f)
 
 
@@ -224,7 +224,7 @@ class _Reader:
         self.frames = {}
         for name, T in frames.items():
             try:
-                self.frames[str(name)] = geometry._pose(T, f"frames[{name!r}]")
+                self.frames[str(name)] = _shapes._pose(T, f"frames[{name!r}]")
             except ValueError as exc:
                 raise ValueError(str(exc)) from None
         self.dirs = tuple(dirs)
@@ -419,7 +419,7 @@ class _Reader:
             if not ok:
                 raise self.fail(rline, f"object {oid!r}: scale: expected a number or 3 numbers")
             try:
-                v, f = geometry.load_mesh(self._resolve(res, rline), scale)
+                v, f = _shapes.load_mesh(self._resolve(res, rline), scale)
             except ValueError as exc:
                 raise self.fail(rline, f"object {oid!r}: {exc}") from None
             return "mesh", (), v, f, rline

@@ -20,6 +20,7 @@ import pytest
 import trajdyn
 from planners.scene import Obstacle, Scene, pose
 from trajdyn import geometry, models
+from trajdyn.shapes import _coal
 from trajdyn.urdf import from_urdf
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -273,8 +274,8 @@ def test_against_coal_for_every_pair():
                 Tb = (np.eye(4) if ib == 0 else F[k, ib - 1]) @ sb.pose
             res = coal.DistanceResult()
             ref = coal.distance(
-                geometry._coal(coal, sa), coal.Transform3s(Ta[:3, :3], Ta[:3, 3]),
-                geometry._coal(coal, sb), coal.Transform3s(Tb[:3, :3], Tb[:3, 3]),
+                _coal(coal, sa), coal.Transform3s(Ta[:3, :3], Ta[:3, 3]),
+                _coal(coal, sb), coal.Transform3s(Tb[:3, :3], Tb[:3, 3]),
                 req, res,
             )  # fmt: skip
             # GJK stops within its tolerance (1e-6) of the distance, from its own start
