@@ -1,8 +1,10 @@
-"""Planning around obstacles: the Panda in MotionBenchMaker's small bookshelf.
+"""Planning around obstacles: the Panda in MotionBenchMaker's scenes.
 
-The scene is MotionBenchMaker's ``bookshelf small`` (``tests/data``), placed
-as its Panda problem places it (the scene frame 0.2 m behind and 0.7 m below
-the robot's base: ``base_offset``). The robot is the Panda DH model with
+The scenes are MotionBenchMaker's (``bookshelf small`` in ``tests/data``, the
+others in ``benchmarks/data``: bookshelf tall and thin, box, cage, table),
+placed as its Panda problems place them (``base_offset``: the scene frame's
+pose in the robot's base frame, e.g. 0.2 m ahead and 0.7 m below it for the
+small bookshelf). The robot is the Panda DH model with
 capsules of 6 cm radius along its links (``trajdyn.geometry.capsules``).
 Queries: start and goal drawn uniformly in the joint limits, each at least
 1 cm clear of the shelf and of the arm itself, with the straight joint-space
@@ -23,7 +25,7 @@ samples).
 Reported: success rates, median planning time (path + timing, wall, s) and
 median motion duration over the queries both solve.
 
-    python -m benchmarks.scenes [--queries N] [--quick] [--out FILE]
+    python -m benchmarks.scenes [--scene NAME|all] [--queries N] [--quick] [--out FILE]
 """
 
 from __future__ import annotations
@@ -46,15 +48,29 @@ from planners.pathfinding import collision_free_path
 from planners.scene import Scene, pose
 from trajdyn import geometry, models
 
-SHELF = Path(__file__).resolve().parent.parent / "tests" / "data" / "bookshelf_small.yaml"
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "benchmarks" / "data"
+# name -> (file, the Panda problem's base_offset position: MotionBenchMaker's
+# configs/problems/<scene>_panda.yaml; every orientation there is the identity)
+SCENES = {
+    "bookshelf_small": (ROOT / "tests" / "data" / "bookshelf_small.yaml", (0.2, 0.0, -0.7)),
+    "bookshelf_tall": (DATA / "bookshelf_tall.yaml", (0.3, 0.0, -0.7)),
+    "bookshelf_thin": (DATA / "bookshelf_thin.yaml", (-0.1, 0.0, -0.7)),
+    "box": (DATA / "box.yaml", (-0.15, 0.0, -1.02)),
+    "cage": (DATA / "cage.yaml", (0.0, 0.0, -0.18)),
+    "table": (DATA / "table.yaml", (0.1, 0.1, -0.5)),
+}
 CLEARANCE = 0.005
 RADIUS = 0.06
 
 
-def setup() -> tuple[Any, Any, Scene, planners.Limits]:
+def setup(name: str = "bookshelf_small") -> tuple[Any, Any, Scene, planners.Limits]:
+    if name not in SCENES:
+        raise ValueError(f"scene: expected one of {sorted(SCENES)}, got {name!r}")
+    path, offset = SCENES[name]
     robot = models.panda()
     g = geometry.capsules(robot, radius=RADIUS)
-    scene = Scene.from_yaml(SHELF, frames={"base_link": pose([0.2, 0.0, -0.7])})
+    scene = Scene.from_yaml(path, frames={"base_link": pose(offset)})
     limits = planners.Limits.from_robot(robot, acceleration=np.full(robot.n, 10.0))
     return robot, g, scene, limits
 
@@ -66,7 +82,9 @@ def queries(robot: Any, g: Any, scene: Scene, count: int, seed: int = 0) -> list
     shelf = pm.obstacle >= 0  # link-obstacle pairs
     lim = robot.qlim
     out: list[np.ndarray] = []
-    while len(out) < count:
+    for _ in range(200_000):
+        if len(out) == count:
+            return out
         pair = rng.uniform(lim[:, 0], lim[:, 1], (2, robot.n))
         if pm.distances(pair, points=False)[0].min() < 0.01:
             continue
@@ -74,7 +92,7 @@ def queries(robot: Any, g: Any, scene: Scene, count: int, seed: int = 0) -> list
         line = pair[0] + u * (pair[1] - pair[0])
         if pm.distances(line, points=False)[0][:, shelf].min() < CLEARANCE:
             out.append(pair)
-    return out
+    raise RuntimeError(f"only {len(out)} of {count} queries in 200000 draws")
 
 
 def ours(
@@ -173,10 +191,15 @@ def _summary(rows: list[dict]) -> dict:
     }
 
 
-def run(queries_count: int = 20, quick: bool = False, time_limit: float = 5.0) -> dict:
+def run(
+    queries_count: int = 20,
+    quick: bool = False,
+    time_limit: float = 5.0,
+    scene_name: str = "bookshelf_small",
+) -> dict:
     if quick:
         queries_count, time_limit = 2, 2.0
-    robot, g, scene, limits = setup()
+    robot, g, scene, limits = setup(scene_name)
     rows = []
     for k, pair in enumerate(queries(robot, g, scene, queries_count)):
         rows.append(
@@ -191,7 +214,7 @@ def run(queries_count: int = 20, quick: bool = False, time_limit: float = 5.0) -
     return {
         "benchmark": "scenes",
         "python": platform.python_version(),
-        "scene": "bookshelf_small (MotionBenchMaker), Panda capsules r = 6 cm",
+        "scene": f"{scene_name} (MotionBenchMaker), Panda capsules r = {RADIUS * 100:g} cm",
         "clearance": CLEARANCE,
         "time_limit": time_limit,
         "queries": len(rows),
@@ -204,26 +227,33 @@ def run(queries_count: int = 20, quick: bool = False, time_limit: float = 5.0) -
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.scenes", description=__doc__)
+    ap.add_argument("--scene", default="bookshelf_small", help=f"{sorted(SCENES)} or all")
     ap.add_argument("--queries", type=int, default=20, help="start/goal pairs (default 20)")
     ap.add_argument("--time-limit", type=float, default=5.0, help="OMPL's time per query (s)")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (for the tests)")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
-    res = run(args.queries, args.quick, args.time_limit)
-    print(f"{res['scene']}, {res['queries']} queries, clearance {CLEARANCE * 1e3:g} mm:")
-    for who, label in (("ours", "collision_free_path + time_optimal"), ("peer", "OMPL + toppra")):
-        s = res[who]
-        print(
-            f"  {label:38s} success {s['success']:6.1%}  median {s['median_s']:.3f} s  "
-            f"median duration {s['median_duration']:.3f} s"
-        )
-    print(f"  duration ours / peer (median, both solved): {res['median_duration_ratio']:.3f}")
-    for r in res["rows"]:
-        for who in ("ours", "peer"):
-            if not r[who]["ok"]:
-                print(f"  query {r['query']} {who}: {r[who]['cause']}")
+    names = sorted(SCENES) if args.scene == "all" else [args.scene]
+    results = [run(args.queries, args.quick, args.time_limit, name) for name in names]
+    for res in results:
+        print(f"{res['scene']}, {res['queries']} queries, clearance {CLEARANCE * 1e3:g} mm:")
+        for who, label in (
+            ("ours", "collision_free_path + time_optimal"),
+            ("peer", "OMPL + toppra"),
+        ):
+            s = res[who]
+            print(
+                f"  {label:38s} success {s['success']:6.1%}  median {s['median_s']:.3f} s  "
+                f"median duration {s['median_duration']:.3f} s"
+            )
+        print(f"  duration ours / peer (median, both solved): {res['median_duration_ratio']:.3f}")
+        for r in res["rows"]:
+            for who in ("ours", "peer"):
+                if not r[who]["ok"]:
+                    print(f"  query {r['query']} {who}: {r[who]['cause']}")
     if args.out:
-        Path(args.out).write_text(json.dumps(res, indent=1, default=float))
+        out = results[0] if len(results) == 1 else {"benchmark": "scenes", "scenes": results}
+        Path(args.out).write_text(json.dumps(out, indent=1, default=float))
     return 0
 
 

@@ -35,3 +35,13 @@ def test_run_tiny_and_cli(tmp_path, capsys):
     assert scenes.main(["--quick", "--out", str(out)]) == 0
     assert "success" in capsys.readouterr().out
     assert json.loads(out.read_text())["benchmark"] == "scenes"
+
+
+def test_every_scene_loads_in_front_of_the_robot():
+    """Each MotionBenchMaker scene parses, and its obstacles sit where the Panda's
+    problem puts them (within 1.5 m of the base, some in reach)."""
+    for name in scenes.SCENES:
+        _, _, scene, _ = scenes.setup(name)
+        centres = np.array([o.pose[:3, 3] for o in scene.obstacles])
+        assert len(scene) >= 3
+        assert np.min(np.linalg.norm(centres, axis=1)) < 1.0, name

@@ -1,4 +1,4 @@
-# MotionBenchMaker's "bookshelf small" scene (KavrakiLab/motion_bench_maker,
+# MotionBenchMaker's "bookshelf small" scene (KavrakiLab/motion_bench_maker, BSD-3-Clause,
 # configs/scenes/bookshelf/scene_small.yaml), in its frame "base_link".
 world:
   collision_objects:
