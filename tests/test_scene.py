@@ -556,3 +556,43 @@ def test_malformed_scene_names_the_line(tmp_path, text, line, match):
 def test_missing_scene_file(tmp_path):
     with pytest.raises(ValueError, match="no scene file"):
         Scene.from_yaml(tmp_path / "none.yaml")
+
+
+def _surface(shape, rng, m=4000):
+    """Points sampled on (and in) a primitive, in its parent frame."""
+    kind, dims = shape.kind, shape.dimensions
+    u = rng.uniform(-1, 1, (m, 3))
+    if kind == "box":  # one coordinate pushed onto a face
+        half = np.array(dims) / 2
+        p = u * half
+        axis = rng.integers(0, 3, m)
+        p[np.arange(m), axis] = np.sign(u[:, 0]) * half[axis]
+    else:
+        d = rng.normal(size=(m, 3))
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        if kind == "sphere":
+            p = dims[0] * d
+        elif kind == "capsule":
+            h, r = dims
+            p = r * d + np.c_[np.zeros((m, 2)), rng.choice([-h / 2, h / 2], m)]
+        else:  # cylinder: rims and caps
+            h, r = dims
+            ang = rng.uniform(0, 2 * np.pi, m)
+            rad = r * np.sqrt(rng.uniform(0, 1, m))
+            rad[: m // 2] = r
+            p = np.c_[rad * np.cos(ang), rad * np.sin(ang), rng.uniform(-h / 2, h / 2, m)]
+            p[m // 4 :, 2] = rng.choice([-h / 2, h / 2], m - m // 4)
+    return p @ shape.pose[:3, :3].T + shape.pose[:3, 3]
+
+
+@pytest.mark.parametrize("kind", ["box", "sphere", "cylinder", "capsule"])
+def test_reach_is_the_farthest_point(kind):
+    """Shape.reach (the proof's link radius) bounds every sampled point and is met by one."""
+    rng = np.random.default_rng(9)
+    dims = {"box": (0.3, 0.2, 0.1), "sphere": (0.1,), "cylinder": (0.4, 0.1), "capsule": (0.4, 0.1)}
+    T = pose([0.1, -0.2, 0.3], [0.2, -0.3, 0.1, 0.927362])
+    s = Obstacle("x", kind, dims[kind], T)
+    for point in ([0, 0, 0], [0.5, 0.1, -0.2], T[:3, 3]):
+        far = np.max(np.linalg.norm(_surface(s, rng) - point, axis=1))
+        assert far <= s.reach(point) + 1e-12
+        assert far >= s.reach(point) - 0.01  # sampling comes within 1 cm of the bound
