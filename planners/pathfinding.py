@@ -16,11 +16,12 @@ validates with trajdyn's own checks:
   halving settles it (few distance queries in free space, unlike OMPL's
   fixed-resolution discrete validator, which proves nothing between checks).
 
-The polyline through the legs is proven clear with ``margin / 2`` to spare;
-the returned ``JointPath`` (monotone cubic, ``"pchip"``, which stays inside
-the joint box between consecutive vertices) is then proven clear with
-``clearance_check`` along its own parameter, the polyline densified where it
-is not. Own code only for the validity checks: OMPL checks states and
+The polyline through the legs is proven clear with ``margin / 2`` to spare.
+The returned ``JointPath`` is the C2 cubic spline through its vertices when
+``clearance_check`` proves that clear along its own parameter (the fastest to
+time: no curvature jumps), else the monotone cubic (``"pchip"``, which stays
+inside the joint box between consecutive vertices), the polyline densified
+until it is proven. Own code only for the validity checks: OMPL checks states and
 motions through callbacks, and its discrete motion validator gives no bound
 between its checks.
 """
@@ -326,16 +327,30 @@ def _smooth(
     clearance: float,
     self_clearance: float,
 ) -> tuple[Any, ClearanceReport]:
-    """The pchip JointPath through the polyline, densified until proven clear."""
+    """The JointPath through the polyline: the C2 cubic spline where it is proven clear
+    (and within the joint limits), else the pchip one, densified until proven clear."""
     keep = np.concatenate([[True], np.linalg.norm(np.diff(poly, axis=0), axis=1) > 1e-9])
     poly = poly[keep]
+
+    def proven(path: Any) -> ClearanceReport:
+        traj = planners.Trajectory(path.pp, robot.joint_names, "path")
+        return clearance_check(
+            robot, traj, obstacles, clearance, geometry=geom, self_clearance=self_clearance
+        )
+
+    if len(poly) > 2:
+        try:
+            cubic = planners.JointPath(poly, kind="cubic", qlim=robot.qlim)
+        except planners.InfeasibleError:  # it overshoots a joint limit
+            cubic = None
+        if cubic is not None:
+            report = proven(cubic)
+            if report.ok:
+                return cubic, report
     report = None
     for _ in range(_DENSIFY_ROUNDS):
         path = planners.JointPath(poly, kind="pchip")
-        traj = planners.Trajectory(path.pp, robot.joint_names, "path")
-        report = clearance_check(
-            robot, traj, obstacles, clearance, geometry=geom, self_clearance=self_clearance
-        )
+        report = proven(path)
         if report.ok:
             return path, report
         mids = 0.5 * (poly[:-1] + poly[1:])
