@@ -386,6 +386,7 @@ def test_bad_pose_and_mesh_arrays():
 def test_scene_in_python():
     s = Scene((Obstacle.box("a", (1, 1, 1)), Obstacle.sphere("b", 0.1)))
     assert s.names == ("a", "b") and s["b"].dimensions == (0.1,)
+    assert [o.name for o in s] == ["a", "b"]
     s2 = s.with_obstacles([Obstacle.capsule("c", 0.2, 0.05)])
     assert len(s2) == 3 and len(s) == 2
     with pytest.raises(ValueError, match="second obstacle named 'a'"):
