@@ -6,10 +6,12 @@
   found, and the minimum is located within the tolerance.
 - A property suite over random robots (planar 2R and 3R, UR5, Panda, a URDF
   chain with a prismatic joint), capsule geometry, random balls placed near a
-  random moment of a random spline motion: the proven lower bound never
-  exceeds the minimum that dense sampling finds (1e5 samples of a numpy
-  capsule-ball distance, independent of coal and of the bound), and a motion
-  the check passes never comes closer than the clearance at any dense sample.
+  random moment of a random spline motion (half of them sized to pass within
+  4 mm either side of the clearance): the proven lower bound never exceeds the
+  minimum that dense sampling finds (a numpy capsule-ball distance,
+  independent of coal and of the bound, at 2e4 samples, 1e5 when
+  ``TRAJDYN_PROPERTY_EXAMPLES`` is set), and a motion the check passes never
+  comes closer than the clearance at any dense sample.
   Self-collision likewise, with coal's distances at 4000 samples as the oracle.
 """
 
