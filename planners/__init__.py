@@ -6,11 +6,14 @@ feasible motion raises ``planners.InfeasibleError`` (never returns None).
 """
 
 from planners.cartesian import CartesianPath, CartesianPathError
+from planners.clearance import ClearanceReport, clearance_check
 from planners.errors import ConvergenceError, InfeasibleError
 from planners.interpolation import jerk_limited
 from planners.limits import Limits
 from planners.ocp.planner import optimal
 from planners.path import JointPath
+from planners.pathfinding import PlannedPath, collision_free_path
+from planners.scene import Obstacle, Scene
 from planners.topp.planner import time_optimal
 from planners.trajectory import Sample, Trajectory
 from planners.verification.report import CheckReport, Violation, check
@@ -19,14 +22,20 @@ __all__ = [
     "CartesianPath",
     "CartesianPathError",
     "CheckReport",
+    "ClearanceReport",
     "ConvergenceError",
     "InfeasibleError",
     "JointPath",
     "Limits",
+    "Obstacle",
+    "PlannedPath",
     "Sample",
+    "Scene",
     "Trajectory",
     "Violation",
     "check",
+    "clearance_check",
+    "collision_free_path",
     "jerk_limited",
     "optimal",
     "time_optimal",
