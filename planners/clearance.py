@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-import planners
+from planners.trajectory import Trajectory
 from trajdyn import geometry as _geometry
 from trajdyn.chain import chain
 from trajdyn.robot import Robot
@@ -204,7 +204,7 @@ def clearance_check(
     the bound. Raises ``ValueError`` for a negative or non-finite clearance,
     a trajectory of another joint count, or geometry for another robot.
     """
-    if not isinstance(trajectory, planners.Trajectory):
+    if not isinstance(trajectory, Trajectory):
         raise ValueError(
             f"trajectory: expected a planners.Trajectory, got {type(trajectory).__name__}"
         )

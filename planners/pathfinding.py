@@ -35,7 +35,6 @@ from typing import Any
 
 import numpy as np
 
-import planners
 from planners.clearance import (
     ClearanceReport,
     _obstacles,
@@ -43,6 +42,9 @@ from planners.clearance import (
     default_geometry,
     reach,
 )
+from planners.errors import InfeasibleError
+from planners.path import JointPath
+from planners.trajectory import Trajectory
 from trajdyn import geometry as _geometry
 from trajdyn.robot import Robot
 
@@ -266,7 +268,7 @@ def _ompl_leg(
     from ompl import util as ou
 
     if remaining <= 0:
-        raise planners.InfeasibleError(
+        raise InfeasibleError(
             f"waypoints[{k}] -> waypoints[{k + 1}]: no time left for RRT-Connect "
             "(time_limit spent on earlier legs)"
         )
@@ -305,7 +307,7 @@ def _ompl_leg(
         ss.setPlanner(og.RRTConnect(si))
         status = ss.solve(float(remaining))
         if not ss.haveExactSolutionPath():
-            raise planners.InfeasibleError(
+            raise InfeasibleError(
                 f"waypoints[{k}] -> waypoints[{k + 1}]: RRT-Connect found no collision-free "
                 f"path in {remaining:.3g} s ({status.asString()}; {chk.queries} distance queries)"
             )
@@ -333,15 +335,15 @@ def _smooth(
     poly = poly[keep]
 
     def proven(path: Any) -> ClearanceReport:
-        traj = planners.Trajectory(path.pp, robot.joint_names, "path")
+        traj = Trajectory(path.pp, robot.joint_names, "path")
         return clearance_check(
             robot, traj, obstacles, clearance, geometry=geom, self_clearance=self_clearance
         )
 
     if len(poly) > 2:
         try:
-            cubic = planners.JointPath(poly, kind="cubic", qlim=robot.qlim)
-        except planners.InfeasibleError:  # it overshoots a joint limit
+            cubic = JointPath(poly, kind="cubic", qlim=robot.qlim)
+        except InfeasibleError:  # it overshoots a joint limit
             cubic = None
         if cubic is not None:
             report = proven(cubic)
@@ -349,7 +351,7 @@ def _smooth(
                 return cubic, report
     report = None
     for _ in range(_DENSIFY_ROUNDS):
-        path = planners.JointPath(poly, kind="pchip")
+        path = JointPath(poly, kind="pchip")
         report = proven(path)
         if report.ok:
             return path, report
@@ -357,7 +359,7 @@ def _smooth(
         dense = np.empty((2 * len(poly) - 1, poly.shape[1]))
         dense[0::2], dense[1::2] = poly, mids
         poly = dense
-    raise planners.InfeasibleError(
+    raise InfeasibleError(
         f"the smooth path through the collision-free polyline ({len(poly)} vertices) is not "
         f"proven clear: {report}"
     )

@@ -185,3 +185,27 @@ def test_property_returned_paths_never_collide(name, n_balls, seed):
     q = out.path(s)
     assert _ball_min(robot, g, q, balls) >= CLEAR
     assert geometry.distance(robot, g, q[::50]).distance.min() >= 0.0
+
+
+def test_time_optimal_and_check_take_the_scene():
+    # the planner finds the detour itself, times it and proves it; check reports the
+    # same proof, and a path object that collides is refused, never returned
+    robot, g = _arm()
+    scene = Scene((Obstacle.sphere("ball", BALL[1], pose(BALL[0])),))
+    w = np.array([[0.0, 0.0], [1.2, 0.0]])
+    lim = planners.Limits(velocity=[2.0, 2.0], acceleration=[5.0, 5.0])
+    traj = planners.time_optimal(robot, w, lim, scene=scene, clearance=CLEAR, geometry=g, seed=3)
+    info = traj.info["clearance"]
+    assert info["legs"] == ["RRTConnect"] and info["lower_bound"] >= CLEAR
+    t = np.linspace(0, traj.duration, 100_000)
+    assert _ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR  # the independent oracle
+    rep = planners.check(robot, traj, lim, scene=scene, clearance=CLEAR, geometry=g)
+    assert rep.ok and rep.clearance.ok and "clearance proven" in str(rep)
+    straight = planners.time_optimal(robot, w, lim)
+    bad = planners.check(robot, straight, lim, scene=scene, clearance=CLEAR, geometry=g)
+    assert not bad.ok and not bad.violations  # within its limits, but through the ball
+    with pytest.raises(planners.InfeasibleError, match="clearance") as err:
+        planners.time_optimal(
+            robot, planners.JointPath(w), lim, scene=scene, clearance=CLEAR, geometry=g
+        )
+    assert err.value.limit == "clearance"

@@ -16,8 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from planners.clearance import clearance_check
+from planners.errors import InfeasibleError
 from planners.limits import Limits
 from planners.path import JointPath
+from planners.pathfinding import collision_free_path
 from planners.topp import second_order, third_order
 from planners.topp.grid import THIRD_ORDER_GRIDPOINTS, make_gridpoints
 from planners.trajectory import Trajectory
@@ -39,6 +42,10 @@ def time_optimal(
     discretization: str = "interpolation",
     viscous_passes: int = 1,
     solver: str = "trajdyn",
+    scene: Any = None,
+    clearance: float = 0.005,
+    geometry: Any = None,
+    seed: int | None = 0,
 ) -> Trajectory:
     """The fastest motion along a path under joint velocity, acceleration, jerk and
     torque limits.
@@ -65,6 +72,12 @@ def time_optimal(
     ``planners.topp.passes``) or one of toppra's solver wrappers (``"seidel"``,
     ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same
     constraints. ``viscous_passes``: tangent passes for viscous friction.
+    ``scene`` (a ``planners.Scene``): the motion keeps ``clearance`` (m) from its
+    obstacles, proven between samples (``planners.clearance_check`` with the
+    robot's ``geometry``, default capsules along its links). Waypoints whose
+    straight or spline path collides are joined by a collision-free path first
+    (``planners.collision_free_path``: OMPL's RRT-Connect, simplified, with
+    ``seed``); a path object is timed as given and must keep the clearance.
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
     gridpoints, the path velocities, the duration before verification
@@ -93,6 +106,15 @@ def time_optimal(
     for name, v in (("sd_start", sd_start), ("sd_end", sd_end)):
         if not np.isfinite(v) or v < 0:
             raise ValueError(f"{name}: expected a non-negative path velocity, got {v}")
+    planned = None
+    if scene is not None:
+        if robot is None:
+            raise ValueError("robot: needed to plan around a scene")
+        if isinstance(path, np.ndarray | list | tuple):
+            planned = collision_free_path(
+                robot, path, scene, geometry=geometry, clearance=clearance, seed=seed
+            )
+            path = planned.path
     path = _as_path(robot, path, path_kind)
     n = path.dof if robot is None else robot.n
     limits.check_n(n)
@@ -110,13 +132,14 @@ def time_optimal(
             raise ValueError("sd_start, sd_end: at third order the motion is rest to rest (0, 0)")
         auto = isinstance(gridpoints, str)
         gp = make_gridpoints(path, THIRD_ORDER_GRIDPOINTS if auto else gridpoints)
-        return third_order.plan(robot, path, gp, limits, names=names, verify=verify)
+        traj = third_order.plan(robot, path, gp, limits, names=names, verify=verify)
+        return _clear(robot, traj, scene, clearance, geometry, planned)
     if limits.jerk is not None:
         raise ValueError(
             "limits: a jerk limit is given but order=2 does not enforce it; "
             "pass order=3 (or planners.jerk_limited), or leave the jerk out"
         )
-    return second_order.plan(
+    traj = second_order.plan(
         robot,
         path,
         limits,
@@ -130,6 +153,36 @@ def time_optimal(
         solver=solver,
         t_start=t_start,
     )
+    return _clear(robot, traj, scene, clearance, geometry, planned)
+
+
+def _clear(
+    robot: Any, traj: Trajectory, scene: Any, clearance: float, geometry: Any, planned: Any
+) -> Trajectory:
+    """``traj`` with its proven clearance from ``scene`` in ``info["clearance"]`` (and the
+    collision-free path's legs); ``InfeasibleError`` where it is not proven."""
+    if scene is None:
+        return traj
+    report = clearance_check(robot, traj, scene, clearance, geometry=geometry)
+    if not report.ok:
+        raise InfeasibleError(
+            f"time_optimal: the motion does not keep its clearance: {report}",
+            limit="clearance",
+            where=float(report.time),
+        )
+    traj.info["clearance"] = {
+        "ok": True,
+        "clearance": clearance,
+        "min_distance": report.min_distance,
+        "lower_bound": report.lower_bound,
+        "time": report.time,
+        "link": report.link,
+        "obstacle": report.obstacle,
+    }
+    if planned is not None:
+        traj.info["clearance"]["legs"] = list(planned.legs)
+        traj.info["clearance"]["planning_time_s"] = planned.planning_time
+    return traj
 
 
 def _as_path(robot: Any, waypoints_or_path: Any, path_kind: str) -> Any:

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from planners.clearance import ClearanceReport, clearance_check
 from planners.limits import KINDS, Limits, joint_label, unit
 from planners.trajectory import Trajectory
 from planners.verification.exact import (
@@ -51,7 +52,8 @@ class CheckReport:
     ``peak_time[kind]``: (n,) the times of those peaks; ``violations``: every
     (kind, joint) whose utilisation exceeds 1 + ``rtol``; ``samples``: the
     number of times evaluated. ``kind`` covers the given limits and
-    ``"position"`` (the robot's ``qlim``, where finite).
+    ``"position"`` (the robot's ``qlim``, where finite). ``clearance``: with a
+    scene, what ``planners.clearance_check`` proved (``None`` without one).
     """
 
     utilisation: dict[str, np.ndarray]
@@ -60,10 +62,12 @@ class CheckReport:
     samples: int
     rtol: float
     extra: dict = field(default_factory=dict)
+    clearance: ClearanceReport | None = None
 
     @property
     def ok(self) -> bool:
-        return not self.violations
+        """No limit exceeded, and with a scene the clearance proven at every time."""
+        return not self.violations and (self.clearance is None or self.clearance.ok)
 
     @property
     def peak(self) -> float:
@@ -80,6 +84,7 @@ class CheckReport:
             "samples": self.samples,
             "utilisation": {k: v.tolist() for k, v in self.utilisation.items()},
             "violations": [str(v) for v in self.violations],
+            **({"clearance": str(self.clearance)} if self.clearance is not None else {}),
         }
 
     def __str__(self) -> str:
@@ -87,6 +92,8 @@ class CheckReport:
         for k, u in self.utilisation.items():
             lines.append(f"  {k:12s} peak " + " ".join(f"{x:7.3%}" for x in u))
         lines += [f"  ! {v}" for v in self.violations]
+        if self.clearance is not None:
+            lines.append(f"  {self.clearance}")
         return "\n".join(lines)
 
 
@@ -97,6 +104,10 @@ def check(
     samples: int | None = None,
     rtol: float = TORQUE_RTOL,
     kin_rtol: float = KIN_RTOL,
+    *,
+    scene: Any = None,
+    clearance: float = 0.005,
+    geometry: Any = None,
 ) -> CheckReport:
     """Measure ``trajectory`` against ``limits`` with ``planners.verify``.
 
@@ -110,7 +121,10 @@ def check(
     one-sided friction of the motion there, with an error bound between
     samples; violated where the sampled torque or the bound exceeds
     ``1 + rtol``. With a jerk limit, an acceleration jump at a breakpoint counts
-    as an infinite jerk. Returns a ``CheckReport``.
+    as an infinite jerk. ``scene`` (a ``planners.Scene``): also prove that the
+    robot keeps ``clearance`` (m) from every obstacle between samples too
+    (``planners.clearance_check``, with the robot's ``geometry``: default
+    capsules along its links). Returns a ``CheckReport``.
     """
     n = trajectory.n
     if not isinstance(limits, Limits):
@@ -152,4 +166,9 @@ def check(
     util = {k: ver.util[k] for k in ("position", *KINDS) if k in ver.util}
     peak_t = {k: ver.time[k] for k in util}
     count = ver.samples or 2 * (len(trajectory.pp.x) - 1)
-    return CheckReport(util, peak_t, violations, int(count), rtol, extra)
+    proof = None
+    if scene is not None:
+        if robot is None:
+            raise ValueError("robot: needed to check the clearance from a scene")
+        proof = clearance_check(robot, trajectory, scene, clearance, geometry=geometry)
+    return CheckReport(util, peak_t, violations, int(count), rtol, extra, proof)
