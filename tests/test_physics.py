@@ -16,7 +16,7 @@ from random_robots import random_robot, random_states
 import trajdyn as td
 from trajdyn import _kernel, lagrange, symbolic
 from trajdyn.models import puma560
-from trajdyn.rne import rne_numpy
+from trajdyn.newton_euler import rne_numpy
 
 seeds = st.integers(0, 2**31 - 1)
 few = settings(max_examples=12, deadline=None)

@@ -15,9 +15,9 @@ from trajdyn.dynamics import (
     inertia,
     itorque,
     path_torque,
+    rne,
 )
 from trajdyn.kinematics import Resolution, fkine, jacobian, jacobian_dot, resolution
-from trajdyn.rne import rne
 from trajdyn.robot import Link, Robot
 
 __all__ = [

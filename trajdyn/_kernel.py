@@ -32,6 +32,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from trajdyn import symbolic
 from trajdyn.robot import Robot
 
 _MATRICES = ("M", "C", "T", "J", "F")  # outputs that stay matrices even when n = 1
@@ -386,8 +387,6 @@ def _generate(
 @functools.lru_cache(maxsize=256)
 def kernel(robot: Robot, name: str) -> Kernel:
     """The compiled kernel for ``trajdyn.symbolic.<name>(robot)`` (cached per robot)."""
-    from trajdyn import symbolic  # symbolic traces trajdyn.rne, which calls back into here
-
     return compile_function(getattr(symbolic, name)(robot))
 
 
@@ -405,6 +404,16 @@ def evaluate(robot: Robot, name: str, inputs: Sequence[np.ndarray]) -> list[np.n
         o.reshape(-1, c, r).transpose(0, 2, 1) if m else o
         for o, (r, c), m in zip(outs, k.out_shapes, k.matrix, strict=True)
     ]
+
+
+def first_output(
+    robot: Robot, name: str, inputs: Sequence[np.ndarray], single: bool
+) -> np.ndarray:
+    """The first output of ``evaluate``, inputs as for it; ``single``: the batch is one
+    state, evaluated on the lean path (``evaluate_one``) and returned without the batch axis."""
+    if single:
+        return evaluate_one(robot, name, [x[0] if x.ndim == 2 else x for x in inputs])[0]
+    return evaluate(robot, name, inputs)[0]
 
 
 def evaluate_one(robot: Robot, name: str, inputs: Sequence[np.ndarray]) -> list[np.ndarray]:

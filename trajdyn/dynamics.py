@@ -1,9 +1,13 @@
-"""The Lagrange form tau = M(q) qdd + C(q, qd) qd + G(q) + F(qd), and forward dynamics.
+"""Inverse dynamics (``rne``), the Lagrange form tau = M(q) qdd + C(q, qd) qd + G(q) + F(qd),
+and forward dynamics.
 
-M, C and G are compiled from the one RNE source (``trajdyn.symbolic``), so they
-agree with ``rne`` to round-off. ``F`` is the joint friction; motor inertia is
-part of M. Every function takes single states ``(n,)`` or batches ``(N, n)``
-and returns the matching shape (matrices gain two trailing axes).
+``rne``, M, C and G are compiled from the one RNE source (``trajdyn.newton_euler``,
+traced by ``trajdyn.symbolic``), so they agree to round-off. Each first offers
+its arguments to the robot's compiled module (``trajdyn.native.compiled``), which
+gives the same bits or declines; a decline takes the ordinary path here. ``F``
+is the joint friction; motor inertia is part of M. Every function takes single
+states ``(n,)`` or batches ``(N, n)`` and returns the matching shape (matrices
+gain two trailing axes).
 """
 
 from __future__ import annotations
@@ -17,32 +21,49 @@ from scipy.integrate import solve_ivp
 from trajdyn import _checks, _kernel, native, stickslip
 from trajdyn.chain import chain
 from trajdyn.kinematics import fkine
-from trajdyn.rne import _gravity, coulomb, rne
+from trajdyn.newton_euler import coulomb
 from trajdyn.robot import Robot
-
-
-def _eval(robot: Robot, name: str, inputs: tuple, single: bool) -> np.ndarray:
-    """The kernel's first output; a single state takes the lean path (``evaluate_one``)."""
-    if single:
-        return _kernel.evaluate_one(robot, name, [x[0] if x.ndim == 2 else x for x in inputs])[0]
-    return _kernel.evaluate(robot, name, inputs)[0]
 
 
 def _single(x: np.ndarray, single: bool) -> np.ndarray:
     return x[0] if single else x
 
 
+def rne(
+    robot: Robot,
+    q: Any,
+    qd: Any,
+    qdd: Any,
+    gravity: Any = None,
+) -> np.ndarray:
+    """Joint torques (N m, or N for a prismatic joint) by recursive Newton-Euler.
+
+    ``q``, ``qd``, ``qdd``: shape ``(n,)`` or ``(N, n)`` (rad, rad/s, rad/s^2; m for
+    prismatic joints). ``gravity``: (3,) world-frame gravity, default the
+    robot's. Includes motor inertia ``G^2 Jm qdd`` and joint friction, as the
+    Robotics Toolbox's ``rne`` does (``robot.without_friction()`` drops friction).
+    Returns the shape of ``q``.
+    """
+    tau = native.compiled(robot).rne(q, qd, qdd, gravity)
+    if tau is not None:  # None: declined (not plain finite float64), checked below
+        return tau
+    (q, qd, qdd), single = _checks.states(robot.n, q=q, qd=qd, qdd=qdd)
+    return _kernel.first_output(robot, "rne", (q, qd, qdd, _gravity(robot, gravity)), single)
+
+
+def _gravity(robot: Robot, gravity: Any) -> np.ndarray:
+    if gravity is None:
+        return chain(robot).gravity
+    return _checks.finite_array(gravity, "gravity", (3,))
+
+
 def inertia(robot: Robot, q: Any) -> np.ndarray:
     """Joint-space inertia matrix M(q), (n, n) or (N, n, n), motor inertia G^2 Jm included."""
-    fast = native.FAST.get(id(robot))
-    if fast is not None:
-        M = fast.inertia(q)
-        if M is not None:
-            return M
-    else:
-        native.miss(robot)
+    M = native.compiled(robot).inertia(q)
+    if M is not None:
+        return M
     (q,), single = _checks.states(robot.n, q=q)
-    return _eval(robot, "inertia", (q,), single)
+    return _kernel.first_output(robot, "inertia", (q,), single)
 
 
 def coriolis(robot: Robot, q: Any, qd: Any) -> np.ndarray:
@@ -50,28 +71,20 @@ def coriolis(robot: Robot, q: Any, qd: Any) -> np.ndarray:
 
     Built from the Christoffel symbols of M, so dM/dt - 2C is skew-symmetric.
     """
-    fast = native.FAST.get(id(robot))
-    if fast is not None:
-        C = fast.coriolis(q, qd)
-        if C is not None:
-            return C
-    else:
-        native.miss(robot)
+    C = native.compiled(robot).coriolis(q, qd)
+    if C is not None:
+        return C
     (q, qd), single = _checks.states(robot.n, q=q, qd=qd)
-    return _eval(robot, "coriolis", (q, qd), single)
+    return _kernel.first_output(robot, "coriolis", (q, qd), single)
 
 
 def gravload(robot: Robot, q: Any, gravity: Any = None) -> np.ndarray:
     """Gravity torque G(q), (n,) or (N, n). ``gravity``: (3,) world frame, default the robot's."""
-    fast = native.FAST.get(id(robot))
-    if fast is not None:
-        G = fast.gravload(q, gravity)
-        if G is not None:
-            return G
-    else:
-        native.miss(robot)
+    G = native.compiled(robot).gravload(q, gravity)
+    if G is not None:
+        return G
     (q,), single = _checks.states(robot.n, q=q)
-    return _eval(robot, "gravload", (q, _gravity(robot, gravity)), single)
+    return _kernel.first_output(robot, "gravload", (q, _gravity(robot, gravity)), single)
 
 
 def path_torque(
@@ -86,14 +99,10 @@ def path_torque(
     (TOPP), from one compiled kernel; equal to ``rne`` of the frictionless
     robot with (0, qs) and (qs, qss) and no gravity, and ``gravload``.
     """
-    fast = native.FAST.get(id(robot))
-    if fast is not None:
-        abG = fast.path_torque(q, qs, qss, gravity)
-        if abG is not None:
-            n = robot.n
-            return tuple(np.ascontiguousarray(abG[..., k * n : (k + 1) * n]) for k in range(3))
-    else:
-        native.miss(robot)
+    abG = native.compiled(robot).path_torque(q, qs, qss, gravity)
+    if abG is not None:
+        n = robot.n
+        return tuple(np.ascontiguousarray(abG[..., k * n : (k + 1) * n]) for k in range(3))
     (q, qs, qss), single = _checks.states(robot.n, q=q, qs=qs, qss=qss)
     inputs = (q, qs, qss, _gravity(robot, gravity))
     if single:
@@ -131,16 +140,12 @@ def accel(robot: Robot, q: Any, qd: Any, tau: Any, gravity: Any = None) -> np.nd
     those of the robot, exactly as ``rne`` includes them, so
     ``rne(q, qd, accel(q, qd, tau)) == tau``.
     """
-    fast = native.FAST.get(id(robot))
-    if fast is not None:
-        qdd = fast.accel(q, qd, tau, gravity)
-        if qdd is not None:
-            return qdd
-    else:
-        native.miss(robot)
+    qdd = native.compiled(robot).accel(q, qd, tau, gravity)
+    if qdd is not None:
+        return qdd
     (q, qd, tau), single = _checks.states(robot.n, q=q, qd=qd, tau=tau)
     if single:  # one state: CasADi's symbolic solve in its VM, 5-7x faster than NumPy's here
-        return _eval(robot, "accel", (q, qd, tau, _gravity(robot, gravity)), True)
+        return _kernel.first_output(robot, "accel", (q, qd, tau, _gravity(robot, gravity)), True)
     h = rne(robot, q, qd, np.zeros_like(q), gravity)
     M = _kernel.evaluate(robot, "inertia", (q,))[0]
     return np.linalg.solve(M, (tau - h)[..., None])[..., 0]

@@ -9,10 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trajdyn.dynamics import accel, gravload
+from trajdyn.dynamics import accel, gravload, rne
 from trajdyn.kinematics import fkine
 from trajdyn.models import planar3r, puma560
-from trajdyn.rne import rne
 
 
 @dataclass(frozen=True)

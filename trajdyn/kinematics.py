@@ -24,14 +24,11 @@ def fkine(robot: Robot, q: Any, frames: bool = False) -> np.ndarray:
     the robot's convention (for DH, frame i at the distal end of link i); the
     tool pose is frame n times ``robot.tool``. A batch adds a leading N axis.
     """
-    fast = native.FAST.get(id(robot))
-    if fast is not None:
-        if not frames:
-            T = fast.fkine(q)
-            if T is not None:
-                return T
-    else:
-        native.miss(robot)
+    fast = native.compiled(robot)
+    if not frames:
+        T = fast.fkine(q)
+        if T is not None:
+            return T
     (q,), single = _checks.states(robot.n, q=q)
     if frames:
         F = _kernel.evaluate(robot, "frames", (q,))[0]  # (N, 4, 4n): the frames side by side
@@ -48,17 +45,11 @@ def jacobian(robot: Robot, q: Any) -> np.ndarray:
     angular velocity, both expressed in the world frame (Pinocchio's
     LOCAL_WORLD_ALIGNED, the Robotics Toolbox's jacob0). Batched: (N, 6, n).
     """
-    fast = native.FAST.get(id(robot))
-    if fast is not None:
-        J = fast.jacobian(q)
-        if J is not None:
-            return J
-    else:
-        native.miss(robot)
+    J = native.compiled(robot).jacobian(q)
+    if J is not None:
+        return J
     (q,), single = _checks.states(robot.n, q=q)
-    if single:
-        return _kernel.evaluate_one(robot, "jacobian", (q[0],))[0]
-    return _kernel.evaluate(robot, "jacobian", (q,))[0]
+    return _kernel.first_output(robot, "jacobian", (q,), single)
 
 
 def jacobian_dot(robot: Robot, q: Any, qd: Any) -> np.ndarray:

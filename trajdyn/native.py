@@ -68,11 +68,12 @@ import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from types import ModuleType
+from types import ModuleType, SimpleNamespace
 
 import casadi as ca
 import numpy as np
 
+from trajdyn import _kernel, symbolic
 from trajdyn.robot import Robot
 
 # (name, per-state inputs, takes gravity): outputs are vectors unless in _MATRIX;
@@ -115,6 +116,29 @@ def cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "trajdyn"
 
 
+def _decline(*args: object) -> None:
+    return None
+
+
+# what ``compiled`` gives a robot without a module: every function declines
+_NONE = SimpleNamespace(**{name: _decline for name, _, _ in FUNCTIONS})
+
+
+def compiled(robot: Robot) -> ModuleType | SimpleNamespace:
+    """The compiled functions of ``robot``: its loaded module, else (after noting the
+    miss, ``miss``) a stand-in whose functions all decline.
+
+    The one entry of the numeric functions: ``out = compiled(robot).rne(q, qd, qdd, g)``
+    is the compiled result, or ``None`` for the ordinary path to take the call.
+    On the hot path it costs what the dictionary lookup it wraps costs.
+    """
+    fast = FAST.get(id(robot))
+    if fast is None:
+        miss(robot)
+        return _NONE
+    return fast
+
+
 def miss(robot: Robot) -> None:
     """Note a call that found no module for ``robot``: load or build one in time.
 
@@ -132,7 +156,7 @@ def miss(robot: Robot) -> None:
             _decide(robot, background=seen > 0)
         except Exception as exc:  # an optional accelerator must never break a call
             _DONE.add(key)
-            warnings.warn(f"trajdyn.native: not used ({exc!r})", RuntimeWarning, stacklevel=3)
+            warnings.warn(f"trajdyn.native: not used ({exc!r})", RuntimeWarning, stacklevel=4)
 
 
 def _decide(robot: Robot, background: bool) -> None:
@@ -287,7 +311,7 @@ def _load_into(robot: Robot, path: Path) -> ModuleType | None:
     return module
 
 
-_SOURCES = ("rne.py", "chain.py", "symbolic.py", "native.py", "robot.py", "_kernel.py")
+_SOURCES = ("newton_euler.py", "chain.py", "symbolic.py", "native.py", "robot.py", "_kernel.py")
 _SOURCE_HASH: list[str] = []
 
 
@@ -367,8 +391,6 @@ def _sweep(cache: Path, age: float = 3600.0) -> None:
 
 def generate(robot: Robot, module: str) -> str:
     """The C source of ``robot``'s extension module named ``module``."""
-    from trajdyn import _kernel, symbolic
-
     n = robot.n
     cg = ca.CodeGenerator(module, {"with_header": False, "casadi_real": "double"})
     fns = []
@@ -437,8 +459,6 @@ def _batch_source(fn: ca.Function, name: str, n_state: int) -> str | None:
     half angles of the whole batch first. ``None`` if an operation has no exact
     C twin here (the batch then stays on the NumPy kernel).
     """
-    from trajdyn import _kernel
-
     try:
         values, outputs, constants = _kernel._values(fn)
     except NotImplementedError:  # the NumPy kernel cannot take it either

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from trajdyn.chain import chain
-from trajdyn.rne import coulomb, rne_source
+from trajdyn.newton_euler import coulomb, rne_source
 from trajdyn.robot import Robot
 
 

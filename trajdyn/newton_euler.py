@@ -1,4 +1,4 @@
-"""Inverse dynamics by the recursive Newton-Euler algorithm: the one source.
+"""The recursive Newton-Euler algorithm written once, over scalars: the one source.
 
 ``rne_source`` is written over *scalars*: each joint variable and each vector
 component is a Python float (a constant), a NumPy array of shape ``(N,)`` (one
@@ -7,8 +7,12 @@ The same function therefore
 
 - evaluates a whole batch with NumPy (no loop over states),
 - traces to CasADi expressions (``trajdyn.symbolic``), from which the fast
-  numeric kernels are compiled (``trajdyn._kernel``) and the optimisation
+  numeric kernels are compiled (``trajdyn._kernel``, ``trajdyn.native``) that
+  ``trajdyn.rne`` and the rest of ``trajdyn.dynamics`` call, and the optimisation
   planners take their dynamics.
+
+This module is the bottom of that stack: it imports only the robot's
+joint-frame constants (``trajdyn.chain``) and the argument checks.
 
 Constants are folded as the recursion runs: a product with a structural zero
 (a DH twist of pi/2, a joint that turns about z, a massless link) is never
@@ -39,13 +43,15 @@ drive terms ``G^2 Jm qdd + G^2 B qd + |G| Tc(sign qd)``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from trajdyn import _checks, _kernel, native
+from trajdyn import _checks
 from trajdyn.chain import Chain, chain
-from trajdyn.robot import Robot
+
+if TYPE_CHECKING:
+    from trajdyn.robot import Robot
 
 Scalar = Any  # float | np.ndarray | casadi.SX
 
@@ -211,45 +217,10 @@ def rne_source(
     return tau
 
 
-def rne(
-    robot: Robot,
-    q: Any,
-    qd: Any,
-    qdd: Any,
-    gravity: Any = None,
-) -> np.ndarray:
-    """Joint torques (N m, or N for a prismatic joint) by recursive Newton-Euler.
-
-    ``q``, ``qd``, ``qdd``: shape ``(n,)`` or ``(N, n)`` (rad, rad/s, rad/s^2; m for
-    prismatic joints). ``gravity``: (3,) world-frame gravity, default the
-    robot's. Includes motor inertia ``G^2 Jm qdd`` and joint friction, as the
-    Robotics Toolbox's ``rne`` does (``robot.without_friction()`` drops friction).
-    Returns the shape of ``q``.
-    """
-    fast = native.FAST.get(id(robot))  # the compiled module, if built (trajdyn.native)
-    if fast is not None:
-        tau = fast.rne(q, qd, qdd, gravity)
-        if tau is not None:  # None: declined (not plain finite float64), checked below
-            return tau
-    else:
-        native.miss(robot)
-    (q, qd, qdd), single = _checks.states(robot.n, q=q, qd=qd, qdd=qdd)
-    g = _gravity(robot, gravity)
-    if single:
-        return _kernel.evaluate_one(robot, "rne", (q[0], qd[0], qdd[0], g))[0]
-    return _kernel.evaluate(robot, "rne", (q, qd, qdd, g))[0]
-
-
-def _gravity(robot: Robot, gravity: Any) -> np.ndarray:
-    if gravity is None:
-        return chain(robot).gravity
-    return _checks.finite_array(gravity, "gravity", (3,))
-
-
 def rne_numpy(robot: Robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """The same source evaluated directly on NumPy columns, (N, n) in and out.
 
-    Slower than the compiled kernel ``rne`` uses (no common subexpressions, a
+    Slower than the compiled kernel ``trajdyn.rne`` uses (no common subexpressions, a
     temporary array per operation); kept to show and test that the one source
     runs vectorised as written.
     """
