@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from trajdyn.robot import Link, Robot
+if TYPE_CHECKING:  # read by field only: trajdyn.robot builds on this module (to_pinocchio)
+    from trajdyn.robot import Link, Robot
 
 
 def rotx(a: float) -> np.ndarray:

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from trajdyn import urdf
+
 _CONVENTIONS = ("sdh", "mdh", "urdf")
 _JOINTS = ("revolute", "prismatic")
 _EYE4 = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
@@ -247,22 +249,21 @@ class Robot:
     @classmethod
     def from_urdf(cls, path: str, **kwargs: Any) -> Robot:
         """Load a serial chain from a URDF file (through Pinocchio); see ``trajdyn.urdf``."""
-        from trajdyn import urdf
-
-        return urdf.from_urdf(path, **kwargs)
+        return cls._from_fields(urdf.read_urdf(path, **kwargs))
 
     @classmethod
     def from_pinocchio(cls, model: Any, **kwargs: Any) -> Robot:
         """Convert a ``pinocchio.Model`` of a serial chain; see ``trajdyn.urdf``."""
-        from trajdyn import urdf
-
-        return urdf.from_pinocchio(model, **kwargs)
+        return cls._from_fields(urdf.read_pinocchio(model, **kwargs))
 
     def to_pinocchio(self) -> Any:
         """This robot as a ``pinocchio.Model`` (motor inertia as armature)."""
-        from trajdyn import urdf
-
         return urdf.to_pinocchio(self)
+
+    @classmethod
+    def _from_fields(cls, fields: dict[str, Any]) -> Robot:
+        links = tuple(Link(**link) for link in fields["links"])
+        return cls(**{**fields, "links": links})
 
 
 @functools.lru_cache(maxsize=256)

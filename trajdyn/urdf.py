@@ -37,6 +37,12 @@ gets. The conversion is exact, not approximate:
   with friction agrees with Pinocchio only after ``Robot.without_friction()``
   (or after subtracting ``trajdyn.friction``).
 
+This module holds the conversion itself and knows trajdyn's types only by
+their fields: ``read_urdf``/``read_pinocchio`` give the keyword arguments of a
+``Robot`` (its links as those of ``Link``), which ``Robot.from_urdf`` and
+``Robot.from_pinocchio`` construct, so that ``trajdyn.robot`` can offer them
+without an import cycle.
+
 ``to_pinocchio`` goes the other way for any robot (DH or URDF links): one joint
 per link, armature ``G^2 Jm``, joint-side viscous ``G^2 B`` as damping and
 joint-side Coulomb ``|G| Tc`` as the dry friction bounds, gravity, limits, a
@@ -49,12 +55,14 @@ import math
 import os
 import re
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from trajdyn.chain import chain
-from trajdyn.robot import Link, Robot
+
+if TYPE_CHECKING:
+    from trajdyn.robot import Robot
 
 _REVOLUTE = {
     "JointModelRX",
@@ -88,15 +96,17 @@ def _pin() -> Any:
     return pinocchio
 
 
-def from_urdf(
+def read_urdf(
     path: str | os.PathLike,
     *,
     fixed_joints: Sequence[str] | Mapping[str, float] | None = None,
     tool: str | Any | None = None,
     name: str | None = None,
     gravity: Any = None,
-) -> Robot:
-    """Load the serial chain of a URDF file through Pinocchio.
+) -> dict[str, Any]:
+    """The serial chain of a URDF file, read through Pinocchio, as the keyword
+    arguments of ``Robot`` (``links``: one dict of ``Link`` keywords per joint);
+    ``Robot.from_urdf`` builds the robot from them.
 
     ``fixed_joints``: names of joints to lock, at their neutral position (a
     list) or at given positions (a mapping name -> q, rad or m), as
@@ -118,7 +128,7 @@ def from_urdf(
     except (RuntimeError, ValueError) as exc:
         raise ValueError(f"path: Pinocchio could not parse {path!r}: {exc}") from None
     _check_mimic(pin, path, fixed_joints)
-    return from_pinocchio(model, fixed_joints=fixed_joints, tool=tool, name=name, gravity=gravity)
+    return read_pinocchio(model, fixed_joints=fixed_joints, tool=tool, name=name, gravity=gravity)
 
 
 def _check_mimic(pin: Any, path: str, fixed: Any) -> None:
@@ -153,7 +163,7 @@ def gripper_joints(path: str | os.PathLike) -> dict[str, str]:
     finger, gripper or jaw ("named ..."), in the file's joint order. Read
     through Pinocchio (with mimic joints kept as such). Returns ``{name: reason}``;
     empty when nothing looks like a gripper. Raises ``ValueError`` as
-    ``from_urdf`` does for a missing or unparsable file.
+    ``read_urdf`` does for a missing or unparsable file.
     """
     pin = _pin()
     path = os.fspath(path)
@@ -192,17 +202,19 @@ def gripper_joints(path: str | os.PathLike) -> dict[str, str]:
     return dict(sorted(found.items(), key=lambda kv: order[kv[0]]))
 
 
-def from_pinocchio(
+def read_pinocchio(
     model: Any,
     *,
     fixed_joints: Sequence[str] | Mapping[str, float] | None = None,
     tool: str | Any | None = None,
     name: str | None = None,
     gravity: Any = None,
-) -> Robot:
-    """Convert a ``pinocchio.Model`` of a serial chain (see the module docstring).
+) -> dict[str, Any]:
+    """A ``pinocchio.Model`` of a serial chain (see the module docstring) as the
+    keyword arguments of ``Robot``, as ``read_urdf`` gives them; ``Robot.from_pinocchio``
+    builds the robot from them.
 
-    Keywords as for ``from_urdf``. The model is not modified.
+    Keywords as for ``read_urdf``. The model is not modified.
     """
     pin = _pin()
     if not isinstance(model, pin.Model):
@@ -212,12 +224,12 @@ def from_pinocchio(
     _check_chain(model)
     links = [_link(pin, model, i) for i in range(1, model.njoints)]
     g = np.array(model.gravity.linear) if gravity is None else gravity
-    return Robot(
-        links=tuple(links),
-        name=name or model.name or "robot",
-        gravity=g,
-        tool=_tool(pin, model, tool),
-    )
+    return {
+        "links": links,
+        "name": name or model.name or "robot",
+        "gravity": g,
+        "tool": _tool(pin, model, tool),
+    }
 
 
 def _lock(pin: Any, model: Any, fixed: Sequence[str] | Mapping[str, float]) -> Any:
@@ -305,7 +317,7 @@ def _limit(x: float) -> float | None:
     return None if not math.isfinite(x) or x <= 0 or x >= _NO_LIMIT else x
 
 
-def _link(pin: Any, model: Any, i: int) -> Link:
+def _link(pin: Any, model: Any, i: int) -> dict[str, Any]:
     joint = model.joints[i]
     jname = model.names[i]
     iq, iv = joint.idx_q, joint.idx_v
@@ -324,24 +336,24 @@ def _link(pin: Any, model: Any, i: int) -> Link:
                 f"joint {jname!r}: one-sided position limit ({lo}, {hi}) is not representable"
             )
     tc_hi, tc_lo = _dry_friction(model, iv)
-    return Link(
-        joint="revolute" if revolute else "prismatic",
-        convention="urdf",
-        origin=np.array(model.jointPlacements[i].homogeneous),
-        axis=axis,
-        m=float(inertia.mass),
-        r=np.array(inertia.lever),
-        I=Ic,
-        Jm=float(model.armature[iv]),
-        G=1.0,
-        B=float(model.damping[iv]),
-        Tc=(tc_hi, tc_lo),
-        qlim=qlim,
-        qd_max=_limit(model.velocityLimit[iv]),
-        tau_max=_limit(model.effortLimit[iv]),
-        name=jname,
-        physical=_triangle(Ic),
-    )
+    return {
+        "joint": "revolute" if revolute else "prismatic",
+        "convention": "urdf",
+        "origin": np.array(model.jointPlacements[i].homogeneous),
+        "axis": axis,
+        "m": float(inertia.mass),
+        "r": np.array(inertia.lever),
+        "I": Ic,
+        "Jm": float(model.armature[iv]),
+        "G": 1.0,
+        "B": float(model.damping[iv]),
+        "Tc": (tc_hi, tc_lo),
+        "qlim": qlim,
+        "qd_max": _limit(model.velocityLimit[iv]),
+        "tau_max": _limit(model.effortLimit[iv]),
+        "name": jname,
+        "physical": _triangle(Ic),
+    }
 
 
 def _dry_friction(model: Any, iv: int) -> tuple[float, float]:
