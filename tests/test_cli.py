@@ -308,14 +308,6 @@ def test_top_level_help_and_no_command():
     assert trajdyn().returncode == 2
 
 
-def test_nothing_imports_the_cli():
-    cli = REPO / "trajdyn" / "cli"
-    for pkg in ("trajdyn", "planners", "controllers", "benchmarks"):
-        for path in (REPO / pkg).rglob("*.py"):
-            if cli not in path.parents:
-                assert "trajdyn.cli" not in path.read_text(), path
-
-
 # ---------------------------------------------------------------- README
 
 

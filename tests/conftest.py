@@ -1,0 +1,41 @@
+"""Session set-up shared by every test.
+
+Compiled modules (``trajdyn.native``: a robot's dynamics after ``THRESHOLD``
+calls, built in a background thread, and ``planners.reachability``'s passes)
+go to ``$TRAJDYN_CACHE``. The suite points it at a temporary folder of its own
+before any test runs, so it never writes to the user's ``~/.cache/trajdyn``
+nor compiles there in the background; subprocesses (the CLI tests) inherit it.
+At the end the background builds are joined and the folder removed.
+
+``TRAJDYN_TEST_CACHE=DIR`` uses ``DIR`` instead and keeps it, so that repeated
+runs load the modules compiled by the last one.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+
+import pytest
+
+_OWN: list[str] = []  # the temporary folder this session made (removed at the end)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    keep = os.environ.get("TRAJDYN_TEST_CACHE")
+    if keep:
+        os.environ["TRAJDYN_CACHE"] = keep
+        return
+    folder = tempfile.mkdtemp(prefix="trajdyn-test-cache-")
+    _OWN.append(folder)
+    os.environ["TRAJDYN_CACHE"] = folder
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    from trajdyn import native
+
+    for thread in list(native._THREADS):  # a build still writing into the folder
+        thread.join(timeout=120)
+    for folder in _OWN:
+        shutil.rmtree(folder, ignore_errors=True)
