@@ -5,7 +5,8 @@ calls, built in a background thread, and ``planners.reachability``'s passes)
 go to ``$TRAJDYN_CACHE``. The suite points it at a temporary folder of its own
 before any test runs, so it never writes to the user's ``~/.cache/trajdyn``
 nor compiles there in the background; subprocesses (the CLI tests) inherit it.
-At the end the background builds are joined and the folder removed.
+At the end, builds not yet started are called off (``TRAJDYN_NO_COMPILE``, which
+a queued build checks first), the one under way is joined and the folder removed.
 
 ``TRAJDYN_TEST_CACHE=DIR`` uses ``DIR`` instead and keeps it, so that repeated
 runs load the modules compiled by the last one.
@@ -35,7 +36,8 @@ def pytest_configure(config: pytest.Config) -> None:
 def pytest_unconfigure(config: pytest.Config) -> None:
     from trajdyn import native
 
-    for thread in list(native._THREADS):  # a build still writing into the folder
+    os.environ["TRAJDYN_NO_COMPILE"] = "1"  # the queued builds return at once
+    for thread in list(native._THREADS):  # the one still writing into the folder
         thread.join(timeout=120)
     for folder in _OWN:
         shutil.rmtree(folder, ignore_errors=True)

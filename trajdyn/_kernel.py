@@ -406,16 +406,6 @@ def evaluate(robot: Robot, name: str, inputs: Sequence[np.ndarray]) -> list[np.n
     ]
 
 
-def first_output(
-    robot: Robot, name: str, inputs: Sequence[np.ndarray], single: bool
-) -> np.ndarray:
-    """The first output of ``evaluate``, inputs as for it; ``single``: the batch is one
-    state, evaluated on the lean path (``evaluate_one``) and returned without the batch axis."""
-    if single:
-        return evaluate_one(robot, name, [x[0] if x.ndim == 2 else x for x in inputs])[0]
-    return evaluate(robot, name, inputs)[0]
-
-
 def evaluate_one(robot: Robot, name: str, inputs: Sequence[np.ndarray]) -> list[np.ndarray]:
     """``evaluate`` for one state: per-state inputs (rows,); outputs (rows,) or (rows, cols)."""
     k = kernel(robot, name)

@@ -3,7 +3,7 @@ and forward dynamics.
 
 ``rne``, M, C and G are compiled from the one RNE source (``trajdyn.newton_euler``,
 traced by ``trajdyn.symbolic``), so they agree to round-off. Each first offers
-its arguments to the robot's compiled module (``trajdyn.native.compiled``), which
+its arguments to the robot's compiled module (``trajdyn.native.miss``), which
 gives the same bits or declines; a decline takes the ordinary path here. ``F``
 is the joint friction; motor inertia is part of M. Every function takes single
 states ``(n,)`` or batches ``(N, n)`` and returns the matching shape (matrices
@@ -25,6 +25,13 @@ from trajdyn.newton_euler import coulomb
 from trajdyn.robot import Robot
 
 
+def _eval(robot: Robot, name: str, inputs: tuple, single: bool) -> np.ndarray:
+    """The kernel's first output; a single state takes the lean path (``evaluate_one``)."""
+    if single:
+        return _kernel.evaluate_one(robot, name, [x[0] if x.ndim == 2 else x for x in inputs])[0]
+    return _kernel.evaluate(robot, name, inputs)[0]
+
+
 def _single(x: np.ndarray, single: bool) -> np.ndarray:
     return x[0] if single else x
 
@@ -44,11 +51,14 @@ def rne(
     Robotics Toolbox's ``rne`` does (``robot.without_friction()`` drops friction).
     Returns the shape of ``q``.
     """
-    tau = native.compiled(robot).rne(q, qd, qdd, gravity)
+    tau = (native.FAST.get(id(robot)) or native.miss(robot)).rne(q, qd, qdd, gravity)
     if tau is not None:  # None: declined (not plain finite float64), checked below
         return tau
     (q, qd, qdd), single = _checks.states(robot.n, q=q, qd=qd, qdd=qdd)
-    return _kernel.first_output(robot, "rne", (q, qd, qdd, _gravity(robot, gravity)), single)
+    g = _gravity(robot, gravity)
+    if single:
+        return _kernel.evaluate_one(robot, "rne", (q[0], qd[0], qdd[0], g))[0]
+    return _kernel.evaluate(robot, "rne", (q, qd, qdd, g))[0]
 
 
 def _gravity(robot: Robot, gravity: Any) -> np.ndarray:
@@ -59,11 +69,11 @@ def _gravity(robot: Robot, gravity: Any) -> np.ndarray:
 
 def inertia(robot: Robot, q: Any) -> np.ndarray:
     """Joint-space inertia matrix M(q), (n, n) or (N, n, n), motor inertia G^2 Jm included."""
-    M = native.compiled(robot).inertia(q)
+    M = (native.FAST.get(id(robot)) or native.miss(robot)).inertia(q)
     if M is not None:
         return M
     (q,), single = _checks.states(robot.n, q=q)
-    return _kernel.first_output(robot, "inertia", (q,), single)
+    return _eval(robot, "inertia", (q,), single)
 
 
 def coriolis(robot: Robot, q: Any, qd: Any) -> np.ndarray:
@@ -71,20 +81,20 @@ def coriolis(robot: Robot, q: Any, qd: Any) -> np.ndarray:
 
     Built from the Christoffel symbols of M, so dM/dt - 2C is skew-symmetric.
     """
-    C = native.compiled(robot).coriolis(q, qd)
+    C = (native.FAST.get(id(robot)) or native.miss(robot)).coriolis(q, qd)
     if C is not None:
         return C
     (q, qd), single = _checks.states(robot.n, q=q, qd=qd)
-    return _kernel.first_output(robot, "coriolis", (q, qd), single)
+    return _eval(robot, "coriolis", (q, qd), single)
 
 
 def gravload(robot: Robot, q: Any, gravity: Any = None) -> np.ndarray:
     """Gravity torque G(q), (n,) or (N, n). ``gravity``: (3,) world frame, default the robot's."""
-    G = native.compiled(robot).gravload(q, gravity)
+    G = (native.FAST.get(id(robot)) or native.miss(robot)).gravload(q, gravity)
     if G is not None:
         return G
     (q,), single = _checks.states(robot.n, q=q)
-    return _kernel.first_output(robot, "gravload", (q, _gravity(robot, gravity)), single)
+    return _eval(robot, "gravload", (q, _gravity(robot, gravity)), single)
 
 
 def path_torque(
@@ -99,7 +109,7 @@ def path_torque(
     (TOPP), from one compiled kernel; equal to ``rne`` of the frictionless
     robot with (0, qs) and (qs, qss) and no gravity, and ``gravload``.
     """
-    abG = native.compiled(robot).path_torque(q, qs, qss, gravity)
+    abG = (native.FAST.get(id(robot)) or native.miss(robot)).path_torque(q, qs, qss, gravity)
     if abG is not None:
         n = robot.n
         return tuple(np.ascontiguousarray(abG[..., k * n : (k + 1) * n]) for k in range(3))
@@ -140,12 +150,12 @@ def accel(robot: Robot, q: Any, qd: Any, tau: Any, gravity: Any = None) -> np.nd
     those of the robot, exactly as ``rne`` includes them, so
     ``rne(q, qd, accel(q, qd, tau)) == tau``.
     """
-    qdd = native.compiled(robot).accel(q, qd, tau, gravity)
+    qdd = (native.FAST.get(id(robot)) or native.miss(robot)).accel(q, qd, tau, gravity)
     if qdd is not None:
         return qdd
     (q, qd, tau), single = _checks.states(robot.n, q=q, qd=qd, tau=tau)
     if single:  # one state: CasADi's symbolic solve in its VM, 5-7x faster than NumPy's here
-        return _kernel.first_output(robot, "accel", (q, qd, tau, _gravity(robot, gravity)), True)
+        return _eval(robot, "accel", (q, qd, tau, _gravity(robot, gravity)), True)
     h = rne(robot, q, qd, np.zeros_like(q), gravity)
     M = _kernel.evaluate(robot, "inertia", (q,))[0]
     return np.linalg.solve(M, (tau - h)[..., None])[..., 0]

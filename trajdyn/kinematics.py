@@ -24,7 +24,7 @@ def fkine(robot: Robot, q: Any, frames: bool = False) -> np.ndarray:
     the robot's convention (for DH, frame i at the distal end of link i); the
     tool pose is frame n times ``robot.tool``. A batch adds a leading N axis.
     """
-    fast = native.compiled(robot)
+    fast = native.FAST.get(id(robot)) or native.miss(robot)
     if not frames:
         T = fast.fkine(q)
         if T is not None:
@@ -45,11 +45,13 @@ def jacobian(robot: Robot, q: Any) -> np.ndarray:
     angular velocity, both expressed in the world frame (Pinocchio's
     LOCAL_WORLD_ALIGNED, the Robotics Toolbox's jacob0). Batched: (N, 6, n).
     """
-    J = native.compiled(robot).jacobian(q)
+    J = (native.FAST.get(id(robot)) or native.miss(robot)).jacobian(q)
     if J is not None:
         return J
     (q,), single = _checks.states(robot.n, q=q)
-    return _kernel.first_output(robot, "jacobian", (q,), single)
+    if single:
+        return _kernel.evaluate_one(robot, "jacobian", (q[0],))[0]
+    return _kernel.evaluate(robot, "jacobian", (q,))[0]
 
 
 def jacobian_dot(robot: Robot, q: Any, qd: Any) -> np.ndarray:

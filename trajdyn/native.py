@@ -120,33 +120,24 @@ def _decline(*args: object) -> None:
     return None
 
 
-# what ``compiled`` gives a robot without a module: every function declines
+# what a robot without a module calls: every function declines (see ``miss``)
 _NONE = SimpleNamespace(**{name: _decline for name, _, _ in FUNCTIONS})
 
 
-def compiled(robot: Robot) -> ModuleType | SimpleNamespace:
-    """The compiled functions of ``robot``: its loaded module, else (after noting the
-    miss, ``miss``) a stand-in whose functions all decline.
+def miss(robot: Robot) -> SimpleNamespace:
+    """Note a call that found no module for ``robot`` (load or build one in time) and
+    return a stand-in whose functions all decline (``None``).
 
-    The one entry of the numeric functions: ``out = compiled(robot).rne(q, qd, qdd, g)``
-    is the compiled result, or ``None`` for the ordinary path to take the call.
-    On the hot path it costs what the dictionary lookup it wraps costs.
-    """
-    fast = FAST.get(id(robot))
-    if fast is None:
-        miss(robot)
-        return _NONE
-    return fast
-
-
-def miss(robot: Robot) -> None:
-    """Note a call that found no module for ``robot``: load or build one in time.
-
-    Cheap on every call: a robot already decided on costs one set lookup.
+    So every numeric function enters the compiled path with one expression,
+    ``(FAST.get(id(robot)) or miss(robot)).rne(q, qd, qdd, g)``: the module's
+    result, or ``None`` for the ordinary path to take the call. A hit costs the
+    dictionary lookup and no Python call (a helper function around it would add
+    ~40 ns to a single state's 0.3-0.5 us). A miss is cheap too: a robot
+    already decided on costs one set lookup.
     """
     key = id(robot)
     if key in _DONE or _OFF:
-        return
+        return _NONE
     seen = _SEEN.get(key, 0)
     if not seen and len(_SEEN) >= 4096:  # ids of robots long gone: start over
         _SEEN.clear()
@@ -156,7 +147,8 @@ def miss(robot: Robot) -> None:
             _decide(robot, background=seen > 0)
         except Exception as exc:  # an optional accelerator must never break a call
             _DONE.add(key)
-            warnings.warn(f"trajdyn.native: not used ({exc!r})", RuntimeWarning, stacklevel=4)
+            warnings.warn(f"trajdyn.native: not used ({exc!r})", RuntimeWarning, stacklevel=3)
+    return _NONE
 
 
 def _decide(robot: Robot, background: bool) -> None:
