@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # read by field only: trajdyn.robot builds on this module (to_pinocchio)
+if TYPE_CHECKING:  # type hints only: trajdyn.robot imports this module (through urdf)
     from trajdyn.robot import Link, Robot
 
 

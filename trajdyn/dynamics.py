@@ -3,11 +3,11 @@ and forward dynamics.
 
 ``rne``, M, C and G are compiled from the one RNE source (``trajdyn.newton_euler``,
 traced by ``trajdyn.symbolic``), so they agree to round-off. Each first offers
-its arguments to the robot's compiled module (``trajdyn.native.miss``), which
-gives the same bits or declines; a decline takes the ordinary path here. ``F``
-is the joint friction; motor inertia is part of M. Every function takes single
-states ``(n,)`` or batches ``(N, n)`` and returns the matching shape (matrices
-gain two trailing axes).
+its arguments to the robot's compiled module where one is loaded
+(``trajdyn.native``), which gives the same bits or declines; a decline takes
+the ordinary path here. ``F`` is the joint friction; motor inertia is part of
+M. Every function takes single states ``(n,)`` or batches ``(N, n)`` and
+returns the matching shape (matrices gain two trailing axes).
 """
 
 from __future__ import annotations
