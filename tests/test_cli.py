@@ -196,6 +196,7 @@ def test_plan_mistakes_exit_2_with_one_line(tmp_path, args, message):
 # ---------------------------------------------------------------- tune
 
 
+@pytest.mark.slow
 def test_tune_reads_what_plan_wrote(planned, tmp_path):
     from controllers import tune
 
@@ -255,6 +256,7 @@ def test_tune_mistakes(tmp_path):
 # ---------------------------------------------------------------- bench, examples, robots
 
 
+@pytest.mark.slow
 def test_bench_tiny(tmp_path):
     res = trajdyn(
         "bench", "--quick", "--sizes", "1,20", "--periods", "20", "--no-jit", "--gridpoints",
@@ -283,6 +285,7 @@ def test_bench_tiny(tmp_path):
     assert "wrote" in out
 
 
+@pytest.mark.slow
 def test_examples_and_robots(tmp_path):
     out = ok(trajdyn("examples"))
     assert out.count(": ok") == 3 and "MISMATCH" not in out
@@ -325,6 +328,7 @@ def test_readme_starts_with_the_two_setup_commands():
     assert "python -m pytest -q" in ci and "ruff check ." in ci
 
 
+@pytest.mark.slow
 def test_readme_python_snippets_run(tmp_path):
     text = (REPO / "README.md").read_text()
     code = "\n".join(re.findall(r"```python\n(.*?)```", text, re.S))
@@ -347,6 +351,7 @@ def test_readme_shows_what_plan_prints(planned):
 # ---------------------------------------------------------------- sweep
 
 
+@pytest.mark.slow
 def test_sweep_plan_through_the_console_script(tmp_path):
     lines = (REPO / "examples" / "sweeps" / "plan_planar2r.jsonl").read_text().splitlines()[:3]
     cases = tmp_path / "cases.jsonl"

@@ -25,11 +25,14 @@ from trajdyn import native
 from trajdyn._kernel import SMALL
 from trajdyn.models import planar2r, puma560
 
-pytestmark = pytest.mark.skipif(
-    shutil.which("gcc") is None
-    or not Path(sysconfig.get_paths()["include"], "Python.h").exists(),
-    reason="needs a C compiler and Python's headers (the ordinary path is tested everywhere)",
-)
+pytestmark = [
+    pytest.mark.slow,  # compiles a C module per robot
+    pytest.mark.skipif(
+        shutil.which("gcc") is None
+        or not Path(sysconfig.get_paths()["include"], "Python.h").exists(),
+        reason="needs a C compiler and Python's headers (the ordinary path is tested everywhere)",
+    ),
+]
 
 TOL = 1e-9  # vs Pinocchio, as tests/test_pinocchio.py
 NAMES = ("rne", "inertia", "gravload", "coriolis", "accel", "fkine", "jacobian", "path_torque")

@@ -49,6 +49,7 @@ def test_mdot_minus_2c_is_skew(seed):
     close(S + S.transpose(0, 2, 1), np.zeros_like(S), 1e-6 * max(1, np.abs(Mdot).max()))
 
 
+@pytest.mark.slow
 @few
 @given(seed=seeds)
 def test_rne_inverts_accel(seed):
@@ -58,6 +59,7 @@ def test_rne_inverts_accel(seed):
     close(td.rne(robot, q, qd, qdd), tau, 1e-9)
 
 
+@pytest.mark.slow
 @few
 @given(seed=seeds)
 def test_lagrange_form_matches_rne(seed):
@@ -74,6 +76,7 @@ def test_lagrange_form_matches_rne(seed):
     close(td.itorque(robot, q, qdd), np.einsum("nij,nj->ni", M, qdd), 1e-12)
 
 
+@pytest.mark.slow
 @few
 @given(seed=seeds)
 def test_path_torque_is_the_chain_rule_of_rne(seed):
@@ -116,6 +119,7 @@ def test_textbook_lagrange_on_puma560():
     close(td.gravload(robot, q), G, 1e-9)
 
 
+@pytest.mark.slow
 @few
 @given(seed=seeds)
 def test_batch_equals_single_states(seed):

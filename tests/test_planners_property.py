@@ -210,6 +210,7 @@ def test_time_optimal_within_limits_or_statically_infeasible(prob):
     assert_within(name, tr, lim, jerk=False)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(problems(), st.booleans())
 def test_jerk_limited_within_limits_or_statically_infeasible(prob, with_torque):

@@ -15,6 +15,8 @@ from trajdyn.models import planar2r
 
 distributed = pytest.importorskip("distributed")
 
+pytestmark = pytest.mark.cluster
+
 LIMITS = {"velocity": 2.0, "acceleration": 5.0, "torque": [40.0, 20.0]}
 
 
