@@ -133,6 +133,7 @@ def test_plant_variations():
     assert len(tune.plant_variations(puma, combine=True)) == 18
 
 
+@pytest.mark.slow
 def test_robust_pick():
     puma = testing.puma()
     q0, q1 = np.zeros(6), np.array([0.8, 0.5, -0.6, 0.5, 0.6, 0.7])

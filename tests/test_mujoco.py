@@ -127,6 +127,7 @@ def test_variants_match_trajdyn_payload_and_scaling():
     np.testing.assert_allclose(f.model.dof_frictionloss, 1.5 * plant.model.dof_frictionloss)
 
 
+@pytest.mark.slow
 def test_cli_tune_on_the_mujoco_plant(tmp_path, capsys):
     from trajdyn.cli import main
 
