@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from benchmarks import control
 
 
+@pytest.mark.slow
 def test_run_tiny_and_cli(tmp_path, capsys):
     res = control.run(quick=True, periods=30, jit=False)
     assert set(res["arms"]) == {"puma560", "panda"}
