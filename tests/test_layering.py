@@ -3,11 +3,11 @@
 The graph is read from the source with ``ast``: every ``import x`` and
 ``from x import y`` at module level or inside a function (and
 ``importlib.import_module`` of a literal name), between the repo's own packages
-(``PACKAGES``). ``from p import y`` points at the submodule
-``p.y`` when there is one, else at ``p`` itself; importing ``p.q`` is not
-counted as importing ``p``'s ``__init__`` (that is how a package works, not a
-cycle). Imports under ``if TYPE_CHECKING:`` never run and are left out. The
-one-way layering, lowest first:
+(``PACKAGES``); ``if TYPE_CHECKING:`` imports count too (a type that needs
+one is a dependency all the same). ``from p import y`` points at the
+submodule ``p.y`` when there is one, else at ``p`` itself; importing ``p.q``
+is not counted as importing ``p``'s ``__init__`` (that is how a package works,
+not a cycle). The one-way layering, lowest first:
 
     trajdyn (core) < planners < controllers < sweeps, benchmarks < trajdyn.cli
 
@@ -52,25 +52,6 @@ def _modules() -> dict[str, pathlib.Path]:
 MODULES = _modules()
 
 
-def _type_checking(node: ast.AST) -> bool:
-    test = node.test if isinstance(node, ast.If) else None
-    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
-    )
-
-
-def _nodes(tree: ast.AST):
-    """Every node, except the bodies of ``if TYPE_CHECKING:`` (their ``else`` kept)."""
-    stack = [tree]
-    while stack:
-        node = stack.pop()
-        yield node
-        if _type_checking(node):
-            stack.extend(node.orelse)
-            continue
-        stack.extend(ast.iter_child_nodes(node))
-
-
 def _own(name: str) -> str | None:
     """The module of ``PACKAGES`` that importing ``name`` runs last, or None (not ours)."""
     while name and name not in MODULES:
@@ -82,7 +63,7 @@ def _imports(module: str, path: pathlib.Path) -> dict[str, int]:
     """The modules of ``PACKAGES`` that ``module`` imports, each with a line that does."""
     is_pkg = path.name == "__init__.py"
     out: dict[str, int] = {}
-    for node in _nodes(ast.parse(path.read_text(), str(path))):
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
         targets = []
         if isinstance(node, ast.Import):
             targets = [alias.name for alias in node.names]
@@ -163,7 +144,6 @@ def test_the_graph_sees_the_known_edges():
     assert "trajdyn.newton_euler" in GRAPH["trajdyn.symbolic"]  # from p.m import f
     assert "trajdyn._kernel" in GRAPH["trajdyn.native"]  # from p import submodule
     assert "trajdyn.urdf" in GRAPH["trajdyn.cli"]  # inside a function
-    assert "trajdyn.robot" not in GRAPH["trajdyn.chain"]  # under TYPE_CHECKING only
     assert _cycles({"a": {"b": 1}, "b": {"c": 1}, "c": {"a": 1}, "d": {"a": 1}}) == [
         ["a", "b", "c"]
     ]

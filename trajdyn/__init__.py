@@ -5,6 +5,8 @@ them, named as in the Robotics Toolbox the textbook uses. Every numeric
 function takes one state ``(n,)`` or a batch ``(N, n)``.
 """
 
+# urdf registers Robot.from_urdf, Robot.from_pinocchio and Robot.to_pinocchio
+from trajdyn import urdf  # noqa: F401
 from trajdyn.dynamics import (
     accel,
     coriolis,

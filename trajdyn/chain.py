@@ -13,12 +13,10 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # type hints only: trajdyn.robot imports this module (through urdf)
-    from trajdyn.robot import Link, Robot
+from trajdyn.robot import Link, Robot
 
 
 def rotx(a: float) -> np.ndarray:

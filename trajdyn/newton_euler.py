@@ -12,7 +12,8 @@ The same function therefore
   planners take their dynamics.
 
 This module is the bottom of that stack: it imports only the robot's
-joint-frame constants (``trajdyn.chain``) and the argument checks.
+description and joint-frame constants (``trajdyn.robot``, ``trajdyn.chain``)
+and the argument checks.
 
 Constants are folded as the recursion runs: a product with a structural zero
 (a DH twist of pi/2, a joint that turns about z, a massless link) is never
@@ -43,15 +44,13 @@ drive terms ``G^2 Jm qdd + G^2 B qd + |G| Tc(sign qd)``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from trajdyn import _checks
 from trajdyn.chain import Chain, chain
-
-if TYPE_CHECKING:
-    from trajdyn.robot import Robot
+from trajdyn.robot import Robot
 
 Scalar = Any  # float | np.ndarray | casadi.SX
 

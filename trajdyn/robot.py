@@ -24,17 +24,26 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from trajdyn import urdf
-
 _CONVENTIONS = ("sdh", "mdh", "urdf")
 _JOINTS = ("revolute", "prismatic")
 _EYE4 = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
+
+# Robot's conversions to and from other formats, registered by the module that
+# holds them (``trajdyn.urdf``, which importing ``trajdyn`` imports): every
+# module builds on this one, so this one imports none of them.
+_CONVERSIONS: dict[str, Callable[..., Any]] = {}
+
+
+def register_conversions(**functions: Callable[..., Any]) -> None:
+    """Give ``Robot.from_urdf``, ``Robot.from_pinocchio`` and ``Robot.to_pinocchio``
+    their implementations (keywords ``from_urdf``, ``from_pinocchio``, ``to_pinocchio``)."""
+    _CONVERSIONS.update(functions)
 
 
 def _floats(value: Any, shape: tuple[int, ...], where: str) -> Any:
@@ -249,21 +258,16 @@ class Robot:
     @classmethod
     def from_urdf(cls, path: str, **kwargs: Any) -> Robot:
         """Load a serial chain from a URDF file (through Pinocchio); see ``trajdyn.urdf``."""
-        return cls._from_fields(urdf.read_urdf(path, **kwargs))
+        return _CONVERSIONS["from_urdf"](path, **kwargs)
 
     @classmethod
     def from_pinocchio(cls, model: Any, **kwargs: Any) -> Robot:
         """Convert a ``pinocchio.Model`` of a serial chain; see ``trajdyn.urdf``."""
-        return cls._from_fields(urdf.read_pinocchio(model, **kwargs))
+        return _CONVERSIONS["from_pinocchio"](model, **kwargs)
 
     def to_pinocchio(self) -> Any:
         """This robot as a ``pinocchio.Model`` (motor inertia as armature)."""
-        return urdf.to_pinocchio(self)
-
-    @classmethod
-    def _from_fields(cls, fields: dict[str, Any]) -> Robot:
-        links = tuple(Link(**link) for link in fields["links"])
-        return cls(**{**fields, "links": links})
+        return _CONVERSIONS["to_pinocchio"](self)
 
 
 @functools.lru_cache(maxsize=256)

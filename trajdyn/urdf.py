@@ -37,12 +37,6 @@ gets. The conversion is exact, not approximate:
   with friction agrees with Pinocchio only after ``Robot.without_friction()``
   (or after subtracting ``trajdyn.friction``).
 
-This module holds the conversion itself and knows trajdyn's types only by
-their fields: ``read_urdf``/``read_pinocchio`` give the keyword arguments of a
-``Robot`` (its links as those of ``Link``), which ``Robot.from_urdf`` and
-``Robot.from_pinocchio`` construct, so that ``trajdyn.robot`` can offer them
-without an import cycle.
-
 ``to_pinocchio`` goes the other way for any robot (DH or URDF links): one joint
 per link, armature ``G^2 Jm``, joint-side viscous ``G^2 B`` as damping and
 joint-side Coulomb ``|G| Tc`` as the dry friction bounds, gravity, limits, a
@@ -55,14 +49,12 @@ import math
 import os
 import re
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from trajdyn.chain import chain
-
-if TYPE_CHECKING:
-    from trajdyn.robot import Robot
+from trajdyn.robot import Link, Robot, register_conversions
 
 _REVOLUTE = {
     "JointModelRX",
@@ -96,17 +88,15 @@ def _pin() -> Any:
     return pinocchio
 
 
-def read_urdf(
+def from_urdf(
     path: str | os.PathLike,
     *,
     fixed_joints: Sequence[str] | Mapping[str, float] | None = None,
     tool: str | Any | None = None,
     name: str | None = None,
     gravity: Any = None,
-) -> dict[str, Any]:
-    """The serial chain of a URDF file, read through Pinocchio, as the keyword
-    arguments of ``Robot`` (``links``: one dict of ``Link`` keywords per joint);
-    ``Robot.from_urdf`` builds the robot from them.
+) -> Robot:
+    """Load the serial chain of a URDF file through Pinocchio.
 
     ``fixed_joints``: names of joints to lock, at their neutral position (a
     list) or at given positions (a mapping name -> q, rad or m), as
@@ -128,7 +118,7 @@ def read_urdf(
     except (RuntimeError, ValueError) as exc:
         raise ValueError(f"path: Pinocchio could not parse {path!r}: {exc}") from None
     _check_mimic(pin, path, fixed_joints)
-    return read_pinocchio(model, fixed_joints=fixed_joints, tool=tool, name=name, gravity=gravity)
+    return from_pinocchio(model, fixed_joints=fixed_joints, tool=tool, name=name, gravity=gravity)
 
 
 def _check_mimic(pin: Any, path: str, fixed: Any) -> None:
@@ -163,7 +153,7 @@ def gripper_joints(path: str | os.PathLike) -> dict[str, str]:
     finger, gripper or jaw ("named ..."), in the file's joint order. Read
     through Pinocchio (with mimic joints kept as such). Returns ``{name: reason}``;
     empty when nothing looks like a gripper. Raises ``ValueError`` as
-    ``read_urdf`` does for a missing or unparsable file.
+    ``from_urdf`` does for a missing or unparsable file.
     """
     pin = _pin()
     path = os.fspath(path)
@@ -202,19 +192,17 @@ def gripper_joints(path: str | os.PathLike) -> dict[str, str]:
     return dict(sorted(found.items(), key=lambda kv: order[kv[0]]))
 
 
-def read_pinocchio(
+def from_pinocchio(
     model: Any,
     *,
     fixed_joints: Sequence[str] | Mapping[str, float] | None = None,
     tool: str | Any | None = None,
     name: str | None = None,
     gravity: Any = None,
-) -> dict[str, Any]:
-    """A ``pinocchio.Model`` of a serial chain (see the module docstring) as the
-    keyword arguments of ``Robot``, as ``read_urdf`` gives them; ``Robot.from_pinocchio``
-    builds the robot from them.
+) -> Robot:
+    """Convert a ``pinocchio.Model`` of a serial chain (see the module docstring).
 
-    Keywords as for ``read_urdf``. The model is not modified.
+    Keywords as for ``from_urdf``. The model is not modified.
     """
     pin = _pin()
     if not isinstance(model, pin.Model):
@@ -224,12 +212,12 @@ def read_pinocchio(
     _check_chain(model)
     links = [_link(pin, model, i) for i in range(1, model.njoints)]
     g = np.array(model.gravity.linear) if gravity is None else gravity
-    return {
-        "links": links,
-        "name": name or model.name or "robot",
-        "gravity": g,
-        "tool": _tool(pin, model, tool),
-    }
+    return Robot(
+        links=tuple(links),
+        name=name or model.name or "robot",
+        gravity=g,
+        tool=_tool(pin, model, tool),
+    )
 
 
 def _lock(pin: Any, model: Any, fixed: Sequence[str] | Mapping[str, float]) -> Any:
@@ -317,7 +305,7 @@ def _limit(x: float) -> float | None:
     return None if not math.isfinite(x) or x <= 0 or x >= _NO_LIMIT else x
 
 
-def _link(pin: Any, model: Any, i: int) -> dict[str, Any]:
+def _link(pin: Any, model: Any, i: int) -> Link:
     joint = model.joints[i]
     jname = model.names[i]
     iq, iv = joint.idx_q, joint.idx_v
@@ -336,24 +324,24 @@ def _link(pin: Any, model: Any, i: int) -> dict[str, Any]:
                 f"joint {jname!r}: one-sided position limit ({lo}, {hi}) is not representable"
             )
     tc_hi, tc_lo = _dry_friction(model, iv)
-    return {
-        "joint": "revolute" if revolute else "prismatic",
-        "convention": "urdf",
-        "origin": np.array(model.jointPlacements[i].homogeneous),
-        "axis": axis,
-        "m": float(inertia.mass),
-        "r": np.array(inertia.lever),
-        "I": Ic,
-        "Jm": float(model.armature[iv]),
-        "G": 1.0,
-        "B": float(model.damping[iv]),
-        "Tc": (tc_hi, tc_lo),
-        "qlim": qlim,
-        "qd_max": _limit(model.velocityLimit[iv]),
-        "tau_max": _limit(model.effortLimit[iv]),
-        "name": jname,
-        "physical": _triangle(Ic),
-    }
+    return Link(
+        joint="revolute" if revolute else "prismatic",
+        convention="urdf",
+        origin=np.array(model.jointPlacements[i].homogeneous),
+        axis=axis,
+        m=float(inertia.mass),
+        r=np.array(inertia.lever),
+        I=Ic,
+        Jm=float(model.armature[iv]),
+        G=1.0,
+        B=float(model.damping[iv]),
+        Tc=(tc_hi, tc_lo),
+        qlim=qlim,
+        qd_max=_limit(model.velocityLimit[iv]),
+        tau_max=_limit(model.effortLimit[iv]),
+        name=jname,
+        physical=_triangle(Ic),
+    )
 
 
 def _dry_friction(model: Any, iv: int) -> tuple[float, float]:
@@ -511,3 +499,6 @@ def to_pinocchio(robot: Robot) -> Any:
 def _se3(pin: Any, T: np.ndarray) -> Any:
     T = np.asarray(T, dtype=float)
     return pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+
+
+register_conversions(from_urdf=from_urdf, from_pinocchio=from_pinocchio, to_pinocchio=to_pinocchio)
