@@ -23,7 +23,7 @@ Where the time goes, per call size (measured on the shared 2-core Xeon; us
 are per state, the machine's load moves them by up to 2x):
 
 - One state, compiled (0.3-0.7 us for rne, 1.9-2.2 us for the 7-joint
-  Coriolis matrix): ~0.1 us of Python (the call, ``native.compiled(robot)``,
+  Coriolis matrix): ~0.1 us of Python (the call, ``native.FAST.get(id(robot))``,
   the method lookup); the extension's argument checks (exact ndarray,
   float64, aligned, C-contiguous, shape, every value finite: a branch-free
   ``sum(x * 0) == 0``), tens of ns (a call declined at its first argument
