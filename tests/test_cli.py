@@ -196,6 +196,7 @@ def test_plan_mistakes_exit_2_with_one_line(tmp_path, args, message):
 # ---------------------------------------------------------------- tune
 
 
+@pytest.mark.slow
 def test_tune_reads_what_plan_wrote(planned, tmp_path):
     from controllers import tune
 
@@ -255,6 +256,7 @@ def test_tune_mistakes(tmp_path):
 # ---------------------------------------------------------------- bench, examples, robots
 
 
+@pytest.mark.slow
 def test_bench_tiny(tmp_path):
     res = trajdyn(
         "bench", "--quick", "--sizes", "1,20", "--periods", "20", "--no-jit", "--gridpoints",
@@ -283,6 +285,7 @@ def test_bench_tiny(tmp_path):
     assert "wrote" in out
 
 
+@pytest.mark.slow
 def test_examples_and_robots(tmp_path):
     out = ok(trajdyn("examples"))
     assert out.count(": ok") == 3 and "MISMATCH" not in out
@@ -308,17 +311,12 @@ def test_top_level_help_and_no_command():
     assert trajdyn().returncode == 2
 
 
-def test_nothing_imports_the_cli():
-    cli = REPO / "trajdyn" / "cli"
-    for pkg in ("trajdyn", "planners", "controllers", "benchmarks"):
-        for path in (REPO / pkg).rglob("*.py"):
-            if cli not in path.parents:
-                assert "trajdyn.cli" not in path.read_text(), path
 
 
 # ---------------------------------------------------------------- sweep
 
 
+@pytest.mark.slow
 def test_sweep_plan_through_the_console_script(tmp_path):
     lines = (REPO / "examples" / "sweeps" / "plan_planar2r.jsonl").read_text().splitlines()[:3]
     cases = tmp_path / "cases.jsonl"

@@ -32,6 +32,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from trajdyn import symbolic
 from trajdyn.robot import Robot
 
 _MATRICES = ("M", "C", "T", "J", "F")  # outputs that stay matrices even when n = 1
@@ -386,8 +387,6 @@ def _generate(
 @functools.lru_cache(maxsize=256)
 def kernel(robot: Robot, name: str) -> Kernel:
     """The compiled kernel for ``trajdyn.symbolic.<name>(robot)`` (cached per robot)."""
-    from trajdyn import symbolic  # symbolic traces trajdyn.rne, which calls back into here
-
     return compile_function(getattr(symbolic, name)(robot))
 
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +33,17 @@ import numpy as np
 _CONVENTIONS = ("sdh", "mdh", "urdf")
 _JOINTS = ("revolute", "prismatic")
 _EYE4 = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
+
+# Robot's conversions to and from other formats, registered by the module that
+# holds them (``trajdyn.urdf``, which importing ``trajdyn`` imports): every
+# module builds on this one, so this one imports none of them.
+_CONVERSIONS: dict[str, Callable[..., Any]] = {}
+
+
+def register_conversions(**functions: Callable[..., Any]) -> None:
+    """Give ``Robot.from_urdf``, ``Robot.from_pinocchio`` and ``Robot.to_pinocchio``
+    their implementations (keywords ``from_urdf``, ``from_pinocchio``, ``to_pinocchio``)."""
+    _CONVERSIONS.update(functions)
 
 
 def _floats(value: Any, shape: tuple[int, ...], where: str) -> Any:
@@ -247,22 +258,16 @@ class Robot:
     @classmethod
     def from_urdf(cls, path: str, **kwargs: Any) -> Robot:
         """Load a serial chain from a URDF file (through Pinocchio); see ``trajdyn.urdf``."""
-        from trajdyn import urdf
-
-        return urdf.from_urdf(path, **kwargs)
+        return _CONVERSIONS["from_urdf"](path, **kwargs)
 
     @classmethod
     def from_pinocchio(cls, model: Any, **kwargs: Any) -> Robot:
         """Convert a ``pinocchio.Model`` of a serial chain; see ``trajdyn.urdf``."""
-        from trajdyn import urdf
-
-        return urdf.from_pinocchio(model, **kwargs)
+        return _CONVERSIONS["from_pinocchio"](model, **kwargs)
 
     def to_pinocchio(self) -> Any:
         """This robot as a ``pinocchio.Model`` (motor inertia as armature)."""
-        from trajdyn import urdf
-
-        return urdf.to_pinocchio(self)
+        return _CONVERSIONS["to_pinocchio"](self)
 
 
 @functools.lru_cache(maxsize=256)
