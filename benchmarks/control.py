@@ -36,7 +36,9 @@ import osqp
 import scipy.sparse as sp
 
 import trajdyn
-from controllers import ComputedTorque, JointQP, PDGravity, TaskQP, _model, qp, testing, tune
+from controllers import ComputedTorque, JointQP, PDGravity, TaskQP, testing, tune
+from controllers.laws import compiled as _model
+from controllers.laws import qp
 from trajdyn import models
 
 GOALS_US = {

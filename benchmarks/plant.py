@@ -31,7 +31,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import trajdyn
-from controllers.plant import RobotPlant
+from controllers.plants import RobotPlant
 from trajdyn import models
 
 STIFF_URDF = Path(__file__).resolve().parent.parent / "tests" / "data" / "stiff_damping_arm.urdf"
@@ -130,7 +130,7 @@ def plant_rows(quick: bool = False) -> dict:
     rows["stiff_arm_us"] = _per_period(plant, qs, taus, periods)
     rows["stiff_arm_substeps"] = plant.last_substeps
     try:
-        from controllers.mujoco import MujocoPlant
+        from controllers.plants import MujocoPlant
 
         rows["stiff_arm_mujoco_us"] = _per_period(
             MujocoPlant.from_urdf(str(STIFF_URDF)), qs, taus, periods

@@ -11,22 +11,24 @@ gains, then called each control period as
 - ``TaskQP``: end-effector pose task plus a posture task, the same QP.
 - Integral action (``Ki``, every law): ``z`` the integral of the position
   error, kept in the controller (``integral``, zeroed by ``reset()``), with
-  conditional-integration anti-windup (``controllers.base``).
+  conditional-integration anti-windup (``controllers.laws.integral``).
 - ``simulate``: closed loop against a plant (``SimResult``): a ``trajdyn.Robot``
-  (``controllers.plant.RobotPlant``: dry friction that sticks, sub-steps for
-  stiff damping) or MuJoCo's import of the URDF (``controllers.mujoco``); after
-  the reference's end it holds the end position at rest.
+  (``controllers.plants.RobotPlant``: dry friction that sticks, sub-steps for
+  stiff damping) or MuJoCo's import of the URDF (``controllers.plants.MujocoPlant``);
+  after the reference's end it holds the end position at rest.
 - ``controllers.tune``: gains from specifications with python-control and the
-  discrete-time view; ``controllers.robust``: robust tuning over plant
-  variations (also reachable as ``tune.robust``, ``tune.plant_variations``).
+  discrete-time view, plant variations and robust tuning over them
+  (``tune.robust``).
+
+Subpackages: ``controllers.laws`` (the control laws), ``controllers.plants``
+(what the loop drives), ``controllers.tune`` (gains); ``controllers.closed_loop``
+holds ``simulate``; ``controllers.testing`` reference motions and arms for tests.
 """
 
-from controllers import robust, tune
-from controllers.base import Controller
-from controllers.plant import Plant, RobotPlant
-from controllers.qp import JointQP, TaskQP
-from controllers.simulate import SimResult, simulate
-from controllers.torque import ComputedTorque, PDGravity
+from controllers import tune
+from controllers.closed_loop import SimResult, simulate
+from controllers.laws import ComputedTorque, Controller, JointQP, PDGravity, TaskQP
+from controllers.plants import Plant, RobotPlant
 
 __all__ = [
     "ComputedTorque",
@@ -37,7 +39,6 @@ __all__ = [
     "RobotPlant",
     "SimResult",
     "TaskQP",
-    "robust",
     "simulate",
     "tune",
 ]

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 import trajdyn
-from controllers import ComputedTorque, PDGravity, SimResult, _model, simulate, testing
+from controllers import ComputedTorque, PDGravity, SimResult, simulate, testing
+from controllers.laws.compiled import Evaluator, task_fn
+from controllers.plants.robot import rk4_fn
 
 Q0 = np.zeros(6)
 Q1 = np.array([0.8, 0.5, -0.6, 0.5, 0.6, 0.7])
@@ -27,7 +29,7 @@ def traj(puma):
 def test_model_evaluator_matches_trajdyn(puma):
     rng = np.random.default_rng(1)
     q, qd = rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6)
-    ev = _model.Evaluator(_model.task_fn(puma))
+    ev = Evaluator(task_fn(puma))
     ev.inputs[0][:], ev.inputs[1][:] = q, qd
     ev.inputs[2][:], ev.inputs[3][:], ev.inputs[4][:] = q, qd, np.zeros(6)
     M, h, p, R, J, jdqd, pr, Rr, vr, ar = ev()
@@ -42,7 +44,7 @@ def test_model_evaluator_matches_trajdyn(puma):
     np.testing.assert_allclose(R, T[:3, :3], atol=1e-12)
     np.testing.assert_allclose(J, trajdyn.jacobian(puma, q), atol=1e-12)
     np.testing.assert_allclose(jdqd, trajdyn.jacobian_dot(puma, q, qd), atol=1e-12)
-    step = _model.Evaluator(_model.rk4_fn(puma, 1e-3))
+    step = Evaluator(rk4_fn(puma, 1e-3))
     step.inputs[0][:], step.inputs[1][:], step.inputs[2][:] = q, qd, np.zeros(6)
     qa, va = (x.copy() for x in step())
     _, qs, qds = trajdyn.fdyn(puma, 1e-3, q, qd, t_eval=[1e-3])
@@ -184,3 +186,23 @@ def test_jit_compiled_law_matches_the_virtual_machine(puma):
     b = ComputedTorque(puma, 100.0, 20.0)
     args = (q, qd, q + 0.01, qd, np.ones(6))
     np.testing.assert_allclose(a(*args), b(*args), rtol=1e-12, atol=1e-12)
+
+
+def test_simulate_takes_the_period_and_limits_from_the_controller(traj):
+    bare = trajdyn.models.puma560()  # the model has no torque limits
+    assert not np.any(np.isfinite(bare.tau_max))
+    ct = ComputedTorque(bare, 400.0, 40.0, Ki=50.0, dt=2e-3, tau_max=10.0)
+    res = simulate(bare, ct, traj, t_final=0.3)
+    # the controller's period: 0.3 s in 2 ms periods
+    assert res.t.size == 151 and res.t[1] == pytest.approx(2e-3, rel=1e-12)
+    # the controller's limits are the actuators' where the plant has none
+    assert res.stats["saturated_periods"] > 0
+    assert np.all(np.abs(res.tau_applied) <= 10.0 + 1e-12)
+    explicit = simulate(bare, ct, traj, 2e-3, t_final=0.3, tau_max=10.0)
+    np.testing.assert_array_equal(res.q, explicit.q)
+    # an explicit period other than the controller's is refused, naming dt
+    with pytest.raises(ValueError, match=r"dt: the controller was built for a period of 0\.002"):
+        simulate(bare, ct, traj, 1e-3, t_final=0.3)
+    # an explicit tau_max may differ from the controller's (a margin): stronger actuators
+    strong = simulate(bare, ct, traj, t_final=0.3, tau_max=1e9)
+    assert strong.stats["saturated_periods"] == 0

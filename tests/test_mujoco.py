@@ -14,7 +14,7 @@ from controllers import ComputedTorque, simulate, testing
 from trajdyn import models
 
 mujoco = pytest.importorskip("mujoco", reason='the mujoco extra: pip install ".[mujoco]"')
-from controllers.mujoco import MujocoPlant, MujocoUnavailable  # noqa: E402
+from controllers.plants import MujocoPlant, MujocoUnavailable  # noqa: E402
 
 DATA = Path(__file__).parent / "data"
 TESTBOT = str(DATA / "testbot.urdf")
@@ -109,7 +109,7 @@ def test_without_mujoco_the_error_names_the_extra(monkeypatch):
 
 def test_variants_match_trajdyn_payload_and_scaling():
     from controllers import tune
-    from controllers.mujoco import variations
+    from controllers.plants.mujoco import variations
 
     plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
     names = list(variations(plant, payload=2.0))
@@ -146,7 +146,7 @@ def test_stick_slip_against_mujoco_frictionloss():
     # frictionloss and implicit damping against trajdyn's exact stick-slip and sub-stepped RK4
     path = str(DATA / "stiff_damping_arm.urdf")
     mj = MujocoPlant.from_urdf(path, timestep=5e-5)
-    from controllers.plant import RobotPlant
+    from controllers.plants import RobotPlant
 
     ours = RobotPlant(mj.robot)
     q0, tau = np.array([0.3, 0.0, 0.0]), np.array([0.3, 0.0, 0.0])  # friction 0.5 N m

@@ -13,8 +13,10 @@ from hypothesis import strategies as st
 from random_robots import random_robot
 
 import trajdyn
-from controllers import ComputedTorque, PDGravity, _model, simulate, testing
-from controllers.plant import RobotPlant, as_plant, stiff_substeps
+from controllers import ComputedTorque, PDGravity, simulate, testing
+from controllers.laws.compiled import Evaluator
+from controllers.plants import RobotPlant, as_plant, stiff_substeps
+from controllers.plants.robot import rk4_fn
 from trajdyn import models
 
 EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "8"))
@@ -43,7 +45,7 @@ def test_plant_at_rest_under_a_torque_below_friction_stays_put(puma, law):
     np.testing.assert_array_equal(res.qd, 0.0)
     assert np.ptp(res.tau_applied, axis=0).max() < 1e-9  # no chatter in the torque
     # the same push on the sign(qd) model (no sticking) moves the arm and chatters
-    step = _model.Evaluator(_model.rk4_fn(puma, 1e-3))
+    step = Evaluator(rk4_fn(puma, 1e-3))
     q, qd = q0.copy(), np.zeros(6)
     for _ in range(50):
         step.inputs[0][:], step.inputs[1][:] = q, qd
@@ -72,7 +74,7 @@ def test_frictionless_plant_unchanged(puma):
     bare = puma.without_friction()
     rng = np.random.default_rng(3)
     q, qd, tau = rng.uniform(-1, 1, (3, 6))
-    step = _model.Evaluator(_model.rk4_fn(bare, 1e-3, 2))
+    step = Evaluator(rk4_fn(bare, 1e-3, 2))
     step.inputs[0][:], step.inputs[1][:], step.inputs[2][:] = q, qd, tau
     expected = [x.copy() for x in step()]
     got = RobotPlant(bare, substeps=2).step(q, qd, tau, 1e-3)
@@ -87,7 +89,7 @@ def test_stiff_urdf_damping_is_stable_at_the_control_period():
     assert lam > 1.4e4 and stiff_substeps(robot, np.zeros(3), 1e-3) >= np.ceil(1e-3 * lam / 2)
     # one plain RK4 step per period blows up
     viscous = robot.with_links([dataclasses.replace(x, Tc=(0.0, 0.0)) for x in robot.links])
-    step = _model.Evaluator(_model.rk4_fn(viscous, 1e-3, 1))
+    step = Evaluator(rk4_fn(viscous, 1e-3, 1))
     q, qd = np.zeros(3), np.array([0.0, 0.0, 1.0])
     for _ in range(20):
         step.inputs[0][:], step.inputs[1][:], step.inputs[2][:] = q, qd, np.zeros(3)

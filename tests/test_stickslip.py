@@ -223,7 +223,7 @@ def test_a_torque_exactly_at_the_friction_level_holds_without_crawling():
     _, q, _ = td.fdyn(robot, 1.0, [0.0], [0.0], torque=[2.5], t_eval=[1.0])
     assert q[-1, 0] == pytest.approx(0.5 * 0.5, rel=1e-9)  # (2.5 - 2) / m t^2 / 2
     # the plant too: a push at the bound, stepped at 1 ms, stays put
-    from controllers.plant import RobotPlant
+    from controllers.plants import RobotPlant
 
     plant = RobotPlant(robot)
     x, v = np.zeros(1), np.zeros(1)

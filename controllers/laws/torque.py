@@ -1,20 +1,18 @@
 """PD plus gravity and computed torque (inverse dynamics) control.
 
 Each period is one call of a CasADi function with the model, the gains and the
-limits folded in (``controllers._laws``): no NumPy arithmetic per period.
+limits folded in (``controllers.laws.expressions``): no NumPy arithmetic per period.
 """
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
-from controllers import _laws
-from controllers._model import Evaluator
-from controllers.base import Controller, clock, positive
+from controllers.laws.base import positive
+from controllers.laws.compiled import LawController
+from controllers.laws.expressions import ct_law, pd_law
 from trajdyn.robot import Robot
 
 FRICTION_MODES = ("reference", "measured", "none")
@@ -31,73 +29,7 @@ def friction_mode(mode: Any) -> str:
     return mode
 
 
-def jit_compile(fn: ca.Function) -> ca.Function:
-    """``fn`` compiled to machine code by CasADi's JIT and the system C compiler.
-
-    About 1 s per law to build; the law then runs ~10x faster than in CasADi's
-    virtual machine (e.g. 1.6 us instead of 18 us for the 7-joint JointQP law).
-    Raises whatever CasADi raises when no compiler works.
-    """
-    opts = {
-        "jit": True,
-        "compiler": "shell",
-        "jit_options": {"flags": ["-O2"], "verbose": False},
-        "jit_temp_suffix": True,
-    }
-    sx = fn.sx_in()
-    return ca.Function(fn.name() + "_jit", sx, fn.call(sx), opts)
-
-
-class _LawController(Controller):
-    """A controller whose whole per-period arithmetic is one compiled law.
-
-    ``jit=True`` compiles the law to machine code (``jit_compile``); when that
-    fails (no C compiler) it warns and keeps CasADi's virtual machine.
-    ``self.jit`` says which runs.
-    """
-
-    jit = False
-
-    def _set_law(self, fn: Any, symmetric: tuple[int, ...] = (), jit: bool = False) -> None:
-        self.jit = False
-        if jit:
-            try:
-                fn = jit_compile(fn)
-                self.jit = True
-            except Exception as exc:
-                warnings.warn(
-                    f"{type(self).__name__}: JIT compilation failed ({exc}); "
-                    "using CasADi's virtual machine",
-                    RuntimeWarning,
-                    stacklevel=3,
-                )
-        self._ev = Evaluator(fn, symmetric)
-        self._x = self._ev.inputs[0]
-        self._out = self._ev.outputs
-
-    def _eval(self, q, qd, q_ref, qd_ref, qdd_ref) -> list:
-        if self.has_integral:
-            np.concatenate((q, qd, q_ref, qd_ref, qdd_ref, self.integral), out=self._x)
-        else:
-            np.concatenate((q, qd, q_ref, qd_ref, qdd_ref), out=self._x)
-        return self._ev()
-
-    def _integ(self) -> dict | None:
-        """The integral's constants for ``controllers._laws`` (None without integral action)."""
-        return {"Ki": self.Ki, "dt": self.dt} if self.has_integral else None
-
-    def _torque_law_step(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
-        """One period of a PD / computed-torque law: the command, then the integral's update."""
-        t0 = clock()
-        out = self._eval(q, qd, q_ref, qd_ref, qdd_ref)
-        if self.has_integral:
-            np.copyto(self.integral, out[1])
-            np.greater(out[2], 0.5, out=self.integral_active)
-        self.last_dyn_ns = clock() - t0
-        return out[0].copy()
-
-
-class PDGravity(_LawController):
+class PDGravity(LawController):
     """``tau = Kp e + Kd ed + Ki z + G(q)`` with ``e = q_ref - q``, ``ed = qd_ref - qd``,
     ``z`` the integral of ``e`` (PID plus gravity).
 
@@ -106,7 +38,7 @@ class PDGravity(_LawController):
     error-dynamics gains); ``G`` is the model's gravity torque. ``Ki`` (default
     none) needs ``dt``, the control period (s); the integral stops on a joint
     whose unsaturated torque is at ``tau_max`` in the direction its error
-    pushes (see ``controllers.base``). ``saturate=True`` clips the command to
+    pushes (see ``controllers.laws.integral``). ``saturate=True`` clips the command to
     ``tau_max`` (default the model's limits). ``jit``: compile the law to
     machine code (see ``jit_compile``). ``friction``: the model's joint friction as
     a feedforward ``F``, as for ``ComputedTorque``; default ``"none"`` (PD plus
@@ -134,7 +66,7 @@ class PDGravity(_LawController):
         self._set_integral(Ki, self.n, self.dt)
         self.saturate = bool(saturate)
         self.friction = friction_mode(friction)
-        law = _laws.pd_law(
+        law = pd_law(
             robot, self.Kp, self.Kd, self.tau_max, self.saturate, self._integ(), self.friction
         )
         self._set_law(law, jit=jit)
@@ -143,7 +75,7 @@ class PDGravity(_LawController):
         return self._torque_law_step(q, qd, q_ref, qd_ref, qdd_ref)
 
 
-class ComputedTorque(_LawController):
+class ComputedTorque(LawController):
     """``tau = M(q) (qdd_ref + Kd ed + Kp e) + C(q, qd) qd + G(q) + F`` with the controller's model.
 
     ``Kp`` (1/s^2) and ``Kd`` (1/s) are the gains of the error dynamics
@@ -157,7 +89,7 @@ class ComputedTorque(_LawController):
     term feeds no sampled velocity back (issue 15: on a joint with
     ``B dt / M >> 1``, the xArm7's wrist, ``B qd_k`` held over a period costs
     the loop all but ``(1 - exp(-x)) / x`` of its authority, and a model ``B``
-    a fraction above the plant's makes it unstable; ``controllers._laws.friction``).
+    a fraction above the plant's makes it unstable; ``controllers.laws.expressions.friction``).
     The plant's damping then adds ``B`` to the error dynamics' damping:
     ``M e'' + (M Kd + B) e' + M Kp e = 0`` with an exact model.
     ``"measured"`` uses the measured velocity (exactly ``rne(q, qd, qdd_des)``,
@@ -171,7 +103,7 @@ class ComputedTorque(_LawController):
     ``e''' + Kd e'' + Kp e' + Ki e = 0`` (``controllers.tune.gains(...,
     integral=True)`` places the third pole). It needs ``dt`` (s); joint j's
     integral stops while ``M[:, j] e_j`` would push a torque at ``tau_max``
-    further out (``controllers.base``).
+    further out (``controllers.laws.integral``).
     """
 
     def __init__(
@@ -192,7 +124,7 @@ class ComputedTorque(_LawController):
         self._set_integral(Ki, self.n, self.dt)
         self.friction = friction_mode(friction)
         self.saturate = bool(saturate)
-        law = _laws.ct_law(
+        law = ct_law(
             robot, self.Kp, self.Kd, self.friction, self.tau_max, self.saturate, self._integ()
         )
         self._set_law(law, jit=jit)

@@ -47,7 +47,7 @@ qlim with H = ``limit_horizon`` (default dt). Where the two conflict (the
 state is already outside), the bound is the midpoint.
 
 All the per-period arithmetic (model, errors, friction, bounds, the QP's
-vectors and matrix values) is one compiled CasADi call (``controllers._laws``).
+vectors and matrix values) is one compiled CasADi call (``controllers.laws.expressions``).
 
 OSQP is set up once, in ``__init__``, with the full sparsity pattern (every
 entry of M kept, explicit zeros included; OSQP cannot change a pattern). Each
@@ -67,7 +67,7 @@ raises inside the loop.
 
 Integral action (``Ki``): the integral enters the QP's target (``qdd_des``,
 or for ``TaskQP`` the posture and task targets), and after the solve a second
-small compiled function (``_laws.joint_qp_windup_law`` / ``task_qp_windup_law``)
+small compiled function (``controllers.laws.integral``)
 reads the applied acceleration and the period's bounds from the same buffers
 (no copies) and advances the integral by conditional integration: nothing
 integrates in a direction that pushes a bound row (torque or acceleration
@@ -83,9 +83,11 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from controllers import _laws
-from controllers.base import clock, gain_vector, limit_vector, per_joint, positive
-from controllers.torque import _LawController, friction_mode, jit_compile
+from controllers.laws.base import clock, gain_vector, limit_vector, per_joint, positive
+from controllers.laws.compiled import LawController, jit_compile
+from controllers.laws.expressions import joint_qp_law, task_qp_law
+from controllers.laws.integral import joint_qp_windup_law, task_qp_windup_law
+from controllers.laws.torque import friction_mode
 from trajdyn.chain import chain
 from trajdyn.robot import Robot
 
@@ -135,7 +137,7 @@ def upper_pattern(n: int) -> tuple[sp.csc_matrix, np.ndarray]:
     return P, rows * n + cols
 
 
-class _QPController(_LawController):
+class _QPController(LawController):
     """Shared set-up, per-period bounds, solve and fallback of the two QP controllers."""
 
     def __init__(
@@ -307,14 +309,14 @@ class JointQP(_QPController):
     safety margin: the reference may go beyond it, the arm stops there);
     ``friction``: as for ``ComputedTorque``; ``eps_abs``, ``eps_rel``,
     ``max_iter``: OSQP settings; ``jit``: compile the per-period
-    arithmetic (model, bounds, QP data) to machine code (``torque.jit_compile``).
+    arithmetic (model, bounds, QP data) to machine code (``controllers.laws.compiled.jit_compile``).
 
     ``Ki`` (1/s^3, scalar or (n,); default none): integral action,
     ``qdd_des += Ki z`` with ``z`` the integral of ``e`` (error dynamics
     ``e''' + Kd e'' + Kp e' + Ki e = 0`` while no limit binds). Joint j's
     integral stops for a period in which ``M[:, j] e_j`` pushes a torque row at
     its limit further out or ``e_j`` pushes its own acceleration bound
-    (``_laws.joint_qp_windup_law``).
+    (``controllers.laws.integral.joint_qp_windup_law``).
 
     ``observe`` (set when the model has joint damping and a finite velocity
     limit): the velocity rows take the last period's prediction error
@@ -330,7 +332,7 @@ class JointQP(_QPController):
         # the velocity rows' correction: where the joints are damped and a velocity limit is set
         self.observe = bool(np.any(chain(robot).B_visc) and np.any(np.isfinite(self.qd_max)))
         self._set_law(
-            _laws.joint_qp_law(
+            joint_qp_law(
                 robot, self.Kp, self.Kd, self.friction, self._lim, self.reg, integ, self.observe
             ),
             symmetric=(4,),  # M
@@ -341,7 +343,7 @@ class JointQP(_QPController):
         self._pred_ok = False
         if self.has_integral:
             o = self._out
-            fn = _laws.joint_qp_windup_law(n, self.dt, self._bound_tol)
+            fn = joint_qp_windup_law(n, self.dt, self._bound_tol)
             self._set_windup(fn, o[7], o[4], o[2], o[3])
         P = sp.csc_matrix(
             (np.full(n, 1.0 + self.reg), np.arange(n), np.arange(n + 1)), shape=(n, n)
@@ -399,7 +401,7 @@ class TaskQP(_QPController):
     ``xdd_des += Ki_task z_task`` with ``z_task`` the integral of the pose
     error, and ``Ki`` (n,) on the posture target as in ``JointQP`` (both
     default none). Every integral stops while any QP row is at its bound
-    (``_laws.task_qp_windup_law`` says why not per axis). ``integral`` and
+    (``controllers.laws.integral.task_qp_windup_law`` says why not per axis). ``integral`` and
     ``Ki`` are stacked the same way, ``[posture (n), task (6)]``.
     """
 
@@ -433,7 +435,7 @@ class TaskQP(_QPController):
         self.task_weight = w
         self.w_posture = positive(w_posture, "w_posture")
         self._set_law(
-            _laws.task_qp_law(
+            task_qp_law(
                 robot,
                 self.Kp,
                 self.Kd,
@@ -451,7 +453,7 @@ class TaskQP(_QPController):
         )
         if self.has_integral:
             o = self._out
-            fn = _laws.task_qp_windup_law(n, n + 6, self.dt, self._bound_tol)
+            fn = task_qp_windup_law(n, n + 6, self.dt, self._bound_tol)
             self._set_windup(fn, o[8], o[5], o[3], o[4])
         P, tri = upper_pattern(n)
         P.data[:] = np.where(tri % (n + 1) == 0, 1.0, 0.0)  # identity, full upper pattern

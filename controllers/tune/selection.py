@@ -1,22 +1,15 @@
-"""Robust tuning: plant variants around a model and the pick of the gains with the
-smallest worst-case tracking error inside the torque limits.
+"""Robust tuning: the pick of the gains with the smallest worst-case tracking error
+inside the torque limits, over plant variants (``controllers.tune.variants``).
 
-- ``with_payload``, ``scaled``, ``plant_variations(robot, ...)``: named plant
-  variants (a payload at the tool, link masses and friction scaled, one at a
-  time or every combination);
-- ``candidates``, ``integral_twins``: candidate gain sets (``controllers.tune.gains``)
-  and their PID twins;
+- ``candidates``, ``integral_twins``: candidate gain sets (``gains``) and their
+  PID twins;
 - ``robust(model, trajectory, candidates, ...)``: simulate the trajectory on each
   variant under each candidate (``controllers.simulate``) and pick; a
   ``RobustResult`` with the table, the pick and why.
-
-``controllers.tune`` re-exports all of these (``tune.robust`` as before).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -24,93 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from controllers.tune import Gains, gains
+from controllers.closed_loop import simulate
+from controllers.laws.qp import JointQP
+from controllers.laws.torque import ComputedTorque, PDGravity
+from controllers.tune.placement import Gains, gains
+from controllers.tune.variants import plant_variations
+from trajdyn.dynamics import inertia
 from trajdyn.robot import Robot
-
-
-def with_payload(robot: Robot, mass: float, point: Any = None) -> Robot:
-    """``robot`` carrying a point mass (kg) at ``point`` of the last link's frame.
-
-    ``point`` defaults to the tool point. The last link's mass, centre of mass
-    and inertia become those of the link and the payload together.
-    """
-    if mass < 0:
-        raise ValueError(f"mass: expected a non-negative payload, got {mass!r}")
-    if mass == 0:
-        return robot
-    link = robot.links[-1]
-    p = np.asarray(robot.tool)[:3, 3] if point is None else np.asarray(point, dtype=float)
-    m1, r1 = link.m, np.asarray(link.r)
-    m = m1 + mass
-    r = (m1 * r1 + mass * p) / m
-    d1, d2 = r1 - r, p - r
-    I = np.asarray(link.I) + m1 * (d1 @ d1 * np.eye(3) - np.outer(d1, d1))
-    I = I + mass * (d2 @ d2 * np.eye(3) - np.outer(d2, d2))
-    last = dataclasses.replace(link, m=m, r=tuple(r), I=I, physical=False)
-    return robot.with_links([*robot.links[:-1], last])
-
-
-def scaled(robot: Robot, mass: float = 1.0, friction: float = 1.0) -> Robot:
-    """A copy with every link's mass and inertia times ``mass`` and friction times ``friction``."""
-    links = [
-        dataclasses.replace(
-            x,
-            m=x.m * mass,
-            I=np.asarray(x.I) * mass,
-            B=x.B * friction,
-            Tc=(x.Tc[0] * friction, x.Tc[1] * friction),
-        )
-        for x in robot.links
-    ]
-    return robot.with_links(links)
-
-
-PAYLOAD_FRACTION = 0.2  # default payload variant: this fraction of the moving links' mass
-
-
-def default_payload(robot: Robot) -> float:
-    """The payload (kg) of the default variant: ``PAYLOAD_FRACTION`` of the moving
-    links' mass, so a 0.6 kg arm is tried with 0.12 kg, not with a fixed 1 kg (an
-    arm's rated payload, where known, is the better choice: pass it)."""
-    return PAYLOAD_FRACTION * float(sum(x.m for x in robot.links))
-
-
-def plant_variations(
-    robot: Robot,
-    *,
-    payload: float | None = None,
-    mass: float = 0.2,
-    friction: float = 0.5,
-    combine: bool = False,
-) -> dict[str, Robot]:
-    """Named plant variants around ``robot``.
-
-    ``payload`` (kg) defaults to ``default_payload(robot)``.
-    One at a time (default): nominal, ``payload`` kg at the tool, every link
-    mass -+``mass`` (a fraction), friction times 1 -+ ``friction``. With
-    ``combine=True``, every combination of {0, payload} x {1 - mass, 1, 1 + mass}
-    x {1 - friction, 1, 1 + friction}.
-    """
-    if payload is None:
-        payload = default_payload(robot)
-    if combine:
-        out = {}
-        for p, ms, fs in itertools.product(
-            (0.0, payload), (1 - mass, 1.0, 1 + mass), (1 - friction, 1.0, 1 + friction)
-        ):
-            name = f"payload {p:g} kg, mass x{ms:g}, friction x{fs:g}"
-            out[name] = with_payload(scaled(robot, ms, fs), p)
-        return out
-    out = {"nominal": robot}
-    if payload > 0:
-        out[f"payload {payload:g} kg"] = with_payload(robot, payload)
-    if mass > 0:
-        out[f"mass -{100 * mass:g}%"] = scaled(robot, mass=1 - mass)
-        out[f"mass +{100 * mass:g}%"] = scaled(robot, mass=1 + mass)
-    if friction > 0:
-        out[f"friction x{1 - friction:g}"] = scaled(robot, friction=1 - friction)
-        out[f"friction x{1 + friction:g}"] = scaled(robot, friction=1 + friction)
-    return out
 
 
 def candidates(n: int, wn: Sequence[float], zeta: Sequence[float] = (1.0,)) -> list[Gains]:
@@ -276,8 +189,8 @@ def robust(
 
     ``model``: the controller's model; ``trajectory``: the planned motion;
     ``candidates``: ``Gains`` or ``(Kp, Kd)`` pairs; ``variants``: named plants,
-    ``trajdyn.Robot`` or ``controllers.plant.Plant`` (e.g.
-    ``controllers.mujoco.variations``; default ``plant_variations(model)``);
+    ``trajdyn.Robot`` or ``controllers.plants.Plant`` (e.g.
+    ``controllers.plants.mujoco.variations``; default ``plant_variations(model)``);
     ``controller``: ``"computed_torque"``,
     ``"joint_qp"``, ``"pd_gravity"`` (gains times diag M at the start, the
     model's friction as a feedforward from the reference) or a
@@ -295,10 +208,6 @@ def robust(
     so the pick says whether integral action wins on this plant set. A factory
     is called ``f(model, Kp, Kd, Ki)`` for a candidate with integral action.
     """
-    from controllers.qp import JointQP
-    from controllers.simulate import simulate
-    from controllers.torque import ComputedTorque, PDGravity
-
     if not candidates:
         raise ValueError("candidates: expected at least one candidate")
     variants = plant_variations(model) if variants is None else dict(variants)
@@ -306,100 +215,19 @@ def robust(
         raise ValueError("variants: expected at least one plant")
     if max_error is not None and not (math.isfinite(max_error) and max_error > 0):
         raise ValueError(f"max_error: expected a positive bound, got {max_error!r}")
-    if callable(controller):
-        factory = controller
-    elif controller == "computed_torque":
-        factory = lambda m, kp, kd, ki=None: ComputedTorque(  # noqa: E731
-            m, kp, kd, Ki=ki, dt=dt, tau_max=tau_max
-        )
-    elif controller == "joint_qp":
-        factory = lambda m, kp, kd, ki=None: JointQP(m, kp, kd, dt, Ki=ki, tau_max=tau_max)  # noqa: E731
-    elif controller == "pd_gravity":
-        from trajdyn.dynamics import inertia
-
-        Mdiag = np.diag(inertia(model, trajectory.sample(0.0)[0]))
-        factory = lambda m, kp, kd, ki=None: PDGravity(  # noqa: E731
-            m,
-            Mdiag * kp,
-            Mdiag * kd,
-            Ki=None if ki is None else Mdiag * ki,
-            dt=dt,
-            friction="reference",
-        )
-    else:
-        raise ValueError(f"controller: unknown {controller!r}")
-    cands = []
-    for c in candidates:
-        if isinstance(c, Gains):
-            cands.append(c)
-        else:
-            kp, kd = c
-            kp = np.broadcast_to(np.asarray(kp, float), (model.n,)).copy()
-            kd = np.broadcast_to(np.asarray(kd, float), (model.n,)).copy()
-            cands.append(Gains(kp, kd, np.sqrt(np.abs(kp)), kd / (2 * np.sqrt(np.abs(kp)))))
     if integral not in (False, True, "auto"):
         raise ValueError(f"integral: expected False, True or 'auto', got {integral!r}")
-    if integral is True:
-        cands = integral_twins(cands, integral_ratio)
-    elif integral == "auto":
-        twins = integral_twins(cands, integral_ratio)
-        cands = cands + [c for c in twins if not any(c is d for d in cands)]
+    factory = _factory(controller, model, trajectory, dt, tau_max)
+    cands = _with_integral(_as_gains(candidates, model.n), integral, integral_ratio)
+    runs = {"t_final": t_final, "tau_max": tau_max, "noise": noise, "seed": seed}
     rows, summary = [], []
     for i, g in enumerate(cands):
-        worst_err, worst_util, ok = 0.0, 0.0, True
-        for name, plant in variants.items():
-            res = simulate(
-                plant,
-                factory(model, g.Kp, g.Kd, g.Ki) if g.integral else factory(model, g.Kp, g.Kd),
-                trajectory,
-                dt,
-                t_final=t_final,
-                tau_max=tau_max,
-                noise=noise,
-                disturbance=disturbance,
-                seed=seed,
-            )
-            s = res.stats
-            util = s["max_torque_utilisation"]
-            util = float("nan") if util is None else util
-            rows.append(
-                {
-                    "candidate": i,
-                    "wn": float(g.wn[0]),
-                    "zeta": float(g.zeta[0]),
-                    "variant": name,
-                    "max_error": s["max_error_all"] if not s["diverged"] else math.inf,
-                    "rms_error": s["rms_error_all"] if not s["diverged"] else math.inf,
-                    "peak_torque_utilisation": util,
-                    "saturated_periods": s["saturated_periods"],
-                    "fallbacks": s["fallbacks"],
-                    "diverged": s["diverged"],
-                    "integral": g.integral,
-                    "end_error": float(np.abs(res.error[-1]).max())
-                    if not s["diverged"]
-                    else math.inf,
-                }
-            )
-            worst_err = max(worst_err, rows[-1]["max_error"])
-            worst_util = max(worst_util, util) if math.isfinite(util) else worst_util
-            ok = ok and not s["diverged"] and s["saturated_periods"] == 0
-            ok = ok and (max_error is None or rows[-1]["max_error"] <= max_error)
-        summary.append(
-            {
-                "candidate": i,
-                "wn": float(g.wn[0]),
-                "zeta": float(g.zeta[0]),
-                "worst_max_error": worst_err,
-                "worst_utilisation": worst_util,
-                "saturated_periods": sum(
-                    r["saturated_periods"] for r in rows if r["candidate"] == i
-                ),
-                "diverged": sum(1 for r in rows if r["candidate"] == i and r["diverged"]),
-                "feasible": ok,
-                "integral": g.integral,
-                "worst_end_error": max(r["end_error"] for r in rows if r["candidate"] == i),
-            }
-        )
+        mine = [
+            _row(i, g, name, _run(plant, factory, model, g, trajectory, dt, disturbance, runs))
+            for name, plant in variants.items()
+        ]
+        rows.extend(mine)
+        summary.append(_worst(i, g, mine, max_error))
     best, reason = _pick(summary, rows, max_error)
     result = RobustResult(
         rows=rows,
@@ -415,6 +243,112 @@ def robust(
     if best < 0:
         raise TuningError(reason, result)
     return result
+
+
+def _factory(
+    controller: str | ControllerFactory, model: Robot, trajectory: Any, dt: float, tau_max: Any
+) -> Callable[..., Any]:
+    """``robust``'s ``controller`` as a factory ``f(model, Kp, Kd, Ki=None)``."""
+    if callable(controller):
+        return controller
+    if controller == "computed_torque":
+        return lambda m, kp, kd, ki=None: ComputedTorque(m, kp, kd, Ki=ki, dt=dt, tau_max=tau_max)
+    if controller == "joint_qp":
+        return lambda m, kp, kd, ki=None: JointQP(m, kp, kd, dt, Ki=ki, tau_max=tau_max)
+    if controller == "pd_gravity":
+        Mdiag = np.diag(inertia(model, trajectory.sample(0.0)[0]))
+        return lambda m, kp, kd, ki=None: PDGravity(
+            m,
+            Mdiag * kp,
+            Mdiag * kd,
+            Ki=None if ki is None else Mdiag * ki,
+            dt=dt,
+            friction="reference",
+        )
+    raise ValueError(f"controller: unknown {controller!r}")
+
+
+def _as_gains(candidates: Sequence[Any], n: int) -> list[Gains]:
+    """Each candidate as ``Gains``: a ``(Kp, Kd)`` pair gets its ``wn`` and ``zeta``."""
+    out = []
+    for c in candidates:
+        if isinstance(c, Gains):
+            out.append(c)
+            continue
+        kp, kd = c
+        kp = np.broadcast_to(np.asarray(kp, float), (n,)).copy()
+        kd = np.broadcast_to(np.asarray(kd, float), (n,)).copy()
+        out.append(Gains(kp, kd, np.sqrt(np.abs(kp)), kd / (2 * np.sqrt(np.abs(kp)))))
+    return out
+
+
+def _with_integral(cands: list[Gains], integral: bool | str, ratio: float) -> list[Gains]:
+    """The candidates ``robust(..., integral=)`` runs: as given, their PID twins, or both."""
+    if integral is True:
+        return integral_twins(cands, ratio)
+    if integral == "auto":
+        twins = integral_twins(cands, ratio)
+        return cands + [c for c in twins if not any(c is d for d in cands)]
+    return cands
+
+
+def _run(
+    plant: Any,
+    factory: Callable[..., Any],
+    model: Robot,
+    g: Gains,
+    trajectory: Any,
+    dt: float,
+    disturbance: Any,
+    runs: dict,
+) -> Any:
+    """One closed-loop run of candidate ``g`` on ``plant`` (a ``SimResult``)."""
+    ctrl = factory(model, g.Kp, g.Kd, g.Ki) if g.integral else factory(model, g.Kp, g.Kd)
+    return simulate(plant, ctrl, trajectory, dt, disturbance=disturbance, **runs)
+
+
+def _row(i: int, g: Gains, name: str, res: Any) -> dict:
+    """The table row of candidate ``i`` on variant ``name`` (see ``RobustResult.rows``)."""
+    s = res.stats
+    util = s["max_torque_utilisation"]
+    bad = s["diverged"]
+    return {
+        "candidate": i,
+        "wn": float(g.wn[0]),
+        "zeta": float(g.zeta[0]),
+        "variant": name,
+        "max_error": math.inf if bad else s["max_error_all"],
+        "rms_error": math.inf if bad else s["rms_error_all"],
+        "peak_torque_utilisation": float("nan") if util is None else util,
+        "saturated_periods": s["saturated_periods"],
+        "fallbacks": s["fallbacks"],
+        "diverged": bad,
+        "integral": g.integral,
+        "end_error": math.inf if bad else float(np.abs(res.error[-1]).max()),
+    }
+
+
+def _worst(i: int, g: Gains, rows: list, max_error: float | None) -> dict:
+    """Candidate ``i``'s summary over its ``rows`` (see ``RobustResult.summary``)."""
+    utils = [r["peak_torque_utilisation"] for r in rows]
+    ok = all(
+        not r["diverged"]
+        and r["saturated_periods"] == 0
+        and (max_error is None or r["max_error"] <= max_error)
+        for r in rows
+    )
+    return {
+        "candidate": i,
+        "wn": float(g.wn[0]),
+        "zeta": float(g.zeta[0]),
+        "worst_max_error": max([0.0, *(r["max_error"] for r in rows)]),
+        "worst_utilisation": max([0.0, *(u for u in utils if math.isfinite(u))]),
+        "saturated_periods": sum(r["saturated_periods"] for r in rows),
+        "diverged": sum(1 for r in rows if r["diverged"]),
+        "feasible": ok,
+        "integral": g.integral,
+        "worst_end_error": max(r["end_error"] for r in rows),
+    }
 
 
 def _integral_note(summary: list, best: int) -> str:

@@ -1,15 +1,9 @@
-"""Plants for the closed loop: what ``simulate`` steps between control periods.
-
-A plant holds a joint-space state stepped by ``step(q, qd, tau, dt) -> (q, qd)``
-with ``tau`` held constant over the period (zero-order hold); ``reset()``
-forgets any internal state (a stick-slip set, an engine's warm start) before a
-run; ``robot`` is the ``trajdyn.Robot`` that gives its joints, limits and
-torque limits.
+"""trajdyn's own model as the plant of the closed loop.
 
 ``RobotPlant`` steps trajdyn's own model (``trajdyn.accel``'s dynamics):
 
 - fixed-step RK4 with ``substeps`` steps per period, as before issue 17, for a
-  robot without dry friction (``controllers._model.rk4_fn``, one CasADi call);
+  robot without dry friction (``rk4_fn``, one CasADi call);
 - with Coulomb friction, the stick-slip dynamics of ``trajdyn.stickslip``
   (``Stepper``: RK4 within a stick-slip phase, events inside a step located by
   bisection), so a plant at rest under a torque below its friction stays at
@@ -28,36 +22,22 @@ torque limits.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
-from controllers import _model
-from trajdyn import stickslip
+from controllers.laws.compiled import Evaluator
+from controllers.plants.base import Plant
+from trajdyn import stickslip, symbolic
 from trajdyn.chain import chain
 from trajdyn.dynamics import inertia
 from trajdyn.robot import Robot
 
 STIFF_HL = 2.0  # h * lambda_max per RK4 sub-step (stability limit 2.785 on the real axis)
 MAX_SUBSTEPS = 10_000
-
-
-class Plant:
-    """Base class of the plants ``simulate`` accepts (see the module docstring)."""
-
-    robot: Robot
-
-    @property
-    def n(self) -> int:
-        return self.robot.n
-
-    def reset(self) -> None:
-        """Forget internal state before a new run."""
-
-    def step(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, dt: float):
-        """The state (q, qd), (n,) each, after ``dt`` s under the constant torque ``tau`` (n,)."""
-        raise NotImplementedError
 
 
 def stiff_substeps(robot: Robot, q: np.ndarray, dt: float) -> int:
@@ -99,10 +79,10 @@ class RobotPlant(Plant):
         if self._stepper is not None:
             self._stepper.reset()
 
-    def _fixed(self, dt: float, m: int) -> _model.Evaluator:
+    def _fixed(self, dt: float, m: int) -> Evaluator:
         key = (dt, m)
         if key not in self._rk4:
-            self._rk4[key] = _model.Evaluator(_model.rk4_fn(self.robot, dt, m))
+            self._rk4[key] = Evaluator(rk4_fn(self.robot, dt, m))
         return self._rk4[key]
 
     def step(self, q: Any, qd: Any, tau: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -136,5 +116,31 @@ def as_plant(plant: Any, substeps: int = 1) -> Plant:
     if isinstance(plant, Robot):
         return RobotPlant(plant, substeps)
     raise ValueError(
-        f"plant: expected a trajdyn.Robot or a controllers.plant.Plant, got {type(plant).__name__}"
+        f"plant: expected a trajdyn.Robot or a controllers.plants.Plant, got {type(plant).__name__}"
     )
+
+
+@functools.lru_cache(maxsize=64)
+def rk4_fn(robot: Robot, dt: float, substeps: int = 1) -> ca.Function:
+    """``(q, qd, tau) -> (q, qd)`` after ``dt`` s of fixed-step RK4 on the forward dynamics.
+
+    ``tau`` is held constant over the step (zero-order hold); the forward
+    dynamics is ``trajdyn.symbolic.accel`` (friction and motor inertia included).
+    """
+    n = robot.n
+    g = ca.DM(np.asarray(robot.gravity))
+    acc = symbolic.accel(robot)
+    qa, qv, qt = ca.MX.sym("q", n), ca.MX.sym("qd", n), ca.MX.sym("tau", n)
+    h = dt / substeps
+    x, v = qa, qv
+    for _ in range(substeps):
+        a1 = acc(x, v, qt, g)
+        x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
+        a2 = acc(x2, v2, qt, g)
+        x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
+        a3 = acc(x3, v3, qt, g)
+        x4, v4 = x + h * v3, v + h * a3
+        a4 = acc(x4, v4, qt, g)
+        x = x + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
+        v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+    return ca.Function("plant_rk4", [qa, qv, qt], [x, v])

@@ -1,4 +1,4 @@
-"""Single-state model evaluation for the control loop: one CasADi call per period.
+"""Compiled per-period arithmetic: one CasADi call per control period.
 
 A controller needs, at each period, a handful of quantities of *one* state. The
 public trajdyn functions are batched and check their arguments, which costs
@@ -6,21 +6,26 @@ public trajdyn functions are batched and check their arguments, which costs
 traced once from trajdyn's own CasADi expressions (``trajdyn.symbolic``) into a
 single ``casadi.Function`` with several outputs, and evaluated through CasADi's
 zero-copy buffer interface into preallocated NumPy arrays (a few us in all).
+``jit_compile`` turns such a function into machine code; ``LawController``
+is the controller whose whole period is one of them.
 """
 
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from controllers.laws.base import Controller, clock
 from trajdyn import symbolic
 from trajdyn.robot import Robot
 
 
-def _kinematics(robot: Robot, q: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+def tool_kinematics(robot: Robot, q: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
     """Tool position (3,), rotation (3, 3) and geometric Jacobian (6, n), world frame,
     from the core's expressions (``trajdyn.symbolic.fkine`` / ``jacobian``)."""
     T = symbolic.fkine(robot)(q)
@@ -96,37 +101,77 @@ def task_fn(robot: Robot) -> ca.Function:
     g = ca.SX(np.asarray(robot.gravity))
     M = symbolic.inertia(robot)(q)
     h = symbolic.rne(robot)(q, qd, ca.SX.zeros(n), g)
-    p, R, J = _kinematics(robot, q)
+    p, R, J = tool_kinematics(robot, q)
     # J depends on q only, so d/dt (J) qd = (d(J qd)/dq) qd
     jdqd = ca.jtimes(ca.mtimes(J, qd), q, qd)
-    pr, Rr, Jr = _kinematics(robot, qr)
+    pr, Rr, Jr = tool_kinematics(robot, qr)
     vr = ca.mtimes(Jr, qdr)
     ar = ca.mtimes(Jr, qddr) + ca.jtimes(vr, qr, qdr)
     outs = [M, h, p, R, J, jdqd, pr, Rr, vr, ar]
     return ca.Function("ctrl_task", [q, qd, qr, qdr, qddr], [ca.cse(_dense(x)) for x in outs])
 
 
-@functools.lru_cache(maxsize=64)
-def rk4_fn(robot: Robot, dt: float, substeps: int = 1) -> ca.Function:
-    """``(q, qd, tau) -> (q, qd)`` after ``dt`` s of fixed-step RK4 on the forward dynamics.
+def jit_compile(fn: ca.Function) -> ca.Function:
+    """``fn`` compiled to machine code by CasADi's JIT and the system C compiler.
 
-    ``tau`` is held constant over the step (zero-order hold); the forward
-    dynamics is ``trajdyn.symbolic.accel`` (friction and motor inertia included).
+    About 1 s per law to build; the law then runs ~10x faster than in CasADi's
+    virtual machine (e.g. 1.6 us instead of 18 us for the 7-joint JointQP law).
+    Raises whatever CasADi raises when no compiler works.
     """
-    n = robot.n
-    g = ca.DM(np.asarray(robot.gravity))
-    acc = symbolic.accel(robot)
-    qa, qv, qt = ca.MX.sym("q", n), ca.MX.sym("qd", n), ca.MX.sym("tau", n)
-    h = dt / substeps
-    x, v = qa, qv
-    for _ in range(substeps):
-        a1 = acc(x, v, qt, g)
-        x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
-        a2 = acc(x2, v2, qt, g)
-        x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
-        a3 = acc(x3, v3, qt, g)
-        x4, v4 = x + h * v3, v + h * a3
-        a4 = acc(x4, v4, qt, g)
-        x = x + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
-        v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-    return ca.Function("plant_rk4", [qa, qv, qt], [x, v])
+    opts = {
+        "jit": True,
+        "compiler": "shell",
+        "jit_options": {"flags": ["-O2"], "verbose": False},
+        "jit_temp_suffix": True,
+    }
+    sx = fn.sx_in()
+    return ca.Function(fn.name() + "_jit", sx, fn.call(sx), opts)
+
+
+class LawController(Controller):
+    """A controller whose whole per-period arithmetic is one compiled law.
+
+    ``jit=True`` compiles the law to machine code (``jit_compile``); when that
+    fails (no C compiler) it warns and keeps CasADi's virtual machine.
+    ``self.jit`` says which runs.
+    """
+
+    jit = False
+
+    def _set_law(self, fn: Any, symmetric: tuple[int, ...] = (), jit: bool = False) -> None:
+        self.jit = False
+        if jit:
+            try:
+                fn = jit_compile(fn)
+                self.jit = True
+            except Exception as exc:
+                warnings.warn(
+                    f"{type(self).__name__}: JIT compilation failed ({exc}); "
+                    "using CasADi's virtual machine",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+        self._ev = Evaluator(fn, symmetric)
+        self._x = self._ev.inputs[0]
+        self._out = self._ev.outputs
+
+    def _eval(self, q, qd, q_ref, qd_ref, qdd_ref) -> list:
+        if self.has_integral:
+            np.concatenate((q, qd, q_ref, qd_ref, qdd_ref, self.integral), out=self._x)
+        else:
+            np.concatenate((q, qd, q_ref, qd_ref, qdd_ref), out=self._x)
+        return self._ev()
+
+    def _integ(self) -> dict | None:
+        """The integral's constants for ``controllers.laws.expressions`` (None without one)."""
+        return {"Ki": self.Ki, "dt": self.dt} if self.has_integral else None
+
+    def _torque_law_step(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
+        """One period of a PD / computed-torque law: the command, then the integral's update."""
+        t0 = clock()
+        out = self._eval(q, qd, q_ref, qd_ref, qdd_ref)
+        if self.has_integral:
+            np.copyto(self.integral, out[1])
+            np.greater(out[2], 0.5, out=self.integral_active)
+        self.last_dyn_ns = clock() - t0
+        return out[0].copy()

@@ -1,10 +1,10 @@
 """Closed-loop simulation: a controller driving a (possibly different) plant.
 
-The plant (``controllers.plant``) is stepped between control periods with the
+The plant (``controllers.plants``) is stepped between control periods with the
 torque held constant over each period (zero-order hold): trajdyn's own model
 (``RobotPlant``: fixed-step RK4 on ``trajdyn.accel``'s dynamics, dry friction
 that sticks, sub-steps where the damping is stiff) or another engine
-(``controllers.mujoco.MujocoPlant``). The controller sees the state at the
+(``controllers.plants.MujocoPlant``). The controller sees the state at the
 start of the period, optionally with measurement noise.
 """
 
@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import Controller, check_reference, clock, positive
-from controllers.plant import as_plant
+from controllers.laws.base import Controller, check_reference, clock, positive
+from controllers.plants.robot import as_plant
 
 
 @dataclass
@@ -50,13 +50,14 @@ class SimResult:
 
 
 Disturbance = None | np.ndarray | Callable[[float], Any]
+DEFAULT_DT = 1e-3  # s: the period of a controller built without one
 
 
 def simulate(
     plant: Any,
     controller: Controller,
     trajectory: Any,
-    dt: float = 1e-3,
+    dt: float | None = None,
     *,
     t_final: float | None = None,
     q0: Any = None,
@@ -68,34 +69,39 @@ def simulate(
     substeps: int = 1,
     seed: int | None = 0,
 ) -> SimResult:
-    """Run ``controller`` on ``plant`` (a ``trajdyn.Robot`` or a ``controllers.plant.Plant``).
+    """Run ``controller`` on ``plant`` (a ``trajdyn.Robot`` or a ``controllers.plants.Plant``).
 
-    ``trajectory``: anything with ``duration`` and ``sample(t) -> (q, qd, qdd, ...)``
+        ``trajectory``: anything with ``duration`` and ``sample(t) -> (q, qd, qdd, ...)``
     (a ``planners.Trajectory``); after its end the reference holds its final
     position at rest (velocity and acceleration zero), whatever ``sample``
-    returns there. ``dt``: control period (s); ``t_final``: simulated time (default the
-    trajectory's duration). ``q0``, ``qd0``: initial plant state (default the
-    reference at t = 0). ``noise``: standard deviation of the measurement noise,
-    a scalar or (n,) on q, or a pair ``(sigma_q, sigma_qd)``. ``disturbance``:
-    an external joint torque added to the applied torque, (n,) constant or a
-    function of time. ``saturate``: clip the command at the actuator limits,
-    ``tau_max`` (default the plant's; inf where none). ``substeps``: the
+    returns there. ``dt``: control period (s), default the controller's
+    (``controller.dt``; 1 ms for a controller built without one); ``t_final``:
+    simulated time (default the trajectory's duration). ``q0``, ``qd0``: initial
+    plant state (default the reference at t = 0). ``noise``: standard deviation
+    of the measurement noise, a scalar or (n,) on q, or a pair
+    ``(sigma_q, sigma_qd)``. ``disturbance``: an external joint torque added to
+    the applied torque, (n,) constant or a function of time. ``saturate``: clip
+    the command at the actuator limits, ``tau_max`` (default the plant's, and where the
+    plant has none the controller's ``tau_max``, the limits it was built for;
+    inf where neither has one). An explicit
+    ``tau_max`` may differ from the controller's: actuators stronger than the
+    controller is told leave it a margin, weaker ones test it. ``substeps``: the
     fewest RK4 steps per period of a ``trajdyn.Robot`` plant (more where its
     damping is stiff; a ``Plant`` object sets its own). The controller is
     ``reset()`` first (integral, warm start, counters), so runs with the same
     controller do not carry state over.
 
     ``stats``: ``rms_error`` and ``max_error`` per joint (rad), ``max_error_all``,
-    ``peak_torque_utilisation`` per joint (max |applied| / tau_max, NaN where no
-    limit), ``saturated_periods`` (periods where any joint's command was
-    clipped), ``fallbacks`` (QP periods that used the saturated computed-torque
-    fallback), ``ctrl_us_median``, ``ctrl_us_p99`` (controller time per
-    period), ``diverged`` (the plant state left the finite numbers; the run
-    stops there).
+        ``peak_torque_utilisation`` per joint (max |applied| / tau_max, NaN where no
+        limit), ``saturated_periods`` (periods where any joint's command was
+        clipped), ``fallbacks`` (QP periods that used the saturated computed-torque
+        fallback), ``ctrl_us_median``, ``ctrl_us_p99`` (controller time per
+        period), ``diverged`` (the plant state left the finite numbers; the run
+        stops there).
 
-    Raises ``ValueError`` for bad arguments, a QP controller built for another
-    period, or a reference outside the plant's or the controller's joint limits
-    (checked once, before the loop).
+        Raises ``ValueError`` for bad arguments, a ``dt`` other than the period the
+    controller was built for, or a reference outside the plant's or the
+    controller's joint limits (checked once, before the loop).
     """
     if int(substeps) != substeps or substeps < 1:
         raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
@@ -106,32 +112,14 @@ def simulate(
     n = plant.n
     if controller.n != n:
         raise ValueError(f"controller: has {controller.n} joints, the plant {n}")
-    dt = positive(dt, "dt")
-    cdt = getattr(controller, "dt", None)
-    if cdt is not None and abs(cdt - dt) > 1e-12 * dt:
-        raise ValueError(
-            f"dt: the controller was built for a period of {cdt} s, the simulation runs {dt} s"
-        )
-    if not hasattr(trajectory, "sample") or not hasattr(trajectory, "duration"):
-        raise ValueError("trajectory: expected an object with duration and sample(t)")
-    T = float(trajectory.duration) if t_final is None else positive(t_final, "t_final")
-    K = max(1, round(T / dt))
-    t = np.arange(K + 1) * dt
-    ref = trajectory.sample(t)
-    q_ref, qd_ref, qdd_ref = (np.array(ref[i], dtype=float) for i in range(3))
-    if q_ref.shape != (K + 1, n):
-        raise ValueError(f"trajectory: samples have shape {q_ref.shape[1:]}, the plant has {n}")
-    _hold_after(trajectory, t, q_ref, qd_ref, qdd_ref)
-    for name, arr in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref)):
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"trajectory: {name} contains NaN or infinite values")
+    dt = _period(controller, dt)
+    t, q_ref, qd_ref, qdd_ref = _reference(trajectory, dt, t_final, n)
     check_reference(plant.qlim, q_ref, "trajectory (plant limits)")
     check_reference(controller.robot.qlim, q_ref, "trajectory (controller limits)")
+    K = t.size - 1
     q = _vec(q0, n, "q0", q_ref[0])
     qd = _vec(qd0, n, "qd0", qd_ref[0])
-    lim = plant.tau_max if tau_max is None else np.broadcast_to(tau_max, (n,)).astype(float)
-    if np.any(np.isnan(lim)) or np.any(lim <= 0):
-        raise ValueError("tau_max: limits must be positive")
+    lim = _actuator_limits(plant, controller, tau_max)
     sig_q, sig_qd = _noise(noise, n)
     dist = _disturbance(disturbance, n)
     rng = np.random.default_rng(seed)
@@ -189,6 +177,53 @@ def simulate(
     )
     res.stats = _stats(res, lim, diverged, done)
     return res
+
+
+def _period(controller: Controller, dt: float | None) -> float:
+    """The control period: ``dt``, else the controller's; a mismatch is an error."""
+    cdt = getattr(controller, "dt", None)
+    dt = positive(DEFAULT_DT if cdt is None else cdt, "dt") if dt is None else positive(dt, "dt")
+    if cdt is not None and abs(cdt - dt) > 1e-12 * dt:
+        raise ValueError(
+            f"dt: the controller was built for a period of {cdt} s, the simulation runs {dt} s"
+        )
+    return dt
+
+
+def _reference(
+    trajectory: Any, dt: float, t_final: float | None, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(t (K + 1,), q_ref, qd_ref, qdd_ref (K + 1, n))``: the reference at the period
+    boundaries, held at rest after its end, checked finite."""
+    if not hasattr(trajectory, "sample") or not hasattr(trajectory, "duration"):
+        raise ValueError("trajectory: expected an object with duration and sample(t)")
+    T = float(trajectory.duration) if t_final is None else positive(t_final, "t_final")
+    K = max(1, round(T / dt))
+    t = np.arange(K + 1) * dt
+    ref = trajectory.sample(t)
+    q_ref, qd_ref, qdd_ref = (np.array(ref[i], dtype=float) for i in range(3))
+    if q_ref.shape != (K + 1, n):
+        raise ValueError(f"trajectory: samples have shape {q_ref.shape[1:]}, the plant has {n}")
+    _hold_after(trajectory, t, q_ref, qd_ref, qdd_ref)
+    for name, arr in (("q_ref", q_ref), ("qd_ref", qd_ref), ("qdd_ref", qdd_ref)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"trajectory: {name} contains NaN or infinite values")
+    return t, q_ref, qd_ref, qdd_ref
+
+
+def _actuator_limits(plant: Any, controller: Controller, tau_max: Any) -> np.ndarray:
+    """(n,) torque limits of the actuators: ``tau_max``, else the plant's, and where
+    the plant has none the controller's."""
+    n = plant.n
+    if tau_max is None:
+        known = getattr(controller, "tau_max", None)
+        known = np.full(n, np.inf) if known is None else np.asarray(known, dtype=float)
+        lim = np.where(np.isfinite(plant.tau_max), plant.tau_max, known)
+    else:
+        lim = np.broadcast_to(tau_max, (n,)).astype(float)
+    if np.any(np.isnan(lim)) or np.any(lim <= 0):
+        raise ValueError("tau_max: limits must be positive")
+    return lim
 
 
 def _stats(res: SimResult, lim: np.ndarray, diverged: bool, done: int) -> dict:

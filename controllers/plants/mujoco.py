@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from controllers.plant import Plant
+from controllers.plants.base import Plant
 from trajdyn.robot import Robot
 
 EXTRA = 'pip install ".[mujoco]"'

@@ -6,7 +6,7 @@ arrays of 6 or 7 numbers every NumPy call costs about a microsecond, so those
 operations would cost more than the model. Here they are traced, with the
 controller's constants (gains, limits, dt) folded in, into one SX function of
 the stacked input ``x = [q, qd, q_ref, qd_ref, qdd_ref]`` (5n,), evaluated by
-CasADi's virtual machine in one call (``controllers._model.Evaluator``).
+CasADi's virtual machine in one call (``controllers.laws.compiled.Evaluator``).
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from controllers._model import _kinematics
+from controllers.laws.compiled import tool_kinematics
+from controllers.laws.integral import saturation, windup_update
 from trajdyn import symbolic
 from trajdyn.chain import chain
 from trajdyn.robot import Robot
@@ -32,32 +33,6 @@ def _size(integ: dict | None) -> int:
     return 0 if integ is None else int(np.asarray(integ["Ki"]).size)
 
 
-def _saturation(value: ca.SX, lo: ca.SX, hi: ca.SX) -> ca.SX:
-    """+1 where ``value`` is at or above ``hi``, -1 at or below ``lo``, else 0 (per row)."""
-    return (value >= hi) - (value <= lo)
-
-
-def _windup_update(z: ca.SX, e: ca.SX, dt: float, s_rows: ca.SX, A: ca.SX | None, s_own: ca.SX):
-    """Conditional integration: ``(z + dt e * allow, allow)`` per integrator.
-
-    Integrator j's increment ``dt e_j`` moves the saturated rows by
-    ``A[:, j] Ki_j dt e_j`` (``A``: how the integral enters those rows, e.g. the
-    inertia for a computed-torque law; ``Ki`` > 0 so only its sign matters). It
-    is frozen when that moves any row flagged ``s_rows`` (+1 at its upper limit,
-    -1 at its lower) further out, or its own flag ``s_own`` (a row acted on by
-    integrator j alone, e.g. the PD torque or a QP acceleration bound). Every
-    increment left then moves no saturated row outwards, so neither does their
-    sum: the integral never grows in a saturated direction.
-    """
-    m = z.shape[0]
-    push = (s_own * e) > 0
-    if A is not None:
-        for j in range(m):
-            push[j] = ca.logic_or(push[j], ca.mmax((s_rows * A[:, j]) * e[j]) > 0)
-    allow = 1 - push
-    return z + dt * (allow * e), allow
-
-
 def _c(v: np.ndarray) -> ca.DM:
     return ca.DM(np.asarray(v, dtype=float).reshape(-1, 1))
 
@@ -72,7 +47,7 @@ def friction(
 ) -> tuple[ca.SX | float, ca.SX | float]:
     """The model's joint friction: ``(applied, at_measured)``, (n,) each (or 0.0 for none).
 
-    ``applied``: the friction torque the law adds (see ``controllers.torque.Friction``).
+    ``applied``: the friction torque the law adds (see ``controllers.laws.torque.ComputedTorque``).
     ``mode="reference"``: the viscous part ``B qd_ref`` and the Coulomb direction
     ``sign(qd_ref + lam e)``, ``lam = Kp / Kd``; ``"measured"``: ``B qd + Tc sign(qd)``
     (the model exactly); ``"none"``: 0. ``at_measured``: the same Coulomb term with
@@ -136,7 +111,7 @@ def pd_law(
     ``integ``: ``{"Ki": (n,), "dt": s}``; the integral ``z`` of ``e`` is the last
     block of ``x`` and enters joint j's torque alone, so joint j integrates
     unless its unsaturated torque is at the limit ``tau_max`` in the direction
-    ``e_j`` pushes (``_windup_update``).
+    ``e_j`` pushes (``windup_update``).
     """
     n = robot.n
     x, (q, qd, qr, qdr, _, z) = _split(n, _size(integ))
@@ -148,8 +123,8 @@ def pd_law(
         return _fn("pd_law", x, [_sat(tau, tau_max) if saturate else tau])
     tau = tau + _c(integ["Ki"]) * z
     lim = _c(np.minimum(tau_max, BIG))
-    s = _saturation(tau, -lim, lim)
-    z_next, allow = _windup_update(z, e, integ["dt"], s, None, s)
+    s = saturation(tau, -lim, lim)
+    z_next, allow = windup_update(z, e, integ["dt"], s, None, s)
     return _fn("pid_law", x, [_sat(tau, tau_max) if saturate else tau, z_next, allow])
 
 
@@ -171,8 +146,8 @@ def ct_law(
     out = [_sat(tau, tau_max) if saturate else tau]
     if integ is not None:
         lim = _c(np.minimum(tau_max, BIG))
-        s = _saturation(tau, -lim, lim)
-        out.extend(_windup_update(z, e, integ["dt"], s, M, ca.DM.zeros(n)))
+        s = saturation(tau, -lim, lim)
+        out.extend(windup_update(z, e, integ["dt"], s, M, ca.DM.zeros(n)))
     return _fn("pid_ct_law" if integ else "ct_law", x, out)
 
 
@@ -285,50 +260,6 @@ def joint_qp_law(
     return _fn("joint_qp_law", x, out)
 
 
-def _near(value: ca.SX, lo: ca.SX, hi: ca.SX, tol: tuple[float, float]) -> ca.SX:
-    """``_saturation`` with the solver's tolerance: within ``abs + rel |bound|`` counts."""
-    a, r = tol
-    return _saturation(value, lo + a + r * ca.fabs(lo), hi - a - r * ca.fabs(hi))
-
-
-def joint_qp_windup_law(n: int, dt: float, tol: tuple[float, float]) -> ca.Function:
-    """``(z, e, qdd, M, l, u) -> (z_next, allow)``: ``JointQP``'s conditional integration.
-
-    ``qdd``: the acceleration applied (the QP's solution or the fallback's);
-    ``M`` (n, n), ``l``, ``u`` (2n,): the period's QP data. The integral moves
-    ``qdd_des`` by ``Ki dz`` and, P being a multiple of I, the unconstrained
-    optimum with it: joint j integrates unless ``M[:, j] e_j`` pushes a torque
-    row at its bound further out or ``e_j`` pushes its own acceleration bound.
-    A row counts as bound within ``tol`` = (abs, rel) of the bound (OSQP meets
-    them to its tolerance only).
-    """
-    z, e, qdd = ca.SX.sym("z", n), ca.SX.sym("e", n), ca.SX.sym("qdd", n)
-    M, l, u = ca.SX.sym("M", n, n), ca.SX.sym("l", 2 * n), ca.SX.sym("u", 2 * n)
-    s_tau = _near(ca.mtimes(M, qdd), l[:n], u[:n], tol)
-    s_box = _near(qdd, l[n:], u[n:], tol)
-    z_next, allow = _windup_update(z, e, dt, s_tau, M, s_box)
-    return ca.Function("joint_qp_windup", [z, e, qdd, M, l, u], [z_next, allow])
-
-
-def task_qp_windup_law(n: int, m: int, dt: float, tol: tuple[float, float]) -> ca.Function:
-    """``(z, err, qdd, M, l, u) -> (z_next, allow)``: ``TaskQP``'s conditional integration.
-
-    ``z`` (m,) stacks the posture integral (n,) and the task integral (6,);
-    ``err`` (m,) the matching errors. In ``TaskQP`` every integral moves the
-    solution through the QP's full Hessian ``J^T W J + w I``, which couples each
-    task axis to every joint: no per-axis sign test says which way a bound row
-    moves without the active set's sensitivity, so here every integrator
-    stops while any row (torque or acceleration bound) is at its bound; that
-    never pushes a bound further.
-    """
-    z, err, qdd = ca.SX.sym("z", m), ca.SX.sym("err", m), ca.SX.sym("qdd", n)
-    M, l, u = ca.SX.sym("M", n, n), ca.SX.sym("l", 2 * n), ca.SX.sym("u", 2 * n)
-    s = ca.vertcat(_near(ca.mtimes(M, qdd), l[:n], u[:n], tol), _near(qdd, l[n:], u[n:], tol))
-    busy = ca.mmax(ca.fabs(s)) > 0
-    allow = (1 - busy) * ca.DM.ones(m)
-    return ca.Function("task_qp_windup", [z, err, qdd, M, l, u], [z + dt * allow * err, allow])
-
-
 def _rotvec(R: ca.SX) -> ca.SX:
     s = 0.5 * ca.vertcat(R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1])
     c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
@@ -364,9 +295,9 @@ def task_qp_law(
     h = h0 + f_meas
     ff = _feedforward(robot, mode, M, f_applied, f_meas)
     qdd_post = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e + ff
-    p, R, J = _kinematics(robot, q)
+    p, R, J = tool_kinematics(robot, q)
     jdqd = ca.jtimes(ca.mtimes(J, qd), q, qd)
-    pr, Rr, Jr = _kinematics(robot, qr)
+    pr, Rr, Jr = tool_kinematics(robot, qr)
     vr = ca.mtimes(Jr, qdr)
     ar = ca.mtimes(Jr, qddr) + ca.jtimes(vr, qr, qdr)
     err = ca.vertcat(pr - p, _rotvec(ca.mtimes(Rr, R.T)))

@@ -15,19 +15,10 @@ Integral action (``Ki`` > 0 on any joint, or task axis for ``TaskQP``): the
 controller keeps ``integral`` (the integral of the position error, rad s,
 forward Euler over the control period ``dt``), adds ``Ki * integral`` to its
 law and updates it after each command by conditional integration
-(``controllers._laws``): an integrator stops for the period in which its
+(``controllers.laws.integral``): an integrator stops for the period in which its
 increment would push a saturated torque or a bound QP limit further out.
 ``integral_active`` says which integrated in the last period; ``reset()``
 zeroes the integral.
-
-Why conditional integration and not back-calculation: back-calculation feeds
-``(tau_applied - tau_cmd) / Tt`` back into the integrator, which needs a
-tracking time constant ``Tt`` per joint (one more gain to tune) and a scalar
-"unsaturated minus saturated" per joint, which a QP that trades all joints'
-accelerations against coupled torque rows does not have. Conditional
-integration needs only the sign of each increment's effect on each bound row
-(exact for the linear laws here), adds no gain, and gives the guarantee
-directly: the integral never moves in a saturated direction.
 """
 
 from __future__ import annotations
