@@ -15,14 +15,19 @@ def test_quick_run_and_cli(tmp_path, capsys):
     r = json.loads(out.read_text())
     assert r["benchmark"] == "sweep" and r["cluster_equals_serial"] is True
     for row in ("in_process", "serial", "cluster"):
-        assert r[row]["cases"] == 8 and r[row]["status"] == {"ok": 8}
-        assert r[row]["cases_per_s"] > 0
+        x = r[row]
+        assert x["cases"] == 8 and x["status"] == {"ok": 8}
+        # the cases' own compute times fit in the workers' wall time (serial: one after
+        # another inside the timed window), and a thread gets at most its wall time of CPU
+        assert x["compute_s"] <= x["workers"] * x["wall_s"] * (1 + 1e-9)
+        assert x["per_case_cpu_ms"] <= 1.05 * x["per_case_compute_ms"] + 0.5
     assert r["cluster"]["workers"] == 2 and r["serial"]["workers"] == 1
-    assert r["efficiency"] == r["speedup"] / 2
-    assert r["noop_tasks"]["per_task_ms"] > 0
     proj = r["projection"]
     assert [p["machines"] for p in proj][:3] == [1, 2, 4]
-    assert all(p["cases_per_s"] <= p["compute_bound_cases_per_s"] for p in proj)
+    # no projected sweep beats every core computing all the time: K 16 cores, c s per case
+    for p in proj:
+        ideal = r["projection_cases"] * r["per_case_s"] / (16 * p["machines"])
+        assert p["sweep_s"] >= ideal * (1 - 1e-9)
     assert sweep.main(["--cases", "2"]) == 2
 
 
