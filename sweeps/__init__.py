@@ -11,21 +11,22 @@ Cases file: JSON lines (one object per line; blank and ``#`` lines skipped),
 a JSON list or a YAML list. Each case may give ``id`` (default
 ``line-<n>``, n its line), and:
 
-- ``robot``: a model name (``puma560``, ``puma`` = Puma 560 with its drives'
+- ``robot``: a model name as ``trajdyn --robot`` takes it
+  (``trajdyn.robot_specs``: ``puma560``, ``puma`` = Puma 560 with its drives'
   torque limits, ``ur5``, ``panda``, ``planar2r``, ``planar3r``, ``arm7``), a
   ``.urdf`` path (relative to the cases file) or ``{"model": name, "args":
   {...}, "fixed_joints": [...]}`` / ``{"urdf": path, "fixed_joints": [...], ...}``;
 - planning: ``waypoints`` (K, n) rad; ``limits`` ``{"velocity": [...],
   "acceleration": ..., "jerk": ..., "torque": ..., "from_robot": bool,
-  "scale": {...}}`` (each a number, an (n,) list, a [lower, upper] pair or
-  {"lower", "upper"}; absent: the robot's own limits); ``method``
+  "scale": {...}}`` (``planners.limit_specs``: each a number, an (n,) list, a
+  [lower, upper] pair or {"lower", "upper"}; absent: the robot's own limits); ``method``
   (``time_optimal`` default, ``jerk_limited``, ``optimal``); ``options``
   (keyword options of that planner, e.g. ``{"gridpoints": 30}``); ``output``:
   ``summary`` (default), ``pp`` (the exact piecewise polynomial) or
   ``points`` (ROS JointTrajectory points every ``output_dt`` s);
 - tuning: ``trajectory`` (a planning part as above, or ``{"quintic": {"q0",
-  "q1", "T", "hold"}}``), ``controller`` (``computed_torque``, ``joint_qp``,
-  ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any
+  "q1", "T", "hold"}}``), ``controller`` (``joint_qp``, the default as for
+  ``trajdyn tune``, ``computed_torque``, ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any
   ``controllers.tune.gains`` spec, ``integral`` included, or ``{"Kp", "Kd"}``
   with an optional ``"Ki"``; a list of them is a candidate set), ``integral``
   (``false``: the candidates as given; ``true``: each PD candidate's PID twin

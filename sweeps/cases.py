@@ -21,11 +21,13 @@ from typing import Any
 
 import numpy as np
 
+from trajdyn import robot_specs
+
 KINDS = ("plan", "tune")
 PLAN_METHODS = ("time_optimal", "jerk_limited", "optimal")
 CONTROLLERS = ("computed_torque", "joint_qp", "pd_gravity")
+DEFAULT_CONTROLLER = "joint_qp"  # as `trajdyn tune`: the QP keeps every plant inside its limits
 OUTPUTS = ("summary", "pp", "points")
-LIMIT_KINDS = ("velocity", "acceleration", "jerk", "torque")
 
 _PLAN_KEYS = {"id", "robot", "waypoints", "limits", "method", "options", "output", "output_dt"}
 _TUNE_KEYS = {
@@ -45,10 +47,6 @@ _TUNE_KEYS = {
     "integral_ratio",
 }
 _TRAJ_KEYS = {"waypoints", "limits", "method", "options", "quintic"}
-
-
-class CaseError(ValueError):
-    """A case that cannot be run; the message starts with its line."""
 
 
 @dataclass
@@ -174,22 +172,7 @@ def _read_yaml(text: str, path: str) -> list[tuple[int, Any, str | None]]:
 # ---------------------------------------------------------------- robots
 
 
-def _robot_factories() -> dict[str, Callable[..., Any]]:
-    from controllers import testing
-    from trajdyn import models
-
-    return {
-        "puma560": models.puma560,
-        "puma": testing.puma,  # Puma 560 with its drives' torque limits
-        "ur5": models.ur5,
-        "panda": models.panda,
-        "planar2r": models.planar2r,
-        "planar3r": models.planar3r,
-        "arm7": testing.arm7,
-    }
-
-
-ROBOT_NAMES = ("puma560", "puma", "ur5", "panda", "planar2r", "planar3r", "arm7")
+ROBOT_NAMES = robot_specs.BUILTIN
 
 
 def robot_key(spec: Any, base_dir: str = ".") -> str:
@@ -215,91 +198,18 @@ def build_robot(key: str) -> Any:
     ``{"model": name, "args": {...}, "fixed_joints": [...]}``: a built-in model
     (``ROBOT_NAMES``, ``args`` to its factory, e.g. planar2r's link masses;
     ``fixed_joints`` locked as ``Robot.from_urdf`` locks them);
-    ``{"urdf": path, ...}``: ``trajdyn.Robot.from_urdf(path, **rest)``.
+    ``{"urdf": path, ...}``: ``trajdyn.Robot.from_urdf(path, **rest)``
+    (``trajdyn.robot_specs.robot_from_spec``).
     """
-    import trajdyn
-
     d = json.loads(key)
-    if "urdf" in d:
-        kw = {k: v for k, v in d.items() if k != "urdf"}
-        try:
-            return trajdyn.Robot.from_urdf(d["urdf"], **kw)
-        except ValueError as exc:  # name the case's key, not the Python keyword
-            msg = str(exc).replace(
-                "fixed_joints=[...]",
-                '{"urdf": ..., "fixed_joints": [NAME, ...]} (or {NAME: position})',
-            )
-            raise ValueError(f"robot: {msg}") from None
-    name = d.get("model")
-    unknown = set(d) - {"model", "args", "fixed_joints"}
-    if unknown:
-        raise ValueError(
-            f"robot: unknown keys {sorted(unknown)}; expected model, args, fixed_joints or urdf"
-        )
-    factories = _robot_factories()
-    if name not in factories:
-        raise ValueError(f"robot: unknown model {name!r}; expected one of {ROBOT_NAMES}")
-    args = d.get("args") or {}
-    if not isinstance(args, dict):
-        raise ValueError("robot: args must be a mapping")
     try:
-        robot = factories[name](**args)
-    except TypeError as exc:
-        raise ValueError(f"robot: bad args for {name}: {exc}") from None
-    if d.get("fixed_joints"):  # locked through Pinocchio, as a URDF's (an exact round trip)
-        try:
-            robot = trajdyn.Robot.from_pinocchio(
-                robot.to_pinocchio(), name=robot.name, fixed_joints=d["fixed_joints"]
-            )
-        except ValueError as exc:
-            raise ValueError(f"robot: {exc}") from None
-    return robot
-
-
-# ---------------------------------------------------------------- limits
-
-
-def _bound(value: Any, name: str) -> Any:
-    if isinstance(value, dict):
-        if set(value) != {"lower", "upper"}:
-            raise ValueError(f"limits.{name}: a mapping needs exactly 'lower' and 'upper'")
-        return (np.asarray(value["lower"], float), np.asarray(value["upper"], float))
-    return value
-
-
-def make_limits(spec: Any, robot: Any) -> Any:
-    """``planners.Limits`` from a case's ``limits`` mapping.
-
-    Keys ``velocity``, ``acceleration``, ``jerk``, ``torque``: a number, an
-    (n,) list (symmetric), a ``[lower, upper]`` pair of lists or
-    ``{"lower": [...], "upper": [...]}``; ``from_robot: true`` starts from the
-    robot's own velocity and torque limits (the default when ``limits`` is
-    absent); ``scale``: factors per kind, e.g. ``{"torque": 0.9}``.
-    """
-    from planners import Limits
-
-    if spec is None:
-        spec = {"from_robot": True}
-    if not isinstance(spec, dict):
-        raise ValueError(f"limits: expected a mapping, got {type(spec).__name__}")
-    unknown = set(spec) - {*LIMIT_KINDS, "from_robot", "scale"}
-    if unknown:
-        raise ValueError(f"limits: unknown keys {sorted(unknown)}")
-    given = {k: _bound(spec[k], k) for k in LIMIT_KINDS if spec.get(k) is not None}
-    scale = spec.get("scale")
-    if scale is not None and not isinstance(scale, dict):
-        raise ValueError("limits.scale: expected a mapping such as {'torque': 0.9}")
-    if spec.get("from_robot"):
-        lim = Limits.from_robot(robot, **given)
-    else:
-        lim = Limits(**given)
-    if scale:
-        lim = lim.scaled(**scale)
-    if not lim.given():
-        raise ValueError(
-            f"limits: none given and robot {robot.name!r} has none; give velocity/torque/..."
+        return robot_specs.robot_from_spec(d)
+    except ValueError as exc:  # name the case's key, not the Python keyword
+        msg = str(exc).replace(
+            "fixed_joints=[...]",
+            '{"urdf": ..., "fixed_joints": [NAME, ...]} (or {NAME: position})',
         )
-    return lim.check_n(robot.n)
+        raise ValueError(msg if msg.startswith("robot: ") else f"robot: {msg}") from None
 
 
 # ---------------------------------------------------------------- checking
@@ -333,8 +243,11 @@ def _check_keys(d: dict, allowed: set, what: str) -> None:
 
 @functools.lru_cache(maxsize=1024)
 def _check_limits(robot: Any, limits_json: str) -> None:
-    """``make_limits`` once per distinct (robot, limits): most sweeps share a few."""
-    make_limits(json.loads(limits_json), robot)
+    """``planners.limit_specs.limits_from_spec`` once per distinct (robot, limits): most
+    sweeps share a few."""
+    from planners.limit_specs import limits_from_spec
+
+    limits_from_spec(json.loads(limits_json), robot)
 
 
 def _check_plan_part(d: dict, robot: Any, what: str) -> None:
@@ -398,7 +311,7 @@ def check_case(kind: str, d: dict, robot: Any) -> None:
         check_joint_limits(robot, ends, "trajectory.quintic [q0, q1]")
     else:
         _check_plan_part(traj, robot, "trajectory.")
-    ctrl = d.get("controller", "computed_torque")
+    ctrl = d.get("controller", DEFAULT_CONTROLLER)
     if ctrl not in CONTROLLERS:
         raise ValueError(f"controller: expected one of {CONTROLLERS}, got {ctrl!r}")
     if "gains" not in d:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from sweeps.cases import make_limits
+from sweeps.cases import DEFAULT_CONTROLLER
 
 
 def jsonable(x: Any) -> Any:
@@ -53,9 +53,10 @@ def _summary_info(info: dict) -> dict:
 def plan_trajectory(robot: Any, spec: dict) -> Any:
     """The ``planners.Trajectory`` of a planning spec (waypoints, limits, method, options)."""
     import planners
+    from planners.limit_specs import limits_from_spec
 
     W = np.asarray(spec["waypoints"], dtype=float)
-    lim = make_limits(spec.get("limits"), robot)
+    lim = limits_from_spec(spec.get("limits"), robot)
     opts = dict(spec.get("options") or {})
     method = spec.get("method", "time_optimal")
     if method == "time_optimal":
@@ -167,7 +168,7 @@ def tune_result(robot: Any, spec: dict, refs: dict) -> dict:
         ref,
         _candidates(robot, spec["gains"]),
         variants=_variants(robot, spec.get("variant")),
-        controller=spec.get("controller", "computed_torque"),
+        controller=spec.get("controller", DEFAULT_CONTROLLER),
         dt=float(spec.get("dt", 1e-3)),
         tau_max=spec.get("tau_max"),
         t_final=spec.get("t_final"),

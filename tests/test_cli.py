@@ -355,3 +355,19 @@ def test_optimal_that_does_not_converge_is_one_line_exit_2(tmp_path, monkeypatch
     err = capsys.readouterr().err
     assert code == 2
     assert "optimal did not converge: IPOPT stopped" in err and "Traceback" not in err
+
+
+def test_tune_integral_ratio_is_the_ratio_to_wn():
+    """``--integral-ratio R`` puts the third pole at R wn, as the sweeps' ``integral_ratio``;
+    ``tune.gains(integral_pole=)`` takes the pole itself in rad/s."""
+    from controllers import tune
+    from trajdyn.cli import build_parser
+
+    args = build_parser().parse_args(["tune", "--integral-ratio", "0.25", "--wn", "8"])
+    assert args.integral_ratio == 0.25
+    twin = tune.integral_twins([tune.gains(1, wn=8.0, zeta=1.0, report=False)], args.integral_ratio)
+    g = tune.gains(1, wn=8.0, zeta=1.0, integral=True, integral_pole=2.0, report=False)
+    np.testing.assert_allclose(twin[0].Ki, g.Ki, rtol=1e-12)  # p = 0.25 * 8 = 2 rad/s
+    np.testing.assert_allclose(g.Ki, [2.0 * 8.0**2], rtol=1e-12)  # Ki = p wn^2
+    res = trajdyn("tune", "--integral-pole", "0.5", "--quiet")
+    assert res.returncode == 2 and "--integral-pole" in res.stderr

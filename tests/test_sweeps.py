@@ -295,3 +295,17 @@ def test_cli_main_and_module(tmp_path, capsys):
         "ok",
         "ok",
     ]
+
+
+def test_in_process_sweeps_run_blas_single_threaded():
+    from threadpoolctl import threadpool_info
+
+    from sweeps._threads import single_blas_thread
+
+    blas = [x for x in threadpool_info() if x["user_api"] == "blas"]
+    before = [x["num_threads"] for x in blas]
+    with single_blas_thread():
+        inside = [x["num_threads"] for x in threadpool_info() if x["user_api"] == "blas"]
+        assert inside and all(n == 1 for n in inside)
+    after = [x["num_threads"] for x in threadpool_info() if x["user_api"] == "blas"]
+    assert after == before

@@ -115,11 +115,11 @@ def _robots(args: Any) -> int:
     import numpy as np
 
     if args.robot is None:
-        from trajdyn import models
+        from trajdyn import robot_specs
 
         print(f"{'name':<10} {'joints':>6}  {'DH':<4} {'mass kg':>8}  limits in the model")
-        for name in _common.BUILTIN:
-            r = getattr(models, name)()
+        for name in robot_specs.BUILTIN:
+            r = robot_specs.builtin(name)
             have = [
                 k
                 for k, v in (("position", r.qlim), ("velocity", r.qd_max), ("torque", r.tau_max))

@@ -19,8 +19,9 @@ from typing import Any
 
 import numpy as np
 
-BUILTIN = ("puma560", "ur5", "panda", "planar2r", "planar3r")
-ALIASES = {"puma": "puma560", "puma-560": "puma560", "franka": "panda"}
+from trajdyn import robot_specs
+
+BUILTIN = robot_specs.BUILTIN
 
 # Default limits of `trajdyn plan` for the Puma 560, whose model has none.
 # Torque (N m, at the joint): the values commonly used in time-optimal planning
@@ -31,7 +32,7 @@ PUMA_LIMITS = {
     "velocity": [3.0, 3.0, 3.0, 5.0, 5.0, 5.0],  # rad/s
     "acceleration": [15.0, 15.0, 15.0, 30.0, 30.0, 30.0],  # rad/s^2
     "jerk": [100.0, 100.0, 100.0, 200.0, 200.0, 200.0],  # rad/s^3
-    "torque": [97.6, 186.4, 89.4, 24.2, 20.1, 21.3],  # N m
+    "torque": list(robot_specs.PUMA_TAU_MAX),  # N m
 }
 # Franka Emika Panda: acceleration and jerk limits from Franka's datasheet
 # (the model carries its velocity and torque limits).
@@ -82,10 +83,6 @@ class Waypoints:
 # ---------------------------------------------------------------- robots
 
 
-def robot_names() -> tuple[str, ...]:
-    return BUILTIN
-
-
 def parse_fix_joints(items: Any) -> dict[str, float | None]:
     """``--fix-joint NAME[=VALUE]`` flags (a list of strings, or None) as ``{name: value}``.
 
@@ -131,17 +128,14 @@ def load_robot(spec: str, flag: str = "--robot", fixed: dict | None = None) -> A
     ``--fix-joint`` flags that lock the gripper (the mimic joints and the
     joints they follow).
     """
-    from trajdyn import Robot, models, urdf
+    from trajdyn import Robot, urdf
 
     fixed = dict(fixed or {})
     kw = {"fixed_joints": fixed} if fixed else {}
-    name = ALIASES.get(spec.lower(), spec.lower())
-    if name in BUILTIN:
-        robot = getattr(models, name)()
-        if not fixed:
-            return robot
-        try:  # lock through Pinocchio: the same reduction a URDF gets (exact round trip)
-            return Robot.from_pinocchio(robot.to_pinocchio(), name=robot.name, **kw)
+    name = robot_specs.builtin_name(spec)
+    if name is not None:
+        try:  # locked through Pinocchio: the same reduction a URDF gets (exact round trip)
+            return robot_specs.builtin(name, fixed_joints=fixed or None)
         except ValueError as exc:
             raise UserError(_fix_message(f"{flag} {spec}", exc)) from None
     looks_like_path = spec.lower().endswith(".urdf") or os.sep in spec or os.path.exists(spec)
@@ -189,9 +183,10 @@ def add_fix_joint_option(p: Any) -> None:
 
 
 def robot_key(robot: Any, spec: str) -> str:
-    """The built-in name a ``--robot`` spec resolved to, or '' for a URDF."""
-    name = ALIASES.get(spec.lower(), spec.lower())
-    return name if name in BUILTIN else ""
+    """The built-in model a ``--robot`` spec names (its default limits and rated
+    payload: ``puma`` is the ``puma560``), or '' for a URDF."""
+    name = robot_specs.builtin_name(spec)
+    return "" if name is None else robot_specs.MODEL_OF.get(name, name)
 
 
 # ---------------------------------------------------------------- waypoints
@@ -450,29 +445,13 @@ def read_limits_file(path: str, n: int) -> dict:
         raise UserError(f"--limits {path} line {exc.lineno}: malformed JSON: {exc.msg}") from None
     except Exception as exc:  # yaml.YAMLError
         raise UserError(f"--limits {path}: malformed YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(doc, dict):
-        raise UserError(
-            f"--limits {path}: expected a mapping of limit kinds, got {type(doc).__name__}"
-        )
-    out = {}
-    for kind, value in doc.items():
-        if kind == "units":
-            continue
-        if kind not in KINDS:
-            raise UserError(f"--limits {path}: unknown limit {kind!r}; expected one of {KINDS}")
-        if value is None:
-            out[kind] = None
-            continue
-        try:
-            arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).astype(float)
-        except (TypeError, ValueError):
-            raise UserError(
-                f"--limits {path}: {kind}: expected a positive number or {n} numbers, got {value!r}"
-            ) from None
-        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-            raise UserError(f"--limits {path}: {kind}: limits must be positive, got {arr.tolist()}")
-        out[kind] = arr.tolist()
-    return out
+    from planners.limit_specs import parse_limits
+
+    try:
+        parsed = parse_limits(doc, n, where=f"--limits {path}", bounds=False, ignore=("units",))
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return {k: None if v is None else v.tolist() for k, v in parsed.items()}
 
 
 def limits_for(robot: Any, key: str, args: Any) -> tuple[dict, dict]:

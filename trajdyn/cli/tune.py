@@ -115,15 +115,16 @@ def add_parser(sub: Any) -> None:
         "--integral",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="integral action with anti-windup (PID: a third pole at --integral-pole x wn); "
+        help="integral action with anti-windup (PID: a third pole at --integral-ratio x wn); "
         "default: each candidate with and without it, keep the winner",
     )
     t.add_argument(
-        "--integral-pole",
+        "--integral-ratio",
         type=float,
         default=0.5,
         metavar="R",
-        help="the integral's pole as a fraction of wn (default %(default)s)",
+        help="the integral's pole over wn, p = R wn, as the sweeps' integral_ratio "
+        "(tune.gains(integral_pole=) takes p in rad/s) (default %(default)s)",
     )
     t.add_argument(
         "--damping-aware",
@@ -216,9 +217,8 @@ def _reference(args: Any, bar: Any) -> tuple[Any, Any, np.ndarray, str]:
     return robot, traj, tau_max, source
 
 
-def run(args: Any) -> int:
-    import trajdyn
-
+def _check(args: Any) -> tuple[dict, list[float], bool | str]:
+    """The command line's spec, scales and integral choice, its numbers checked."""
     spec = _spec(args)
     scales = _scales(args.scales)
     for name in ("dt", "hold"):
@@ -235,15 +235,23 @@ def run(args: Any) -> int:
         raise c.UserError(f"--max-error: expected a positive bound, got {args.max_error}")
     if args.plant == "mujoco" and not args.trajectory:
         _urdf_spec(args.robot)  # before planning
-    if not (math.isfinite(args.integral_pole) and args.integral_pole > 0):
-        raise c.UserError(f"--integral-pole: expected a positive ratio, got {args.integral_pole}")
-    integral = "auto" if args.integral is None else bool(args.integral)
+    if not (math.isfinite(args.integral_ratio) and args.integral_ratio > 0):
+        raise c.UserError(
+            f"--integral-ratio: expected a positive ratio, got {args.integral_ratio}"
+        )
+    return spec, scales, "auto" if args.integral is None else bool(args.integral)
+
+
+def run(args: Any) -> int:
+    import trajdyn
+
+    spec, scales, integral = _check(args)
     out = c.out_dir(args.out)
     variants_n = 18 if args.combine else None
     with c.progress(2, "trajdyn tune", args.quiet) as bar:
         bar.set_postfix_str("reference")
         robot, traj, tau_max, source = _reference(args, bar)
-        from controllers import ComputedTorque, JointQP, PDGravity, simulate, tune
+        from controllers import simulate, tune
 
         n = robot.n
         try:
@@ -273,23 +281,7 @@ def run(args: Any) -> int:
         bar.update()
         Mdiag = np.diag(trajdyn.inertia(robot, traj.sample(0.0).q))
         fin = np.where(np.isfinite(tau_max), tau_max, np.inf)
-
-        def factory(model: Any, kp: np.ndarray, kd: np.ndarray, ki: Any = None) -> Any:
-            bar.update()
-            if args.controller == "joint-qp":
-                return JointQP(model, kp, kd, args.dt, Ki=ki, tau_max=fin)
-            if args.controller == "computed-torque":
-                return ComputedTorque(model, kp, kd, Ki=ki, dt=args.dt, tau_max=fin)
-            ki_t = None if ki is None else Mdiag * ki
-            return PDGravity(
-                model,
-                Mdiag * kp,
-                Mdiag * kd,
-                Ki=ki_t,
-                dt=args.dt,
-                friction="reference",
-                tau_max=fin,
-            )
+        factory = _factory(args, Mdiag, fin, bar)
 
         bar.set_postfix_str(f"{n_runs} candidates x {variants_n} plants")
         t_final = traj.duration + args.hold
@@ -305,7 +297,7 @@ def run(args: Any) -> int:
                 t_final=t_final,
                 max_error=args.max_error,
                 integral=integral,
-                integral_ratio=args.integral_pole,
+                integral_ratio=args.integral_ratio,
             )
         except tune.TuningError as exc:
             result = None
@@ -350,39 +342,17 @@ def run(args: Any) -> int:
     if not result.feasible:
         print(f"NOT FEASIBLE: {result.reason}; the pick is the least bad (exit code 1)")
     paths = {"json": os.path.join(out, "gains.json")}
-    doc = {
-        "robot": robot.name,
-        "reference": source,
-        "controller": args.controller,
-        "dt": args.dt,
+    ctx = {
+        "source": source,
         "spec": spec,
         "scales": scales,
-        "tau_max": [x if math.isfinite(x) else None for x in tau_max.tolist()],
-        "picked": best,
-        "feasible": result.feasible,
-        "infeasible_reason": result.reason or None,
-        "max_error_bound": args.max_error,
-        "payload": {"kg": payload, "source": payload_why},
-        "Kp": chosen.Kp.tolist(),
-        "Kd": chosen.Kd.tolist(),
-        "Ki": chosen.Ki.tolist() if chosen.integral else None,
-        "integral": chosen.integral,
-        "integral_choice": integral,
-        "wn": chosen.wn.tolist(),
-        "damping_rates": None if chosen.damping is None else chosen.damping.tolist(),
-        "zeta": chosen.zeta.tolist(),
-        "pd_gravity_gains": {
-            "Kp": (Mdiag * chosen.Kp).tolist(),
-            "Kd": (Mdiag * chosen.Kd).tolist(),
-            "Ki": (Mdiag * chosen.Ki).tolist() if chosen.integral else None,
-        }
-        if args.controller == "pd-gravity"
-        else None,
-        "worst_case": worst,
-        "summary": result.summary,
-        "runs": result.rows,
-        "step": chosen.report,
+        "tau_max": tau_max,
+        "payload": payload,
+        "payload_why": payload_why,
+        "integral": integral,
+        "Mdiag": Mdiag,
     }
+    doc = _gains_doc(args, robot, ctx, result, chosen, worst)
     c.write_json(paths["json"], _finite(doc))
     if not args.no_plot:
         from trajdyn.cli import plots
@@ -398,6 +368,72 @@ def run(args: Any) -> int:
         )
     print("wrote " + ", ".join(paths.values()))
     return 0 if result.feasible else 1
+
+
+def _gains_doc(args: Any, robot: Any, ctx: dict, result: Any, chosen: Any, worst: dict) -> dict:
+    """gains.json: the pick's gains, how it was picked and every run; ``ctx``: the run's
+    ``source``, ``spec``, ``scales``, ``tau_max``, ``payload``, ``payload_why``,
+    ``integral`` (the choice) and ``Mdiag`` (the PD + gravity gains' inertia)."""
+    Mdiag, tau_max = ctx["Mdiag"], ctx["tau_max"]
+    return {
+        "robot": robot.name,
+        "reference": ctx["source"],
+        "controller": args.controller,
+        "dt": args.dt,
+        "spec": ctx["spec"],
+        "scales": ctx["scales"],
+        "tau_max": [x if math.isfinite(x) else None for x in tau_max.tolist()],
+        "picked": result.best,
+        "feasible": result.feasible,
+        "infeasible_reason": result.reason or None,
+        "max_error_bound": args.max_error,
+        "payload": {"kg": ctx["payload"], "source": ctx["payload_why"]},
+        "Kp": chosen.Kp.tolist(),
+        "Kd": chosen.Kd.tolist(),
+        "Ki": chosen.Ki.tolist() if chosen.integral else None,
+        "integral": chosen.integral,
+        "integral_choice": ctx["integral"],
+        "wn": chosen.wn.tolist(),
+        "damping_rates": None if chosen.damping is None else chosen.damping.tolist(),
+        "zeta": chosen.zeta.tolist(),
+        "pd_gravity_gains": {
+            "Kp": (Mdiag * chosen.Kp).tolist(),
+            "Kd": (Mdiag * chosen.Kd).tolist(),
+            "Ki": (Mdiag * chosen.Ki).tolist() if chosen.integral else None,
+        }
+        if args.controller == "pd-gravity"
+        else None,
+        "worst_case": worst,
+        "summary": result.summary,
+        "runs": result.rows,
+        "step": chosen.report,
+    }
+
+
+def _factory(args: Any, Mdiag: np.ndarray, fin: np.ndarray, bar: Any) -> Any:
+    """``f(model, Kp, Kd, Ki=None) -> Controller`` for ``--controller`` (PD + gravity:
+    the gains times ``Mdiag``, the model's diagonal inertia at the start); each call
+    advances the progress bar."""
+    from controllers import ComputedTorque, JointQP, PDGravity
+
+    def factory(model: Any, kp: np.ndarray, kd: np.ndarray, ki: Any = None) -> Any:
+        bar.update()
+        if args.controller == "joint-qp":
+            return JointQP(model, kp, kd, args.dt, Ki=ki, tau_max=fin)
+        if args.controller == "computed-torque":
+            return ComputedTorque(model, kp, kd, Ki=ki, dt=args.dt, tau_max=fin)
+        ki_t = None if ki is None else Mdiag * ki
+        return PDGravity(
+            model,
+            Mdiag * kp,
+            Mdiag * kd,
+            Ki=ki_t,
+            dt=args.dt,
+            friction="reference",
+            tau_max=fin,
+        )
+
+    return factory
 
 
 # Rated payloads (kg) of the built-in robots, from their makers' datasheets.
@@ -441,7 +477,7 @@ def _mujoco_variants(args: Any, robot: Any, payload: float) -> dict:
     spec = _urdf_spec(args.robot)
     if args.combine:
         raise c.UserError("--plant mujoco: --combine is for trajdyn's plants only")
-    from controllers import mujoco
+    from controllers.plants import mujoco
 
     try:
         fixed = getattr(args, "fixed_resolved", None)
