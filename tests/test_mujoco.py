@@ -114,7 +114,7 @@ def test_variants_match_trajdyn_payload_and_scaling():
     plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
     names = list(variations(plant, payload=2.0))
     assert names == list(tune.plant_variations(plant.robot, payload=2.0))
-    v = _rigid(plant.variant(mass=1.2, payload=2.0))
+    v = _rigid(plant.variant(mass=1.2, payload=2.0, point=np.zeros(3)))
     # trajdyn's payload at the last link's origin: MuJoCo's last body frame is that frame
     bare = tune.with_payload(tune.scaled(plant.robot, mass=1.2), 2.0, point=np.zeros(3))
     bare = bare.without_friction()
@@ -188,3 +188,52 @@ def test_joint_qp_closed_loop_on_the_mujoco_panda():
     res = simulate(plant, JointQP(panda, 400.0, 40.0, 1e-3), traj, 1e-3)
     assert not res.stats["diverged"] and res.stats["fallbacks"] == 0
     assert res.stats["max_error_all"] < 1e-3 and np.abs(res.error[-1]).max() < 1e-4
+
+
+def test_variant_payload_sits_at_the_tool_point_as_trajdyn_puts_it():
+    from controllers import tune
+
+    plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
+    tool = np.asarray(plant.robot.tool)[:3, 3]
+    assert np.linalg.norm(tool) > 0.1  # tool0 is 0.12 m past the last joint's frame
+    v = _rigid(plant.variant(payload=2.0))
+    # the oracle: trajdyn's payload at its tool point (tune.with_payload's default)
+    bare = tune.with_payload(plant.robot, 2.0).without_friction()
+    for q, qd, qdd in zip(*_states(bare, 5, seed=4), strict=True):
+        np.testing.assert_allclose(
+            v.inverse(q, qd, qdd), trajdyn.rne(bare, q, qd, qdd), rtol=0, atol=1e-12
+        )
+
+
+def test_combined_variants_are_trajdyn_s_combinations():
+    from controllers import tune
+    from controllers.plants.mujoco import variations
+
+    plant = MujocoPlant.from_urdf(TESTBOT, tool="tool0")
+    mj = variations(plant, payload=2.0, combine=True)
+    td = tune.plant_variations(plant.robot, payload=2.0, combine=True)
+    assert list(mj) == list(td) and len(mj) == 18
+    name = "payload 2 kg, mass x1.2, friction x0.5"
+    np.testing.assert_allclose(mj[name].model.dof_damping, 0.5 * plant.model.dof_damping)
+    v, bare = _rigid(mj[name]), td[name].without_friction()
+    for q, qd, qdd in zip(*_states(bare, 3, seed=5), strict=True):
+        np.testing.assert_allclose(
+            v.inverse(q, qd, qdd), trajdyn.rne(bare, q, qd, qdd), rtol=0, atol=1e-12
+        )
+
+
+def test_cli_tune_on_every_combination_of_the_mujoco_plants(tmp_path, capsys):
+    from trajdyn.cli import main
+
+    args = ["tune", "--robot", TESTBOT, "--plant", "mujoco", "--combine", "--scales", "1",
+            "--no-integral", "--no-plot", "-q", "--controller", "computed-torque",
+            "--hold", "0.05", "--max-error", "0.5", "--out", str(tmp_path)]  # fmt: skip
+    assert main(args) == 0
+    import json
+
+    from controllers import tune
+
+    runs = json.loads((tmp_path / "gains.json").read_text())["runs"]
+    robot = trajdyn.Robot.from_urdf(TESTBOT)
+    want = tune.plant_variations(robot, payload=0.2 * sum(x.m for x in robot.links), combine=True)
+    assert [r["variant"] for r in runs] == list(want)

@@ -22,6 +22,7 @@ them (the joint becomes fixed, its position folded into its origin).
 from __future__ import annotations
 
 import copy
+import itertools
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -169,12 +170,13 @@ class MujocoPlant(Plant):
         return cls(model, robot, timestep)
 
     def variant(
-        self, mass: float = 1.0, friction: float = 1.0, payload: float = 0.0
+        self, mass: float = 1.0, friction: float = 1.0, payload: float = 0.0, point: Any = None
     ) -> MujocoPlant:
         """A copy with every body's mass and inertia times ``mass``, damping and
-        frictionloss times ``friction``, and a point mass of ``payload`` kg at the
-        origin of the last joint's body (as ``controllers.tune.plant_variations``
-        does for trajdyn's model, which puts it at the tool point)."""
+        frictionloss times ``friction``, and a point mass of ``payload`` kg at
+        ``point`` (3,) of the last joint's body frame, default the robot's tool
+        point: where ``controllers.tune.with_payload`` puts it on trajdyn's model
+        (that body's frame is trajdyn's last link frame)."""
         mj = self._mj
         m = copy.copy(self.model)
         m.body_mass[1:] *= mass
@@ -183,6 +185,10 @@ class MujocoPlant(Plant):
         m.dof_frictionloss[:] *= friction
         if payload < 0 or not np.isfinite(payload):
             raise ValueError(f"payload: expected a non-negative mass in kg, got {payload!r}")
+        p = np.asarray(self.robot.tool, dtype=float)[:3, 3] if point is None else point
+        p = np.asarray(p, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"point: expected 3 finite coordinates (m), got {point!r}")
         if payload > 0:
             b = int(m.dof_bodyid[self.dadr[-1]])
             m1, c1 = float(m.body_mass[b]), m.body_ipos[b].copy()
@@ -191,8 +197,8 @@ class MujocoPlant(Plant):
             R = R.reshape(3, 3)
             I1 = R @ np.diag(m.body_inertia[b]) @ R.T
             mt = m1 + payload
-            c = m1 * c1 / mt  # the payload sits at the body origin
-            d1, d2 = c1 - c, -c
+            c = (m1 * c1 + payload * p) / mt
+            d1, d2 = c1 - c, p - c
             eye = np.eye(3)
             I = I1 + m1 * (d1 @ d1 * eye - np.outer(d1, d1))
             I = I + payload * (d2 @ d2 * eye - np.outer(d2, d2))
@@ -237,11 +243,25 @@ class MujocoPlant(Plant):
 
 
 def variations(
-    plant: MujocoPlant, *, payload: float = 1.0, mass: float = 0.2, friction: float = 0.5
+    plant: MujocoPlant,
+    *,
+    payload: float = 1.0,
+    mass: float = 0.2,
+    friction: float = 0.5,
+    combine: bool = False,
 ) -> dict[str, MujocoPlant]:
-    """Named MuJoCo plant variants, one change at a time, named as
-    ``controllers.tune.plant_variations`` names them (the payload at the last
-    body's origin)."""
+    """Named MuJoCo plant variants, as ``controllers.tune.plant_variations`` makes
+    and names them for trajdyn's model (the payload at the tool point): one change
+    at a time, or with ``combine=True`` every combination of {0, payload} x
+    {1 - mass, 1, 1 + mass} x {1 - friction, 1, 1 + friction}."""
+    if combine:
+        out = {}
+        for p, ms, fs in itertools.product(
+            (0.0, payload), (1 - mass, 1.0, 1 + mass), (1 - friction, 1.0, 1 + friction)
+        ):
+            name = f"payload {p:g} kg, mass x{ms:g}, friction x{fs:g}"
+            out[name] = plant.variant(mass=ms, friction=fs, payload=p)
+        return out
     out = {"nominal": plant}
     if payload > 0:
         out[f"payload {payload:g} kg"] = plant.variant(payload=payload)

@@ -472,11 +472,9 @@ def _urdf_spec(spec: str | None) -> str:
 
 
 def _mujoco_variants(args: Any, robot: Any, payload: float) -> dict:
-    """MuJoCo plants of the --robot URDF: nominal, payload (at the last body's origin),
-    masses and friction, as the trajdyn variants (no --combine)."""
+    """MuJoCo plants of the --robot URDF: nominal, payload (at the tool point), masses
+    and friction, as the trajdyn variants (every combination with --combine)."""
     spec = _urdf_spec(args.robot)
-    if args.combine:
-        raise c.UserError("--plant mujoco: --combine is for trajdyn's plants only")
     from controllers.plants import mujoco
 
     try:
@@ -494,7 +492,9 @@ def _mujoco_variants(args: Any, robot: Any, payload: float) -> dict:
             f"--plant mujoco: MuJoCo's joints {plant.robot.joint_names} are not the plan's "
             f"{robot.joint_names}"
         )
-    return mujoco.variations(plant, payload=payload, mass=args.mass, friction=args.friction)
+    return mujoco.variations(
+        plant, payload=payload, mass=args.mass, friction=args.friction, combine=args.combine
+    )
 
 
 def _integral_line(choice: Any, on: bool) -> str:
