@@ -371,3 +371,36 @@ def test_tune_integral_ratio_is_the_ratio_to_wn():
     np.testing.assert_allclose(g.Ki, [2.0 * 8.0**2], rtol=1e-12)  # Ki = p wn^2
     res = trajdyn("tune", "--integral-pole", "0.5", "--quiet")
     assert res.returncode == 2 and "--integral-pole" in res.stderr
+
+
+def test_plan_says_why_optimal_returned_its_warm_start(tmp_path):
+    """The planner's info["optimal"] (its warm start handed back) reaches the printed
+    table and trajectory.json, with both durations."""
+    import planners
+    from trajdyn.cli import build_parser
+    from trajdyn.cli import plan as cli_plan
+
+    args = build_parser().parse_args(["plan", "--robot", "planar2r", "--method", "jerk"])
+    plan = cli_plan.make_plan(args, None)
+    warm = plan["traj"]
+    reason = (
+        f"the optimised motion took {warm.duration + 0.0037:.6g} s after verification, longer "
+        f"than this warm start's {warm.duration:.6g} s: the warm start is returned"
+    )
+    info = {**warm.info, "optimal": {"reason": reason, "solves": [], "duration": warm.duration
+                                     + 0.0037}}  # fmt: skip
+    plan["traj"] = planners.Trajectory(warm.pp, warm.joint_names, warm.method, info)
+    text = cli_plan.table(plan)
+    line = next(x for x in text.splitlines() if "--method optimal" in x)
+    assert f"{warm.method} {warm.duration:.4f} s" in line
+    assert f"optimised motion {warm.duration + 0.0037:.4f} s" in line and reason in line
+    paths = cli_plan.write(plan, str(tmp_path), 0.01)
+    meta = json.loads(Path(paths["json"]).read_text())["trajdyn"]
+    assert meta["optimal"] == {
+        "returned": warm.method,
+        "reason": reason,
+        "optimised_duration": pytest.approx(warm.duration + 0.0037, rel=1e-12),
+        "warm_start_duration": pytest.approx(warm.duration, rel=1e-12),
+    }
+    plan["traj"] = warm  # a plan made by the method asked for says nothing of it
+    assert "--method optimal" not in cli_plan.table(plan)

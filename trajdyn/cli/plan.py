@@ -270,6 +270,39 @@ def _order_note(traj: Any) -> str:
     return f" (jerk-limited, third order; without the jerk limit {second:.4f} s)"
 
 
+def returned_instead(traj: Any) -> dict | None:
+    """Why ``--method optimal`` returned another method's plan (its warm start), or None.
+
+    ``{"returned": method, "reason": ..., "optimised_duration": s or None,
+    "warm_start_duration": s}`` from ``traj.info["optimal"]``, which the planner
+    fills when it hands back its warm start (the optimised motion was not
+    shorter after verification, or could not be verified).
+    """
+    why = traj.info.get("optimal")
+    if traj.method == "optimal" or not isinstance(why, dict):
+        return None
+    d = why.get("duration")
+    return {
+        "returned": traj.method,
+        "reason": str(why.get("reason", "")),
+        "optimised_duration": None if d is None else float(d),
+        "warm_start_duration": float(traj.duration),
+    }
+
+
+def _returned_line(traj: Any) -> list[str]:
+    r = returned_instead(traj)
+    if r is None:
+        return []
+    opt = r["optimised_duration"]
+    shown = "no optimised motion" if opt is None else f"the optimised motion {opt:.4f} s"
+    warm = r["warm_start_duration"]
+    return [
+        f"  (--method optimal returned its warm start, {r['returned']} {warm:.4f} s, over "
+        f"{shown}: {r['reason']})"
+    ]
+
+
 def table(plan: dict) -> str:
     """The printed table: method, duration, peak utilisation per joint and limit."""
     robot, traj, rep = plan["robot"], plan["traj"], plan["report"]
@@ -278,6 +311,7 @@ def table(plan: dict) -> str:
     lines = [
         f"robot {robot.name} ({robot.n} joints), {len(wp.q)} waypoints ({wp.source}, {wp.units})",
         f"method {traj.method}{_order_note(traj)}, duration {traj.duration:.4f} s",
+        *_returned_line(traj),
         *(
             [
                 "  (time-optimal without a jerk limit along a spline through the same waypoints: "
@@ -344,6 +378,8 @@ def write(plan: dict, out: str, dt: float) -> dict:
     }
     if "time_optimal_duration" in traj.info:
         meta["time_optimal_duration"] = float(traj.info["time_optimal_duration"])
+    if returned_instead(traj) is not None:
+        meta["optimal"] = returned_instead(traj)
     trajfile.write_json(traj, paths["json"], dt=dt, robot=robot, meta=meta)
     traj.to_csv(paths["csv"], dt=dt, robot=robot)
     return paths
