@@ -404,3 +404,34 @@ def test_plan_says_why_optimal_returned_its_warm_start(tmp_path):
     }
     plan["traj"] = warm  # a plan made by the method asked for says nothing of it
     assert "--method optimal" not in cli_plan.table(plan)
+
+
+def test_tune_says_which_joint_has_no_headroom_and_what_to_do(tmp_path):
+    """A time-optimal plan that uses joint 2's whole torque leaves no room for a payload:
+    tune says so in the robot's terms (the torques, checked here against trajdyn.rne
+    on the plan read back) and names the flags that make room."""
+    import trajdyn as td
+    from controllers import tune
+    from trajdyn import models
+    from trajdyn.cli import trajfile
+
+    (tmp_path / "lim.json").write_text(json.dumps({"torque": [12.0, 4.0]}))
+    ok(trajdyn("plan", "--robot", "planar2r", "--method", "time-optimal", "--limits", "lim.json",
+               "--no-plot", "-q", "--out", "p", cwd=tmp_path))  # fmt: skip
+    res = trajdyn("tune", "--trajectory", "p/trajectory.json", "--limits", "lim.json",
+                  "--scales", "1", "--no-integral", "--no-plot", "-q", "--out", "t",
+                  cwd=tmp_path)  # fmt: skip
+    assert res.returncode == 1, res.stderr
+    line = next(x for x in res.stdout.splitlines() if x.startswith("headroom:"))
+    m = re.search(r"joint 2 \(joint2\) needs ([\d.]+) N m of its 4 N m .* variant ([\d.]+) N m",
+                  line)  # fmt: skip
+    assert m, line
+    traj, _ = trajfile.read_json(str(tmp_path / "p" / "trajectory.json"))
+    robot = models.planar2r()
+    q, qd, qdd = traj.sample(np.linspace(0.0, traj.duration, 4001))[:3]
+    kg = 0.2 * sum(x.m for x in robot.links)  # the default payload variant
+    need = np.abs(td.rne(robot, q, qd, qdd)[:, 1]).max()
+    heavy = np.abs(td.rne(tune.with_payload(robot, kg), q, qd, qdd)[:, 1]).max()
+    assert float(m.group(1)) == pytest.approx(need, rel=2e-3) and need > 0.98 * 4.0
+    assert float(m.group(2)) == pytest.approx(heavy, rel=2e-3) and heavy > 4.0
+    assert "past the limit" in line and "--torque-scale" in res.stdout

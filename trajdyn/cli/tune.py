@@ -307,6 +307,7 @@ def run(args: Any) -> int:
             _head(robot, source, args, spec, payload, payload_why)
             print(failed.result.table())
             print(f"\nNOTHING PICKED: {failed}; gains.json not written")
+            print(*_headroom(robot, traj, tau_max, payload), sep="\n")
             return 1
         best = result.best
         rows = [r for r in result.rows if r["candidate"] == best]
@@ -341,6 +342,7 @@ def run(args: Any) -> int:
     )
     if not result.feasible:
         print(f"NOT FEASIBLE: {result.reason}; the pick is the least bad (exit code 1)")
+        print(*_headroom(robot, traj, tau_max, payload), sep="\n")
     paths = {"json": os.path.join(out, "gains.json")}
     ctx = {
         "source": source,
@@ -368,6 +370,41 @@ def run(args: Any) -> int:
         )
     print("wrote " + ", ".join(paths.values()))
     return 0 if result.feasible else 1
+
+
+def _headroom(robot: Any, traj: Any, tau_max: np.ndarray, payload: float) -> list[str]:
+    """Why no gains may fit, in the robot's terms: the joint whose torque the payload
+    takes nearest its limit along the plan (the model's ``trajdyn.rne`` at 2001
+    samples), the headroom the plan leaves it, and what to change. [] without
+    torque limits."""
+    import trajdyn
+    from controllers import tune
+
+    fin = np.isfinite(tau_max)
+    if not fin.any():
+        return []
+    t = np.linspace(0.0, traj.duration, 2001)
+    q, qd, qdd = traj.sample(t)[:3]
+    need = np.abs(trajdyn.rne(robot, q, qd, qdd)).max(axis=0)
+    heavy = np.abs(trajdyn.rne(tune.with_payload(robot, payload), q, qd, qdd)).max(axis=0)
+    lim = np.where(fin, tau_max, np.inf)
+    j = int(np.argmax(heavy / lim))
+    name, L = robot.joint_names[j], float(lim[j])
+    extra = max(float(heavy[j] - need[j]), 0.0)
+    lines = [
+        f"headroom: joint {j + 1} ({name}) needs {need[j]:.4g} N m of its {L:.4g} N m along "
+        f"the plan ({need[j] / L:.1%}); with the {payload:.3g} kg payload variant "
+        f"{heavy[j]:.4g} N m ({heavy[j] / L:.1%})"
+        + (": past the limit before any feedback, no gains track it there" if heavy[j] > L else "")
+    ]
+    # a plan at --torque-scale s uses about s L; leave the payload's share and 10 % for feedback
+    scale = math.floor(20 * max(0.1, min(0.9, 0.9 - extra / L))) / 20
+    fix = f"plan with less torque (trajdyn plan --torque-scale {scale:g})"
+    if extra > 0 and need[j] < 0.9 * L:
+        fits = payload * (0.9 * L - need[j]) / extra  # the payload's torque is linear in its mass
+        fix += f" or tune with a smaller --payload (about {fits:.2g} kg fits)"
+    lines.append(f"to leave the feedback room: {fix}")
+    return lines
 
 
 def _gains_doc(args: Any, robot: Any, ctx: dict, result: Any, chosen: Any, worst: dict) -> dict:
