@@ -29,11 +29,11 @@ a JSON list or a YAML list. Each case may give ``id`` (default
   ``trajdyn tune``, ``computed_torque``, ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any
   ``controllers.tune.gains`` spec, ``integral`` included, or ``{"Kp", "Kd"}``
   with an optional ``"Ki"``; a list of them is a candidate set), ``integral``
-  (``false``: the candidates as given; ``true``: each PD candidate's PID twin
-  with its third pole at ``integral_ratio`` x wn, default 0.5; ``"auto"``:
-  both), ``variant`` (``"nominal"``, ``"all"`` =
-  ``plant_variations``, its payload 20 % of the robot's moving mass,
-  ``{"payload": kg, "mass": x, "friction": x}`` or a list), ``dt``,
+  (``"auto"``, the default as for ``trajdyn tune``: each PD candidate and its
+  PID twin with its third pole at ``integral_ratio`` x wn, default 0.5;
+  ``false``: the candidates as given; ``true``: the PID twins only),
+  ``variant`` (``"nominal"``, ``"all"`` = ``plant_variations``, its payload
+  20 % of the robot's moving mass, ``{"payload": kg, "mass": x, "friction": x}`` or a list), ``dt``,
   ``t_final``, ``tau_max``, ``noise``, ``seed``, ``max_error`` (the tracking
   bound of a feasible candidate, rad; default none). Each case is one
   ``controllers.tune.robust`` run (its result: the pick's ``gains`` with

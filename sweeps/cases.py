@@ -331,7 +331,7 @@ def check_case(kind: str, d: dict, robot: Any) -> None:
                 raise ValueError(
                     f"gains.Ki: expected a number >= 0 or {robot.n} of them (1/s^3), got {ki!r}"
                 )
-    if d.get("integral", False) not in (False, True, "auto"):
+    if d.get("integral", "auto") not in (False, True, "auto"):
         raise ValueError(f"integral: expected false, true or 'auto', got {d['integral']!r}")
     if "integral_ratio" in d and not (
         isinstance(d["integral_ratio"], int | float) and d["integral_ratio"] > 0

@@ -175,7 +175,7 @@ def tune_result(robot: Any, spec: dict, refs: dict) -> dict:
         noise=spec.get("noise"),
         seed=spec.get("seed", 0),
         max_error=spec.get("max_error"),
-        integral=spec.get("integral", False),
+        integral=spec.get("integral", "auto"),
         integral_ratio=float(spec.get("integral_ratio", 0.5)),
     )
     g = rr.gains

@@ -113,7 +113,9 @@ def test_robust_reports_the_controllers_error_not_the_references():
     c = np.zeros((3, 1, 1))
     c[:2, 0, 0] = [-1.0, 1.0]
     tr = Trajectory(PPoly(c, np.array([0.0, 0.5])), ("j1",))
-    rr = tune.robust(robot, tr, [(400.0, 40.0)], variants={"nominal": robot}, t_final=1.5)
+    rr = tune.robust(
+        robot, tr, [(400.0, 40.0)], variants={"nominal": robot}, t_final=1.5, integral=False
+    )
     assert rr.rows[0]["end_error"] < 1e-6 and rr.rows[0]["max_error"] < 1e-3
     rr = tune.robust(
         robot, tr, [(400.0, 40.0)], variants={"nominal": robot}, t_final=1.5, integral="auto"
@@ -122,6 +124,27 @@ def test_robust_reports_the_controllers_error_not_the_references():
     assert "integral action:" in rr.integral_note and "integral action:" in rr.table()
     with pytest.raises(ValueError, match="integral"):
         tune.robust(robot, tr, [(400.0, 40.0)], variants={"nominal": robot}, integral="yes")
+
+
+def test_integral_action_is_tried_by_default_in_python_the_cli_and_the_sweeps():
+    import sweeps
+    from trajdyn.cli import build_parser
+
+    robot = one_joint()
+    c = np.zeros((3, 1, 1))
+    c[:2, 0, 0] = [-1.0, 1.0]
+    tr = Trajectory(PPoly(c, np.array([0.0, 0.5])), ("j1",))
+    rr = tune.robust(robot, tr, [(400.0, 40.0)], variants={"nominal": robot}, t_final=0.6)
+    assert [r["integral"] for r in rr.rows] == [False, True] and rr.integral_note
+    assert build_parser().parse_args(["tune"]).integral is None  # the CLI's auto
+    case = {
+        "robot": "planar2r",
+        "trajectory": {"quintic": {"q0": [0.0, 0.0], "q1": [0.2, -0.1], "T": 0.1}},
+        "gains": {"wn": 20.0, "zeta": 1.0},
+        "dt": 0.005,
+    }
+    (rec,) = sweeps.tune([case]).records
+    assert [r["integral"] for r in rec["result"]["rows"]] == [False, True], rec
 
 
 # ---------------------------------------------------------------- 2. gains

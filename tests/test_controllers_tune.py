@@ -145,6 +145,7 @@ def test_robust_pick():
         variants=variants,
         noise=(2e-4, 2e-2),
         dt=2e-3,
+        integral=False,
     )
     assert len(res.rows) == 3 * len(variants) and len(res.summary) == 3
     feasible = [s for s in res.summary if s["feasible"]]

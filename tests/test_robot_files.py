@@ -230,7 +230,12 @@ def test_a_diverged_run_is_never_ranked(rigid_arm):
     cands = [tune.gains(4, wn=w, zeta=1.0, report=False) for w in (15.0, 5000.0)]
     free = np.full(4, np.inf)  # no torque limit: nothing bounds a diverging loop
     res = tune.robust(
-        rigid_arm, _move(rigid_arm), cands, variants={"nominal": rigid_arm}, tau_max=free
+        rigid_arm,
+        _move(rigid_arm),
+        cands,
+        variants={"nominal": rigid_arm},
+        tau_max=free,
+        integral=False,
     )
     bad = [r for r in res.rows if r["candidate"] == 1]
     assert bad[0]["diverged"] and bad[0]["max_error"] == math.inf
@@ -248,6 +253,7 @@ def test_every_candidate_diverged_raises_with_the_runs(rigid_arm):
             cands,
             variants={"nominal": rigid_arm},
             tau_max=np.full(4, np.inf),
+            integral=False,
         )
     assert len(ei.value.result.rows) == 2 and all(r["diverged"] for r in ei.value.result.rows)
     assert not ei.value.result.usable
@@ -258,13 +264,15 @@ def test_feasible_only_within_the_error_bound(rigid_arm):
     heavy = tune.with_payload(rigid_arm, 2.0)
     cands = [tune.gains(4, wn=w, zeta=1.0, report=False) for w in (5.0, 30.0)]
     v = {"nominal": rigid_arm, "payload": heavy}
-    free = tune.robust(rigid_arm, ref, cands, variants=v)
+    free = tune.robust(rigid_arm, ref, cands, variants=v, integral=False)
     worst = [s["worst_max_error"] for s in free.summary]
     assert worst[0] > worst[1] > 0  # the stiffer loop tracks better
     bound = 0.5 * (worst[0] + worst[1])
-    mid = tune.robust(rigid_arm, ref, cands, variants=v, max_error=bound)
+    mid = tune.robust(rigid_arm, ref, cands, variants=v, max_error=bound, integral=False)
     assert [s["feasible"] for s in mid.summary] == [False, True] and mid.best == 1
-    tight = tune.robust(rigid_arm, ref, cands, variants=v, max_error=0.5 * worst[1])
+    tight = tune.robust(
+        rigid_arm, ref, cands, variants=v, max_error=0.5 * worst[1], integral=False
+    )
     assert not tight.feasible and "exceeds the bound" in tight.reason
     with pytest.raises(ValueError, match="max_error"):
         tune.robust(rigid_arm, ref, cands, variants=v, max_error=-1.0)

@@ -199,6 +199,7 @@ def test_tune_case(tmp_path):
         "gains": [{"wn": 20.0, "zeta": 1.0}, {"Kp": [900.0, 900.0], "Kd": [60.0, 60.0]}],
         "variant": ["nominal", {"payload": 0.5, "name": "half kg"}],
         "dt": 0.005,
+        "integral": False,
     }
     planned = {
         **tune_case,

@@ -182,7 +182,7 @@ def robust(
     disturbance: Any = None,
     seed: int | None = 0,
     max_error: float | None = None,
-    integral: bool | str = False,
+    integral: bool | str = "auto",
     integral_ratio: float = 0.5,
 ) -> RobustResult:
     """Pick the gains with the smallest worst-case tracking error inside the torque limits.
@@ -202,10 +202,11 @@ def robust(
     Each candidate runs ``simulate`` on each variant. Raises ``TuningError``
     when every candidate diverged on some plant (nothing to pick).
 
-    ``integral``: ``False`` (default) runs the candidates as given (a ``Gains``
-    with ``Ki`` has integral action); ``True`` replaces each PD candidate by its
-    PID twin (``integral_twins`` with ``integral_ratio``); ``"auto"`` runs both,
-    so the pick says whether integral action wins on this plant set. A factory
+    ``integral``: ``"auto"`` (default, as ``trajdyn tune`` and the sweeps) runs
+    each PD candidate and its PID twin (``integral_twins`` with
+    ``integral_ratio``), so the pick says whether integral action wins on this
+    plant set; ``False`` runs the candidates as given (a ``Gains`` with ``Ki``
+    has integral action); ``True`` replaces each PD candidate by its PID twin. A factory
     is called ``f(model, Kp, Kd, Ki)`` for a candidate with integral action.
     """
     if not candidates:
