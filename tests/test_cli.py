@@ -353,3 +353,83 @@ def test_optimal_that_does_not_converge_is_one_line_exit_2(tmp_path, monkeypatch
     err = capsys.readouterr().err
     assert code == 2
     assert "optimal did not converge: IPOPT stopped" in err and "Traceback" not in err
+
+
+def test_tune_integral_ratio_is_the_ratio_to_wn():
+    """``--integral-ratio R`` puts the third pole at R wn, as the sweeps' ``integral_ratio``;
+    ``tune.gains(integral_pole=)`` takes the pole itself in rad/s."""
+    from controllers import tune
+    from trajdyn.cli import build_parser
+
+    args = build_parser().parse_args(["tune", "--integral-ratio", "0.25", "--wn", "8"])
+    assert args.integral_ratio == 0.25
+    twin = tune.integral_twins([tune.gains(1, wn=8.0, zeta=1.0, report=False)], args.integral_ratio)
+    g = tune.gains(1, wn=8.0, zeta=1.0, integral=True, integral_pole=2.0, report=False)
+    np.testing.assert_allclose(twin[0].Ki, g.Ki, rtol=1e-12)  # p = 0.25 * 8 = 2 rad/s
+    np.testing.assert_allclose(g.Ki, [2.0 * 8.0**2], rtol=1e-12)  # Ki = p wn^2
+    res = trajdyn("tune", "--integral-pole", "0.5", "--quiet")
+    assert res.returncode == 2 and "--integral-pole" in res.stderr
+
+
+def test_plan_says_why_optimal_returned_its_warm_start(tmp_path):
+    """The planner's info["optimal"] (its warm start handed back) reaches the printed
+    table and trajectory.json, with both durations."""
+    import planners
+    from trajdyn.cli import build_parser
+    from trajdyn.cli import plan as cli_plan
+
+    args = build_parser().parse_args(["plan", "--robot", "planar2r", "--method", "jerk"])
+    plan = cli_plan.make_plan(args, None)
+    warm = plan["traj"]
+    reason = (
+        f"the optimised motion took {warm.duration + 0.0037:.6g} s after verification, longer "
+        f"than this warm start's {warm.duration:.6g} s: the warm start is returned"
+    )
+    info = {**warm.info, "optimal": {"reason": reason, "solves": [], "duration": warm.duration
+                                     + 0.0037}}  # fmt: skip
+    plan["traj"] = planners.Trajectory(warm.pp, warm.joint_names, warm.method, info)
+    text = cli_plan.table(plan)
+    line = next(x for x in text.splitlines() if "--method optimal" in x)
+    assert f"{warm.method} {warm.duration:.4f} s" in line
+    assert f"optimised motion {warm.duration + 0.0037:.4f} s" in line and reason in line
+    paths = cli_plan.write(plan, str(tmp_path), 0.01)
+    meta = json.loads(Path(paths["json"]).read_text())["trajdyn"]
+    assert meta["optimal"] == {
+        "returned": warm.method,
+        "reason": reason,
+        "optimised_duration": pytest.approx(warm.duration + 0.0037, rel=1e-12),
+        "warm_start_duration": pytest.approx(warm.duration, rel=1e-12),
+    }
+    plan["traj"] = warm  # a plan made by the method asked for says nothing of it
+    assert "--method optimal" not in cli_plan.table(plan)
+
+
+def test_tune_says_which_joint_has_no_headroom_and_what_to_do(tmp_path):
+    """A time-optimal plan that uses joint 2's whole torque leaves no room for a payload:
+    tune says so in the robot's terms (the torques, checked here against trajdyn.rne
+    on the plan read back) and names the flags that make room."""
+    import trajdyn as td
+    from controllers import tune
+    from trajdyn import models
+    from trajdyn.cli import trajfile
+
+    (tmp_path / "lim.json").write_text(json.dumps({"torque": [12.0, 4.0]}))
+    ok(trajdyn("plan", "--robot", "planar2r", "--method", "time-optimal", "--limits", "lim.json",
+               "--no-plot", "-q", "--out", "p", cwd=tmp_path))  # fmt: skip
+    res = trajdyn("tune", "--trajectory", "p/trajectory.json", "--limits", "lim.json",
+                  "--scales", "1", "--no-integral", "--no-plot", "-q", "--out", "t",
+                  cwd=tmp_path)  # fmt: skip
+    assert res.returncode == 1, res.stderr
+    line = next(x for x in res.stdout.splitlines() if x.startswith("headroom:"))
+    m = re.search(r"joint 2 \(joint2\) needs ([\d.]+) N m of its 4 N m .* variant ([\d.]+) N m",
+                  line)  # fmt: skip
+    assert m, line
+    traj, _ = trajfile.read_json(str(tmp_path / "p" / "trajectory.json"))
+    robot = models.planar2r()
+    q, qd, qdd = traj.sample(np.linspace(0.0, traj.duration, 4001))[:3]
+    kg = 0.2 * sum(x.m for x in robot.links)  # the default payload variant
+    need = np.abs(td.rne(robot, q, qd, qdd)[:, 1]).max()
+    heavy = np.abs(td.rne(tune.with_payload(robot, kg), q, qd, qdd)[:, 1]).max()
+    assert float(m.group(1)) == pytest.approx(need, rel=2e-3) and need > 0.98 * 4.0
+    assert float(m.group(2)) == pytest.approx(heavy, rel=2e-3) and heavy > 4.0
+    assert "past the limit" in line and "--torque-scale" in res.stdout
