@@ -179,6 +179,5 @@ def joint_label(j: int, names: Any = None) -> str:
 
 
 def has_friction(robot: Any) -> bool:
-    """Whether any joint has viscous or Coulomb friction. (Not ``without_friction() is
-    robot``: that cache returns an equal robot built earlier, not always this one.)"""
+    """Whether any joint has viscous or Coulomb friction (read from the links)."""
     return any(lk.B != 0 or tuple(lk.Tc) != (0.0, 0.0) for lk in robot.links)

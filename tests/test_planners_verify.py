@@ -411,13 +411,16 @@ def _kw(lim):
 
 
 def test_friction_is_read_from_the_links_not_from_a_cache():
-    # Robot.without_friction() is cached by value: for a frictionless robot it can return
-    # an equal robot built earlier, not this one; the planners then took it for one with
-    # friction (extra gridpoints; a one-sided velocity substitution in the torque check).
-    # Found as a 1-ulp difference between a dask worker and the main process.
+    # Robot.without_friction() is cached by value, but a frictionless robot is handed
+    # back itself, not an equal robot built earlier: identity says "no friction"; the
+    # planners read friction from the links all the same (a robot mistaken for one
+    # with friction gets extra gridpoints and a one-sided velocity substitution in
+    # the torque check, a 1-ulp difference between a dask worker and the main process)
     r1, r2 = models.planar2r(), models.planar2r()
-    r2.without_friction()
-    assert r1.without_friction() is not r1  # the cache hands back an equal robot
+    assert r2.without_friction() is r2 and r1.without_friction() is r1
+    p1, p2 = models.puma560(), models.puma560()
+    assert p1.without_friction() == p2.without_friction() and has_friction(p1)
+    assert not has_friction(p1.without_friction())
     assert not has_friction(r1) and has_friction(models.puma560())
     W = np.array([[0.0196, 0.6943], [0.2794, 0.4835], [-0.817, 0.0823]])
     lim = Limits(velocity=2.0, acceleration=5.0, torque=[40.0, 20.0])

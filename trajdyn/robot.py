@@ -246,9 +246,13 @@ class Robot:
         """A copy with viscous and Coulomb friction set to zero (motor inertia kept);
         the robot itself when it has none.
 
-        Cached: planners ask for it on every call, and building a robot re-checks
-        every link (about 2 ms for six).
+        Cached by value for a robot with friction: planners ask for it on every
+        call, and building a robot re-checks every link (about 2 ms for six). A
+        frictionless robot is returned itself, never an equal one from the cache, so
+        ``robot.without_friction() is robot`` says that it has no friction.
         """
+        if not any(x.B != 0 or tuple(x.Tc) != (0.0, 0.0) for x in self.links):
+            return self
         return _without_friction(self)
 
     def with_links(self, links: Sequence[Link]) -> Robot:
@@ -272,7 +276,5 @@ class Robot:
 
 @functools.lru_cache(maxsize=256)
 def _without_friction(robot: Robot) -> Robot:
-    if all(x.B == 0 and x.Tc == (0.0, 0.0) for x in robot.links):
-        return robot  # already frictionless: the same object
     links = tuple(dataclasses.replace(x, B=0.0, Tc=(0.0, 0.0)) for x in robot.links)
     return dataclasses.replace(robot, links=links)
