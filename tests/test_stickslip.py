@@ -26,6 +26,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from random_robots import random_robot
 from scipy.integrate import simpson, solve_ivp
+from scipy.optimize import brentq
 
 import trajdyn as td
 from trajdyn.models import puma560
@@ -184,6 +185,101 @@ def _fd_check(robot: Robot, tau: np.ndarray, T: float, q0, qd0, delta=1e-5):
                 assert f[i] == pytest.approx(expected, abs=tol), (i, f[i], expected)
 
 
+def dry_robot(seed: int, n: int, dry: float) -> tuple[Robot, np.ndarray, np.ndarray]:
+    """The property suite's robot and initial state: ``random_robot(seed)`` with
+    joint-side dry friction up to ``dry`` N m, damping up to 0.5 N m s/rad, and
+    each joint at rest or moving at random."""
+    base = random_robot(seed, n=n, friction=True)
+    rng = np.random.default_rng(seed)
+    links = [
+        dataclasses.replace(
+            x,
+            Tc=(dry * rng.uniform(0.2, 1.0) / abs(x.G), -dry * rng.uniform(0.2, 1.0) / abs(x.G)),
+            B=rng.uniform(0, 0.5) / x.G**2,
+        )
+        for x in base.links
+    ]
+    q0 = rng.uniform(-1, 1, n)
+    qd0 = np.where(rng.uniform(size=n) < 0.5, 0.0, rng.uniform(-1, 1, n))
+    return base.with_links(links), q0, qd0
+
+
+def _split(robot: Robot):
+    """``(q, qd, tau) -> (M, b)`` with ``M qdd = b - f``, ``f`` the dry friction, from
+    ``trajdyn.inertia`` and ``trajdyn.rne``; and the bounds ``hi``, ``lo`` (n,)."""
+    bare = robot.without_friction()
+    Bv = np.array([x.G**2 * x.B for x in robot.links])
+    hi = np.array([abs(x.G) * x.Tc[0] for x in robot.links])
+    lo = np.array([abs(x.G) * x.Tc[1] for x in robot.links])
+
+    def terms(q, qd, tau):
+        return td.inertia(robot, q), tau - td.rne(bare, q, qd, np.zeros(robot.n)) - Bv * qd
+
+    return terms, hi, lo
+
+
+def test_a_joint_released_from_rest_sticks_again_when_its_velocity_returns_to_zero():
+    # property-suite case (seed 390, n 2, dry 1.0): joint 2 starts at rest with its holding
+    # torque just past Tc+, slips forward for 0.43 ms, comes back to rest and sticks
+    robot, q0, qd0 = dry_robot(390, 2, 1.0)
+    tau = np.array([-3.75, 0.1875])
+    terms, hi, lo = _split(robot)
+    assert qd0[0] < 0 and qd0[1] == 0
+
+    def slipping(t, x):  # joint 1 slipping backwards, joint 2 forwards
+        M, b = terms(x[:2], x[2:], tau)
+        return np.concatenate([x[2:], np.linalg.solve(M, b - [lo[0], hi[1]])])
+
+    ref = solve_ivp(slipping, (0, 2e-3), np.concatenate([q0, qd0]), method="DOP853",
+                    rtol=1e-12, atol=1e-14, dense_output=True)
+    t_stick = brentq(lambda t: ref.sol(t)[3], 1e-6, 2e-3, xtol=1e-15)
+    assert 4e-4 < t_stick < 5e-4
+    t, q, qd = td.fdyn(robot, 0.4, q0, qd0, torque=tau, rtol=1e-11, atol=1e-13)
+    assert t[-1] == pytest.approx(0.4)
+    # the first step ends where the velocity returns to zero, within the root finder's accuracy
+    assert np.all(qd[(t > 0) & (t < t_stick - 1e-9), 1] > 0) and np.any(t < t_stick)
+    k = np.flatnonzero(t > 0)[0]
+    while qd[k, 1] != 0:
+        k += 1
+    assert t[k] == pytest.approx(t_stick, abs=1e-9)
+    np.testing.assert_allclose(q[k], ref.sol(t[k])[:2], atol=1e-12)
+    _fd_check(robot, tau, 0.4, q0, qd0)
+
+
+def test_a_holding_torque_that_passes_its_bound_inside_a_step_breaks_away():
+    # property-suite case (seed 391, n 2, dry 1.0): joint 1 is held while joint 2 slows
+    # down; its holding torque rises past Tc+ at t = 0.0228 s (a bump above the bound for
+    # 55 ms, inside one 71 ms step of the integrator) and the joint breaks away there
+    robot, q0, qd0 = dry_robot(391, 2, 1.0)
+    tau = np.array([-3.78125, -0.8125])
+    terms, hi, _ = _split(robot)
+    assert qd0[0] == 0 and qd0[1] > 0
+
+    def hold(x):  # joint 1 stuck, joint 2 slipping forwards: the holding torque of joint 1
+        M, b = terms(x[:2], x[2:], tau)
+        a = (b[1] - hi[1]) / M[1, 1]
+        return a, b[0] - M[0, 1] * a
+
+    def held(t, x):
+        return np.array([0.0, x[3], 0.0, hold(x)[0]])
+
+    ref = solve_ivp(held, (0, 0.06), np.concatenate([q0, qd0]), method="DOP853",
+                    rtol=1e-12, atol=1e-14, dense_output=True)
+    t_break = brentq(lambda t: hold(ref.sol(t))[1] - hi[0], 0.0, 0.04, xtol=1e-15)
+    assert 0.02 < t_break < 0.025
+    t, _, qd = td.fdyn(robot, 0.4, q0, qd0, torque=tau, rtol=1e-11, atol=1e-13)
+    k = np.flatnonzero(qd[:, 0] != 0)[0] - 1  # the last state with joint 1 at rest
+    assert t[k] == pytest.approx(t_break, abs=1e-8)
+    # held within Tc+ up to the break-away, to the hold's tolerance (1e-9 of the largest
+    # bound or 1e-10 of the rigid-body terms: below 1e-8 N m here)
+    ts = np.linspace(0, t[k], 201)
+    _, qs, qds = td.fdyn(robot, t[k], q0, qd0, torque=tau, t_eval=ts, rtol=1e-11, atol=1e-13)
+    assert np.all(qds[:, 0] == 0)
+    f = np.array([hold(x)[1] for x in np.hstack([qs, qds])])
+    assert f.max() <= hi[0] + 1e-8
+    _fd_check(robot, tau, 0.4, q0, qd0)
+
+
 @settings(max_examples=EXAMPLES, deadline=None)
 @given(
     seed=st.integers(0, 2**31 - 1),
@@ -192,20 +288,8 @@ def _fd_check(robot: Robot, tau: np.ndarray, T: float, q0, qd0, delta=1e-5):
     data=st.data(),
 )
 def test_random_robots_energy_and_friction_law(seed, n, dry, data):
-    base = random_robot(seed, n=n, friction=True)
-    rng = np.random.default_rng(seed)
-    links = [  # joint-side dry friction up to `dry` N m, damping up to 0.5 N m s/rad
-        dataclasses.replace(
-            x,
-            Tc=(dry * rng.uniform(0.2, 1.0) / abs(x.G), -dry * rng.uniform(0.2, 1.0) / abs(x.G)),
-            B=rng.uniform(0, 0.5) / x.G**2,
-        )
-        for x in base.links
-    ]
-    robot = base.with_links(links)
+    robot, q0, qd0 = dry_robot(seed, n, dry)
     tau = np.array(data.draw(st.lists(st.floats(-4.0, 4.0), min_size=n, max_size=n)))
-    q0 = rng.uniform(-1, 1, n)
-    qd0 = np.where(rng.uniform(size=n) < 0.5, 0.0, rng.uniform(-1, 1, n))
     _fd_check(robot, tau, 0.4, q0, qd0)
 
 

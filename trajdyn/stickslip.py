@@ -49,7 +49,9 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
+import scipy.integrate
+from scipy.integrate import OdeSolver
+from scipy.optimize import brentq
 
 from trajdyn import symbolic
 from trajdyn.chain import chain
@@ -261,6 +263,12 @@ def _violation(
     return qdd, f, v - tol
 
 
+def _tolerance(b: np.ndarray, fr: Bounds) -> float:
+    """How far past its bound a holding torque still holds at a state with terms
+    ``b`` (N m): ``Bounds.tol``, or 1e-10 of ``|b|`` where that is larger."""
+    return max(fr.tol, 1e-10 * (1.0 + float(np.abs(b).max())))
+
+
 def modes(
     M: np.ndarray,
     b: np.ndarray,
@@ -287,7 +295,7 @@ def modes(
         mode = np.where(at_rest, guess, mode)
     else:
         mode = np.where(at_rest, 0.0, mode)
-    tol = max(fr.tol, 1e-10 * (1.0 + np.abs(b).max()))
+    tol = _tolerance(b, fr)
     idx = np.flatnonzero(at_rest)
     for _ in range(4 * len(idx) + 2):
         qdd, f, v = _violation(M, b, mode, at_rest, fr, tol)
@@ -320,6 +328,70 @@ def modes(
 
 # -- event-driven integration (fdyn) -------------------------------------------------
 
+#: Points per integrator step at which the event functions are sampled. An event
+#: function that dips below zero and back inside one step (a holding torque that
+#: passes its bound for part of a long, smooth step) changes sign between two
+#: samples, where it is then located; SciPy's ``solve_ivp`` compares only the
+#: step's ends. DifferentialEquations.jl's ``ContinuousCallback`` samples its
+#: interpolant the same way (``interp_points = 10``).
+EVENT_SAMPLES = 8
+
+
+def _solver_class(method: str) -> type[OdeSolver]:
+    cls = getattr(scipy.integrate, method, None) if isinstance(method, str) else None
+    if not (isinstance(cls, type) and issubclass(cls, OdeSolver)) or cls is OdeSolver:
+        raise ValueError(
+            f"method: expected a SciPy solver name (RK45, RK23, DOP853, Radau, BDF, LSODA), "
+            f"got {method!r}"
+        )
+    return cls
+
+
+class _Output:
+    """The states ``integrate`` returns: at ``t_eval`` (from each step's dense
+    output), or at the integrator's steps and the events."""
+
+    def __init__(self, t_eval: np.ndarray | None, T: float) -> None:
+        if t_eval is not None:
+            t_eval = np.atleast_1d(np.asarray(t_eval, dtype=float))
+            if t_eval.ndim != 1:
+                raise ValueError(f"t_eval: expected a 1-D array of times, got {t_eval.shape}")
+            if t_eval.size and (t_eval[0] < 0.0 or t_eval[-1] > T or np.any(np.diff(t_eval) <= 0)):
+                raise ValueError(f"t_eval: expected increasing times in [0, T = {T:g}] s")
+        self.t_eval = t_eval
+        self.next = 0
+        self.ts: list[np.ndarray] = []
+        self.ys: list[np.ndarray] = []
+
+    def point(self, t: float, x: np.ndarray) -> None:
+        """A state the integration passes through exactly (the start, an event)."""
+        if self.t_eval is None:
+            self.ts.append(np.array([t]))
+            self.ys.append(x[:, None].copy())
+        elif self.next < self.t_eval.size and self.t_eval[self.next] <= t:
+            self.ts.append(np.array([t]))
+            self.ys.append(x[:, None].copy())
+            self.next += 1
+
+    def step(self, t: float, x: np.ndarray, sol: Callable, *, event: bool = False) -> None:
+        """A step ending at ``t`` in ``x``; ``sol`` its dense output; ``event``: the
+        step ends at an event, whose state follows as a ``point``."""
+        if self.t_eval is None:
+            if not event:
+                self.point(t, x)
+            return
+        stop = int(np.searchsorted(self.t_eval, t, side="right"))
+        if stop > self.next:
+            tk = self.t_eval[self.next : stop]
+            self.ts.append(tk)
+            self.ys.append(np.asarray(sol(tk)).reshape(x.size, tk.size))
+            self.next = stop
+
+    def result(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.concatenate(self.ts) if self.ts else np.zeros(0)
+        y = np.concatenate(self.ys, axis=1) if self.ys else np.zeros((2 * n, 0))
+        return t, y[:n].T, y[n:].T
+
 
 def integrate(
     robot: Robot,
@@ -336,15 +408,22 @@ def integrate(
     max_evaluations: int,
     on_limit: Callable[[float], Exception],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Event-driven stick-slip integration over [0, T] with ``solve_ivp``.
+    """Event-driven stick-slip integration over [0, T] with a SciPy ``OdeSolver``.
 
     ``torque_fn(t, q, qd) -> (n,)`` checked by the caller; ``on_limit(t)`` the
     exception to raise once ``max_evaluations`` right-hand sides (all phases
     together) are spent. Returns times (K,), q (K, n), qd (K, n) as ``fdyn``.
+
+    Each phase is integrated step by step; after each step the phase's event
+    functions (``_events``) are sampled at ``EVENT_SAMPLES`` points of the
+    step's dense output and the first sign change is located with Brent's
+    method, as ``solve_ivp`` locates a sign change between a step's ends.
     """
     n = robot.n
     fr = Bounds.of(robot)
     terms = _Terms(robot, gravity)
+    solver_cls = _solver_class(method)
+    out = _Output(t_eval, T)
     count = 0
 
     def evaluate(t: float, x: np.ndarray, mode: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -356,16 +435,12 @@ def integrate(
         terms(q, qd, torque_fn(t, q, qd))
         return constrained(terms.M, terms.b, mode, fr)
 
-    t0, x = 0.0, np.concatenate([q0, qd0])
+    t0, x = 0.0, np.concatenate([q0, qd0]).astype(float)
     terms(x[:n], x[n:], torque_fn(0.0, x[:n], x[n:]))
-    mode, _, _ = modes(terms.M, terms.b, x[n:], fr)
-    ts, ys = [np.array([0.0])], [x[:, None]]
-    pending = None if t_eval is None else np.asarray(t_eval, dtype=float)
-    if pending is not None:
-        ts, ys = [], []
-    while True:
-        stuck = np.flatnonzero(mode == STUCK)
-        slipping = np.flatnonzero((mode != STUCK) & fr.dry)
+    mode, qdd0, _ = modes(terms.M, terms.b, x[n:], fr)
+    tol = _tolerance(terms.b, fr)
+    out.point(0.0, x)
+    while t0 < T:
         cache: dict = {}
 
         def forces(t: float, x: np.ndarray, mode: np.ndarray = mode, cache: dict = cache):
@@ -380,44 +455,12 @@ def integrate(
             qd = np.where(mode == STUCK, 0.0, x[n:])
             return np.concatenate([qd, qdd])
 
-        events = []
-        for i in slipping:
-            events.append(_event(lambda t, x, i=i, s=mode[i]: s * x[n + i]))
-        for i in stuck:
-            events.append(_event(lambda t, x, i=i: fr.hi[i] + fr.tol - forces(t, x)[1][i]))
-            events.append(_event(lambda t, x, i=i: forces(t, x)[1][i] - fr.lo[i] + fr.tol))
-        seg_eval = None
-        if pending is not None:
-            pending = pending[pending >= t0]
-            seg_eval = pending
-        sol = solve_ivp(
-            rhs,
-            (t0, T),
-            x,
-            method=method,
-            t_eval=seg_eval,
-            events=events or None,
-            rtol=rtol,
-            atol=atol,
-        )
-        if sol.status == -1:
-            raise RuntimeError(f"fdyn: integration failed: {sol.message}")
-        st = np.asarray(sol.t, dtype=float)  # a list when t_eval has no point in the phase
-        sy = np.asarray(sol.y, dtype=float).reshape(2 * n, st.size)
-        keep = st > t0 if pending is None else np.ones(st.shape, bool)
-        if pending is None and sol.status == 1:
-            keep[-1] = False  # the event point, appended below with its velocity set
-        ts.append(st[keep])
-        ys.append(sy[:, keep])
-        if pending is not None:
-            pending = pending[pending > (st[-1] if st.size else t0)]
-        if sol.status == 0:
+        events = _Events(mode, x[n:], qdd0, t0, fr, tol, forces)
+        te, x, k = _phase(rhs, events, t0, x, T, solver_cls, rtol, atol, out)
+        if k is None:
             break
-        # the earliest event ends the phase
-        hits = [(te[0], k) for k, te in enumerate(sol.t_events) if te.size]
-        te, k = min(hits)
-        x = sol.y_events[k][0].copy()
         guess = mode.copy()
+        slipping, stuck = events.slipping, events.stuck
         if k < len(slipping):
             i = slipping[k]
             x[n + i] = 0.0  # the velocity reached zero: the joint may stick here
@@ -425,23 +468,88 @@ def integrate(
         else:
             j, side = divmod(k - len(slipping), 2)
             guess[stuck[j]] = 1.0 if side == 0 else -1.0
-        if pending is None:
-            ts.append(np.array([te]))
-            ys.append(x[:, None])
+        out.point(te, x)
         t0 = te
         terms(x[:n], x[n:], torque_fn(te, x[:n], x[n:]))
-        mode, _, _ = modes(terms.M, terms.b, x[n:], fr, guess)
-        if t0 >= T:
-            break
-    t = np.concatenate(ts)
-    y = np.concatenate(ys, axis=1)
-    return t, y[:n].T, y[n:].T
+        mode, qdd0, _ = modes(terms.M, terms.b, x[n:], fr, guess)
+        tol = _tolerance(terms.b, fr)
+    return out.result(n)
 
 
-def _event(fn: Callable) -> Callable:
-    fn.terminal = True
-    fn.direction = -1.0
-    return fn
+class _Events:
+    """The event functions of one phase, all at once: ``(t, x) -> g`` (E,); a
+    component reaching zero from above ends the phase.
+
+    ``slipping`` (S,): the slipping joints with dry friction, one function each:
+    ``s qd_i``, or for a joint released from rest at ``t0`` its mean
+    acceleration since, ``s qd_i / (t - t0)`` (``s qdd_i`` at ``t0``), which is
+    positive at the release where ``s qd_i`` is zero: its first zero after
+    ``t0`` is the velocity's. ``stuck`` (K,): the stuck joints, two functions
+    each, ``hi + tol - f_i`` and ``f_i - lo + tol`` (the holding torque's
+    margins to the bounds, ``tol`` as ``modes`` judged the phase's set).
+    """
+
+    def __init__(self, mode, qd0, qdd0, t0, fr: Bounds, tol: float, forces: Callable) -> None:
+        self.slipping = np.flatnonzero((mode != STUCK) & fr.dry)
+        self.stuck = np.flatnonzero(mode == STUCK)
+        self.s = mode[self.slipping]
+        self.released = qd0[self.slipping] == 0.0
+        self.qdd0 = qdd0[self.slipping]
+        self.t0, self.fr, self.tol, self.forces = t0, fr, tol, forces
+        self.n = qd0.size
+        self.size = self.slipping.size + 2 * self.stuck.size
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        v = x[self.n + self.slipping]
+        if t > self.t0:
+            v = np.where(self.released, v / (t - self.t0), v)
+        else:
+            v = np.where(self.released, self.qdd0, v)
+        g = [self.s * v]
+        if self.stuck.size:
+            f = self.forces(t, x)[1][self.stuck]
+            hi, lo = self.fr.hi[self.stuck], self.fr.lo[self.stuck]
+            g.append(np.stack([hi + self.tol - f, f - lo + self.tol], axis=1).ravel())
+        return np.concatenate(g)
+
+
+def _phase(rhs, events: _Events, t0: float, x0: np.ndarray, T: float, solver_cls, rtol, atol, out):
+    """Integrate one phase from ``(t0, x0)`` to ``T`` or its earliest event.
+
+    Returns ``(t, x, k)``: the end, its state and the index of the event that
+    ended the phase (``None`` at ``T``); the steps go to ``out``.
+    """
+    solver = solver_cls(rhs, t0, x0, T, rtol=rtol, atol=atol)
+    g_old = events(t0, x0) if events.size else None
+    while True:
+        message = solver.step()
+        if solver.status == "failed":
+            raise RuntimeError(f"fdyn: integration failed: {message}")
+        ta, tb = solver.t_old, solver.t
+        sol = solver.dense_output()
+        if events.size:
+            s_prev, g_prev = ta, g_old
+            for s in np.linspace(ta, tb, EVENT_SAMPLES + 1)[1:]:
+                xs = solver.y if s == tb else sol(s)
+                g = events(s, xs)
+                down = (g_prev >= 0) & (g <= 0) & ((g_prev > 0) | (g < 0))
+                if down.any():
+                    hits = []
+                    for k in np.flatnonzero(down):
+                        fk = lambda t, k=k, sol=sol: events(t, sol(t))[k]  # noqa: E731
+                        hits.append((brentq(fk, s_prev, s, xtol=4 * _EPS, rtol=4 * _EPS), k))
+                    te, k = min(hits)
+                    xe = sol(te)
+                    out.step(te, xe, sol, event=True)
+                    return te, xe.copy(), int(k)
+                s_prev, g_prev = s, g
+            g_old = g_prev
+        out.step(tb, solver.y, sol)
+        if solver.status == "finished":
+            return tb, solver.y.copy(), None
+
+
+_EPS = float(np.finfo(float).eps)
 
 
 # -- fixed-step integration (the control loop's plant) --------------------------------
