@@ -1,4 +1,4 @@
-"""Stick-slip forward dynamics (issue 17) against independent references.
+"""Stick-slip forward dynamics against independent references.
 
 References written here, sharing nothing with ``trajdyn.stickslip`` but the
 rigid-body terms (``trajdyn.inertia``, ``trajdyn.rne``):
@@ -18,6 +18,7 @@ rigid-body terms (``trajdyn.inertia``, ``trajdyn.rne``):
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import os
 
 import numpy as np
@@ -156,12 +157,20 @@ def test_frictionless_and_viscous_only_paths_unchanged():
 def _fd_check(robot: Robot, tau: np.ndarray, T: float, q0, qd0, delta=1e-5):
     """Energy balance and the friction law along an fdyn run, from finite differences."""
     n = robot.n
-    grid = np.linspace(0, T, 2001)
+    # the powers have kinks where a joint sticks or breaks away: Simpson's rule on each
+    # smooth piece, cut at the output points on either side of a change of sign(qd)
+    te, _, qde = td.fdyn(robot, T, q0, qd0, torque=tau, rtol=1e-11, atol=1e-13)
+    change = np.flatnonzero(np.any(np.sign(qde[1:]) != np.sign(qde[:-1]), axis=1))
+    cuts = np.unique(np.concatenate([[0.0, T], te[change], te[change + 1]]))
+    grid = np.unique(np.concatenate([np.linspace(0, T, 2001), cuts]))
     t, q, qd = td.fdyn(robot, T, q0, qd0, torque=tau, t_eval=grid, rtol=1e-11, atol=1e-13)
     K, P = td.energy(robot, q, qd)
     lost = (K[0] + P[0]) - (K[-1] + P[-1])
-    inp = float(simpson(qd @ tau, x=t))
-    work = _friction_work(robot, t, qd)
+    inp = work = 0.0
+    for a, b in itertools.pairwise(cuts):
+        piece = (t >= a) & (t <= b)
+        inp += float(simpson(qd[piece] @ tau, x=t[piece]))
+        work += _friction_work(robot, t[piece], qd[piece])
     scale = max(abs(inp), work, abs(K).max(), 1e-6)
     assert abs(lost + inp - work) <= 1e-5 * scale + 1e-9, (lost, inp, work)
     # the friction torque at a few instants, from rne with finite-difference accelerations

@@ -1,4 +1,4 @@
-"""Dry friction that sticks: stick-slip forward dynamics (issue 17).
+"""Dry friction that sticks: stick-slip forward dynamics.
 
 The toolbox's Coulomb model, ``F = G^2 B qd + |G| Tc(sign qd)`` with nothing at
 ``qd = 0``, has no sticking phase: a joint that friction should hold chatters
@@ -25,9 +25,15 @@ fallback.
 
 Integration is *event-driven* (``integrate``, used by ``trajdyn.fdyn``): within
 a phase the set is fixed and the dynamics are smooth, so an adaptive
-integrator takes its normal steps; a phase ends at an event, located by the
-integrator's root finder: a slipping joint's velocity reaching zero, or a stuck
-joint's holding torque reaching a bound. There the set is solved again.
+integrator takes its normal steps; a phase ends at an event: a slipping joint's
+velocity reaching zero, or a stuck joint's holding torque reaching a bound.
+There the set is solved again. The event functions are sampled at
+``EVENT_SAMPLES`` points of each step's dense output and a sign change is
+located by Brent's method, so that a holding torque that passes its bound and
+comes back within one long step still ends the phase; a joint released from
+rest is watched through its mean acceleration since the release, which is
+positive at the release (where its velocity is zero) and has the velocity's
+zeros after it.
 Chosen over Karnopp's velocity band because nothing depends on a band width
 (no drift of "stuck" joints inside the band, no chatter when a step crosses
 the band), stuck joints are held exactly, and the result converges to the
