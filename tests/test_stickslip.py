@@ -30,6 +30,7 @@ from scipy.integrate import simpson, solve_ivp
 from scipy.optimize import brentq
 
 import trajdyn as td
+from trajdyn import stickslip
 from trajdyn.models import puma560
 from trajdyn.robot import Link, Robot
 
@@ -225,6 +226,22 @@ def _split(robot: Robot):
         return td.inertia(robot, q), tau - td.rne(bare, q, qd, np.zeros(robot.n)) - Bv * qd
 
     return terms, hi, lo
+
+
+@pytest.mark.parametrize("guess", [None, [1.0], [-1.0]])
+def test_a_joint_at_rest_sticks_when_its_holding_torque_is_inside_whatever_the_guess(guess):
+    # one joint, m qdd = b - f: held (qdd = 0, f = b) for lo <= b <= hi, else released the
+    # way the excess pushes it with m qdd = b - hi (or b - lo)
+    m, hi, lo = 2.0, 2.0, -1.0
+    fr = stickslip.Bounds(hi=np.array([hi]), lo=np.array([lo]), dry=np.array([True]), tol=3e-9)
+    g = None if guess is None else np.array(guess)
+    for b in (hi - 1e-9, hi, lo + 1e-9, lo, 0.5):
+        mode, qdd, f = stickslip.modes(np.array([[m]]), np.array([b]), np.zeros(1), fr, g)
+        assert (mode[0], qdd[0], f[0]) == (0.0, 0.0, b), b
+    for b, side in ((hi + 1e-7, hi), (lo - 1e-7, lo)):
+        mode, qdd, f = stickslip.modes(np.array([[m]]), np.array([b]), np.zeros(1), fr, g)
+        assert mode[0] == np.sign(b - side) and f[0] == side
+        assert qdd[0] == pytest.approx((b - side) / m, rel=1e-6)
 
 
 def test_a_joint_released_from_rest_sticks_again_when_its_velocity_returns_to_zero():

@@ -257,16 +257,23 @@ def constrained(
 def _violation(
     M: np.ndarray, b: np.ndarray, mode: np.ndarray, at_rest: np.ndarray, fr: Bounds, tol: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``qdd``, ``f`` and the per-joint inconsistency (N m; <= 0 when consistent)."""
+    """``qdd``, ``f`` and the per-joint inconsistency (N m; <= 0 when consistent).
+
+    A stuck joint is consistent with its holding torque up to ``tol`` past a
+    bound; a joint released from rest only if it accelerates strictly the way
+    it was released (``push > 0``): with zero acceleration its holding torque is
+    at the bound and it sticks, so that the released phase's event function
+    (``_Events``, ``s qdd`` at the release) starts positive.
+    """
     qdd, f = constrained(M, b, mode, fr)
     stuck = mode == STUCK
     v = np.full(b.shape, -np.inf)
     over = np.maximum(f - fr.hi, fr.lo - f)
-    v = np.where(stuck, over, v)
-    # a joint released from rest must accelerate the way it was released
+    v = np.where(stuck, over - tol, v)
     released = at_rest & ~stuck
-    v = np.where(released, -mode * qdd * np.diag(M), v)
-    return qdd, f, v - tol
+    push = mode * qdd * np.diag(M)
+    v = np.where(released, np.where(push > 0, -push, tol - push), v)
+    return qdd, f, v
 
 
 def _tolerance(b: np.ndarray, fr: Bounds) -> float:
@@ -292,7 +299,8 @@ def modes(
     other joints' accelerations) is within ``[lo, hi]``, else it slips the way
     the excess pushes it. A holding torque beyond its bound by less than
     ``Bounds.tol`` (1e-9 of the largest bound, or 1e-10 of ``|b|``) still holds,
-    and such near-ties keep the guess.
+    and such near-ties keep the guess; a joint released from rest must
+    accelerate strictly in its direction (at zero acceleration it sticks).
     """
     n = b.shape[0]
     at_rest = fr.dry & (qd == 0)
