@@ -27,13 +27,13 @@ Integration is *event-driven* (``integrate``, used by ``trajdyn.fdyn``): within
 a phase the set is fixed and the dynamics are smooth, so an adaptive
 integrator takes its normal steps; a phase ends at an event: a slipping joint's
 velocity reaching zero, or a stuck joint's holding torque reaching a bound.
-There the set is solved again. The event functions are sampled at
-``EVENT_SAMPLES`` points of each step's dense output and a sign change is
-located by Brent's method, so that a holding torque that passes its bound and
-comes back within one long step still ends the phase; a joint released from
-rest is watched through its mean acceleration since the release, which is
-positive at the release (where its velocity is zero) and has the velocity's
-zeros after it.
+There the set is solved again. The event functions are compared at points of
+each step no more than ``EVENT_GAP`` of it apart (the integrator's own stages,
+filled in from its dense output) and a sign change is located by Brent's
+method, so that a holding torque that passes its bound and comes back within
+one long step still ends the phase; a joint released from rest is watched
+through its mean acceleration since the release, which is positive at the
+release (where its velocity is zero) and has the velocity's zeros after it.
 Chosen over Karnopp's velocity band because nothing depends on a band width
 (no drift of "stuck" joints inside the band, no chatter when a step crosses
 the band), stuck joints are held exactly, and the result converges to the
@@ -342,13 +342,14 @@ def modes(
 
 # -- event-driven integration (fdyn) -------------------------------------------------
 
-#: Points per integrator step at which the event functions are sampled. An event
-#: function that dips below zero and back inside one step (a holding torque that
-#: passes its bound for part of a long, smooth step) changes sign between two
-#: samples, where it is then located; SciPy's ``solve_ivp`` compares only the
-#: step's ends. DifferentialEquations.jl's ``ContinuousCallback`` samples its
-#: interpolant the same way (``interp_points = 10``).
-EVENT_SAMPLES = 8
+#: The largest gap, as a fraction of the step, between two points of a step at
+#: which the event functions are compared. An event function that dips below
+#: zero and back inside one step (a holding torque that passes its bound for
+#: part of a long, smooth step) changes sign between two such points, where it
+#: is then located; SciPy's ``solve_ivp`` compares only the step's ends.
+#: DifferentialEquations.jl's ``ContinuousCallback`` samples its interpolant
+#: the same way (``interp_points = 10``).
+EVENT_GAP = 0.25
 
 
 def _solver_class(method: str) -> type[OdeSolver]:
@@ -428,10 +429,10 @@ def integrate(
     exception to raise once ``max_evaluations`` right-hand sides (all phases
     together) are spent. Returns times (K,), q (K, n), qd (K, n) as ``fdyn``.
 
-    Each phase is integrated step by step; after each step the phase's event
-    functions (``_events``) are sampled at ``EVENT_SAMPLES`` points of the
-    step's dense output and the first sign change is located with Brent's
-    method, as ``solve_ivp`` locates a sign change between a step's ends.
+    Each phase (``_phase``) is integrated step by step with the solver; its
+    event functions (``_Events``) are compared at points of each step no more
+    than ``EVENT_GAP`` of it apart, and the first sign change is located with
+    Brent's method, as ``solve_ivp`` locates one between a step's ends.
     """
     n = robot.n
     fr = Bounds.of(robot)
@@ -527,40 +528,105 @@ class _Events:
         return np.concatenate(g)
 
 
-def _phase(rhs, events: _Events, t0: float, x0: np.ndarray, T: float, solver_cls, rtol, atol, out):
+def _phase(fun, events: _Events, t0: float, x0: np.ndarray, T: float, solver_cls, rtol, atol, out):
     """Integrate one phase from ``(t0, x0)`` to ``T`` or its earliest event.
 
     Returns ``(t, x, k)``: the end, its state and the index of the event that
-    ended the phase (``None`` at ``T``); the steps go to ``out``.
+    ended the phase (``None`` at ``T``); the steps go to ``out``. Within a
+    step the event functions are compared at the solver's own evaluations
+    (its stages: free, the forces are at hand) and, where those leave a gap of
+    more than ``EVENT_GAP`` of the step, at points of the dense output; a sign
+    change seen at a stage is confirmed on the dense output, and the first
+    confirmed one is located there by Brent's method.
     """
+    seen: list[tuple[float, np.ndarray]] = []
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        dx = fun(t, x)
+        if events.size:
+            seen.append((t, events(t, x)))
+        return dx
+
     solver = solver_cls(rhs, t0, x0, T, rtol=rtol, atol=atol)
-    g_old = events(t0, x0) if events.size else None
+    left = events(t0, x0) if events.size else None  # exact: on the solution
     while True:
+        seen.clear()
         message = solver.step()
         if solver.status == "failed":
             raise RuntimeError(f"fdyn: integration failed: {message}")
         ta, tb = solver.t_old, solver.t
-        sol = solver.dense_output()
+        dense = _Dense(solver)
         if events.size:
-            s_prev, g_prev = ta, g_old
-            for s in np.linspace(ta, tb, EVENT_SAMPLES + 1)[1:]:
-                xs = solver.y if s == tb else sol(s)
-                g = events(s, xs)
-                down = (g_prev >= 0) & (g <= 0) & ((g_prev > 0) | (g < 0))
-                if down.any():
-                    hits = []
-                    for k in np.flatnonzero(down):
-                        fk = lambda t, k=k, sol=sol: events(t, sol(t))[k]  # noqa: E731
-                        hits.append((brentq(fk, s_prev, s, xtol=4 * _EPS, rtol=4 * _EPS), k))
-                    te, k = min(hits)
-                    xe = sol(te)
-                    out.step(te, xe, sol, event=True)
-                    return te, xe.copy(), int(k)
-                s_prev, g_prev = s, g
-            g_old = g_prev
-        out.step(tb, solver.y, sol)
+            hit, left = _first_event(events, seen, ta, tb, solver.y, left, dense)
+            if hit is not None:
+                te, k = hit
+                xe = dense(te)
+                out.step(te, xe, dense, event=True)
+                return te, xe.copy(), k
+        out.step(tb, solver.y, dense)
         if solver.status == "finished":
             return tb, solver.y.copy(), None
+
+
+class _Dense:
+    """A step's dense output, made on first use."""
+
+    def __init__(self, solver: OdeSolver) -> None:
+        self._solver, self._sol = solver, None
+
+    def __call__(self, t):
+        if self._sol is None:
+            self._sol = self._solver.dense_output()
+        return self._sol(t)
+
+
+def _down(g0: np.ndarray, g1: np.ndarray) -> np.ndarray:
+    """Components that reach zero from above between two points."""
+    return (g0 >= 0) & (g1 <= 0) & ((g0 > 0) | (g1 < 0))
+
+
+def _first_event(events: _Events, seen, ta, tb, yb, left, dense):
+    """The step's first event ``(t, k)`` (or ``None``) and the event functions at ``tb``.
+
+    ``seen``: ``(t, g)`` at the solver's evaluations in the step (at its stage
+    states, which approximate the solution: a sign change there is checked on
+    the dense output); ``left``: the event functions on the solution at ``ta``.
+    """
+    g_end = events(tb, yb)
+    pts = sorted((r for r in seen if ta < r[0] < tb), key=lambda r: r[0])
+    pts.append((tb, g_end))
+    gap = EVENT_GAP * (tb - ta)
+    t_left, prev, t_prev = ta, left, ta
+    for t, g in pts:
+        fill = int(np.ceil((t - t_prev) / gap - 1e-9)) - 1
+        for tf in t_prev + (t - t_prev) * np.arange(1, fill + 1) / (fill + 1):
+            gf = events(tf, dense(tf))
+            if _down(left, gf).any():
+                return _locate(events, dense, t_left, tf, left, gf), g_end
+            t_left, left, prev = tf, gf, gf
+        if _down(prev, g).any() or _down(left, g).any():
+            exact = g if t == tb else events(t, dense(t))
+            if _down(left, exact).any():
+                return _locate(events, dense, t_left, t, left, exact), g_end
+            t_left, left = t, exact
+        prev, t_prev = g, t
+    return None, g_end
+
+
+def _locate(events: _Events, dense, a: float, b: float, ga: np.ndarray, gb: np.ndarray):
+    """The earliest zero in ``[a, b]`` of the components that change sign there."""
+    hits = []
+    for k in np.flatnonzero(_down(ga, gb)):
+        fk = lambda t, k=k: events(t, dense(t))[k]  # noqa: E731
+        # the ends' values again, from the dense output (equal to ``ga``, ``gb`` but for
+        # rounding, which can only put the zero at an end)
+        if fk(a) <= 0:
+            hits.append((a, int(k)))
+        elif fk(b) >= 0:
+            hits.append((b, int(k)))
+        else:
+            hits.append((brentq(fk, a, b, xtol=4 * _EPS, rtol=4 * _EPS), int(k)))
+    return min(hits)
 
 
 _EPS = float(np.finfo(float).eps)
