@@ -340,3 +340,15 @@ def test_a_torque_exactly_at_the_friction_level_holds_without_crawling():
     for _ in range(100):
         x, v = plant.step(x, v, np.array([2.0]), 1e-3)
     assert x[0] == 0.0 and v[0] == 0.0
+
+
+def test_fdyn_refuses_to_integrate_an_inconsistent_stick_slip_set(monkeypatch):
+    # a block that friction cannot hold on its slope (m g sin = 5.8 N > Tc = 2 N), forced
+    # stuck: its holding torque starts past the bound, and no phase may start that way
+    robot = block(m=2.0, slope=0.3, Tc=(2.0, -2.0))
+    _, q, _ = td.fdyn(robot, 0.1, [0.0], [0.0], t_eval=[0.1])
+    assert q[-1, 0] == pytest.approx(-0.5 * (9.81 * np.sin(0.3) - 1.0) * 0.1**2, rel=1e-9)
+    monkeypatch.setattr(stickslip, "modes", lambda M, b, qd, fr, guess=None: (
+        np.zeros(1), np.zeros(1), b.copy()))
+    with pytest.raises(RuntimeError, match="inconsistent at joint 1"):
+        td.fdyn(robot, 0.1, [0.0], [0.0])

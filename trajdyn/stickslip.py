@@ -433,6 +433,15 @@ def integrate(
     event functions (``_Events``) are compared at points of each step no more
     than ``EVENT_GAP`` of it apart, and the first sign change is located with
     Brent's method, as ``solve_ivp`` locates one between a step's ends.
+
+    Every phase advances: the set that ``modes`` solves at an event is
+    consistent there, so each event function of the next phase starts
+    positive (a moving joint's ``s qd``, a released joint's ``s qdd``, which
+    ``modes`` requires strictly) or non-negative (a holding torque within its
+    bound's tolerance). Only a holding torque exactly at the tolerance's edge
+    starts at zero, and if it goes on growing its phase ends at once with the
+    joint released, accelerating; that phase then advances. A negative start
+    (an inconsistent set) raises ``RuntimeError``.
     """
     n = robot.n
     fr = Bounds.of(robot)
@@ -527,6 +536,11 @@ class _Events:
             g.append(np.stack([hi + self.tol - f, f - lo + self.tol], axis=1).ravel())
         return np.concatenate(g)
 
+    def joint(self, k: int) -> int:
+        """The joint of event function ``k``."""
+        S = self.slipping.size
+        return int(self.slipping[k] if k < S else self.stuck[(k - S) // 2])
+
 
 def _phase(fun, events: _Events, t0: float, x0: np.ndarray, T: float, solver_cls, rtol, atol, out):
     """Integrate one phase from ``(t0, x0)`` to ``T`` or its earliest event.
@@ -549,6 +563,12 @@ def _phase(fun, events: _Events, t0: float, x0: np.ndarray, T: float, solver_cls
 
     solver = solver_cls(rhs, t0, x0, T, rtol=rtol, atol=atol)
     left = events(t0, x0) if events.size else None  # exact: on the solution
+    if events.size and np.any(left < 0):  # see ``integrate``: the set is consistent
+        k = int(np.argmin(left))
+        raise RuntimeError(
+            f"fdyn: the stick-slip set at t = {t0:.6g} s is inconsistent at joint "
+            f"{events.joint(k) + 1} (event function {left[k]:.3g} < 0)"
+        )
     while True:
         seen.clear()
         message = solver.step()
