@@ -348,8 +348,11 @@ def modes(
 #: part of a long, smooth step) changes sign between two such points, where it
 #: is then located; SciPy's ``solve_ivp`` compares only the step's ends.
 #: DifferentialEquations.jl's ``ContinuousCallback`` samples its interpolant
-#: the same way (``interp_points = 10``).
-EVENT_GAP = 0.25
+#: the same way (``interp_points = 10``). The points are the solver's stages,
+#: and points of the dense output where two stages are further apart: DOP853,
+#: ``fdyn``'s default, has none further apart than 4/15 of the step, so that it
+#: pays no extra evaluation.
+EVENT_GAP = 0.3
 
 
 def _solver_class(method: str) -> type[OdeSolver]:
