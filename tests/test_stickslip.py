@@ -262,13 +262,15 @@ def test_a_joint_released_from_rest_sticks_again_when_its_velocity_returns_to_ze
     assert 4e-4 < t_stick < 5e-4
     t, q, qd = td.fdyn(robot, 0.4, q0, qd0, torque=tau, rtol=1e-11, atol=1e-13)
     assert t[-1] == pytest.approx(0.4)
-    # the first step ends where the velocity returns to zero, within the root finder's accuracy
-    assert np.all(qd[(t > 0) & (t < t_stick - 1e-9), 1] > 0) and np.any(t < t_stick)
-    k = np.flatnonzero(t > 0)[0]
-    while qd[k, 1] != 0:
-        k += 1
-    assert t[k] == pytest.approx(t_stick, abs=1e-9)
-    np.testing.assert_allclose(q[k], ref.sol(t[k])[:2], atol=1e-12)
+    # the first phase ends where the velocity returns to zero, there as the reference
+    assert qd[1, 1] == 0.0 and t[1] == pytest.approx(t_stick, abs=1e-9)
+    np.testing.assert_allclose(q[1], ref.sol(t[1])[:2], atol=1e-12)
+    # slipping forwards on the way, then held (until its holding torque reaches Tc- at 71 ms)
+    ts = np.concatenate([t_stick * np.array([0.25, 0.5, 0.75]), np.linspace(5e-4, 0.06, 60)])
+    _, _, qds = td.fdyn(robot, 0.4, q0, qd0, torque=tau, t_eval=ts, rtol=1e-11, atol=1e-13)
+    assert np.all(qds[:3, 1] > 0)
+    np.testing.assert_allclose(qds[:3], ref.sol(ts[:3])[2:].T, atol=1e-10)
+    assert np.all(qds[3:, 1] == 0.0)
     _fd_check(robot, tau, 0.4, q0, qd0)
 
 
