@@ -522,22 +522,29 @@ class _Events:
         self.s = mode[self.slipping]
         self.released = qd0[self.slipping] == 0.0
         self.qdd0 = qdd0[self.slipping]
-        self.t0, self.fr, self.tol, self.forces = t0, fr, tol, forces
+        self.t0, self.forces = t0, forces
         self.n = qd0.size
         self.size = self.slipping.size + 2 * self.stuck.size
+        self._velocity = qd0.size + self.slipping
+        self._hi = fr.hi[self.stuck] + tol
+        self._lo = fr.lo[self.stuck] - tol
+        self._any_released = bool(self.released.any())
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
-        v = x[self.n + self.slipping]
-        if t > self.t0:
-            v = np.where(self.released, v / (t - self.t0), v)
-        else:
-            v = np.where(self.released, self.qdd0, v)
-        g = [self.s * v]
+        S = self.slipping.size
+        g = np.empty(self.size)
+        v = x[self._velocity]
+        if self._any_released:
+            if t > self.t0:
+                v = np.where(self.released, v / (t - self.t0), v)
+            else:
+                v = np.where(self.released, self.qdd0, v)
+        g[:S] = self.s * v
         if self.stuck.size:
             f = self.forces(t, x)[1][self.stuck]
-            hi, lo = self.fr.hi[self.stuck], self.fr.lo[self.stuck]
-            g.append(np.stack([hi + self.tol - f, f - lo + self.tol], axis=1).ravel())
-        return np.concatenate(g)
+            g[S::2] = self._hi - f
+            g[S + 1 :: 2] = f - self._lo
+        return g
 
     def joint(self, k: int) -> int:
         """The joint of event function ``k``."""
@@ -627,7 +634,7 @@ def _first_event(events: _Events, seen, ta, tb, yb, left, dense):
             if _down(left, gf).any():
                 return _locate(events, dense, t_left, tf, left, gf), g_end
             t_left, left, prev = tf, gf, gf
-        if _down(prev, g).any() or _down(left, g).any():
+        if g.min() <= 0 and (_down(prev, g).any() or _down(left, g).any()):
             exact = g if t == tb else events(t, dense(t))
             if _down(left, exact).any():
                 return _locate(events, dense, t_left, t, left, exact), g_end
