@@ -433,3 +433,41 @@ def test_tune_says_which_joint_has_no_headroom_and_what_to_do(tmp_path):
     assert float(m.group(1)) == pytest.approx(need, rel=2e-3) and need > 0.98 * 4.0
     assert float(m.group(2)) == pytest.approx(heavy, rel=2e-3) and heavy > 4.0
     assert "past the limit" in line and "--torque-scale" in res.stdout
+
+
+def _ball_scene(path, centre, radius):
+    path.write_text(
+        "world:\n  collision_objects:\n    - id: ball\n      primitives:\n"
+        f"        - type: sphere\n          dimensions: [{radius}]\n      primitive_poses:\n"
+        f"        - position: [{centre[0]:.6f}, {centre[1]:.6f}, {centre[2]:.6f}]\n"
+        "          orientation: [0, 0, 0, 1]\n"
+    )
+    return path
+
+
+@pytest.mark.slow
+def test_plan_around_a_scene(tmp_path):
+    # a ball beside the default motion: the clearance is proven and printed; a ball on
+    # a waypoint: a one-line error that names the link and the obstacle, exit 2
+    from trajdyn import fkine, models
+    from trajdyn.cli import _common
+
+    robot = models.puma560()
+    W = _common.default_waypoints(robot, "puma560").q
+    tool = fkine(robot, W[1])[:3, 3]
+    far = _ball_scene(tmp_path / "far.yaml", tool + np.array([0.0, 0.0, 0.6]), 0.05)
+    res = trajdyn(
+        "plan", "--method", "time-optimal", "--scene", str(far), "--out", str(tmp_path),
+        "--no-plot", "--no-html", "-q",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "clearance proven" in res.stdout and "ball" in res.stdout
+    hit = _ball_scene(tmp_path / "hit.yaml", tool, 0.05)
+    res = trajdyn(
+        "plan", "--method", "time-optimal", "--scene", str(hit), "--out", str(tmp_path),
+        "--no-plot", "--no-html", "-q",
+    )  # fmt: skip
+    assert res.returncode == 2 and "in collision" in res.stderr and "ball" in res.stderr
+    assert "Traceback" not in res.stderr
+    bad = trajdyn("plan", "--scene", str(far), "--out", str(tmp_path), "-q")
+    assert bad.returncode == 2 and "--method time-optimal" in bad.stderr

@@ -102,6 +102,24 @@ def add_plan_options(p: Any) -> None:
         metavar="N",
         help="intervals of --method optimal, spread over the segments (default %(default)s)",
     )
+    p.add_argument(
+        "--scene",
+        metavar="FILE.yaml",
+        help="obstacles (a MoveIt planning-scene YAML): plan around them with the clearance "
+        "proven between samples (--method time-optimal)",
+    )
+    p.add_argument(
+        "--clearance",
+        type=float,
+        default=0.005,
+        metavar="M",
+        help="distance the robot keeps from the scene's obstacles, m (default %(default)s)",
+    )
+    p.add_argument(
+        "--base-frame",
+        metavar="NAME",
+        help="the frame the scene file calls the robot's base (e.g. base_link)",
+    )
     c.add_limit_options(p)
 
 
@@ -153,13 +171,17 @@ def make_plan(args: Any, bar: Any = None) -> dict:
         raise c.UserError("--method optimal needs torque limits; give them with --limits")
     import planners  # after the inputs are checked: mistakes are reported fast
 
+    scene = _scene(args, robot, fixed)
+
     limits = planners.Limits(**{k: lim[k] for k in enforced})
     if bar is not None:
         bar.set_postfix_str(f"{method} on {robot.name}")
     try:
-        traj = _plan(method, robot, wp, limits, args)
+        traj = _plan(method, robot, wp, limits, args, scene)
     except planners.InfeasibleError as exc:  # its message counts joints from 1 and names them
         raise c.UserError(f"infeasible ({method}): {exc}") from None
+    except ValueError as exc:  # input the planner refuses (a waypoint in collision, say)
+        raise c.UserError(f"{method}: {exc}") from None
     except RuntimeError as exc:
         from planners import ConvergenceError
 
@@ -170,10 +192,11 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     if bar is not None:
         bar.update()
         bar.set_postfix_str("checking")
-    report = planners.check(robot, traj, limits)
+    report = planners.check(robot, traj, limits, **(scene or {}))
     if bar is not None:
         bar.update()
     return {
+        "scene": scene,
         "robot": robot,
         "fixed": fixed,
         "key": key,
@@ -186,7 +209,34 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     }
 
 
-def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any) -> Any:
+def _scene(args: Any, robot: Any, fixed: Any) -> dict | None:
+    """``--scene``: the planners' keywords (scene, clearance, the robot's geometry: a URDF
+    robot's collision elements, capsules along a built-in model's links)."""
+    path = getattr(args, "scene", None)
+    if not path:
+        return None
+    import planners
+    from trajdyn import geometry
+
+    clearance = float(args.clearance)
+    if not (math.isfinite(clearance) and clearance >= 0):
+        raise c.UserError(f"--clearance: expected a distance >= 0 m, got {args.clearance}")
+    if args.method != "time-optimal":
+        raise c.UserError("--scene: --method time-optimal plans around obstacles")
+    try:
+        scene = planners.Scene.from_yaml(path, base_frame=getattr(args, "base_frame", None))
+        urdf = str(args.robot)
+        geo = (
+            geometry.from_urdf(urdf, robot, fixed_joints=fixed or None)
+            if urdf.lower().endswith(".urdf")
+            else None
+        )
+    except (OSError, ValueError) as exc:
+        raise c.UserError(f"--scene: {exc}") from None
+    return {"scene": scene, "clearance": clearance, "geometry": geo}
+
+
+def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any, scene: Any = None) -> Any:
     import planners
 
     if method == "jerk":
@@ -195,7 +245,7 @@ def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any) -> Any:
         # the jerk limits given are meant to hold: third order along the path
         order = 3 if limits.jerk is not None else 2
         return planners.time_optimal(
-            robot, wp.q, limits, order=order, gridpoints=args.gridpoints
+            robot, wp.q, limits, order=order, gridpoints=args.gridpoints, **(scene or {})
         )
     if args.intervals < 2:
         raise c.UserError(f"--intervals: expected at least 2, got {args.intervals}")
@@ -346,10 +396,10 @@ def table(plan: dict) -> str:
             vals = ", ".join(f"{x:g}" for x in plan["limits"][k])
             off = "" if k in plan["enforced"] else f"; not enforced by {traj.method}"
             lines.append(f"  {k:<13}[{vals}] {units[k]}  ({plan['sources'][k]}{off})")
-    lines.append(
-        "check: "
-        + ("all limits hold" if rep.ok else "VIOLATED: " + "; ".join(map(str, rep.violations)))
-    )
+    if rep.clearance is not None:
+        lines.append(str(rep.clearance))
+    held = "all limits hold" if not rep.violations else "VIOLATED: "
+    lines.append("check: " + held + "; ".join(map(str, rep.violations)))
     return "\n".join(line.rstrip() for line in lines)
 
 
@@ -436,6 +486,7 @@ def write_page(plan: dict, path: str) -> str:
             plan["robot"],
             limits=planners.Limits(**kinds),
             waypoints=plan["waypoints"].q,
+            scene=(plan.get("scene") or {}).get("scene"),
             urdf=arg if arg.lower().endswith(".urdf") and os.path.isfile(arg) else None,
         )
     )
