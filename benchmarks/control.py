@@ -10,13 +10,13 @@ set-up every period, as a generic QP wrapper (qpsolvers' ``solve_qp``) does.
     python -m benchmarks.control [--quick] [--periods N] [--no-jit] [--accuracy]
                                  [--payload-case] [--out FILE]
 
-Goals (issue 5): ``JointQP`` median <= 100 us per period on the 7-joint arm,
-``ComputedTorque`` <= 30 us; (issue 12) the same with integral action, the
+Targets: ``JointQP`` median <= 100 us per period on the 7-joint arm,
+``ComputedTorque`` <= 30 us; the same with integral action, the
 ``+I`` rows (the PID gains of ``tune.gains(..., integral=True)``, anti-windup
 included). The ``[jit]`` rows run the same laws compiled to machine code
 (``jit=True``; needs a C compiler).
 
-``--payload-case``: issue 12's closed-loop case (``payload_case``): the Panda,
+``--payload-case``: the held-reference, unknown-payload case (``payload_case``): the Panda,
 a time-optimal reference at 70 % of its torque limits and 40 rad/s^2, held
 1 s after its end; each law with PD (Kp = 400, Kd = 40) and with PID, on the
 exact model and with an unknown 2 kg payload at the tool point.
@@ -229,7 +229,7 @@ def run(quick: bool = False, periods: int | None = None, seed: int = 0, jit: boo
 
 
 def accuracy() -> dict:
-    """The closed-loop figures of issue 5 on the Puma 560 (dt = 1 ms unless stated).
+    """Closed-loop accuracy on the Puma 560 (dt = 1 ms unless stated).
 
     ``ct_perfect_model``: computed torque, controller model = plant, the max
     tracking error at dt = 2, 1, 0.5, 0.25 ms and the observed orders;
@@ -298,7 +298,7 @@ def payload_case(
     hold: float = 1.0,
     payload: float = 2.0,
 ) -> dict:
-    """Issue 12's case: error after the held end with an unknown payload, PD and PID.
+    """Error after the held end with an unknown payload, PD and PID.
 
     The Panda (``trajdyn.models.panda``), ``trajdyn plan``'s built-in
     tour (``_tour``), ``planners.time_optimal`` at 70 % of the arm's torque limits and
@@ -435,7 +435,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--payload-case",
         action="store_true",
-        help="also issue 12's held-reference / unknown-payload case, PD vs PID (~1 min)",
+        help="also the held-reference / unknown-payload case, PD vs PID (~1 min)",
     )
     p.add_argument("--out", default=None, help="write the results as JSON to this file")
     args = p.parse_args(argv)

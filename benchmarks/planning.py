@@ -33,17 +33,14 @@ repair 1.7 / 1.5 / 1.7, of which the kinematic extremes 0.3 (Bernstein bounds
 of every piece from one 2-D matrix product; roots only where a bound reaches
 a limit) and the torque 0.8-0.9 (5 samples per piece, ~2000 states, in one
 ``rne`` call on the compiled path, friction one-sided at every velocity
-reversal, a second-difference error bound; ``planners.verify.torque_check``).
+reversal, a second-difference error bound; ``planners.verification.exact.torque_check``).
 At ~1000 gridpoints (the cruise pieces' quintic time law makes every piece
 degree 15): coefficients 0.7 / 0.7 / 1.0, passes 3.8 / 3.6 / 4.1, output 2.3,
 verification 4.1 / 3.7 / 4.3 (kinematic 0.9-1.0, torque 2.0-2.7, 5000 states).
 The verification is what the peer does not do: its output is not checked.
-(Before issue 16b the verification took 4.2 / 3.9 / 4.2 ms at 400 and
-12.5 / 12.1 / 12.9 ms at 1000: ``rne`` got transposed views and fell back to
-the NumPy kernel, the Bernstein products ran as one small product per piece,
-reductions ran over the short last axis. Its products are now cut below
-OpenBLAS's threading threshold: a threaded call leaves workers spinning, which
-on this loaded 2-core machine made everything after it ~3x slower.)
+The verification's Bernstein products are cut below OpenBLAS's threading
+threshold: a threaded call leaves workers spinning, which on a loaded 2-core
+machine makes everything after it ~3x slower.
 It also times ``jerk_limited`` (kinematic, and with torque limits and a
 robot) and ``optimal`` (minimum time, 6 joints: ``optimal_rows``) on the same
 arms, the latter rest to rest beside the rockit formulation a CasADi user
@@ -814,7 +811,7 @@ def main(argv: list[str] | None = None) -> int:
         help="only time_optimal's default grid against toppra's default",
     )
     args = parser.parse_args(argv)
-    if args.third_order:  # issue 14: its own table, the NLP reference included
+    if args.third_order:  # its own table, the NLP reference included
         rows = third_order(quick=args.quick, repeats=args.repeats, progress=print)
         print(third_order_table(rows))
         return 0

@@ -1,9 +1,9 @@
-"""Forward dynamics with dry friction, and the cost of a plant step (issues 17, 15, 12).
+"""Forward dynamics with dry friction, and the cost of a plant step.
 
-``fdyn``: the default Puma 560 released from rest for 0.5 s (issue 17's call),
+``fdyn``: the default Puma 560 released from rest for 0.5 s,
 event-driven stick-slip (``trajdyn.stickslip``) against two peers run here:
 
-- the previous integration, DOP853 on ``accel`` with the toolbox's
+- DOP853 on ``accel`` with the toolbox's
   sign(qd) Coulomb law (no sticking), given the same evaluation budget: it
   crawls at qd = 0 (how far it got is reported);
 - a fixed-step Moreau time-stepping scheme (the test suite's reference) at
@@ -38,7 +38,7 @@ STIFF_URDF = Path(__file__).resolve().parent.parent / "tests" / "data" / "stiff_
 
 
 def _sign_model(robot, T: float, budget: int) -> dict:
-    """DOP853 on accel with sign(qd) Coulomb friction: what fdyn did before issue 17."""
+    """DOP853 on accel with sign(qd) Coulomb friction, the toolbox's law, which never sticks."""
     n, count = robot.n, 0
     reached = [0.0]
 
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  stick-slip (event-driven)  {f['stickslip_s'] * 1e3:9.1f} ms  "
           f"(first call {f['stickslip_first_call_s'] * 1e3:.0f} ms), q2 = {f['q_end'][1]:.6f}")
     got = "finished" if s["q2"] is not None else f"stopped at t = {s['t_reached']:.3g} s"
-    print(f"  sign(qd) model (before)    {s['s'] * 1e3:9.1f} ms  {s['evaluations']} evaluations, "
+    print(f"  sign(qd), no sticking      {s['s'] * 1e3:9.1f} ms  {s['evaluations']} evaluations, "
           f"{got}; x{f['sign_model_over_stickslip']:.0f}")
     if f["moreau_q2"] is not None:
         print(f"  Moreau h = {f['moreau_h'] * 1e3:g} ms       {f['moreau_s'] * 1e3:9.1f} ms  "

@@ -64,24 +64,25 @@ The NumPy kernel (profiled; see ``trajdyn._kernel``):
   8192-state chunk, streamed from L3). The values are re-scheduled so the
   forward pass's quantities are consumed early, rows are reused last-freed-
   first and written in place over an operand that dies: 82 rows (Puma 57).
-  That took the Panda from 1.04 to 0.78 us/state (N = 65536). Chunks of 8192
+  The Panda runs at 0.78 us/state (N = 65536) on them, 1.04 on CasADi's
+  allocation. Chunks of 8192
   stay the best (interleaved at N = 65536, us/state for 2048 / 4096 / 8192 /
   16384 / 32768: Puma 0.61 / 0.56 / 0.58 / 0.56 / 0.66, Panda 0.90 / 0.78 /
-  0.75 / 0.78 / 0.79 before the trigonometry change below); a batch is cut
+  0.75 / 0.78 / 0.79, with NumPy's sin and cos); a batch is cut
   into equal chunks of at most 8192 (N = 1e4: 2 x 5000, not 8192 + 1808).
 - Trigonometry: NumPy's float64 ``sin`` and ``cos`` are scalar libm loops
   (205 us for both over 8192 values here) while ``tan`` is vectorised (24
   us); each joint's pair comes from t = tan(q / 2) instead (sin = 2t / (1 +
   t^2), cos = (1 - t^2) / (1 + t^2)), 55 us with the extra ufuncs, within a
-  few ulp. That alone took the Puma from 0.64 to 0.41 us/state.
+  few ulp: the Puma runs at 0.41 us/state with it, 0.64 with sin and cos.
 - Reading the (N, n) inputs through strided column views is cheaper than
   transposing them first (0.84 -> 0.76 us/state, Panda, N = 1e5).
 - Weighed by operation count and not done: rotating each link's inertia to
   principal axes (Io w costs 15 operations full, 3 diagonal, but rotating w
   and wd into that frame and the moment back costs 45); turning the joint
   frames about their axes to zero a product of inertia (it fills the sparse
-  DH placements that five vectors per joint cross). The compiled batch made
-  the instruction count matter less: the 7-joint arms are at 0.11-0.17x.
+  DH placements that five vectors per joint cross). On the compiled batch the
+  instruction count matters less: the 7-joint arms are at 0.11-0.17x.
 """
 
 from __future__ import annotations
@@ -300,7 +301,7 @@ def _latency(robot: td.Robot, model: Any, budget: float) -> dict:
             "ratio": t_ours / t_pin,
             "ordinary_ratio": t_ordinary / t_pin,
         }
-    # the two calls of a computed-torque loop, as before
+    # the two calls of a computed-torque loop, at the top level of the results
     out["rne_us"] = out["rne"]["trajdyn_us"]
     out["pin_rnea_us"] = out["rne"]["pin_us"]
     out["inertia_rne_us"] = out["rne"]["trajdyn_us"] + out["inertia"]["trajdyn_us"]

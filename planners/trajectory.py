@@ -369,7 +369,7 @@ def _from_points(points: Any, n: int) -> PPoly:
 
 
 def exact_rest(pp: PPoly, start: bool = True, end: bool = True) -> PPoly:
-    """``pp`` with its velocity at the start and/or end exactly zero (issue 15 4: a
+    """``pp`` with its velocity at the start and/or end exactly zero (a
     planned rest must not leave a round-off velocity of 1e-16, whose sign would
     switch on full Coulomb friction in ``rne``).
 

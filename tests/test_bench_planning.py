@@ -28,7 +28,7 @@ def test_third_order_rows_tiny():
         assert r["check_ok"] and r["duration_ratio"] >= 1.0 - 2e-3
         assert r["reference"]["status"] == "Solve_Succeeded"
         # at 60 gridpoints the slow-down for overshoots between gridpoints costs up to
-        # 1.5 % (measured); at 400 against 800 it is 0.1-0.5 % (README)
+        # 1.5 % (measured); at 400 it is +0.10 to +0.50 % (docs/benchmarks.md)
         assert abs(r["vs_reference"]) < 3e-2, r
     assert "| panda |" in bench.third_order_table(rows)
 

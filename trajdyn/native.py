@@ -27,8 +27,8 @@ The extension checks its arguments itself and *accepts or declines*: exact
 ``(n,)`` or one common ``(N, n)``, every value finite, gravity ``None`` or such
 a ``(3,)`` array. Anything else (lists, other dtypes, wrong shapes, NaN,
 infinities, an empty batch) returns ``None`` and the caller takes the ordinary
-NumPy/CasADi path, which converts or raises exactly as before: the error
-messages do not depend on whether a module is loaded.
+NumPy/CasADi path, which converts or raises exactly as it does without a
+module: the error messages do not depend on whether one is loaded.
 
 When a module is loaded (``FAST``, looked up by ``id(robot)``; the robot is
 kept alive with it, so the id cannot be reused):

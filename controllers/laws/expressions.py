@@ -55,7 +55,7 @@ def friction(
     period's prediction of the acceleration (the QP's rows); equal to
     ``applied`` except in ``"reference"`` mode on a robot with viscous damping.
 
-    Why the reference velocity (issue 15): compensating ``B qd`` with the
+    Why the reference velocity: compensating ``B qd`` with the
     sampled, held measurement is a positive velocity feedback of gain ``B``
     that the plant's own damping cancels only in continuous time. Where
     ``B dt / M`` is large (xArm7, Z1 wrists: 14 at 1 ms) the plant's damping
@@ -158,9 +158,9 @@ def _damped_horizon(robot: Robot, M: ca.SX, T: float) -> tuple[ca.SX | float, ca
     With joint j's own rate ``x = B_j T / M_jj(q)`` (its viscous term exact over
     the hold, the rest of the dynamics frozen): ``phi = (1 - e^-x) / x`` and
     ``psi = (x - 1 + e^-x) / x^2``; ``(1, 1/2)`` (Euler's prediction) without
-    damping. Issue 15: at ``x`` = 14 (the xArm7's wrist at 1 ms) Euler's
-    velocity bound is 14 times too tight, and a plant damped more than the
-    model stalls far below the velocity limit against it. Diagonal: the
+    damping. At ``x`` = 14 (the xArm7's wrist at 1 ms) Euler's velocity bound
+    would be 14 times too tight, and a plant damped more than the model would
+    stall far below the velocity limit against it. Diagonal: the
     coupling through ``M^-1`` is left out (exact for one joint).
     """
     B = np.asarray(chain(robot).B_visc, dtype=float)
@@ -192,7 +192,7 @@ def _bounds(
     vmax = _c(np.minimum(lim["qd_max"], BIG))
     qlo = _c(np.clip(lim["qlim"][:, 0], -BIG, BIG))
     qhi = _c(np.clip(lim["qlim"][:, 1], -BIG, BIG))
-    if isinstance(phi, float) and isinstance(psi, float):  # the undamped rows, as before
+    if isinstance(phi, float) and isinstance(psi, float):  # the undamped rows: Euler's prediction
         v_hi, cp = vmax / dt, 2.0 / H**2
         v = qd / dt
         t = (q + H * qd) * cp

@@ -1,4 +1,4 @@
-"""MuJoCo as the plant (issue 12): validate a controller on an engine it was not designed with.
+"""MuJoCo as the plant: validate a controller on an engine it was not designed with.
 
 ``MujocoPlant.from_urdf(path)`` builds a MuJoCo model from the same URDF as
 ``trajdyn.Robot.from_urdf(path)`` with MuJoCo's own URDF import, and steps it

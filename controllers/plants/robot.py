@@ -2,21 +2,21 @@
 
 ``RobotPlant`` steps trajdyn's own model (``trajdyn.accel``'s dynamics):
 
-- fixed-step RK4 with ``substeps`` steps per period, as before issue 17, for a
+- fixed-step RK4 with ``substeps`` steps per period for a
   robot without dry friction (``rk4_fn``, one CasADi call);
 - with Coulomb friction, the stick-slip dynamics of ``trajdyn.stickslip``
   (``Stepper``: RK4 within a stick-slip phase, events inside a step located by
   bisection), so a plant at rest under a torque below its friction stays at
   rest instead of chattering around qd = 0;
-- stiff joint damping (issue 15: a URDF's 2 N m s/rad on a link of
-  1.4e-4 kg m^2, a time constant of 0.07 ms) is met by *adaptive sub-steps
-  from the stiffest mode*: each period, the largest rate of the viscous
+- stiff joint damping (a URDF's 2 N m s/rad on a link of 1.4e-4 kg m^2, a
+  time constant of 0.07 ms, as on the xArm7's wrist) is met by *adaptive
+  sub-steps from the stiffest mode*: each period, the largest rate of the viscous
   dynamics, ``lambda_max`` of ``M(q)^-1 B`` (the generalized eigenvalues of
   ``(B, M)``), sets the number of RK4 sub-steps so that
   ``h lambda_max <= STIFF_HL`` (2.0, inside RK4's real stability interval of
   2.785). Chosen over an implicit or exponential viscous term because RK4 stays
-  fourth-order accurate on the whole model, non-stiff robots keep their
-  previous step exactly (their results unchanged), and the cost is a few
+  fourth-order accurate on the whole model, a non-stiff robot takes exactly
+  the ``substeps`` steps it asks for, and the cost is a few
   sub-steps only where the damping is stiff.
 """
 

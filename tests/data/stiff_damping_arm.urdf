@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- A 3-joint arm with the damping-to-inertia ratio of the xArm7's wrist (issue 15):
+<!-- A 3-joint arm with the damping-to-inertia ratio of the xArm7's wrist:
      2 N m s/rad on a last link of 1.4e-4 kg m^2 about its axis (a 0.07 ms time constant),
      and URDF dry friction on every joint. Written for trajdyn's tests. -->
 <robot name="stiff_damping_arm">

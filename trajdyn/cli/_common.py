@@ -230,7 +230,7 @@ def _resolve_units(in_file: str | None, flag: str | None, path: str) -> str:
 
 
 def load_waypoints(path: str, robot: Any, units_flag: str | None) -> Waypoints:
-    """Waypoints from a JSON, YAML or CSV file (``--waypoints``); see the README.
+    """Waypoints from a JSON, YAML or CSV file (``--waypoints``); see docs/formats.md.
 
     JSON/YAML: ``{"units": "deg", "waypoints": [[...], ...]}`` or a bare list of
     rows (then ``--units``). CSV: one waypoint per row, ``#`` comments, an

@@ -1,7 +1,7 @@
 """trajectory.json: a ROS ``trajectory_msgs/JointTrajectory`` with trajdyn's extras,
 written by ``trajdyn plan`` and read back by ``trajdyn tune --trajectory``.
 
-Layout (see the README)::
+Layout (see docs/formats.md)::
 
     {"joint_names": [...],
      "points": [{"positions": [...], "velocities": [...], "accelerations": [...],
