@@ -1,5 +1,7 @@
-"""planners.verify (exact polynomial extremes, torque with one-sided friction) and the
-reproductions of issue 16's nine defect classes, each checked independently."""
+"""planners.verification (exact polynomial extremes, torque with one-sided friction) and
+one case per class of limit violation the planners must not commit (a Coulomb flip inside
+an interval, viscous friction in the passes, ruckig's unenforced position limits, waypoint
+states that cannot stop, torque between samples, ...), each checked independently."""
 
 import dataclasses
 import os
@@ -103,9 +105,9 @@ def test_torque_error_bound_refines_between_samples():
     assert tc.peak_util.max() > 1.0 + 1e-6 and tc.bound.max() > 1.0
 
 
-# ------------------------------------------------------------------ issue 16 reproductions
+# ------------------------------------------------------- limit violations, one case per class
 
-W_H = np.array(
+W_STOP = np.array(
     [
         [0.0068, 1.5687, -1.1287, 1.4313, 0.9288, 1.9622],
         [1.4532, 1.1598, -2.8712, 1.0384, -1.1115, 2.9546],
@@ -113,7 +115,7 @@ W_H = np.array(
         [1.0636, 0.2094, -0.9248, 0.6361, 0.3447, -2.3581],
     ]
 )
-LIM_H = Limits(
+LIM_STOP = Limits(
     velocity=[2.5648, 2.5526, 2.6672, 2.9095, 2.4065, 3.4241],
     acceleration=[11.3822, 12.1254, 8.387, 27.4836, 28.6788, 26.9269],
     jerk=[91.3312, 62.6406, 38.9519, 138.0101, 244.9902, 263.3369],
@@ -130,17 +132,18 @@ def _dense_util(tr, lim, kind, robot=None, m=300_001):
     return np.maximum(v / hi, v / lo).max(axis=0)
 
 
-def test_H_waypoint_states_are_jointly_stoppable():
-    tr = jerk_limited(None, W_H, LIM_H)  # was: joint 2 at 124.6 % of its velocity limit
-    rep = check(None, tr, LIM_H)
+def test_waypoint_states_are_jointly_stoppable():
+    # waypoint states that are not jointly stoppable take joint 2 to 124.6 % of its velocity limit
+    tr = jerk_limited(None, W_STOP, LIM_STOP)
+    rep = check(None, tr, LIM_STOP)
     assert rep.ok, str(rep)
     # the waypoints keep moving states: faster than stopping at each of them
-    stop = jerk_limited(None, W_H, LIM_H, velocities=np.zeros_like(W_H))
+    stop = jerk_limited(None, W_STOP, LIM_STOP, velocities=np.zeros_like(W_STOP))
     assert any(tr.info["waypoint_scales"][1:-1]) and tr.duration < 0.95 * stop.duration
-    assert np.all(_dense_util(tr, LIM_H, "velocity") <= 1 + 1e-9)
+    assert np.all(_dense_util(tr, LIM_STOP, "velocity") <= 1 + 1e-9)
     # every interior waypoint state: v + a^2 / (2 j) within the velocity limit
-    j = LIM_H.bounds("jerk", 6)[1]
-    vmax = LIM_H.bounds("velocity", 6)[1]
+    j = LIM_STOP.bounds("jerk", 6)[1]
+    vmax = LIM_STOP.bounds("velocity", 6)[1]
     for k, (v, _) in enumerate(_states(tr)):
         a = tr.sample(np.cumsum([0.0, *tr.info["segment_durations"]])[k]).qdd
         assert np.all(np.abs(v) + a**2 / (2 * j) <= vmax * (1 + 1e-9))
@@ -150,7 +153,7 @@ def _states(tr):
     return [(np.asarray(v), None) for v in tr.info["waypoint_velocities"]]
 
 
-def test_G_ruckig_position_limits_are_enforced_here():
+def test_ruckig_position_limits_are_enforced_here():
     # ruckig (free) returns Working through max_position: from 0 at v = 1 to 0.5, all
     # limits 1, max_position 0.6 it reaches 0.9586; the planner rejects that segment
     otg = ruckig.Ruckig(1)
@@ -181,35 +184,36 @@ def test_G_ruckig_position_limits_are_enforced_here():
     assert tr.sample(np.linspace(0, tr.duration, 100001)).q[:, 0].max() <= 0.6
 
 
-W_C = np.array(
+W_FLIP = np.array(
     [
         [-0.0068, 2.3717, -2.7588, 0.796, 0.9195, -1.7375],
         [0.8207, 1.5902, -1.2548, 0.3356, 0.9858, 0.1172],
         [-1.8653, 2.0342, -1.1066, 0.0607, 0.6111, -2.0033],
     ]
 )
-LIM_C = Limits(
+LIM_FLIP = Limits(
     velocity=[1.8827, 1.4883, 0.9782, 4.2175, 4.032, 1.9998],
     acceleration=[5.8703, 12.7531, 11.7629, 32.8462, 13.7964, 30.7813],
     torque=[41.9124, 37.4437, 14.8745, 1.4403, 1.4956, 1.0123],
 )
 
 
-def test_C_coulomb_flip_inside_an_interval():
+def test_coulomb_flip_inside_an_interval():
     r = models.puma560()
-    # on a grid without the crossing points (an explicit array: as before the fix) the
-    # unverified profile breaks the limit right after a crossing; check now sees it
-    gp = make_gridpoints(JointPath(W_C), 100)
-    raw = time_optimal(r, W_C, LIM_C, gridpoints=gp, verify=False)
-    rep = check(r, raw, LIM_C)
+    # on a grid without the crossing points (an explicit array) the unverified profile
+    # breaks the limit right after a crossing, and check sees it
+    gp = make_gridpoints(JointPath(W_FLIP), 100)
+    raw = time_optimal(r, W_FLIP, LIM_FLIP, gridpoints=gp, verify=False)
+    rep = check(r, raw, LIM_FLIP)
     assert not rep.ok and rep.worst().kind == "torque"
-    assert check(r, time_optimal(r, W_C, LIM_C, gridpoints=gp), LIM_C).ok  # repaired
-    tr = time_optimal(r, W_C, LIM_C)  # was: joint 6 at 102.2 % (3e5 samples)
-    assert check(r, tr, LIM_C).ok
-    assert np.all(_dense_util(tr, LIM_C, "torque", r) <= 1 + 1e-6)
+    assert check(r, time_optimal(r, W_FLIP, LIM_FLIP, gridpoints=gp), LIM_FLIP).ok  # repaired
+    # without the crossings as gridpoints: joint 6 at 102.2 % (3e5 samples)
+    tr = time_optimal(r, W_FLIP, LIM_FLIP)
+    assert check(r, tr, LIM_FLIP).ok
+    assert np.all(_dense_util(tr, LIM_FLIP, "torque", r) <= 1 + 1e-6)
 
 
-def test_A_viscous_second_pass_keeps_a_feasible_problem():
+def test_viscous_second_pass_keeps_a_feasible_problem():
     W = np.array(
         [
             [1.8255, 0.9112, -1.6797, 0.8656, -0.9385, 2.7972],
@@ -222,12 +226,14 @@ def test_A_viscous_second_pass_keeps_a_feasible_problem():
         torque=[32.4723, 36.9983, 16.0783, 1.61, 0.8189, 1.0278],
     )
     r = models.puma560()
-    tr = time_optimal(r, W, lim)  # was: "no path velocity satisfies the limits"
+    # tangents taken at the first pass's too fast profile exclude every speed here ("no path
+    # velocity satisfies the limits") unless they are lowered
+    tr = time_optimal(r, W, lim)
     assert check(r, tr, lim).ok
     assert np.all(_dense_util(tr, lim, "torque", r, 100_001) <= 1 + 1e-6)
 
 
-def test_B_viscous_friction_is_no_static_load():
+def test_viscous_friction_is_no_static_load():
     W = np.array(
         [
             [0.5812, 2.4814, 0.0683, 2.0093, -0.7596, 2.9835],
@@ -240,7 +246,9 @@ def test_B_viscous_friction_is_no_static_load():
         torque=[71.0239, 50.0277, 16.9078, 2.8474, 1.0406, 3.4888],
     )
     r = models.puma560()
-    tr = time_optimal(r, W, lim)  # was: "needs X N m against gravity and friction"
+    # viscous friction counted as a static load refuses this path ("needs X N m against
+    # gravity and friction")
+    tr = time_optimal(r, W, lim)
     assert check(r, tr, lim).ok
     assert np.all(_dense_util(tr, lim, "torque", r, 100_001) <= 1 + 1e-6)
     # measure (the uniform fallback) splits viscous from static: slowing down helps
@@ -260,7 +268,7 @@ UR5_W = np.array(
 )
 
 
-def test_F_jerk_limited_torque_holds_between_samples():
+def test_jerk_limited_torque_holds_between_samples():
     r = models.ur5()
     lim = Limits.from_robot(
         r, acceleration=np.full(6, 40.0), jerk=np.full(6, 800.0), scale={"torque": 0.5}
@@ -270,7 +278,7 @@ def test_F_jerk_limited_torque_holds_between_samples():
     assert np.all(_dense_util(tr, lim, "torque", r, 100_001) <= 1 + 1e-6)
 
 
-def test_I_seed_falls_back_when_the_spline_is_infeasible(monkeypatch):
+def test_seed_falls_back_when_the_spline_is_infeasible(monkeypatch):
     # the cubic through the waypoints is torque-infeasible (simulated: time_optimal on
     # the cubic raises); the seed then comes from another path and the plan holds
     from planners import interpolation as to
@@ -294,7 +302,7 @@ def test_I_seed_falls_back_when_the_spline_is_infeasible(monkeypatch):
     assert check(r, tr, lim).ok
 
 
-def test_D_repair_is_local_within_half_a_percent_of_toppra():
+def test_repair_is_local_within_half_a_percent_of_toppra():
     r = models.ur5()
     lim = Limits.from_robot(r, acceleration=np.full(6, 40.0), scale={"torque": 0.5})
     path = JointPath(UR5_W)
@@ -371,8 +379,9 @@ LIM_REST = Limits(
 
 def test_leaving_rest_counts_the_instant_without_friction():
     # at t = 0 the joints are at rest (no friction) while already accelerating: the
-    # torque there, G + M qdd, was 1.00009 of joint 3's limit (Coulomb friction of the
-    # motion that follows helps that joint, so the one-sided value alone was 0.40)
+    # torque there, G + M qdd, reaches 1.00009 of joint 3's limit unless that instant is
+    # planned for (Coulomb friction of the motion that follows helps that joint, so the
+    # one-sided value alone is 0.40)
     r = models.puma560()
     tr = time_optimal(r, W_REST, LIM_REST, gridpoints=60)
     s = tr.sample(0.0)
@@ -550,9 +559,9 @@ LIM_ROUNDOFF = Limits(
 
 def test_a_round_off_velocity_at_a_rest_end_keeps_its_friction_sign():
     # at the goal one joint is exactly at rest and joint 5 at -5.6e-17 while it moved
-    # forwards: the instant's torque without friction took joint 5's round-off sign for
-    # Coulomb friction, 118 % of its limit; every repair then tightened in vain and the
-    # feasible plan was refused ("no path velocity ... at gridpoint 59")
+    # forwards: taking joint 5's round-off sign for Coulomb friction at that instant would
+    # put it at 118 % of its limit; every repair would tighten in vain and the feasible
+    # plan be refused ("no path velocity ... at gridpoint 59")
     r = models.puma560()
     tr = time_optimal(r, W_ROUNDOFF, LIM_ROUNDOFF, gridpoints=61)
     assert tr.info["repairs"] == 0
