@@ -7,7 +7,7 @@ fixed waypoints) and the same gridpoints and velocity, acceleration and torque
 limits, it reports the best-of-``repeats`` wall time of
 
 - ``planners.time_optimal``: torque coefficients from ``trajdyn.path_torque``
-  (one batched kernel), TOPP-RA's two passes in ``planners.reachability``
+  (one batched kernel), TOPP-RA's two passes in ``planners.topp.passes``
   (interpolation discretization), the exact constant-acceleration output and
   its dense verification;
 - toppra the standard way: ``JointTorqueConstraint`` with a per-gridpoint
@@ -615,7 +615,7 @@ def third_order(
     reference_gridpoints: int | None = 1600,
     progress: Callable[[str], None] | None = None,
 ) -> list[dict]:
-    """Jerk-limited ``time_optimal`` (third order, ``planners.topp3``) on each arm with
+    """Jerk-limited ``time_optimal`` (third order, ``planners.topp.third_order``) on each arm with
     its jerk limit, beside the second-order ``time_optimal`` (same grid, interleaved
     repeats: the wall-time ratio is the median within a repeat) and ``jerk_limited``
     (ruckig between waypoints: not on the path); with ``reference_gridpoints``, the

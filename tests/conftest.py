@@ -1,7 +1,7 @@
 """Session set-up shared by every test.
 
 Compiled modules (``trajdyn.native``: a robot's dynamics after ``THRESHOLD``
-calls, built in a background thread, and ``planners.reachability``'s passes)
+calls, built in a background thread, and the TOPP-RA passes of ``planners.topp.passes``)
 go to ``$TRAJDYN_CACHE``. The suite points it at a temporary folder of its own
 before any test runs, so it never writes to the user's ``~/.cache/trajdyn``
 nor compiles there in the background; subprocesses (the CLI tests) inherit it.

@@ -72,8 +72,8 @@ def test_payload_case_tiny():
     assert np.array_equal(control._tour(panda), _common.default_waypoints(panda, "panda").q)
 
 
-def test_issue_12_goals_on_jointqp():
-    """Issue 12's case (the Panda, unknown 2 kg at the tool, reference held 1 s)."""
+def test_payload_case_targets_on_jointqp():
+    """The payload case (the Panda, unknown 2 kg at the tool, reference held 1 s)."""
     res = control.payload_case(laws=("JointQP",))
     run = res["runs"]
     pid, pd = run["JointQP PID payload 2 kg"], run["JointQP PD payload 2 kg"]

@@ -34,7 +34,7 @@ SETTINGS = settings(
     derandomize=not EXAMPLES,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
-DEV_P, DEV_R = 1e-5, 1e-4  # the bound on the tool's deviation (m, rad)
+DEV_P, DEV_R = 1e-5, 1e-4  # the bound the tool's deviation must meet (m, rad)
 
 
 @functools.cache

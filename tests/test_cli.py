@@ -128,7 +128,7 @@ def test_plan_time_optimal_yaml_degrees(tmp_path):
     out = ok(res)
     assert "method time_optimal (jerk-limited, third order" in out and "all limits hold" in out
     table = _table(out)
-    # the default limits have jerk: time-optimal then limits it along the path (issue 14)
+    # the default limits have jerk: time-optimal then limits it along the path (third order)
     assert 0.5 < table["shoulder_pan_joint"][2] <= 1.0 + 1e-6
     doc = json.loads((tmp_path / "trajectory.json").read_text())
     q0 = doc["points"][0]["positions"]

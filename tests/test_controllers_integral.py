@@ -1,4 +1,4 @@
-"""Held references, integral action and anti-windup (issue 12 points 1-2).
+"""Held references, integral action and anti-windup.
 
 Oracles: closed forms (a held piecewise polynomial; the exact ZOH recursion of a
 one-joint PID loop with a constant unknown load; its continuous slowest pole),
@@ -77,7 +77,7 @@ def test_sample_holds_the_end_state_outside_and_is_one_sided_at_the_ends():
 
 
 class _Clipping:
-    """A duck-typed reference that clips t (as Trajectory.sample used to)."""
+    """A duck-typed reference whose sample clips t to [0, duration] (no held end of its own)."""
 
     def __init__(self, tr: Trajectory) -> None:
         self.tr, self.duration = tr, tr.duration

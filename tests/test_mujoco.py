@@ -1,4 +1,4 @@
-"""MuJoCo as the plant (issue 12 point 3): MuJoCo's URDF import against trajdyn's."""
+"""MuJoCo as the plant: MuJoCo's URDF import against trajdyn's."""
 
 from __future__ import annotations
 

@@ -149,7 +149,7 @@ def test_declined_input_takes_the_ordinary_path_and_its_messages(robots):
     assert mod.rne(q, q, q, [0.0, 0.0, -9.81]) is None
     assert mod.rne(q.astype(">f8"), q, q, None) is None
     assert mod.rne(np.zeros((0, n)), np.zeros((0, n)), np.zeros((0, n)), None) is None
-    # ... and the public functions still convert or raise as before
+    # ... and the public functions convert or raise as they do without the module
     assert np.allclose(td.rne(robot, [0.0] * n, q, q), td.rne(robot, q, q, q))
     assert td.rne(robot, np.zeros((0, n)), np.zeros((0, n)), np.zeros((0, n))).shape == (0, n)
     bad = q.copy()

@@ -1,5 +1,5 @@
 """time_optimal on a velocity-limited cruise: the limit held with zero acceleration
-(issue 15 point 6: no zig-zag of the acceleration around zero at the velocity limit)."""
+(no zig-zag of the acceleration around zero at the velocity limit)."""
 
 import numpy as np
 import pytest
@@ -49,15 +49,15 @@ def test_cruise_holds_the_velocity_limit_with_zero_acceleration(grid):
     assert changes <= 2
     rep = check(None, tr, KIN, samples=50 * grid)
     assert rep.ok, str(rep)
-    assert rep.utilisation["velocity"].max() <= 1.0 + 1e-12  # exact (planners.verify)
-    # the constant-acceleration pieces on the same profile (the old output) zig-zag,
+    assert rep.utilisation["velocity"].max() <= 1.0 + 1e-12  # exact (planners.verification)
+    # the constant-acceleration pieces on the same profile (toppra's time law) zig-zag,
     # and the cruise time law changes the duration by far less than the verification margin
     gp, sd = np.array(tr.info["gridpoints"]), np.array(tr.info["sd"])
     pp = parametrize(path, gp, sd)
-    old = Trajectory(pp, tr.joint_names, "time_optimal", {})
-    _, _, changes_old = cruise_stats(old, KIN)
-    assert changes_old > 50 and changes <= 2
-    assert tr.duration / k == pytest.approx(old.duration, rel=1e-6)
+    const_accel = Trajectory(pp, tr.joint_names, "time_optimal", {})
+    _, _, changes_const_accel = cruise_stats(const_accel, KIN)
+    assert changes_const_accel > 50 and changes <= 2
+    assert tr.duration / k == pytest.approx(const_accel.duration, rel=1e-6)
 
 
 def test_cruise_with_robot_torques():

@@ -1,4 +1,4 @@
-"""planners.reachability (our TOPP-RA passes) against toppra's TOPPRA and brute force."""
+"""planners.topp.passes (our TOPP-RA passes) against toppra's TOPPRA and brute force."""
 
 import numpy as np
 import pytest

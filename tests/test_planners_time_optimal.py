@@ -150,8 +150,8 @@ def test_auto_grid_duration_close_to_the_converged_one(friction):
     coarse = time_optimal(r, W, lim, gridpoints=100, verify=False)
     rel = auto.info["topp_duration"] / fine.info["topp_duration"] - 1
     assert 0 <= rel < 1e-3, rel
-    # the estimate is an over-estimate of the 201-point grid's excess, and 100 points
-    # (the old default) are far off
+    # the estimate is an over-estimate of the 201-point grid's excess, and a fixed
+    # 100-point grid is far off
     assert coarse.info["topp_duration"] / fine.info["topp_duration"] - 1 > 2e-3
     assert auto.info["grid"] < 2000
     assert check(r, auto, lim).ok

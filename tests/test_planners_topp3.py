@@ -1,4 +1,4 @@
-"""time_optimal with a jerk limit (planners.topp3): against ruckig's closed form on a
+"""time_optimal with a jerk limit (planners.topp.third_order): against ruckig's closed form on a
 straight line, and a property suite on random paths checked independently."""
 
 import os

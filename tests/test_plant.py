@@ -1,4 +1,4 @@
-"""Plants of the closed loop: dry friction that sticks (issue 17), stiff damping (issue 15)."""
+"""Plants of the closed loop: dry friction that sticks, stiff damping."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Real robot files end to end (issue 15): grippers, damping and friction, honest tuning,
+"""Real robot files end to end: grippers, damping and friction, honest tuning,
 readable plots, clean sweep files.
 
 The URDFs in tests/data have the shapes of the public arms' files: ``gripper_arm``

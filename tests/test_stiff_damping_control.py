@@ -1,4 +1,5 @@
-"""Controllers on a joint whose damping dominates its inertia (issue 15: B dt / M = 14).
+"""Controllers on a joint whose damping dominates its inertia (B dt / M = 14, as on
+the xArm7's wrist at 1 ms).
 
 The independent reference is the exact zero-order-hold discretisation of the
 linear one-joint loop: plant ``J q'' + B q' = tau`` with ``tau`` held over each
@@ -159,7 +160,8 @@ def test_damping_aware_gains_keep_the_slow_pole_at_wn():
 
     a = B / J
     g = tune.gains(2, wn=20.0, zeta=1.0, damping=[0.0, a], dt=DT)
-    assert g.Kp[0] == pytest.approx(400.0) and g.Kd[0] == pytest.approx(40.0)  # a = 0: as before
+    # a = 0: the double integrator's gains, wn^2 and 2 zeta wn
+    assert g.Kp[0] == pytest.approx(400.0) and g.Kd[0] == pytest.approx(40.0)
     roots = np.sort(np.roots([1.0, g.Kd[1] + a, g.Kp[1]]).real)
     np.testing.assert_allclose(roots, [-(20.0 + a), -20.0], rtol=1e-9)
     assert g.report[1]["discrete"]["stable"][0]

@@ -94,7 +94,7 @@ def chromium():
 @pytest.fixture(scope="module")
 def session(puma, chromium):
     with browser.open_page(puma["path"], chromium=chromium) as s:
-        # reported, not asserted (speed is measured, not tested): the goal is < 2 s
+        # reported, not asserted (speed is measured, not tested): the target is < 2 s
         print(
             f"\nmotion.html ({puma['path'].stat().st_size / 1e6:.2f} MB) ready in {s.load_s:.3f} s"
         )
@@ -274,7 +274,7 @@ def test_plan_writes_motion_html_and_show_rewrites_it(tmp_path, capsys):
     printed = capsys.readouterr().out
     page = out / "motion.html"
     assert page.is_file() and "motion.html: " in printed
-    assert page.stat().st_size < 5e6  # the bound for a 6-joint plan of a few seconds
+    assert page.stat().st_size < 5e6  # the page's size bound for a 6-joint plan of a few seconds
     again = tmp_path / "again.html"
     assert main(["show", str(out / "trajectory.json"), "--out", str(again)]) == 0
     assert "wrote" in capsys.readouterr().out

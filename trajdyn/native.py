@@ -219,7 +219,7 @@ def load_source(module: str, source: str) -> ModuleType | None:
     the cache (``trajdyn_<module>_<hash>``, the hash of the source, the Python version
     and the compiler) and loaded; ``None`` when compiling is disabled
     (``TRAJDYN_NO_COMPILE``), no C compiler works or the module does not load. Decided
-    once per process and source (``planners.reachability`` compiles its passes so)."""
+    once per process and source (``planners.topp.passes`` compiles its passes so)."""
     if disabled():
         return None
     ident = (module, source)
