@@ -109,10 +109,10 @@ def _numbers(text: str, shape=None) -> np.ndarray:
 
 
 def test_stopping_at_the_waypoints_scales_the_torque_again():
-    # found by tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=300): ruckig's
-    # motion through the waypoint states left joint 1's position limit, the fallback
-    # stopped at every waypoint but kept the torque scales of the other motion and
-    # reported a feasible problem as 7 % over joint 5's torque limit
+    # a case of tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=300): ruckig's
+    # motion through the waypoint states leaves joint 1's position limit, so the fallback
+    # stops at every waypoint; kept, the torque scales of the other motion would put this
+    # feasible problem 7 % over joint 5's torque limit
     W7 = _numbers(
         """-1.16336591 -0.66338086 -2.16536807 -2.48237984 0.78244285 2.06898693 1.6375123
         2.21280185 -0.52392973 -1.79447115 -2.02221519 -0.85684804 0.69795211 1.36572977
@@ -136,7 +136,7 @@ def test_stopping_at_the_waypoints_scales_the_torque_again():
 
 
 def test_a_path_where_gravity_breaks_a_limit_is_left_for_straight_lines():
-    # found by tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=800): ruckig's
+    # a case of tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=800): ruckig's
     # time-synchronised motion through the waypoints curves through a pose where the UR5's
     # wrist 1 needs 1.16383 N m against gravity and friction (limit 1.16300); on the
     # straight lines between the waypoints it needs at most 0.91 of it

@@ -262,8 +262,8 @@ def test_property_random_planar_arms(three, tau, vel, w):
     mid, goal = pts[0], pts[1]
     assume(np.linalg.norm(mid - q0) > 0.2 and np.linalg.norm(goal - mid) > 0.2)
     # gravity alone near the limit at a rest end or at the waypoint: not this suite's
-    # question (at 200 examples a waypoint needing 21.3 N m of a 20 N m limit against
-    # gravity came up; only a dynamic swing can pass it, and IPOPT reported local
+    # question (within 200 examples a waypoint can need 21.3 N m of a 20 N m limit
+    # against gravity; only a dynamic swing can pass it, and IPOPT reports local
     # infeasibility, as the planner then says)
     assume(np.all(np.abs(trajdyn.gravload(r, np.stack([q0, mid, goal]))) < 0.8 * tau))
     tr = optimal(r, np.vstack([q0, mid[None], goal]), lim, intervals=16)

@@ -70,7 +70,7 @@ def test_plant_step_matches_fdyn_through_stick_and_release(puma):
     assert qd[0] == 0.0 and qd[1] > 0  # joint 1 stuck, joint 2 moving
 
 
-def test_frictionless_plant_unchanged(puma):
+def test_frictionless_plant_is_plain_rk4(puma):
     bare = puma.without_friction()
     rng = np.random.default_rng(3)
     q, qd, tau = rng.uniform(-1, 1, (3, 6))
