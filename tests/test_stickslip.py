@@ -30,7 +30,7 @@ from scipy.integrate import simpson, solve_ivp
 from scipy.optimize import brentq
 
 import trajdyn as td
-from trajdyn import stickslip
+from trajdyn import event_driven, stickslip
 from trajdyn.models import puma560
 from trajdyn.robot import Link, Robot
 
@@ -350,7 +350,7 @@ def test_fdyn_refuses_to_integrate_an_inconsistent_stick_slip_set(monkeypatch):
     robot = block(m=2.0, slope=0.3, Tc=(2.0, -2.0))
     _, q, _ = td.fdyn(robot, 0.1, [0.0], [0.0], t_eval=[0.1])
     assert q[-1, 0] == pytest.approx(-0.5 * (9.81 * np.sin(0.3) - 1.0) * 0.1**2, rel=1e-9)
-    monkeypatch.setattr(stickslip, "modes", lambda M, b, qd, fr, guess=None: (
+    monkeypatch.setattr(event_driven, "modes", lambda M, b, qd, fr, guess=None: (
         np.zeros(1), np.zeros(1), b.copy()))
     with pytest.raises(RuntimeError, match="inconsistent at joint 1"):
         td.fdyn(robot, 0.1, [0.0], [0.0])

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from trajdyn import _checks, _kernel, native, stickslip
+from trajdyn import _checks, _kernel, event_driven, native, stickslip
 from trajdyn.chain import chain
 from trajdyn.kinematics import fkine
 from trajdyn.newton_euler import coulomb
@@ -228,7 +228,7 @@ def fdyn(
     if t_eval is not None:
         t_eval = _checks.finite_array(t_eval, "t_eval")
     if stickslip.has_dry_friction(robot):
-        return stickslip.integrate(
+        return event_driven.integrate(
             robot,
             T,
             q0[0],
