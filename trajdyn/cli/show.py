@@ -41,6 +41,11 @@ def add_parser(sub: Any) -> None:
         "--scene", metavar="FILE.yaml", help="obstacles to draw: a MoveIt planning-scene YAML"
     )
     p.add_argument(
+        "--base-frame",
+        metavar="NAME",
+        help="the frame the scene file calls the robot's base (e.g. base_link)",
+    )
+    p.add_argument(
         "--out",
         metavar="PATH.html",
         help="the page to write (default: motion.html beside TRAJECTORY.json)",
@@ -65,17 +70,14 @@ def _robot(args: Any, extra: dict) -> Any:
     return robot
 
 
-def _scene(path: str | None) -> Any:
-    if path is None:
+def _scene(path: str | None, base_frame: str | None = None) -> Any:
+    if not path:
         return None
     import planners
 
-    scene_type = getattr(planners, "Scene", None)
-    if scene_type is None:
-        raise c.UserError("--scene: this installation of planners has no Scene reader")
     try:
-        return scene_type.from_yaml(path)
-    except ValueError as exc:
+        return planners.Scene.from_yaml(path, base_frame=base_frame)
+    except (OSError, ValueError) as exc:
         raise c.UserError(f"--scene: {exc}") from None
 
 
@@ -106,7 +108,7 @@ def run(args: Any) -> int:
             out,
             traj,
             robot,
-            scene=_scene(args.scene),
+            scene=_scene(args.scene, args.base_frame),
             limits=limits,
             waypoints=waypoints,
             urdf=urdf,
