@@ -31,53 +31,64 @@ EPILOG = """start here:
 """
 
 
+ROBOTS_TEXT = """\
+the built-in robot models, or what a URDF file loads as
+
+Without an argument: one line per built-in robot. With a name or a .urdf path: its
+joints, limits, masses, damping and friction, the joints that look like a gripper's
+(with the --fix-joint flags that lock them) and the limits `trajdyn plan` would use.
+"""
+
+
+EXAMPLES_TEXT = """\
+the textbook's worked examples, trajdyn's numbers beside the book's
+
+The textbook's worked examples (Puma 560 forward dynamics, planar 3R inverse
+dynamics and kinematics): the book's values, trajdyn's, and the error. Exit code 1
+if any is outside its tolerance.
+"""
+
+
+SWEEP_TEXT = """\
+plan or tune over many cases on Dask (a local cluster, or --scheduler)
+
+Run a planning or a tuning job over every case of CASES_FILE on Dask: a local
+cluster on 127.0.0.1 by default (tiny sweeps run in this process), or an existing
+scheduler with --scheduler. Results go to a JSON lines file, one line per case (id,
+status ok|infeasible|error, result or error); a rerun skips the cases already done
+there. A malformed or failing case is recorded and the others run.
+"""
+
+ROBOTS_EXAMPLE = """\
+examples:
+  trajdyn robots
+  trajdyn robots puma560
+  trajdyn robots my_arm.urdf
+  trajdyn robots panda.urdf --fix-joint panda_finger_joint1 --fix-joint panda_finger_joint2"""
+
+SWEEP_EXAMPLE = """\
+examples:
+  trajdyn sweep plan examples/sweeps/plan_planar2r.jsonl
+  trajdyn sweep tune examples/sweeps/tune_puma.yaml --workers 2
+  trajdyn sweep plan cases.jsonl --scheduler tcp://127.0.0.1:8786"""
+
+
 def _robots_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "robots",
-        help="the built-in robot models, or what a URDF file loads as",
-        description="Without an argument: one line per built-in robot. With a name or a "
-        ".urdf path: its joints, limits, masses, damping and friction, the joints that look "
-        "like a gripper's (with the --fix-joint flags that lock them) and the limits "
-        "`trajdyn plan` would use.",
-        epilog="examples:\n  trajdyn robots\n  trajdyn robots puma560\n"
-        "  trajdyn robots my_arm.urdf\n  trajdyn robots panda.urdf --fix-joint panda_finger_joint1 "
-        "--fix-joint panda_finger_joint2",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = _common.add_command(sub, "robots", ROBOTS_TEXT, ROBOTS_EXAMPLE)
     p.add_argument("robot", nargs="?", metavar="NAME|PATH.urdf", help="show this robot in detail")
     _common.add_fix_joint_option(p)
     p.set_defaults(func=_robots)
 
 
 def _examples_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "examples",
-        help="the textbook's worked examples, trajdyn's numbers beside the book's",
-        description="The textbook's worked examples (Puma 560 forward dynamics, planar 3R "
-        "inverse dynamics and kinematics): the book's values, trajdyn's, and the error. "
-        "Exit code 1 if any is outside its tolerance.",
-        epilog="example:\n  trajdyn examples",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = _common.add_command(sub, "examples", EXAMPLES_TEXT, "example:\n  trajdyn examples")
     p.set_defaults(func=_examples)
 
 
 def _sweep_parser(sub: Any) -> None:
     from sweeps.cli import add_arguments  # argparse only: the engine loads when it runs
 
-    p = sub.add_parser(
-        "sweep",
-        help="plan or tune over many cases on Dask (a local cluster, or --scheduler)",
-        description="Run a planning or a tuning job over every case of CASES_FILE on Dask: "
-        "a local cluster on 127.0.0.1 by default (tiny sweeps run in this process), or an "
-        "existing scheduler with --scheduler. Results go to a JSON lines file, one line per "
-        "case (id, status ok|infeasible|error, result or error); a rerun skips the cases "
-        "already done there. A malformed or failing case is recorded and the others run.",
-        epilog="examples:\n  trajdyn sweep plan examples/sweeps/plan_planar2r.jsonl\n"
-        "  trajdyn sweep tune examples/sweeps/tune_puma.yaml --workers 2\n"
-        "  trajdyn sweep plan cases.jsonl --scheduler tcp://127.0.0.1:8786",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = _common.add_command(sub, "sweep", SWEEP_TEXT, SWEEP_EXAMPLE)
     add_arguments(p)
     p.set_defaults(func=_sweep)
 

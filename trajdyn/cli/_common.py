@@ -7,6 +7,7 @@ are imported inside the functions that need them), so ``trajdyn --help`` and
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import math
@@ -534,3 +535,17 @@ def progress(total: int, desc: str, quiet: bool) -> Iterator[Any]:
 def note(msg: str, quiet: bool = False) -> None:
     if not quiet:
         print(msg, file=sys.stderr)
+
+
+def add_command(sub: Any, name: str, text: str, example: str) -> Any:
+    """The ``argparse`` parser of one subcommand. ``text``: its summary line (shown in
+    ``trajdyn --help``), a blank line, then its description (shown, line breaks kept,
+    with ``example`` in ``trajdyn NAME --help``)."""
+    summary, _, description = text.strip().partition("\n\n")
+    return sub.add_parser(
+        name,
+        help=summary,
+        description=description.strip(),
+        epilog=example,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )

@@ -3,7 +3,6 @@ report and log-log plots of per-state time against batch size."""
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import inspect
 import json
@@ -31,19 +30,19 @@ EXAMPLE = """examples:
 """
 
 
+BENCH_TEXT = """\
+run the benchmarks (rne, planning, control); results.json, report.md, plots
+
+Run the benchmark suite: batched inverse dynamics against Pinocchio (rne), the
+planners (planning) and the controllers per control period (control), each beside
+its peers in the same run. Writes results.json, report.md (the tables, ratios
+included) and bench_<name>.png (time per state against batch size, log-log) into
+--out. A benchmark module that is not there is skipped with a note.
+"""
+
+
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "bench",
-        help="run the benchmarks (rne, planning, control); results.json, report.md, plots",
-        description="Run the benchmark suite: batched inverse dynamics against Pinocchio "
-        "(rne), the planners (planning) and the controllers per control period (control), "
-        "each beside its peers in the same run. Writes results.json, report.md (the "
-        "tables, ratios included) and bench_<name>.png (time per state against batch "
-        "size, log-log) into --out. A benchmark module that is not there is skipped "
-        "with a note.",
-        epilog=EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = c.add_command(sub, "bench", BENCH_TEXT, EXAMPLE)
     p.add_argument(
         "--quick", action="store_true", help="small sizes and short budgets (a minute or two)"
     )

@@ -22,17 +22,18 @@ EXAMPLE = """examples:
 """
 
 
+PLAN_TEXT = """\
+plan a limited trajectory through waypoints; table, JSON/CSV, plot
+
+Plan a trajectory through waypoints under the robot's velocity, acceleration, jerk
+and torque limits. Prints the duration and the peak utilisation of each limit per
+joint, and writes trajectory.json, trajectory.csv, plan.png and motion.html (the
+motion in 3-D, for a browser) into --out.
+"""
+
+
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "plan",
-        help="plan a limited trajectory through waypoints; table, JSON/CSV, plot",
-        description="Plan a trajectory through waypoints under the robot's velocity, "
-        "acceleration, jerk and torque limits. Prints the duration and the peak "
-        "utilisation of each limit per joint, and writes trajectory.json, trajectory.csv, "
-        "plan.png and motion.html (the motion in 3-D, for a browser) into --out.",
-        epilog=EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = c.add_command(sub, "plan", PLAN_TEXT, EXAMPLE)
     add_plan_options(p)
     p.add_argument(
         "--out", default="trajdyn-out", metavar="DIR", help="output folder (default %(default)s)"

@@ -3,7 +3,6 @@ trajectory.json or any ROS JointTrajectory JSON), optionally opened in a browser
 
 from __future__ import annotations
 
-import argparse
 import os
 from typing import Any
 
@@ -18,18 +17,19 @@ EXAMPLE = """examples:
 """
 
 
+SHOW_TEXT = """\
+write (and --open) the 3-D page of a trajectory file
+
+Write one self-contained HTML page of TRAJECTORY.json: the robot moving (play,
+pause, speed, a time slider), the tool path through the waypoints, the scene's
+obstacles and the joints' velocity and torque utilisation against time. The robot,
+its locked joints, the limits and the waypoints are those trajectory.json records
+(trajdyn plan writes them); --robot overrides.
+"""
+
+
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "show",
-        help="write (and --open) the 3-D page of a trajectory file",
-        description="Write one self-contained HTML page of TRAJECTORY.json: the robot moving "
-        "(play, pause, speed, a time slider), the tool path through the waypoints, the "
-        "scene's obstacles and the joints' velocity and torque utilisation against time. "
-        "The robot, its locked joints, the limits and the waypoints are those trajectory.json "
-        "records (trajdyn plan writes them); --robot overrides.",
-        epilog=EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = c.add_command(sub, "show", SHOW_TEXT, EXAMPLE)
     p.add_argument("trajectory", metavar="TRAJECTORY.json", help="the trajectory file")
     p.add_argument(
         "--robot",

@@ -21,24 +21,24 @@ EXAMPLE = """examples:
 """
 
 
+TUNE_TEXT = """\
+tune gains from a spec, simulate them over plant variations; table, plot, gains
+
+Gains from a specification (natural frequency and damping, or settling time and
+overshoot, or bandwidth; python-control's pole placement), then candidates around
+them (--scales) simulated in closed loop on the plant variations (payload, link
+masses, friction). Picks the candidate with the smallest worst-case tracking error
+among the feasible (no run diverged, the torque inside the limits, the error within
+--max-error); writes gains.json and tune.png (the worst-case run of the pick). Exit
+code 1 when no candidate is feasible (a diverged run is never ranked; if every
+candidate diverged, nothing is written).
+"""
+
+
 def add_parser(sub: Any) -> None:
     from trajdyn.cli.plan import add_plan_options
 
-    p = sub.add_parser(
-        "tune",
-        help="tune gains from a spec, simulate them over plant variations; table, plot, gains",
-        description="Gains from a specification (natural frequency and damping, or settling "
-        "time and overshoot, or bandwidth; python-control's pole placement), then "
-        "candidates around them (--scales) simulated in closed loop on the plant "
-        "variations (payload, link masses, friction). Picks the candidate with the "
-        "smallest worst-case tracking error among the feasible (no run diverged, the "
-        "torque inside the limits, the error within --max-error); writes gains.json and "
-        "tune.png (the worst-case run of the pick). Exit code 1 when no candidate is "
-        "feasible (a diverged run is never ranked; if every candidate diverged, nothing "
-        "is written).",
-        epilog=EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = c.add_command(sub, "tune", TUNE_TEXT, EXAMPLE)
     p.add_argument(
         "--trajectory",
         metavar="FILE",
