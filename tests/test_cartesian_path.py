@@ -14,26 +14,20 @@ from __future__ import annotations
 
 import functools
 import itertools
-import os
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, given
 from hypothesis import strategies as st
+from properties import property_settings
 
 import planners
 import trajdyn as td
 from planners.cartesian import CartesianPath, CartesianPathError
 from trajdyn import models
 
-EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0)
-SETTINGS = settings(
-    max_examples=EXAMPLES or 6,
-    deadline=None,
-    derandomize=not EXAMPLES,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
-)
+SETTINGS = property_settings(6, HealthCheck.filter_too_much)
 DEV_P, DEV_R = 1e-5, 1e-4  # the bound the tool's deviation must meet (m, rad)
 
 

@@ -23,8 +23,9 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import HealthCheck, event, given
 from hypothesis import strategies as st
+from properties import EXAMPLES, property_settings
 from scipy.interpolate import CubicSpline, PPoly
 
 import planners
@@ -35,13 +36,7 @@ from trajdyn import geometry, models
 from trajdyn.urdf import from_urdf
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
-EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0)
-SETTINGS = settings(
-    max_examples=EXAMPLES or 10,
-    deadline=None,
-    derandomize=not EXAMPLES,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
+SETTINGS = property_settings(10, HealthCheck.data_too_large)
 DENSE = 100_000
 
 

@@ -15,14 +15,14 @@ A few dozen examples by default; ``TRAJDYN_PROPERTY_EXAMPLES=500`` for more.
 from __future__ import annotations
 
 import functools
-import os
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from properties import property_settings
 
 import trajdyn as td
 from benchmarks.rne import humanoid_arm
@@ -31,13 +31,7 @@ from trajdyn import ik_closed_forms as cf
 from trajdyn.urdf import from_urdf
 
 DATA = Path(__file__).parent / "data"
-EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0)
-SETTINGS = settings(
-    max_examples=EXAMPLES or 10,
-    deadline=None,
-    derandomize=not EXAMPLES,
-    suppress_health_check=[HealthCheck.too_slow],
-)
+SETTINGS = property_settings(10)
 TOL = 1e-6
 ARMS = ("puma560", "ur5", "panda", "panda_urdf", "humanoid")
 

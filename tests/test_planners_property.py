@@ -25,7 +25,6 @@ A few dozen examples by default; ``TRAJDYN_PROPERTY_EXAMPLES=2000`` for more.
 from __future__ import annotations
 
 import functools
-import os
 
 import numpy as np
 import pinocchio as pin
@@ -33,19 +32,14 @@ import pytest
 import ruckig
 import toppra.algorithm as ta
 import toppra.constraint as tc
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given
 from hypothesis import strategies as st
+from properties import EXAMPLES, property_settings
 
 from planners import InfeasibleError, JointPath, Limits, jerk_limited, time_optimal
 from trajdyn import models
 
-EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0)
-SETTINGS = settings(
-    max_examples=EXAMPLES or 12,
-    deadline=None,
-    derandomize=not EXAMPLES,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
+SETTINGS = property_settings(12, HealthCheck.data_too_large)
 DENSE = 100_000 if EXAMPLES else 20_000  # kinematic samples (exact extremes come on top)
 TORQUE_SAMPLES = 100_000 if EXAMPLES else 4_000  # pin.rnea calls per trajectory
 KIN_TOL, TORQUE_TOL = 1e-9, 1e-6
