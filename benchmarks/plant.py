@@ -63,7 +63,7 @@ def _sign_model(robot, T: float, budget: int) -> dict:
 
 
 def _moreau(robot, T: float, h: float) -> tuple[np.ndarray | None, float]:
-    """The test suite's reference scheme (``tests/test_stickslip.py``), run from the repository."""
+    """The test suite's reference scheme (``tests/trajdyn/test_stickslip.py``), run from the repository."""
     tests = STIFF_URDF.parent.parent
     if str(tests) not in sys.path:
         sys.path.insert(0, str(tests))

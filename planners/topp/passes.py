@@ -5,7 +5,7 @@ built into trajdyn's cache at first use; per stage Newton steps on the active
 pair of bounds, the next controllable set's two lines among them) and falls
 back to the NumPy implementation below, vectorised over all gridpoints, where
 no C compiler works or ``TRAJDYN_NO_COMPILE`` is set. The two agree to 1e-9
-(``tests/test_planners_reach.py``, with an LP per stage for both).
+(``tests/planners/test_planners_reach.py``, with an LP per stage for both).
 
 The problem in the path variables x = sd^2 (squared path velocity) and u = sdd
 (path acceleration, constant over each grid interval): at each gridpoint i
@@ -26,7 +26,7 @@ turns it into an interval of x. Two kinds of pairs arise:
 The backward pass gives the controllable sets K_i (from the end state), the
 forward pass takes the largest u at each stage that stays in K_{i+1}: the
 time-optimal profile for this discretization, as toppra's ``TOPPRA``
-computes it with an LP per stage and pass (``tests/test_planners_reach.py``
+computes it with an LP per stage and pass (``tests/planners/test_planners_reach.py``
 compares the two). With ``interpolation`` the rows at gridpoint i+1 join
 stage i, evaluated at x_{i+1} = x + 2 ds u (toppra's interpolation
 discretization); otherwise only gridpoint i's rows (collocation).

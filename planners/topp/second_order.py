@@ -4,7 +4,7 @@ torque limits, with the torque coefficients from batched trajdyn.
 The two TOPP-RA passes run in ``planners.reachability`` (vectorised over the
 gridpoints; the default ``solver="trajdyn"``) or in toppra's own ``TOPPRA``
 (``solver="seidel"`` or another toppra solver wrapper) on the same constraints:
-the profiles agree to round-off (tests/test_planners_reach.py), ours in a
+the profiles agree to round-off (tests/planners/test_planners_reach.py), ours in a
 quarter of the time.
 
 Along a path q = p(s) with path velocity sd and x = sd^2, u = sdd:

@@ -34,7 +34,7 @@ pytestmark = [
     ),
 ]
 
-TOL = 1e-9  # vs Pinocchio, as tests/test_pinocchio.py
+TOL = 1e-9  # vs Pinocchio, as tests/trajdyn/test_pinocchio.py
 NAMES = ("rne", "inertia", "gravload", "coriolis", "accel", "fkine", "jacobian", "path_torque")
 
 

@@ -10,7 +10,7 @@ from benchmarks import rne as bench
 
 
 def test_rne_benchmark_tiny(tmp_path, monkeypatch):
-    # no compilation here (tests/test_native.py covers the compiled path): a cold
+    # no compilation here (tests/trajdyn/test_native.py covers the compiled path): a cold
     # cache would take ~25 s of gcc for the four arms
     monkeypatch.setenv("TRAJDYN_NO_COMPILE", "1")
     result = bench.run(quick=True, sizes=(1, 3, 300), budget=0.002)

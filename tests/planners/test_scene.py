@@ -23,7 +23,7 @@ from trajdyn import geometry, models
 from trajdyn.shapes import _coal
 from trajdyn.urdf import from_urdf
 
-DATA = os.path.join(os.path.dirname(__file__), "data")
+DATA = os.path.join(os.path.dirname(os.path.dirname(__file__)), "data")
 ARM = os.path.join(DATA, "shapes_arm.urdf")
 SRDF = os.path.join(DATA, "shapes_arm.srdf")
 SHELF = os.path.join(DATA, "bookshelf_small.yaml")

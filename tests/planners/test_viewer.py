@@ -7,22 +7,19 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import sys
 import types
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from random_robots import random_robot
 
 import planners
 import trajdyn
 from planners.viewer import browser, write_html
 from planners.viewer.bodies import link_bodies
 from trajdyn import models
-
-sys.path.insert(0, os.path.dirname(__file__))
-from random_robots import random_robot
 
 PUMA_LIMITS = planners.Limits(
     velocity=[3.0, 3.0, 3.0, 5.0, 5.0, 5.0],

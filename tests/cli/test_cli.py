@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 _SCRIPT = Path(sys.executable).with_name("trajdyn")
 CMD = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "trajdyn.cli"]
 

@@ -16,7 +16,7 @@ from trajdyn import models
 mujoco = pytest.importorskip("mujoco", reason='the mujoco extra: pip install ".[mujoco]"')
 from controllers.plants import MujocoPlant, MujocoUnavailable  # noqa: E402
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 TESTBOT = str(DATA / "testbot.urdf")
 PANDA = str(DATA / "panda_like.urdf")  # trajdyn.models.panda()'s parameters as a URDF
 

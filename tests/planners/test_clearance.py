@@ -35,7 +35,7 @@ from planners.scene import Obstacle, Scene, pose
 from trajdyn import geometry, models
 from trajdyn.urdf import from_urdf
 
-DATA = os.path.join(os.path.dirname(__file__), "data")
+DATA = os.path.join(os.path.dirname(os.path.dirname(__file__)), "data")
 SETTINGS = property_settings(10, HealthCheck.data_too_large)
 DENSE = 100_000
 

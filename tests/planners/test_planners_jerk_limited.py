@@ -109,7 +109,7 @@ def _numbers(text: str, shape=None) -> np.ndarray:
 
 
 def test_stopping_at_the_waypoints_scales_the_torque_again():
-    # a case of tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=300): ruckig's
+    # a case of tests/planners/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=300): ruckig's
     # motion through the waypoint states leaves joint 1's position limit, so the fallback
     # stops at every waypoint; kept, the torque scales of the other motion would put this
     # feasible problem 7 % over joint 5's torque limit
@@ -136,7 +136,7 @@ def test_stopping_at_the_waypoints_scales_the_torque_again():
 
 
 def test_a_path_where_gravity_breaks_a_limit_is_left_for_straight_lines():
-    # a case of tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=800): ruckig's
+    # a case of tests/planners/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=800): ruckig's
     # time-synchronised motion through the waypoints curves through a pose where the UR5's
     # wrist 1 needs 1.16383 N m against gravity and friction (limit 1.16300); on the
     # straight lines between the waypoints it needs at most 0.91 of it

@@ -253,7 +253,7 @@ def test_friction_toolbox_convention():
 def test_fdyn_stops_when_the_dynamics_are_stiff():
     # Damping 1e4 times the Puma's on every joint: time constants of ~1e-5 s that an
     # explicit method can only crawl through, with or without dry friction (Coulomb
-    # friction at qd = 0 sticks: tests/test_stickslip.py).
+    # friction at qd = 0 sticks: tests/trajdyn/test_stickslip.py).
     for robot in (puma560(), puma560().without_friction()):
         stiff = robot.with_links([dataclasses.replace(x, B=x.B * 1e4 + 1.0) for x in robot.links])
         with pytest.raises(RuntimeError, match=r"stiff for DOP853.*Radau"):

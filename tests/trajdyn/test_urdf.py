@@ -15,7 +15,7 @@ import trajdyn as td
 from trajdyn import urdf
 from trajdyn.models import panda, puma560, ur5
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 TESTBOT = DATA / "testbot.urdf"
 
 INERTIAL = (

@@ -30,7 +30,7 @@ from trajdyn import _ik_compiled, models, native
 from trajdyn import ik_closed_forms as cf
 from trajdyn.urdf import from_urdf
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 SETTINGS = property_settings(10)
 TOL = 1e-6
 ARMS = ("puma560", "ur5", "panda", "panda_urdf", "humanoid")

@@ -29,7 +29,7 @@ import trajdyn as td
 from trajdyn import urdf
 from trajdyn.models import panda, puma560, ur5
 
-TESTBOT = Path(__file__).parent / "data" / "testbot.urdf"
+TESTBOT = Path(__file__).parents[1] / "data" / "testbot.urdf"
 TOL = 1e-9
 N = 24
 
@@ -302,7 +302,7 @@ def test_coriolis_factorisation():
         assert np.max(np.abs(S + S.T)) <= 1e-7 * max(1.0, np.max(np.abs(Mdot)))
 
 
-if __name__ == "__main__":  # print the measured errors: python tests/test_pinocchio.py
+if __name__ == "__main__":  # print the measured errors: python tests/trajdyn/test_pinocchio.py
     rows = {case: errors(case, n_states=200, seed=1) for case in CASES}
     keys = list(next(iter(rows.values())))
     print(f"{'robot':22s}" + "".join(f"{k:>12s}" for k in keys))

@@ -20,7 +20,7 @@ from controllers.plants.robot import rk4_fn
 from trajdyn import models
 
 EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "8"))
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parents[1] / "data"
 STIFF = DATA / "stiff_damping_arm.urdf"
 
 

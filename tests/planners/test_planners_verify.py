@@ -363,7 +363,7 @@ def test_torque_samples_are_rne_at_their_times(friction):
     assert np.all(tc.bound.max(axis=0) >= 1 - 1e-6)  # the bound covers it
 
 
-# a case of tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=300)
+# a case of tests/planners/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=300)
 W_REST = np.array(
     [
         [0.29898731, 1.30970791, -3.10110195, -0.07033992, 0.33931725, -3.55320466],
@@ -542,7 +542,7 @@ def test_a_path_beyond_the_joint_limits_is_reported_with_its_time():
     assert abs(exc.value.where - t_peak) < 0.05 * tr.duration
 
 
-# a case of tests/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=1500)
+# a case of tests/planners/test_planners_property.py (TRAJDYN_PROPERTY_EXAMPLES=1500)
 W_ROUNDOFF = np.array(
     [
         [-0.23809818, 1.10943381, -2.665155, 1.08220581, -0.49007048, 3.67845689],

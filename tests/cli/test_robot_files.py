@@ -5,7 +5,7 @@ The URDFs in tests/data have the shapes of the public arms' files: ``gripper_arm
 a short arm with a Panda-style two-finger gripper (one finger a ``<mimic>``) and the
 xArm7's stiff wrist damping; ``light_arm`` an SO-100-like 0.6 kg arm whose last joint
 is a jaw named ``gripper``. Parsed values are checked against Pinocchio reading the
-same files. CLI runs go through subprocesses (as tests/test_cli.py), kept small.
+same files. CLI runs go through subprocesses (as tests/cli/test_cli.py), kept small.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from trajdyn import Robot, models, rne, urdf
 from trajdyn.cli import _common
 from trajdyn.cli import plan as cli_plan
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 DATA = REPO / "tests" / "data"
 GRIPPER = str(DATA / "gripper_arm.urdf")
 LIGHT = str(DATA / "light_arm.urdf")

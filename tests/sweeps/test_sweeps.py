@@ -174,7 +174,7 @@ def test_urdf_robot_relative_to_the_cases_file(tmp_path):
     from pathlib import Path
 
     (tmp_path / "robots").mkdir()
-    src = Path(__file__).parent / "data" / "testbot.urdf"
+    src = Path(__file__).parents[1] / "data" / "testbot.urdf"
     shutil.copy(src, tmp_path / "robots" / "bot.urdf")
     row = {
         "id": "u",
