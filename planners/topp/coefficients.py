@@ -23,8 +23,12 @@ class TorqueCoefficients(tc.LinearConstraint):
     """A toppra constraint with precomputed coefficients at the gridpoints.
 
     ``a``, ``b``, ``c``: (N + 1, m); the constraint is ``F (a u + b x + c) <= g``
-    with the constant ``F`` (k, m) and ``g`` (k,). Built for one gridpoint array
-    only: ``compute_constraint_params`` raises if asked for another.
+    with the constant ``F`` (k, m) and ``g`` (k,). ``c_in`` (N + 1, m): the
+    constant terms of each gridpoint's rows as the end of the interval before it
+    (interpolation; default ``c``): Coulomb friction arriving at a reversal has
+    the sign of the motion before it, ``c`` that of the motion after. Built for
+    one gridpoint array only: ``compute_constraint_params`` raises if asked for
+    another.
     """
 
     def __init__(
@@ -36,10 +40,12 @@ class TorqueCoefficients(tc.LinearConstraint):
         F: np.ndarray,
         g: np.ndarray,
         discretization: str = "interpolation",
+        c_in: np.ndarray | None = None,
     ) -> None:
         super().__init__()
         self.gridpoints = np.asarray(gridpoints, dtype=float)
         self.a, self.b, self.c, self.F, self.g = a, b, c, F, g
+        self.c_in = c if c_in is None else c_in
         self.dof = a.shape[1]
         self.identical = True
         self.set_discretization_type(DISCRETIZATIONS[discretization])
@@ -50,9 +56,11 @@ class TorqueCoefficients(tc.LinearConstraint):
             raise ValueError("TorqueCoefficients: built for other gridpoints")
         if self.discretization_type == tc.DiscretizationType.Collocation:
             return self.a, self.b, self.c, self.F, self.g, None, None
-        return canlinear_colloc_to_interpolate(
+        out = canlinear_colloc_to_interpolate(
             self.a, self.b, self.c, self.F, self.g, None, None, gp, identical=True
         )
+        out[2][:-1, self.dof :] = self.c_in[1:]  # stage k's rows at gridpoint k + 1
+        return out
 
 
 def torque_coefficients(
@@ -80,22 +88,48 @@ def torque_coefficients(
             if fresh is not None:
                 v[~hit] = fresh[k]
             raw[k] = v
+    return {**raw, **_coulomb_sides(robot, raw)}
+
+
+def _coulomb_sides(robot: Any, raw: dict) -> dict:
+    """The constant terms of each gridpoint's torque rows, gravity and Coulomb friction,
+    as the one-sided limits of the motion leaving it and arriving at it.
+
+    Coulomb friction jumps where a joint velocity p'_j sd changes sign. Grid
+    interval k has one direction of motion per joint wherever p'_j keeps its
+    sign on it: p'_j's sign at an end, or at the other end where p'_j vanishes
+    there (a crossing gridpoint, ``with_crossings``); a sign change inside it
+    (a grid without the crossings) or p'_j ~ 0 at both ends leaves both
+    directions, and the rows take the worse one. Stage k of TOPP-RA holds
+    gridpoint k's rows leaving it and gridpoint k + 1's arriving
+    (interpolation), so each gets the friction of interval k's motion: at a
+    reversal each side its own sign, the exact one-sided torques the verifier
+    checks there. Returns ``c`` (N + 1, n) (the sign of p' at the gridpoint
+    itself), ``c_hi``, ``c_lo`` (the rows leaving each gridpoint: upper and
+    lower worst case; the last gridpoint's are its arriving ones) and
+    ``c_hi_in``, ``c_lo_in`` (arriving; the first gridpoint's are its leaving
+    ones).
+    """
     ps, G = raw["ps"], raw["G"]
     c = G + raw["coulomb"]
-    c_hi, c_lo = c, c
-    if has_friction(robot):
-        # where p'_j changes sign (a joint velocity crosses zero, gridpoints added by
-        # _with_crossings) or vanishes, Coulomb friction takes either sign on the two
-        # sides: both rows take the worse one (one-sided limits of the motion)
-        scale = np.max(np.abs(ps), axis=0) + 1e-300
-        flip = np.abs(ps) <= 1e-9 * scale
-        flip[1:] |= np.sign(ps[1:]) * np.sign(ps[:-1]) < 0
-        if np.any(flip):
-            tiny = np.full(ps.shape[1], 1e-300)
-            c_pos, c_neg = trajdyn.friction(robot, tiny), trajdyn.friction(robot, -tiny)
-            c_hi = np.where(flip, G + np.maximum(c_pos, c_neg), c)
-            c_lo = np.where(flip, G + np.minimum(c_pos, c_neg), c)
-    return {**raw, "c": c, "c_hi": c_hi, "c_lo": c_lo}
+    if not has_friction(robot) or ps.shape[0] < 2:
+        return {"c": c, "c_hi": c, "c_lo": c, "c_hi_in": c, "c_lo_in": c}
+    scale = np.max(np.abs(ps), axis=0) + 1e-300
+    sg = np.where(np.abs(ps) <= 1e-9 * scale, 0.0, np.sign(ps))
+    s0, s1 = sg[:-1], sg[1:]  # (N, n): interval k's ends
+    both = (s0 * s1 < 0) | ((s0 == 0) & (s1 == 0))
+    side = np.where(both, 0.0, np.where(s0 != 0, s0, s1))  # 0: either direction
+    tiny = np.full(ps.shape[1], 1e-300)
+    c_pos, c_neg = trajdyn.friction(robot, tiny), trajdyn.friction(robot, -tiny)
+    up = np.where(side > 0, c_pos, np.where(side < 0, c_neg, np.maximum(c_pos, c_neg)))
+    dn = np.where(side > 0, c_pos, np.where(side < 0, c_neg, np.minimum(c_pos, c_neg)))
+    c_hi, c_lo = np.empty_like(c), np.empty_like(c)
+    c_hi[:-1], c_lo[:-1] = G[:-1] + up, G[:-1] + dn
+    c_hi_in, c_lo_in = np.empty_like(c), np.empty_like(c)
+    c_hi_in[1:], c_lo_in[1:] = G[1:] + up, G[1:] + dn
+    c_hi[-1], c_lo[-1] = c_hi_in[-1], c_lo_in[-1]
+    c_hi_in[0], c_lo_in[0] = c_hi[0], c_lo[0]
+    return {"c": c, "c_hi": c_hi, "c_lo": c_lo, "c_hi_in": c_hi_in, "c_lo_in": c_lo_in}
 
 
 _RAW = ("p", "ps", "pss", "a", "b", "G", "beta", "coulomb")  # per gridpoint, independent
@@ -154,7 +188,8 @@ def _static_check(
     (``rest``: start, end) the drive holds gravity alone: friction helps no
     joint at rest (one model everywhere, as ``rne`` at qd = 0)."""
     lo, hi = tb
-    c_hi, c_lo = coef.get("c_hi", coef["c"]), coef.get("c_lo", coef["c"])
+    c_hi = np.maximum(coef.get("c_hi", coef["c"]), coef.get("c_hi_in", coef["c"]))
+    c_lo = np.minimum(coef.get("c_lo", coef["c"]), coef.get("c_lo_in", coef["c"]))
     G = coef["G"]
     for end, at_rest in ((0, rest[0]), (-1, rest[1])):
         if not at_rest:

@@ -72,6 +72,8 @@ def solve(
     *,
     interpolation: bool = True,
     compiled: bool = True,
+    lo_in: np.ndarray | None = None,
+    hi_in: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The greedy (time-optimal) x = sd^2 at every gridpoint, (N + 1,), and the
     controllable sets K (N + 1, 2).
@@ -83,24 +85,32 @@ def solve(
     ``InfeasibleError`` naming the gridpoint where no path velocity works.
     ``compiled``: run the C passes (``compiled_passes``) where they build (the
     default; the same profile to round-off), else this module's NumPy.
+    ``lo_in``, ``hi_in`` (N + 1, m): the bounds of each gridpoint's rows where it
+    ends the interval before it (interpolation; default ``lo``, ``hi``): a row
+    whose constant term is one-sided (Coulomb friction at a velocity reversal)
+    holds the motion's arriving limit there and its leaving limit as the start of
+    the next interval.
     """
     gp = np.asarray(gridpoints, dtype=float)
     N = gp.size - 1
     for name, v in (("a", a), ("b", b)):
         if not np.all(np.isfinite(v)):
             raise ValueError(f"{name}: the constraint rows' coefficients must be finite")
-    for name, v in (("lo", lo), ("hi", hi), ("xmax", xmax)):
+    lo_in = lo if lo_in is None else lo_in
+    hi_in = hi if hi_in is None else hi_in
+    for name, v in (("lo", lo), ("hi", hi), ("xmax", xmax), ("lo_in", lo_in), ("hi_in", hi_in)):
         if np.any(np.isnan(v)):
             raise ValueError(f"{name}: contains NaN")
     if a.shape[1] == 0:  # velocity limits only: one row that never binds keeps shapes simple
         a, b = np.ones((N + 1, 1)), np.zeros((N + 1, 1))
         lo, hi = np.full((N + 1, 1), -np.inf), np.full((N + 1, 1), np.inf)
+        lo_in, hi_in = lo, hi
     d = 2.0 * np.diff(gp)[:, None]  # (N, 1): x_{i+1} = x_i + d u_i
     if interpolation:
         A = np.concatenate([a[:-1], a[1:] + d * b[1:]], axis=1)
         B = np.concatenate([b[:-1], b[1:]], axis=1)
-        LO = np.concatenate([lo[:-1], lo[1:]], axis=1)
-        HI = np.concatenate([hi[:-1], hi[1:]], axis=1)
+        LO = np.concatenate([lo[:-1], lo_in[1:]], axis=1)
+        HI = np.concatenate([hi[:-1], hi_in[1:]], axis=1)
     else:
         A, B, LO, HI = a[:-1], b[:-1], lo[:-1], hi[:-1]
     reach = compiled_passes() if compiled else None

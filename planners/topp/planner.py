@@ -37,7 +37,7 @@ def time_optimal(
     sd_end: float = 0.0,
     path_kind: str = "cubic",
     discretization: str = "interpolation",
-    viscous_passes: int = 1,
+    viscous_passes: int = 8,
     solver: str = "trajdyn",
 ) -> Trajectory:
     """The fastest motion along a path under joint velocity, acceleration, jerk and
@@ -64,7 +64,10 @@ def time_optimal(
     ``"collocation"``. ``solver``: ``"trajdyn"`` (default:
     ``planners.topp.passes``) or one of toppra's solver wrappers (``"seidel"``,
     ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same
-    constraints. ``viscous_passes``: tangent passes for viscous friction.
+    constraints. ``viscous_passes``: the most tangent passes for viscous
+    friction (each at the last profile: only faster; they stop once the
+    tangents over-estimate the viscous torque there by under
+    ``second_order.VISCOUS_GAP`` of a limit).
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
     gridpoints, the path velocities, the duration before verification

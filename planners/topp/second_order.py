@@ -26,9 +26,15 @@ x0 > 0, ``sd <= (sqrt(x0) + x / sqrt(x0)) / 2``, is a global upper bound, and
 its chord on [0, x_max] (x_max from the velocity limit) a lower bound,
 ``sd >= x / sqrt(x_max)``. The torque's upper row takes whichever bound
 over-estimates beta sd, the lower row whichever under-estimates it, so every
-pass is conservative. A first pass without viscous friction gives x0; the
-second pass re-solves with tangents at that x0, tight where the profile stays
-near it (``viscous_passes`` sets the number of tangent passes).
+pass is conservative. A first pass without viscous friction gives x0 (with
+the auto grid: its estimating solve's, interpolated); each tangent pass
+re-solves with tangents at the previous profile, which stays feasible for it
+(the tangent is exact there), so every pass is at least as fast as the one
+before. The passes stop once the tangents over-estimate the viscous torque at
+their own profile by under ``VISCOUS_GAP`` of a limit (the time that still
+costs is about half of that) or after ``viscous_passes``: a first x0 that is
+far off (heavy viscous friction, or an estimate from a coarser grid, low
+where the fine grid is faster) needs a few.
 
 Output parametrizer (``planners.parametrize``): constant acceleration over each
 grid interval, as toppra's ``ParametrizeConstAccel`` (its spline parametrizer
@@ -49,13 +55,17 @@ velocity zero crossing and an error bound between samples), and an interval
 that still exceeds a limit is repaired locally: the limit is tightened at its
 two gridpoints by what it was exceeded by and a window of gridpoints around
 it is re-solved with the profile outside kept (``_repair``; issue 16 D: a
-uniform slow-down cost 1.7 % for a 0.56 % overshoot at one place). Where a
-joint velocity changes sign inside the path (p'_j(s) = 0), that path position
-becomes a gridpoint and its torque rows take the worse Coulomb sign of the
-two sides (issue 16 C). The returned trajectory passes the verifier or the
-planner raises ``InfeasibleError``; a rest at either end is exact (zero
-velocity, ``trajectory.exact_rest``), so the torque there is gravity and
-inertia only, without a round-off sign switching on Coulomb friction.
+uniform slow-down cost 1.7 % for a 0.56 % overshoot at one place). The torque
+margin is a share of what each row can use beyond its static load
+(``_torque_margin``). Where a joint velocity changes sign inside the path
+(p'_j(s) = 0), that path position becomes a gridpoint; its rows leaving it
+have the Coulomb friction of the motion after it and its rows arriving that
+of the motion before (``planners.topp.coefficients``; TOPP-RA's stage k holds
+gridpoint k's leaving rows and gridpoint k + 1's arriving rows). The
+returned trajectory passes the verifier or the planner raises
+``InfeasibleError``; a rest at either end is exact (zero velocity,
+``trajectory.exact_rest``), so the torque there is gravity and inertia only,
+without a round-off sign switching on Coulomb friction.
 """
 from __future__ import annotations
 
@@ -101,7 +111,7 @@ def plan(
     sd_start: float = 0.0,
     sd_end: float = 0.0,
     discretization: str = "interpolation",
-    viscous_passes: int = 1,
+    viscous_passes: int = 8,
     solver: str = "trajdyn",
     t_start: float | None = None,
 ) -> Trajectory:
@@ -315,9 +325,10 @@ def _solve(
         sd = solve(None)
     x0 = None
     if viscous and torque:
+        x_next = _tangent_point(sd)
         for _ in range(max(1, int(viscous_passes))):
             passes.append(_duration(gp, sd))
-            x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
+            x0 = x_next
             for attempt in range(9):
                 try:
                     sd = solve(x0)
@@ -326,11 +337,37 @@ def _solve(
                     if attempt == 8:
                         raise
                     x0 = x0 * 0.1
+            x_next = _tangent_point(sd)
+            if _tangent_gap(coef["beta"], x0, x_next, tb) <= VISCOUS_GAP:
+                break
     passes.append(_duration(gp, sd))
     # the local repairs re-solve windows with our passes on the same rows, whichever
     # solver produced the profile: they join it where it is kept
     resolve = solve if solver == "trajdyn" else _own_pass(problem)
     return Profile(sd, passes, x0, resolve)
+
+
+VISCOUS_GAP = 1e-4  # tangent passes stop once they over-estimate by this much of a limit
+
+
+def _tangent_point(sd: np.ndarray) -> np.ndarray:
+    """The tangent points x0 (N + 1,) at a profile: x = sd^2, kept off zero (a tangent
+    at x0 -> 0 has an infinite slope) by 1e-6 of its largest x."""
+    x = sd**2
+    return np.maximum(x, 1e-6 * max(float(np.max(x)), 1e-12))
+
+
+def _tangent_gap(beta: np.ndarray, x0: np.ndarray, x: np.ndarray, tb: tuple) -> float:
+    """How far the tangents at ``x0`` over-estimate |beta sd| on the profile ``x`` they
+    gave (N + 1,), as a fraction of the torque limit on the tangent's side (the
+    upper for beta >= 0, the lower for beta < 0): |beta| (sqrt x0 - sqrt x)^2 /
+    (2 sqrt x0). The duration lost to the tangent bound is about half of it
+    (a torque limit scaled by 1 - e scales x by about 1 - e); another pass with
+    its tangents at ``x`` admits ``x`` and can only be faster."""
+    r0, r = np.sqrt(x0)[:, None], np.sqrt(np.maximum(x, 0.0))[:, None]
+    over = np.abs(beta) * (r0 - r) ** 2 / (2 * r0)
+    lim = np.where(beta >= 0, tb[1], -tb[0])
+    return float(np.max(over / lim))
 
 
 class _Problem(NamedTuple):
@@ -417,13 +454,17 @@ def _own_pass(problem: _Problem) -> Callable:
         ends: tuple | None = None,
     ) -> np.ndarray:
         tight = tight or {}
-        a, b, lo, hi = [], [], [], []
+        # lo_in, hi_in: the rows' bounds arriving at each gridpoint (Coulomb friction
+        # at a reversal has the sign of the motion before it); None: as lo, hi
+        a, b, lo, hi, lo_in, hi_in = [], [], [], [], [], []
         if ab is not None:  # qdd = p' u + p'' x
             f = tight.get("acceleration", 1.0)
             a.append(ps)
             b.append(pss)
             lo.append(np.broadcast_to(ab[0] * f * vmargin, ps.shape))
             hi.append(np.broadcast_to(ab[1] * f * vmargin, ps.shape))
+            lo_in.append(lo[-1])
+            hi_in.append(hi[-1])
         xm = x_max
         fv = tight.get("velocity")
         if fv is not None and vb is not None:
@@ -437,12 +478,14 @@ def _own_pass(problem: _Problem) -> Callable:
                 xm = _between(xm, ps_in, vb, fv, vmargin)
         if coef is not None and tb is not None:
             f = tight.get("torque", 1.0)
-            tlo, thi = tb[0] * f * vmargin, tb[1] * f * vmargin
+            tlo, thi = _torque_margin(tb[0] * f, tb[1] * f, coef, 1.0 - vmargin)
             if x0 is None:  # one two-sided row per joint
                 a.append(coef["a"])
                 b.append(coef["b"])
                 lo.append(tlo - coef["c_lo"])
                 hi.append(thi - coef["c_hi"])
+                lo_in.append(tlo - coef["c_lo_in"])
+                hi_in.append(thi - coef["c_hi_in"])
             else:  # viscous: upper and lower rows differ
                 tq = _split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization)
                 inf = np.full((gp.size, n), np.inf)
@@ -450,8 +493,10 @@ def _own_pass(problem: _Problem) -> Callable:
                 b += [tq.b[:, :n], tq.b[:, n:]]
                 lo += [-inf, tlo - tq.c[:, n:]]
                 hi += [thi - tq.c[:, :n], inf]
+                lo_in += [-inf, tlo - tq.c_in[:, n:]]
+                hi_in += [thi - tq.c_in[:, :n], inf]
         empty = [np.zeros((gp.size, 0))]
-        rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi)]
+        rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi, lo_in, hi_in)]
         interpolation = discretization == "interpolation"
         if window is None:
             sl, xs, xe = slice(None), sd_start**2, sd_end**2
@@ -459,17 +504,47 @@ def _own_pass(problem: _Problem) -> Callable:
             sl, (xs, xe) = slice(window[0], window[1] + 1), ends
         x, _ = passes.solve(
             gp[sl],
-            *(r[sl] for r in rows),
+            *(r[sl] for r in rows[:4]),
             xm[sl],
             float(xs),
             float(xe),
             interpolation=interpolation,
+            lo_in=rows[4][sl],
+            hi_in=rows[5][sl],
         )
         if window is not None:
             return x
         return np.sqrt(np.maximum(x, 0.0))
 
     return solve
+
+
+_HEADROOM_FULL = 0.2  # a row with this share of its limit free at rest keeps the whole margin
+_HEADROOM_FLOOR = 5e-3  # and the margin is kept for at least this share of free limit
+
+
+def _torque_margin(lo: Any, hi: Any, coef: dict, margin: float) -> tuple[Any, Any]:
+    """The torque bounds ``lo``, ``hi`` ((n,) or (N + 1, n)) moved inside by ``margin``
+    of the limit, or less where the row has little headroom over its static load
+    (gravity and Coulomb friction, ``c``) at a gridpoint; (N + 1, n) each.
+
+    Between gridpoints the torque exceeds the rows by ~1e-5 of its range, which
+    the margin keeps below the limit. A joint whose static load nearly reaches a
+    limit has almost none of it left for motion, and a margin of the whole limit
+    takes a large share of that (a drive at 99.8 % of its limit at rest lost
+    0.7 % of the duration to a 1e-4 margin). The margin is therefore at most
+    ``margin / _HEADROOM_FULL`` of the headroom (a row with under that share of
+    its limit free loses at most ~margin / (2 _HEADROOM_FULL) of its time), and
+    never less than that share of ``_HEADROOM_FLOOR`` of the limit; what still
+    overshoots the verifier repairs locally."""
+    if margin == 0.0:
+        return lo, hi
+    up = np.maximum(coef["c_hi"], coef["c_hi_in"])
+    dn = np.minimum(coef["c_lo"], coef["c_lo_in"])
+    share = margin / _HEADROOM_FULL  # of the headroom, where it is under _HEADROOM_FULL
+    m_hi = np.minimum(margin * hi, share * np.maximum(hi - up, _HEADROOM_FLOOR * hi))
+    m_lo = np.minimum(-margin * lo, share * np.maximum(dn - lo, -_HEADROOM_FLOOR * lo))
+    return lo + m_lo, hi - m_hi
 
 
 _INSIDE = (0.25, 0.5, 0.75)  # where the velocity limit is also looked at in an interval
@@ -555,8 +630,9 @@ def _split_torque(
     """
     a, b, beta = coef["a"], coef["b"], coef["beta"]
     n = a.shape[1]
-    b_up, c_up = b.copy(), coef.get("c_hi", coef["c"]).copy()
-    b_lo, c_lo = b.copy(), coef.get("c_lo", coef["c"]).copy()
+    b_up, c_up = b.copy(), coef["c_hi"].copy()
+    b_lo, c_lo = b.copy(), coef["c_lo"].copy()
+    c_up_in, c_lo_in = coef["c_hi_in"].copy(), coef["c_lo_in"].copy()
     if x0 is not None:
         r0 = np.sqrt(x0)[:, None]
         tan_b, tan_c = beta / (2 * r0), beta * r0 / 2  # beta * tangent
@@ -568,16 +644,19 @@ def _split_torque(
         # over-estimate of beta sd: tangent where beta >= 0, chord where beta < 0
         b_up += np.where(pos, tan_b, chord_b)
         c_up += np.where(pos, tan_c, 0.0)
+        c_up_in += np.where(pos, tan_c, 0.0)
         # under-estimate: chord where beta >= 0, tangent where beta < 0
         b_lo += np.where(pos, chord_b, tan_b)
         c_lo += np.where(pos, 0.0, tan_c)
+        c_lo_in += np.where(pos, 0.0, tan_c)
     A = np.concatenate([a, a], axis=1)
     B = np.concatenate([b_up, b_lo], axis=1)
     C = np.concatenate([c_up, c_lo], axis=1)
+    C_in = np.concatenate([c_up_in, c_lo_in], axis=1)
     eye = np.eye(n)
     F = np.block([[eye, np.zeros((n, n))], [np.zeros((n, n)), -eye]])
     g = np.concatenate([hi, -lo])
-    return TorqueCoefficients(gp, A, B, C, F, g, discretization)
+    return TorqueCoefficients(gp, A, B, C, F, g, discretization, c_in=C_in)
 
 
 

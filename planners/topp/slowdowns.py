@@ -89,7 +89,9 @@ def repair(robot: Any, traj: Trajectory, limits: Limits, plan: Any, profile: Any
         _max_into(util[k], iv, ver.piece_util[k])
     windows = 0
     while True:
-        over = {k: util[k] > 1.0 + ver.tol[k] for k in kinds}
+        # torque: repaired from the limit itself, not its tolerance (the passes'
+        # margin shrinks with a row's headroom, so a near-static row can reach it)
+        over = {k: util[k] > 1.0 + (0.0 if k == "torque" else ver.tol[k]) for k in kinds}
         if not any(o.any() for o in over.values()):
             break
         if windows >= 10:
