@@ -6,7 +6,8 @@ from typing import Any
 
 import numpy as np
 from numpy import polynomial as P
-from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
+from scipy.interpolate import PchipInterpolator, PPoly
+from scipy.linalg import solve_banded
 
 from planners.errors import InfeasibleError
 
@@ -79,8 +80,7 @@ class JointPath:
             c = np.stack([np.diff(w, axis=0) / np.diff(s)[:, None], w[:-1]])
             pp = PPoly(c, s)
         elif kind == "cubic":
-            cs = CubicSpline(s, w, bc_type="not-a-knot")
-            pp = PPoly(cs.c, cs.x)
+            pp = PPoly(not_a_knot(s, w), s)
         else:
             pc = PchipInterpolator(s, w)
             pp = PPoly(pc.c, pc.x)
@@ -168,6 +168,50 @@ class JointPath:
             i, k = int(np.argmin(vals)), int(np.argmax(vals))
             qmin[j], smin[j], qmax[j], smax[j] = vals[i], ss[i], vals[k], ss[k]
         return qmin, qmax, smin, smax
+
+
+def not_a_knot(s: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The coefficients (4, K - 1, n) of the C2 not-a-knot cubic spline through
+    waypoints ``w`` (K, n) at ``s`` (K,), K >= 3, as ``scipy.interpolate.CubicSpline(s,
+    w, bc_type="not-a-knot").c`` (three waypoints: the parabola through them).
+
+    The same equations as scipy's for the slopes m at the waypoints: continuity of
+    the second derivative at each inner waypoint, and of the third at the second
+    and the last but one, 3 (dx_k slope_{k-1} + dx_{k-1} slope_k) =
+    dx_k m_{k-1} + 2 (dx_{k-1} + dx_k) m_k + dx_{k-1} m_{k+1}; solved densely for
+    a few waypoints (``numpy.linalg.solve``: scipy's small dense solve costs
+    ~5 ms per call on some machines, more than the whole plan), banded beyond."""
+    dx = np.diff(s)
+    slope = np.diff(w, axis=0) / dx[:, None]
+    K = s.size
+    if K == 3:  # the parabola: m_0 + m_1 = 2 slope_0, m_1 + m_2 = 2 slope_1
+        A = np.array(
+            [[1.0, 1.0, 0.0], [dx[1], 2 * (dx[0] + dx[1]), dx[0]], [0.0, 1.0, 1.0]]
+        )
+        b = np.stack(
+            [2 * slope[0], 3 * (dx[0] * slope[1] + dx[1] * slope[0]), 2 * slope[1]]
+        )
+        m = np.linalg.solve(A, b)
+    else:
+        band = np.zeros((3, K))  # solve_banded's (upper, diagonal, lower) rows
+        band[1, 1:-1] = 2 * (dx[:-1] + dx[1:])
+        band[0, 2:] = dx[:-1]
+        band[-1, :-2] = dx[1:]
+        b = np.empty_like(w)
+        b[1:-1] = 3 * (dx[1:, None] * slope[:-1] + dx[:-1, None] * slope[1:])
+        d0, d1 = s[2] - s[0], s[-1] - s[-3]
+        band[1, 0], band[0, 1] = dx[1], d0
+        b[0] = ((dx[0] + 2 * d0) * dx[1] * slope[0] + dx[0] ** 2 * slope[1]) / d0
+        band[1, -1], band[-1, -2] = dx[-2], d1
+        b[-1] = (dx[-1] ** 2 * slope[-2] + (2 * d1 + dx[-1]) * dx[-2] * slope[-1]) / d1
+        if K <= 64:
+            A = np.diag(band[1]) + np.diag(band[0, 1:], 1) + np.diag(band[-1, :-1], -1)
+            m = np.linalg.solve(A, b)
+        else:
+            m = solve_banded((1, 1), band, b, overwrite_ab=True, check_finite=False)
+    h = dx[:, None]
+    t = (m[:-1] + m[1:] - 2 * slope) / h
+    return np.stack([t / h, (slope - m[:-1]) / h - t, m[:-1], w[:-1]])
 
 
 def _cubic_extrema(pp: PPoly) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -496,7 +496,10 @@ def _own_pass(problem: _Problem) -> Callable:
                 lo_in += [-inf, tlo - tq.c_in[:, n:]]
                 hi_in += [thi - tq.c_in[:, :n], inf]
         empty = [np.zeros((gp.size, 0))]
-        rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi, lo_in, hi_in)]
+        # one-sided rows only with friction (else lo_in, hi_in are lo, hi: not built)
+        sided = coef is not None and tb is not None and coef["c_hi_in"] is not coef["c_hi"]
+        sets = (a, b, lo, hi, lo_in, hi_in) if sided else (a, b, lo, hi)
+        rows = [np.concatenate(r or empty, axis=1) for r in sets]
         interpolation = discretization == "interpolation"
         if window is None:
             sl, xs, xe = slice(None), sd_start**2, sd_end**2
@@ -509,8 +512,8 @@ def _own_pass(problem: _Problem) -> Callable:
             float(xs),
             float(xe),
             interpolation=interpolation,
-            lo_in=rows[4][sl],
-            hi_in=rows[5][sl],
+            lo_in=rows[4][sl] if sided else None,
+            hi_in=rows[5][sl] if sided else None,
         )
         if window is not None:
             return x

@@ -173,7 +173,7 @@ def _cruise_times(
     (8 nodes) on 1 / (rho(s) sd_max(s)), rho = sd / sd_max at the ends (1 to the LP's
     accuracy) interpolated linearly, so the time agrees with the end speeds given."""
     i = np.flatnonzero(cruise)
-    nodes, weights = np.polynomial.legendre.leggauss(8)
+    nodes, weights = _GAUSS8
     h = ss[i + 1] - ss[i]
     sig = (nodes + 1) / 2
     s = np.concatenate([ss[i, None] + h[:, None] * sig, ss[i, None], ss[i + 1, None]], axis=1)
@@ -185,6 +185,9 @@ def _cruise_times(
     rho0, rho1 = sd[i] / sdmax[:, -2], sd[i + 1] / sdmax[:, -1]
     rho = rho0[:, None] + (rho1 - rho0)[:, None] * sig
     return h * np.sum(weights / 2 / (rho * sdmax[:, :-2]), axis=1)
+
+
+_GAUSS8 = np.polynomial.legendre.leggauss(8)  # nodes and weights on [-1, 1]
 
 
 def quintic_step(h, T, v0, v1, a0, a1) -> np.ndarray:
