@@ -175,3 +175,23 @@ def test_random_puma_cases_within_five_hundredths_of_a_percent(seed, scale):
     ref_v = _seidel(W, lim, np.array(verified.info["gridpoints"]))
     assert verified.duration / ref_v.duration <= RATIO_VERIFIED
     assert planners.check(PUMA, verified, lim).ok
+
+
+@given(seed=st.integers(0, 2**32 - 1), N=st.integers(1, 60), n=st.integers(1, 7))
+@settings(max_examples=60, deadline=None)
+def test_compiled_between_equals_numpy(seed, N, n):
+    """The velocity bounds inside intervals (``second_order._between``): C and NumPy
+    agree to round-off, infinite bounds (p' = 0) and tightened limits included."""
+    from planners.topp import passes
+
+    if passes.compiled_passes() is None:
+        pytest.skip("no compiled passes (no C compiler, or TRAJDYN_NO_COMPILE set)")
+    rng = np.random.default_rng(seed)
+    xm = rng.uniform(0.1, 5.0, N + 1)
+    xm[rng.random(N + 1) < 0.15] = np.inf
+    ps_in = rng.normal(size=(N, 3, n))
+    ps_in[rng.random((N, 3, n)) < 0.1] = 0.0
+    vb = (-rng.uniform(0.5, 3.0, n), rng.uniform(0.5, 3.0, n))
+    fv = rng.uniform(0.9, 1.0, (N + 1, n)) if seed % 2 else None
+    outs = [second_order._between(xm, ps_in, vb, fv, 1 - 1e-4, compiled=c) for c in (True, False)]
+    np.testing.assert_allclose(outs[0], outs[1], rtol=1e-12, atol=0)

@@ -234,8 +234,77 @@ static PyObject *passes(PyObject *self, PyObject *args) {
     return Py_BuildValue("ll", code, where);
 }
 
+/* np.minimum's NaN propagation */
+static double min_nan(double a, double b) { return (isnan(a) || isnan(b)) ? NAN : (a < b ? a : b); }
+
+/* reach.between(N, n, xm, ps_in, lo, hi, vmargin, out): second_order._between's loop
+ *   xm: N+1, ps_in: N*3*n (p' at each interval's quarter points), lo, hi: N*n (the
+ *   velocity bounds of each interval), out: N+1 writable; the same operations as the
+ *   NumPy version, interval by interval. */
+static PyObject *between(PyObject *self, PyObject *args) {
+    PyObject *oxm, *ops, *olo, *ohi, *oout;
+    Py_ssize_t N, n;
+    double vmargin;
+    if (!PyArg_ParseTuple(args, "nnOOOOdO", &N, &n, &oxm, &ops, &olo, &ohi, &vmargin, &oout))
+        return NULL;
+    if (N < 1 || n < 1) {
+        PyErr_SetString(PyExc_ValueError, "_reach.between: N >= 1, n >= 1");
+        return NULL;
+    }
+    Py_buffer bxm, bps, blo, bhi, bout;
+    int got = 0;
+    if (get(oxm, &bxm, N + 1, 0, "xm") == 0) got++;
+    if (got == 1 && get(ops, &bps, N * 3 * n, 0, "ps_in") == 0) got++;
+    if (got == 2 && get(olo, &blo, N * n, 0, "lo") == 0) got++;
+    if (got == 3 && get(ohi, &bhi, N * n, 0, "hi") == 0) got++;
+    if (got == 4 && get(oout, &bout, N + 1, 1, "out") == 0) got++;
+    Py_buffer *all[5] = {&bxm, &bps, &blo, &bhi, &bout};
+    if (got < 5) {
+        for (int k = 0; k < got; k++) PyBuffer_Release(all[k]);
+        return NULL;
+    }
+    const double *xm = bxm.buf, *ps = bps.buf, *lo = blo.buf, *hi = bhi.buf;
+    double *out = bout.buf;
+    static const double lam[3] = {0.25, 0.5, 0.75};
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i <= N; i++) out[i] = xm[i];
+    for (Py_ssize_t i = 0; i < N; i++) {
+        double phi = NAN, cap = INFINITY;
+        for (int q = 0; q < 3; q++) {
+            double bq = INFINITY;
+            const double *p = ps + (i * 3 + q) * n;
+            for (Py_ssize_t j = 0; j < n; j++) {
+                if (p[j] == 0.0) continue;
+                double v = (p[j] > 0 ? hi[i * n + j] : -lo[i * n + j]) * vmargin;
+                double r = v * v / (p[j] * p[j]);
+                if (r < bq) bq = r;
+            }
+            double xl = xm[i] * (1 - lam[q]) + xm[i + 1] * lam[q];
+            double ratio = isfinite(xl) ? xl / bq : INFINITY;
+            if (!isnan(ratio) && (isnan(phi) || ratio > phi)) phi = ratio;
+            if (bq < cap) cap = bq;
+        }
+        int finite = isfinite(phi);
+        if (finite && phi < 1.0) phi = 1.0;
+        double safe = finite ? phi : 1.0;
+        double a0 = finite ? xm[i] / safe : -INFINITY, a1 = finite ? xm[i + 1] / safe : -INFINITY;
+        double b0 = min_nan(xm[i], cap), b1 = min_nan(xm[i + 1], cap);
+        double low = min_nan(xm[i], xm[i + 1]);
+        double r0 = xm[i] <= 4 * low ? b0 / xm[i] : INFINITY;
+        double r1 = xm[i + 1] <= 4 * low ? b1 / xm[i + 1] : INFINITY;
+        int use_a = finite && (1.0 / safe >= min_nan(r0, r1));
+        double e0 = use_a ? a0 : b0, e1 = use_a ? a1 : b1;
+        out[i] = min_nan(out[i], e0);
+        out[i + 1] = min_nan(out[i + 1], e1);
+    }
+    Py_END_ALLOW_THREADS
+    for (int k = 0; k < 5; k++) PyBuffer_Release(all[k]);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"passes", passes, METH_VARARGS, "TOPP-RA's backward and forward passes (see the source)."},
+    {"between", between, METH_VARARGS, "second_order._between's bounds (see the source)."},
     {NULL, NULL, 0, NULL},
 };
 

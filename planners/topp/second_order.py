@@ -554,7 +554,12 @@ _INSIDE = (0.25, 0.5, 0.75)  # where the velocity limit is also looked at in an 
 
 
 def _between(
-    xm: np.ndarray, ps_in: np.ndarray, vb: tuple, fv: np.ndarray | None, vmargin: float
+    xm: np.ndarray,
+    ps_in: np.ndarray,
+    vb: tuple,
+    fv: np.ndarray | None,
+    vmargin: float,
+    compiled: bool = True,
 ) -> np.ndarray:
     """``xm`` (N + 1,) lowered so the joint velocities hold inside the intervals too.
 
@@ -569,12 +574,26 @@ def _between(
     bound is far above the other's (near a reversal, where (a) alone made a
     coarse grid 2.5 % slow and (b) alone a cruise 0.5 % slow). Each interval
     takes the pair that keeps more of the bounds at the ends that can bind, each
-    gridpoint the smaller of its two intervals' bounds.
+    gridpoint the smaller of its two intervals' bounds. In C where
+    ``planners/topp/_reach.c`` builds (``compiled``), else NumPy; the same
+    operations, equal to round-off.
     """
     lo, hi = vb
     if fv is not None:
         f = np.minimum(fv[:-1], fv[1:])[:, None, :]
         lo, hi = lo * f, hi * f
+    reach = passes.compiled_passes() if compiled else None
+    if reach is not None:
+        N, _, n = ps_in.shape
+        shape = (N, n)
+        out = np.empty(N + 1)
+        lo_c = np.ascontiguousarray(np.broadcast_to(np.reshape(lo, (-1, n)), shape), dtype=float)
+        hi_c = np.ascontiguousarray(np.broadcast_to(np.reshape(hi, (-1, n)), shape), dtype=float)
+        reach.between(
+            N, n, np.ascontiguousarray(xm, dtype=float),
+            np.ascontiguousarray(ps_in, dtype=float), lo_c, hi_c, float(vmargin), out,
+        )  # fmt: skip
+        return out
     lam = np.asarray(_INSIDE)[None, :, None]
     vlim = np.where(ps_in > 0, hi, -lo) * vmargin
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
