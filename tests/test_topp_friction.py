@@ -195,3 +195,15 @@ def test_compiled_between_equals_numpy(seed, N, n):
     fv = rng.uniform(0.9, 1.0, (N + 1, n)) if seed % 2 else None
     outs = [second_order._between(xm, ps_in, vb, fv, 1 - 1e-4, compiled=c) for c in (True, False)]
     np.testing.assert_allclose(outs[0], outs[1], rtol=1e-12, atol=0)
+
+
+@given(
+    ss=st.lists(st.integers(-20, 20), max_size=30, unique=True),
+    v=st.lists(st.integers(-25, 25), max_size=30),
+)
+@settings(max_examples=60, deadline=None)
+def test_in_sorted_is_numpys_isin(ss, v):
+    from planners.topp.timelaw import in_sorted
+
+    ss_a, v_a = np.sort(np.array(ss, dtype=float)), np.array(v, dtype=float)
+    assert np.array_equal(in_sorted(v_a, ss_a), np.isin(v_a, ss_a))

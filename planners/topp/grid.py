@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from planners.path import as_ppoly
+from planners.topp.timelaw import in_sorted
 
 
 def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
@@ -91,7 +92,7 @@ def auto_gridpoints(
     keep[-1] = True
     pp = as_ppoly(path)
     if pp is not None:  # the waypoints stay in the coarse grid too
-        keep[np.isin(gp, np.asarray(pp.x, dtype=float))] = True
+        keep[in_sorted(gp, np.asarray(pp.x, dtype=float))] = True
     sd_f = topp_sd(gp, coef)
     sub = None if coef is None else {k: v[keep] for k, v in coef.items()}
     sd_c = topp_sd(gp[keep], sub)

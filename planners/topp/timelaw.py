@@ -75,7 +75,7 @@ def _parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray, velocity: An
     # split at the path's breakpoints inside grid intervals
     bx = np.asarray(pp.x, dtype=float)
     inner = bx[(bx > ss[0]) & (bx < ss[-1])]
-    inner = inner[~np.isin(inner, ss)]
+    inner = inner[~in_sorted(inner, ss)]
     if inner.size:
         i_of = np.searchsorted(ss, inner, side="right") - 1
         d = inner - ss[i_of]
@@ -106,6 +106,14 @@ def _parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray, velocity: An
         i = I0[k]
         step[k] = quintic_step(ds[i], dt[i], sd[i], sd[i + 1], sdd[i], sdd[i + 1])
     return compose(pp, S0, step, breaks), cruise, sdd
+
+
+def in_sorted(v: np.ndarray, ss: np.ndarray) -> np.ndarray:
+    """``np.isin(v, ss)`` for an increasing ``ss`` (binary search, no sort): (len(v),)."""
+    if ss.size == 0:
+        return np.zeros(np.shape(v), dtype=bool)
+    j = np.minimum(np.searchsorted(ss, v), ss.size - 1)
+    return ss[j] == v
 
 
 def compose(pp: PPoly, s0: np.ndarray, step: np.ndarray, breaks: np.ndarray) -> PPoly:
@@ -158,7 +166,7 @@ def _cruise(pp: PPoly, ss: np.ndarray, x: np.ndarray, velocity: Any):
     on &= (sdd >= u_lo - tol) & (sdd <= u_hi + tol)
     cruise = on[:-1] & on[1:] & (j[:-1] == j[1:])
     bx = np.asarray(pp.x, dtype=float)
-    inner = bx[(bx > ss[0]) & (bx < ss[-1]) & ~np.isin(bx, ss)]
+    inner = bx[(bx > ss[0]) & (bx < ss[-1]) & ~in_sorted(bx, ss)]
     if inner.size:
         cruise[np.searchsorted(ss, inner, side="right") - 1] = False
     if not cruise.any():
