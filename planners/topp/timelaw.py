@@ -75,7 +75,7 @@ def _parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray, velocity: An
     # split at the path's breakpoints inside grid intervals
     bx = np.asarray(pp.x, dtype=float)
     inner = bx[(bx > ss[0]) & (bx < ss[-1])]
-    inner = inner[~np.isin(inner, ss)]
+    inner = inner[~in_sorted(inner, ss)]
     if inner.size:
         i_of = np.searchsorted(ss, inner, side="right") - 1
         d = inner - ss[i_of]
@@ -106,6 +106,14 @@ def _parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray, velocity: An
         i = I0[k]
         step[k] = quintic_step(ds[i], dt[i], sd[i], sd[i + 1], sdd[i], sdd[i + 1])
     return compose(pp, S0, step, breaks), cruise, sdd
+
+
+def in_sorted(v: np.ndarray, ss: np.ndarray) -> np.ndarray:
+    """``np.isin(v, ss)`` for an increasing ``ss`` (binary search, no sort): (len(v),)."""
+    if ss.size == 0:
+        return np.zeros(np.shape(v), dtype=bool)
+    j = np.minimum(np.searchsorted(ss, v), ss.size - 1)
+    return ss[j] == v
 
 
 def compose(pp: PPoly, s0: np.ndarray, step: np.ndarray, breaks: np.ndarray) -> PPoly:
@@ -158,7 +166,7 @@ def _cruise(pp: PPoly, ss: np.ndarray, x: np.ndarray, velocity: Any):
     on &= (sdd >= u_lo - tol) & (sdd <= u_hi + tol)
     cruise = on[:-1] & on[1:] & (j[:-1] == j[1:])
     bx = np.asarray(pp.x, dtype=float)
-    inner = bx[(bx > ss[0]) & (bx < ss[-1]) & ~np.isin(bx, ss)]
+    inner = bx[(bx > ss[0]) & (bx < ss[-1]) & ~in_sorted(bx, ss)]
     if inner.size:
         cruise[np.searchsorted(ss, inner, side="right") - 1] = False
     if not cruise.any():
@@ -173,7 +181,7 @@ def _cruise_times(
     (8 nodes) on 1 / (rho(s) sd_max(s)), rho = sd / sd_max at the ends (1 to the LP's
     accuracy) interpolated linearly, so the time agrees with the end speeds given."""
     i = np.flatnonzero(cruise)
-    nodes, weights = np.polynomial.legendre.leggauss(8)
+    nodes, weights = _GAUSS8
     h = ss[i + 1] - ss[i]
     sig = (nodes + 1) / 2
     s = np.concatenate([ss[i, None] + h[:, None] * sig, ss[i, None], ss[i + 1, None]], axis=1)
@@ -185,6 +193,9 @@ def _cruise_times(
     rho0, rho1 = sd[i] / sdmax[:, -2], sd[i + 1] / sdmax[:, -1]
     rho = rho0[:, None] + (rho1 - rho0)[:, None] * sig
     return h * np.sum(weights / 2 / (rho * sdmax[:, :-2]), axis=1)
+
+
+_GAUSS8 = np.polynomial.legendre.leggauss(8)  # nodes and weights on [-1, 1]
 
 
 def quintic_step(h, T, v0, v1, a0, a1) -> np.ndarray:
