@@ -2,13 +2,43 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 KINDS = ("velocity", "acceleration", "jerk", "torque")
-_UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3", "torque": "N m"}
+TOOL_KINDS = (
+    "tool_velocity",
+    "tool_acceleration",
+    "tool_angular_velocity",
+    "tool_angular_acceleration",
+)
+_UNITS = {
+    "velocity": "rad/s",
+    "acceleration": "rad/s^2",
+    "jerk": "rad/s^3",
+    "torque": "N m",
+    "tool_velocity": "m/s",
+    "tool_acceleration": "m/s^2",
+    "tool_angular_velocity": "rad/s",
+    "tool_angular_acceleration": "rad/s^2",
+}
+
+
+def _norm_bound(value: Any, name: str) -> float | None:
+    """A bound on a vector's norm: one positive finite number (``None``: not given)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or np.ndim(value) != 0:
+        raise ValueError(f"{name}: expected one positive number (a norm bound), got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
+    return v
 
 
 def _bound(value: Any, name: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -48,7 +78,12 @@ def _bound(value: Any, name: str) -> tuple[np.ndarray, np.ndarray] | None:
 @dataclass(frozen=True, eq=False)
 class Limits:
     """Per-joint bounds, each optional: ``velocity`` (rad/s), ``acceleration`` (rad/s^2),
-    ``jerk`` (rad/s^3), ``torque`` (N m; N for prismatic joints).
+    ``jerk`` (rad/s^3), ``torque`` (N m; N for prismatic joints); and bounds on the
+    tool's motion, each one positive number bounding a norm: ``tool_velocity``
+    (m/s) and ``tool_acceleration`` (m/s^2) of the tool point's linear velocity
+    and acceleration, ``tool_angular_velocity`` (rad/s) and
+    ``tool_angular_acceleration`` (rad/s^2) of its angular ones (world frame;
+    the tool frame is the path's or the robot's, see ``planners.time_optimal``).
 
     Each is given symmetric, shape ``(n,)`` (a scalar is broadcast to every joint
     when the limits meet a robot or path), or as a ``(lower, upper)`` pair of
@@ -61,16 +96,22 @@ class Limits:
     acceleration: Any = None
     jerk: Any = None
     torque: Any = None
+    tool_velocity: float | None = None
+    tool_acceleration: float | None = None
+    tool_angular_velocity: float | None = None
+    tool_angular_acceleration: float | None = None
 
     def __post_init__(self) -> None:
         sizes = {}
-        for f in fields(self):
-            b = _bound(getattr(self, f.name), f.name)
-            object.__setattr__(self, f.name, b)
+        for kind in KINDS:
+            b = _bound(getattr(self, kind), kind)
+            object.__setattr__(self, kind, b)
             if b is not None and b[0].shape[0] != 1:
-                sizes[f.name] = b[0].shape[0]
+                sizes[kind] = b[0].shape[0]
         if len(set(sizes.values())) > 1:
             raise ValueError(f"limits of different lengths: {sizes}")
+        for kind in TOOL_KINDS:
+            object.__setattr__(self, kind, _norm_bound(getattr(self, kind), kind))
 
     @classmethod
     def from_robot(
@@ -82,14 +123,19 @@ class Limits:
         jerk: Any = None,
         torque: Any = None,
         scale: dict | None = None,
+        **tool: float,
     ) -> Limits:
         """The robot's own velocity and torque limits (``Link.qd_max``, ``tau_max``).
 
         Keyword bounds override the robot's (acceleration and jerk come only from
         here); ``scale`` multiplies them, e.g. ``{"velocity": 0.8, "torque": 0.9}``.
         A robot limit missing on some joints but not on all raises ``ValueError``
-        (give that limit explicitly).
+        (give that limit explicitly). The tool limits (``tool_velocity=``, ...) are
+        passed through.
         """
+        unknown = sorted(set(tool) - set(TOOL_KINDS))
+        if unknown:
+            raise ValueError(f"from_robot: unknown limits {unknown}; expected {KINDS + TOOL_KINDS}")
         given = {"velocity": velocity, "acceleration": acceleration, "jerk": jerk, "torque": torque}
         for kind, attr in (("velocity", "qd_max"), ("torque", "tau_max")):
             if given[kind] is not None:
@@ -104,21 +150,23 @@ class Limits:
                     f"{kind}: the robot has no {kind} limit for joints {names}; give {kind}=..."
                 )
             given[kind] = own
-        lim = cls(**given)
+        lim = cls(**given, **tool)
         return lim.scaled(**(scale or {})) if scale else lim
 
     def scaled(self, **factors: float) -> Limits:
         """A copy with bounds multiplied, e.g. ``scaled(velocity=0.5, torque=0.9)``."""
         changes = {}
         for kind, k in factors.items():
-            if kind not in KINDS:
-                raise ValueError(f"scaled: unknown limit {kind!r}; expected one of {KINDS}")
+            if kind not in KINDS + TOOL_KINDS:
+                raise ValueError(
+                    f"scaled: unknown limit {kind!r}; expected one of {KINDS + TOOL_KINDS}"
+                )
             k = float(k)
             if not np.isfinite(k) or k <= 0:
                 raise ValueError(f"scaled: {kind} factor must be positive, got {k}")
             b = getattr(self, kind)
             if b is not None:
-                changes[kind] = (b[0] * k, b[1] * k)
+                changes[kind] = b * k if kind in TOOL_KINDS else (b[0] * k, b[1] * k)
         return replace(self, **changes)
 
     def bounds(self, kind: str, n: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -143,13 +191,24 @@ class Limits:
         return self
 
     def given(self) -> list[str]:
+        """The joint limits given (of ``KINDS``)."""
         return [k for k in KINDS if getattr(self, k) is not None]
+
+    def tool_given(self) -> list[str]:
+        """The tool limits given (of ``TOOL_KINDS``)."""
+        return [k for k in TOOL_KINDS if getattr(self, k) is not None]
+
+    def without_tool(self) -> Limits:
+        """The joint limits alone."""
+        return replace(self, **dict.fromkeys(TOOL_KINDS))
 
     def to_dict(self) -> dict:
         out = {}
         for kind in self.given():
             lo, hi = getattr(self, kind)
             out[kind] = {"lower": lo.tolist(), "upper": hi.tolist()}
+        for kind in self.tool_given():
+            out[kind] = getattr(self, kind)
         return out
 
     def __repr__(self) -> str:
@@ -160,6 +219,7 @@ class Limits:
                 parts.append(f"{kind}={hi.tolist()}")
             else:
                 parts.append(f"{kind}=({lo.tolist()}, {hi.tolist()})")
+        parts += [f"{kind}={getattr(self, kind)}" for kind in self.tool_given()]
         return f"Limits({', '.join(parts)})"
 
 

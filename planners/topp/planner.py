@@ -12,6 +12,7 @@ plan, its viscous tangent passes and its verification), ``planners.topp.slowdown
 from __future__ import annotations
 
 import time
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,8 @@ from planners.limits import Limits
 from planners.path import JointPath
 from planners.topp import second_order, third_order
 from planners.topp.grid import THIRD_ORDER_GRIDPOINTS, make_gridpoints
+from planners.topp.tool import plan as tool_plan
+from planners.topp.tool import tool_limits
 from planners.trajectory import Trajectory
 
 ORDERS = (2, 3)
@@ -39,6 +42,7 @@ def time_optimal(
     discretization: str = "interpolation",
     viscous_passes: int = 1,
     solver: str = "trajdyn",
+    tool: Any = None,
 ) -> Trajectory:
     """The fastest motion along a path under joint velocity, acceleration, jerk and
     torque limits.
@@ -65,6 +69,15 @@ def time_optimal(
     ``planners.topp.passes``) or one of toppra's solver wrappers (``"seidel"``,
     ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same
     constraints. ``viscous_passes``: tangent passes for viscous friction.
+
+    Tool limits (``limits.tool_velocity``, ``tool_acceleration`` and the angular
+    ones; ``planners.topp.tool``) bound the norms of the tool's velocity and
+    acceleration, of the tool frame of a ``planners.CartesianPath`` (its
+    ``tool``) or else of ``robot.tool`` followed by ``tool`` (a (4, 4) offset);
+    second order only, the acceleration ones with ``solver="trajdyn"``. The
+    returned plan holds them on dense samples with an error bound
+    (``planners.verification.tool``); ``info["tool"]`` is the tool frame
+    (``robot.tool`` with the offset), which ``planners.check`` reads.
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
     gridpoints, the path velocities, the duration before verification
@@ -100,10 +113,24 @@ def time_optimal(
         raise ValueError(f"path has {path.dof} joints, robot {n}")
     if isinstance(gridpoints, str) and gridpoints != "auto":
         raise ValueError(f"gridpoints: expected a count, an array or 'auto', got {gridpoints!r}")
-    if not [k for k in limits.given() if k != "jerk"]:
-        raise ValueError("limits: give at least one of velocity, acceleration, torque")
+    if not [k for k in limits.given() if k != "jerk"] + limits.tool_given():
+        raise ValueError(
+            "limits: give at least one of velocity, acceleration, torque or a tool limit"
+        )
+    spec = tool_limits(robot, path, limits, tool)
+    accel = [k for k in limits.tool_given() if k.endswith("acceleration")]
+    if accel and solver != "trajdyn":
+        # toppra's seidel LP loses the disk rows where the tool barely moves in s (the
+        # rests at segment ends of a CartesianPath) and reports a feasible path infeasible
+        raise ValueError(f"solver: the tool limits {accel} need solver='trajdyn', got {solver!r}")
+    if spec is None and tool is not None:
+        raise ValueError("tool: given without tool limits (tool_velocity=..., ...)")
     names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
     if order == 3:
+        if spec is not None:
+            raise ValueError(
+                f"limits: the tool limits {limits.tool_given()} are enforced at order=2 only"
+            )
         if limits.jerk is None:
             raise ValueError("limits: order=3 needs a jerk limit")
         if sd_start or sd_end:
@@ -116,7 +143,7 @@ def time_optimal(
             "limits: a jerk limit is given but order=2 does not enforce it; "
             "pass order=3 (or planners.jerk_limited), or leave the jerk out"
         )
-    return second_order.plan(
+    return (second_order.plan if spec is None else partial(tool_plan, spec=spec))(
         robot,
         path,
         limits,

@@ -104,10 +104,12 @@ def plan(
     viscous_passes: int = 1,
     solver: str = "trajdyn",
     t_start: float | None = None,
+    tool: Any = None,
 ) -> Trajectory:
     """The second-order plan along ``path`` (a toppra-style path with ``dof``), inputs
     checked by ``planners.time_optimal`` (whose docstring says what each option means).
-    ``names``: the joint names; ``t_start``: the ``perf_counter`` the timings count from.
+    ``names``: the joint names; ``t_start``: the ``perf_counter`` the timings count from;
+    ``tool``: a ``planners.topp.tool.ToolLimits`` (its rows join the passes) or None.
 
     Three steps: the gridpoints and their torque coefficients (``_grid``), the
     profile on them (``Plan.solve``: TOPP-RA's passes, the viscous tangent passes),
@@ -115,6 +117,7 @@ def plan(
     (``planners.topp.slowdowns.repair``)."""
     t_start = time.perf_counter() if t_start is None else t_start
     pl = Plan(robot, path, names, sd_start, sd_end, discretization, viscous_passes, solver, verify)
+    pl.tool = tool
     pl.grid(limits, gridpoints)
     traj, profile = pl.solve(limits)
     if verify:
@@ -157,6 +160,7 @@ class Plan:
     grid_info: dict = field(default_factory=dict)
     x_first: np.ndarray | None = None
     timings: dict = field(default_factory=dict)
+    tool: Any = None  # planners.topp.tool.ToolLimits or None
 
     @property
     def n(self) -> int:
@@ -195,7 +199,7 @@ class Plan:
             # time is what the estimate needs
             return _solve(
                 self.path, gp, limits, coef, False, self.sd_start, self.sd_end,
-                self.discretization, 0, self.solver, inner=self.verify,
+                self.discretization, 0, self.solver, inner=self.verify, tool=self.tool,
             ).sd  # fmt: skip
 
         t0 = time.perf_counter()
@@ -240,6 +244,7 @@ class Plan:
             self.solver,
             inner=self.verify,
             x_first=self.x_first,
+            tool=self.tool,
         )
         self.timings["solve_s"] = self.timings.get("solve_s", 0.0) + time.perf_counter() - t0
         return self.build(profile.sd, profile.passes, limits), profile
@@ -286,6 +291,7 @@ def _solve(
     solver: str,
     inner: bool = False,
     x_first: np.ndarray | None = None,
+    tool: Any = None,
 ) -> Profile:
     """The profile (``Profile``) of TOPP-RA's passes with ``solver``.
 
@@ -306,7 +312,8 @@ def _solve(
     vb = limits.bounds("velocity", n)
     torque = coef is not None and tb is not None
     xmax = _xmax(coef["ps"] if coef is not None else path(gp, 1), vb)
-    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner)
+    rows = None if tool is None else tool.at(path, gp, inner)
+    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner, rows)
     solve = _own_pass(problem) if solver == "trajdyn" else _toppra_pass(problem, solver)
     passes = []
     if viscous and torque and x_first is not None:
@@ -345,11 +352,12 @@ class _Problem(NamedTuple):
     sd_end: float
     discretization: str
     inner: bool = False  # plan 1e-4 inside the limits, velocity also inside intervals
+    tool: Any = None  # planners.topp.tool.GridRows on gp, or None
 
 
 def _toppra_pass(problem: _Problem, solver: str) -> Callable:
     """One pass through toppra's ``TOPPRA`` (``solver`` names its solver wrapper)."""
-    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, _ = problem
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, _, tool = problem
     n = path.dof
     constraints: list = []
     vb = limits.bounds("velocity", n)
@@ -370,6 +378,8 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable:
         cons = list(constraints)
         if coef is not None and tb is not None:
             cons.append(_split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization))
+        if tool is not None:  # the tool rows (planners.topp.tool) as one constraint
+            cons.append(_tool_constraint(gp, tool, discretization))
         inst = talgo.TOPPRA(cons, path, gridpoints=gp, solver_wrapper=solver)
         inst.compute_parameterization(sd_start, sd_end)
         data = inst.problem_data
@@ -389,7 +399,7 @@ def _own_pass(problem: _Problem) -> Callable:
     only gridpoints i0..i1 from x = ``ends[0]`` to ``ends[1]`` (and returns x
     there); without it the whole path, returning sd.
     """
-    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner = problem
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner, tool = problem
     n = path.dof
     ps = coef["ps"] if coef is not None else path(gp, 1)
     pss = coef["pss"] if coef is not None else path(gp, 2)
@@ -450,6 +460,9 @@ def _own_pass(problem: _Problem) -> Callable:
                 b += [tq.b[:, :n], tq.b[:, n:]]
                 lo += [-inf, tlo - tq.c[:, n:]]
                 hi += [thi - tq.c[:, :n], inf]
+        if tool is not None:  # the tool's speed and acceleration (planners.topp.tool)
+            xm = np.minimum(xm, tool.xcap)
+            a, b, lo, hi = [*a, tool.a], [*b, tool.b], [*lo, tool.lo()], [*hi, tool.hi]
         empty = [np.zeros((gp.size, 0))]
         rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi)]
         interpolation = discretization == "interpolation"
@@ -579,6 +592,18 @@ def _split_torque(
     g = np.concatenate([hi, -lo])
     return TorqueCoefficients(gp, A, B, C, F, g, discretization)
 
+
+
+def _tool_constraint(gp: np.ndarray, tool: Any, discretization: str) -> TorqueCoefficients:
+    """The tool rows a u + b x <= hi and the speed cap x <= xcap as one toppra
+    constraint F (a u + b x + c) <= 0 (``TorqueCoefficients``)."""
+    finite = np.isfinite(tool.xcap)[:, None]  # no cap (the tool at rest in s): 0 <= 0
+    cap = np.where(finite, tool.xcap[:, None], 0.0)
+    A = np.concatenate([tool.a, np.zeros_like(cap)], axis=1)
+    B = np.concatenate([tool.b, finite.astype(float)], axis=1)
+    C = np.concatenate([-tool.hi, -cap], axis=1)
+    m = A.shape[1]
+    return TorqueCoefficients(gp, A, B, C, np.eye(m), np.zeros(m), discretization)
 
 
 def _diagnose(data: Any, gp: np.ndarray, sd_start: float, sd_end: float) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -17,6 +17,7 @@ from planners.verification.exact import (
     samples_per_piece,
     verify,
 )
+from planners.verification.tool import path_deviation, tool_report
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,18 @@ class Violation:
 
 
 @dataclass(frozen=True)
+class ToolViolation(Violation):
+    """A tool limit exceeded (``kind`` one of ``planners.limits.TOOL_KINDS``, ``joint``
+    -1): the norm ``value`` at ``time``, or its bound between samples."""
+
+    def __str__(self) -> str:
+        return (
+            f"{self.kind} reaches {self.value:.6g} {unit(self.kind)} at t = {self.time:.6g} s, "
+            f"limit {self.limit:.6g} ({self.utilisation:.4%})"
+        )
+
+
+@dataclass(frozen=True)
 class CheckReport:
     """What ``check`` found.
 
@@ -51,7 +64,9 @@ class CheckReport:
     ``peak_time[kind]``: (n,) the times of those peaks; ``violations``: every
     (kind, joint) whose utilisation exceeds 1 + ``rtol``; ``samples``: the
     number of times evaluated. ``kind`` covers the given limits and
-    ``"position"`` (the robot's ``qlim``, where finite).
+    ``"position"`` (the robot's ``qlim``, where finite); a tool limit's entry is
+    (1,) (a norm). ``extra``: ``"tool_bound"`` (each tool limit's utilisation
+    bound between samples), ``"deviation"`` ((m, rad) from a path's geometry).
     """
 
     utilisation: dict[str, np.ndarray]
@@ -97,6 +112,7 @@ def check(
     samples: int | None = None,
     rtol: float = TORQUE_RTOL,
     kin_rtol: float = KIN_RTOL,
+    path: Any = None,
 ) -> CheckReport:
     """Measure ``trajectory`` against ``limits`` with ``planners.verify``.
 
@@ -110,7 +126,13 @@ def check(
     one-sided friction of the motion there, with an error bound between
     samples; violated where the sampled torque or the bound exceeds
     ``1 + rtol``. With a jerk limit, an acceleration jump at a breakpoint counts
-    as an infinite jerk. Returns a ``CheckReport``.
+    as an infinite jerk. Tool limits (``planners.verification.tool``): the norms
+    of the tool's velocity and acceleration on the same density, violated where
+    the sampled norm or its bound between samples exceeds ``1 + rtol``; the tool
+    frame is ``trajectory.info["tool"]`` where the planner put it, else
+    ``robot.tool``. ``path``: a ``planners.CartesianPath`` the trajectory
+    follows: its deviation from the geometry goes in ``extra["deviation"]``.
+    Returns a ``CheckReport``.
     """
     n = trajectory.n
     if not isinstance(limits, Limits):
@@ -151,5 +173,20 @@ def check(
         extra["accel_jump"] = accel_jumps(trajectory)[0]
     util = {k: ver.util[k] for k in ("position", *KINDS) if k in ver.util}
     peak_t = {k: ver.time[k] for k in util}
+    if limits.tool_given():
+        if robot is None:
+            raise ValueError("robot: needed to check tool limits")
+        frame = trajectory.info.get("tool")
+        kin = robot if frame is None else replace(robot, tool=np.asarray(frame, dtype=float))
+        per = max(3, samples_per_piece(trajectory, samples) | 1)
+        bounds = {}
+        for kind, (u, b, t, _) in tool_report(kin, trajectory, limits, per).items():
+            util[kind], peak_t[kind], bounds[kind] = np.array([u]), np.array([t]), b
+            if max(u, b) > 1.0 + rtol:
+                lim = getattr(limits, kind)
+                violations.append(ToolViolation(kind, -1, t, max(u, b) * lim, lim, max(u, b)))
+        extra["tool_bound"] = bounds
+    if path is not None:
+        extra["deviation"] = path_deviation(path)
     count = ver.samples or 2 * (len(trajectory.pp.x) - 1)
     return CheckReport(util, peak_t, violations, int(count), rtol, extra)
