@@ -106,7 +106,8 @@ def test_line_cruises_at_the_tool_speed():
     assert traj.duration == pytest.approx(L / V + V / 2.0, rel=2e-3)
     rep = planners.check(robot, traj, lim, path=path)
     assert rep.ok
-    assert rep.utilisation["tool_velocity"][0] == pytest.approx(seen["tool_velocity"].max() / V, abs=1e-6)
+    peak = seen["tool_velocity"].max() / V
+    assert rep.utilisation["tool_velocity"][0] == pytest.approx(peak, abs=1e-6)
     dev_p, dev_r = rep.extra["deviation"]
     assert dev_p <= 1e-5 and dev_r <= 1e-4
 
@@ -297,3 +298,31 @@ def test_tool_speed_through_toppra_agrees():
     theirs = planners.time_optimal(robot, path, lim, solver="seidel")
     assert_holds(robot, theirs, lim)
     assert theirs.duration == pytest.approx(ours.duration, rel=1e-3)
+
+
+def test_constant_tool_speed_is_held_and_its_gaps_said():
+    robot, path = ur5_line(d=(0.4, -0.1, 0.05))
+    V, A = 0.15, 1.0
+    lim = planners.Limits(velocity=robot.qd_max, torque=robot.tau_max, tool_acceleration=A)
+    traj = planners.time_optimal(robot, path, lim, tool_speed=V)
+    rep = traj.info["tool_speed"]
+    seen = oracle(robot, traj)
+    # the cap holds (the oracle's speed never exceeds the command) and the cruise is at it
+    assert seen["tool_velocity"].max() <= V * (1 + TOL)
+    L = np.linalg.norm([0.4, -0.1, 0.05])
+    ramp = V**2 / (2 * A)  # the tool's arc length to reach V from rest at A
+    # two stretches below the command: the ramps at the rests, limited by the tool's
+    # acceleration, each about V^2 / 2A long in arc length (to 1 % of V: 0.99^2 of it)
+    assert [b["limit"] for b in rep["below"]] == ["tool_acceleration"] * 2
+    first, last = rep["below"]
+    assert first["arc_length"][0] == pytest.approx(0.0, abs=1e-9)
+    assert first["arc_length"][1] == pytest.approx(0.99**2 * ramp, rel=0.05)
+    assert last["arc_length"][1] == pytest.approx(L, rel=1e-4)
+    assert rep["held"] == pytest.approx(1 - 2 * 0.99**2 * ramp / L, abs=0.01)
+    # a torque limit that cannot carry the command: the stretch names the joint
+    weak = planners.Limits(velocity=robot.qd_max * 0.05, tool_acceleration=A)
+    slow = planners.time_optimal(robot, path, weak, tool_speed=V)
+    assert slow.info["tool_speed"]["held"] < 0.5
+    assert any("velocity of joint" in b["limit"] for b in slow.info["tool_speed"]["below"])
+    with pytest.raises(ValueError, match="tool_speed"):
+        planners.time_optimal(robot, path, lim, tool_speed=-1.0)

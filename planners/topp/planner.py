@@ -11,6 +11,7 @@ plan, its viscous tangent passes and its verification), ``planners.topp.slowdown
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from functools import partial
 from typing import Any
@@ -22,7 +23,7 @@ from planners.path import JointPath
 from planners.topp import second_order, third_order
 from planners.topp.grid import THIRD_ORDER_GRIDPOINTS, make_gridpoints
 from planners.topp.tool import plan as tool_plan
-from planners.topp.tool import tool_limits
+from planners.topp.tool import speed_report, tool_limits
 from planners.trajectory import Trajectory
 
 ORDERS = (2, 3)
@@ -43,6 +44,7 @@ def time_optimal(
     viscous_passes: int = 1,
     solver: str = "trajdyn",
     tool: Any = None,
+    tool_speed: float | None = None,
 ) -> Trajectory:
     """The fastest motion along a path under joint velocity, acceleration, jerk and
     torque limits.
@@ -78,6 +80,12 @@ def time_optimal(
     returned plan holds them on dense samples with an error bound
     (``planners.verification.tool``); ``info["tool"]`` is the tool frame
     (``robot.tool`` with the offset), which ``planners.check`` reads.
+    ``tool_speed``: a commanded tool speed (m/s) to hold over the whole path: it
+    caps the tool speed as ``tool_velocity`` does (the smaller of the two), and
+    ``info["tool_speed"]`` says where the plan falls below it and why
+    (``planners.topp.tool.speed_report``: the stretches in s and in the tool's
+    arc length, the lowest speed, the limiting joint, torque or tool limit;
+    the rests at a path's ends and junctions included).
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
     gridpoints, the path velocities, the duration before verification
@@ -113,6 +121,11 @@ def time_optimal(
         raise ValueError(f"path has {path.dof} joints, robot {n}")
     if isinstance(gridpoints, str) and gridpoints != "auto":
         raise ValueError(f"gridpoints: expected a count, an array or 'auto', got {gridpoints!r}")
+    if tool_speed is not None:
+        if isinstance(tool_speed, bool) or not np.isfinite(tool_speed) or tool_speed <= 0:
+            raise ValueError(f"tool_speed: expected a positive speed in m/s, got {tool_speed!r}")
+        cap = min(float(tool_speed), limits.tool_velocity or np.inf)
+        commanded, limits = limits, dataclasses.replace(limits, tool_velocity=cap)
     if not [k for k in limits.given() if k != "jerk"] + limits.tool_given():
         raise ValueError(
             "limits: give at least one of velocity, acceleration, torque or a tool limit"
@@ -143,7 +156,7 @@ def time_optimal(
             "limits: a jerk limit is given but order=2 does not enforce it; "
             "pass order=3 (or planners.jerk_limited), or leave the jerk out"
         )
-    return (second_order.plan if spec is None else partial(tool_plan, spec=spec))(
+    traj = (second_order.plan if spec is None else partial(tool_plan, spec=spec))(
         robot,
         path,
         limits,
@@ -157,6 +170,9 @@ def time_optimal(
         solver=solver,
         t_start=t_start,
     )
+    if tool_speed is not None:
+        traj.info["tool_speed"] = speed_report(robot, path, traj, commanded, spec, tool_speed)
+    return traj
 
 
 def _as_path(robot: Any, waypoints_or_path: Any, path_kind: str) -> Any:

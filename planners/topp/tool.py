@@ -55,19 +55,23 @@ from planners.verification.tool import tool_piece_util
 SIDES = 32  # edges of the inscribed half-polygon of each acceleration disk
 _MARGIN = second_order._MARGIN  # plan this far inside each tool limit when verifying
 _ROUNDS = 8  # tool repairs before the uniform time scale
+_PER_PIECE = 5  # tool samples per piece in the repair loop (the check takes more)
 
 
-def tool_rates(robot: Any, path: Any, s: np.ndarray) -> dict[str, np.ndarray]:
+def tool_rates(robot: Any, path: Any, s: np.ndarray, second: bool = True) -> dict[str, np.ndarray]:
     """The tool's first and second derivatives along ``path`` at ``s`` (N,), each (N, 3):
     ``"w"`` = J_v p', ``"ws"`` = J_v p'' + Jdot_v(p, p') p' (m per unit s, per unit
-    s^2), ``"o"``, ``"os"`` the angular ones (rad); ``robot`` carries the tool frame."""
+    s^2), ``"o"``, ``"os"`` the angular ones (rad); ``robot`` carries the tool frame.
+    ``second=False``: the first derivatives only."""
     s = np.asarray(s, dtype=float)
-    p, ps, pss = path(s, 0), path(s, 1), path(s, 2)
+    p, ps = path(s, 0), path(s, 1)
     J = trajdyn.jacobian(robot, p)
-    Jd = trajdyn.jacobian_dot(robot, p, ps)
     first = np.einsum("kij,kj->ki", J, ps)
-    second = np.einsum("kij,kj->ki", J, pss) + Jd
-    return {"w": first[:, :3], "ws": second[:, :3], "o": first[:, 3:], "os": second[:, 3:]}
+    out = {"w": first[:, :3], "o": first[:, 3:]}
+    if second:
+        sec = np.einsum("kij,kj->ki", J, path(s, 2)) + trajdyn.jacobian_dot(robot, p, ps)
+        out.update(ws=sec[:, :3], os=sec[:, 3:])
+    return out
 
 
 def disk_rows(w: np.ndarray, ws: np.ndarray, sides: int = SIDES) -> tuple[np.ndarray, np.ndarray]:
@@ -126,7 +130,8 @@ class ToolLimits:
         lim = self.limits
         margin = 1.0 - _MARGIN if inner else 1.0
         own = self.tight_gp is not None and np.array_equal(self.tight_gp, gp)
-        rates = tool_rates(self.robot, path, gp)
+        accel = any(k.endswith("acceleration") for k in lim.tool_given())
+        rates = tool_rates(self.robot, path, gp, second=accel)
         xcap = np.full(gp.size, np.inf)
         a, b, hi = [], [], []
         inside = None
@@ -144,7 +149,7 @@ class ToolLimits:
                         s_in = gp[:-1, None] + np.diff(gp)[:, None] * np.asarray(
                             second_order._INSIDE
                         )
-                        inside = tool_rates(self.robot, path, s_in.reshape(-1))
+                        inside = tool_rates(self.robot, path, s_in.reshape(-1), second=False)
                     nin = np.linalg.norm(inside[r1], axis=1).reshape(gp.size - 1, -1, 1)
                     vb = (np.array([-v]), np.array([v]))
                     f = None if fv is None else fv[:, None]
@@ -206,7 +211,7 @@ def plan(robot: Any, path: Any, limits: Limits, spec: ToolLimits, **options: Any
     target = 1.0 - _MARGIN
     fixed = {**options, "gridpoints": gp}
     for rounds in range(_ROUNDS + 1):
-        util = tool_piece_util(spec.robot, traj, limits)
+        util = tool_piece_util(spec.robot, traj, limits, per_piece=_PER_PIECE)
         sd = np.asarray(traj.info["sd"], dtype=float)
         iv = _grid_interval(traj, gp, sd)
         over = {k: np.zeros(gp.size - 1) for k in kinds}
@@ -246,3 +251,82 @@ def plan(robot: Any, path: Any, limits: Limits, spec: ToolLimits, **options: Any
     traj = traj.scaled(k_scale)
     traj.info["tool_repairs"] = _ROUNDS
     return traj
+
+
+def speed_report(
+    robot: Any, path: Any, traj: Trajectory, limits: Limits, spec: ToolLimits, speed: float
+) -> dict:
+    """Where a commanded tool speed ``speed`` (m/s) is not held along ``traj``.
+
+    At each gridpoint the achieved tool speed is |J_v p'| sd; each maximal stretch
+    where it is more than 1 % below ``speed`` gets the limit that holds it there:
+    the one with the least mean relative slack over the stretch's gridpoints
+    among the joint velocities, accelerations and torques (``trajdyn.rne`` at
+    (p, p' sd, p' u + p'' x), friction included) and the tool's acceleration
+    limits.
+    Returns ``{"commanded", "held": the fraction of the tool's arc length held,
+    "below": [{"s": (start, end), "arc_length": (start, end) of the tool
+    point (m), "speed": the lowest (m/s), "limit": e.g. "torque of joint 2
+    (shoulder)" or "tool_acceleration"}, ...]}``."""
+    gp = np.asarray(traj.info["gridpoints"], dtype=float)
+    sd = np.asarray(traj.info["sd"], dtype=float)
+    x = sd**2
+    u = np.zeros_like(x)
+    u[:-1] = np.diff(x) / (2 * np.diff(gp))
+    u[-1] = u[-2] if u.size > 1 else 0.0
+    rates = tool_rates(spec.robot, path, gp)
+    w = np.linalg.norm(rates["w"], axis=1)
+    v = w * sd
+    ds = np.diff(gp)
+    arc = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * ds)])  # tool arc length
+    below = v < speed * (1 - 1e-2)
+    slack = _slacks(robot, path, gp, sd, u, x, rates, limits, spec)
+    names = list(traj.joint_names)
+    out = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], below.astype(int), [0]])))
+    for i0, i1 in zip(edges[::2], edges[1::2] - 1, strict=True):
+        k = i0 + int(np.argmin(v[i0 : i1 + 1]))
+        name, j = min(slack, key=lambda p: float(np.mean(slack[p][i0 : i1 + 1])))
+        label = name if j is None else f"{name} of joint {j + 1} ({names[j]})"
+        out.append(
+            {
+                "s": (float(gp[i0]), float(gp[i1])),
+                "arc_length": (float(arc[i0]), float(arc[i1])),
+                "speed": float(v[k]),
+                "limit": label,
+            }
+        )
+    dl = np.diff(arc)
+    held = float(np.sum(dl[~(below[:-1] | below[1:])]) / max(float(arc[-1]), 1e-300))
+    return {"commanded": float(speed), "held": held, "below": out}
+
+
+def _slacks(robot, path, gp, sd, u, x, rates, limits, spec) -> dict:
+    """Relative slack (>= 0 inside) of each limit at each gridpoint, keyed (name, joint)."""
+    n = path.dof
+    ps, pss = path(gp, 1), path(gp, 2)
+    qd = ps * sd[:, None]
+    qdd = ps * u[:, None] + pss * x[:, None]
+    out: dict = {}
+
+    def rel(val: np.ndarray, b: tuple) -> np.ndarray:
+        lo, hi = b
+        return 1.0 - np.maximum(val / hi, val / lo)
+
+    for kind, val in (("velocity", qd), ("acceleration", qdd)):
+        b = limits.bounds(kind, n)
+        if b is not None:
+            r = rel(val, b)
+            out.update({(kind, j): r[:, j] for j in range(n)})
+    tb = limits.bounds("torque", n)
+    if tb is not None and robot is not None:
+        r = rel(trajdyn.rne(robot, path(gp), qd, qdd), tb)
+        out.update({("torque", j): r[:, j] for j in range(n)})
+    for _, akind, r1, r2 in _PAIRS:
+        A = getattr(limits, akind)
+        if A is not None:
+            acc = rates[r1] * u[:, None] + rates[r2] * x[:, None]
+            out[(akind, None)] = 1.0 - np.linalg.norm(acc, axis=1) / A
+    if not out:
+        out[("none", None)] = np.ones(gp.size)
+    return out

@@ -33,19 +33,27 @@ _RATES = {
 }
 
 
-def tool_motion(robot: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+def tool_motion(
+    robot: Any, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray | None = None
+) -> np.ndarray:
     """Tool twist and its derivative, (2, N, 6): [J qd, J qdd + Jdot qd], rows (linear
-    m/s and m/s^2 of the tool point, angular rad/s and rad/s^2), world frame."""
+    m/s and m/s^2 of the tool point, angular rad/s and rad/s^2), world frame
+    (``qdd=None``: the twist only, (1, N, 6))."""
     J = trajdyn.jacobian(robot, q)
     vel = np.einsum("kij,kj->ki", J, qd)
+    if qdd is None:
+        return vel[None]
     acc = np.einsum("kij,kj->ki", J, qdd) + trajdyn.jacobian_dot(robot, q, qd)
     return np.stack([vel, acc])
 
 
-def _pieces(robot: Any, traj: Trajectory, per_piece: int) -> tuple[np.ndarray, np.ndarray]:
-    t, smp = traj.piece_samples(per_piece, orders=3)
-    m = tool_motion(robot, smp.q, smp.qd, smp.qdd)  # (2, P k, 6)
-    return t, m.reshape(2, -1, per_piece, 6)
+def _pieces(
+    robot: Any, traj: Trajectory, per_piece: int, limits: Limits
+) -> tuple[np.ndarray, np.ndarray]:
+    accel = any(k.endswith("acceleration") for k in limits.tool_given())
+    t, smp = traj.piece_samples(per_piece, orders=3 if accel else 2)
+    m = tool_motion(robot, smp.q, smp.qd, smp.qdd if accel else None)  # (2, P k, 6)
+    return t, m.reshape(m.shape[0], -1, per_piece, 6)
 
 
 def tool_piece_util(
@@ -54,7 +62,7 @@ def tool_piece_util(
     """Per tool limit of ``limits``, the bound (P,) on each piece's peak norm over its
     limit (samples plus the second-difference excess). ``robot``: the kinematic
     robot (tool frame in ``robot.tool``)."""
-    _, m = _pieces(robot, traj, per_piece)
+    _, m = _pieces(robot, traj, per_piece, limits)
     out = {}
     for kind in limits.tool_given():
         order, sl = _RATES[kind]
@@ -70,7 +78,7 @@ def tool_report(
 ) -> dict[str, tuple[float, float, float, float]]:
     """Per tool limit: (sampled peak utilisation, its upper bound between samples,
     the time of the peak (s), the peak norm)."""
-    t, m = _pieces(robot, traj, per_piece)
+    t, m = _pieces(robot, traj, per_piece, limits)
     t = t.reshape(-1, per_piece)
     out = {}
     for kind in limits.tool_given():
