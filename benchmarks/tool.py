@@ -203,19 +203,19 @@ def pilz(robot: Any, path: Any, limits: Any, V: float, A: float, samples: int = 
     return {"duration": T, "scale": k}
 
 
-def _best(fs: list, repeats: int) -> tuple[list[float], list]:
+def _best(fs: list, repeats: int) -> tuple[list[float], list[float], list]:
+    """Best time of each function, the median over repeats of each one's time over
+    the last one's (within a repeat: the shared machine's drift cancels), and the
+    last results; one untimed warm-up call each."""
     outs = [f() for f in fs]
-    best = [np.inf] * len(fs)
-    ratios = []
-    for _ in range(repeats):
-        row = []
+    times = np.empty((repeats, len(fs)))
+    for r in range(repeats):
         for k, f in enumerate(fs):
             t0 = time.perf_counter()
             outs[k] = f()
-            row.append(time.perf_counter() - t0)
-            best[k] = min(best[k], row[-1])
-        ratios.append(row[0] / row[1] if len(row) > 1 else 1.0)
-    return [*best, float(np.median(ratios))], outs
+            times[r, k] = time.perf_counter() - t0
+    ratios = np.median(times[:, :-1] / times[:, -1:], axis=0)
+    return times.min(axis=0).tolist(), ratios.tolist(), outs
 
 
 def run(count: int = 10, repeats: int = 3, arms: tuple[str, ...] = ("ur5", "panda")) -> dict:
@@ -233,11 +233,16 @@ def run(count: int = 10, repeats: int = 3, arms: tuple[str, ...] = ("ur5", "pand
             ours_f = partial(planners.time_optimal, robot, path, speed)
             ours = ours_f()
             # toppra's seidel fails on our grid's short intervals at the path's knots:
-            # it gets a uniform grid of as many points, as its users write it
+            # it gets a uniform grid of as many points, as its users write it, and ours
+            # runs on that grid too (``same``) beside its own default grid
             gp = np.linspace(*path.path_interval, len(ours.info["gridpoints"]))
+            same_f = partial(planners.time_optimal, robot, path, speed, gridpoints=gp)
             peer_f = partial(toppra_tool_speed, robot, path, gp, speed, model)
-            (t_ours, t_peer, wall_ratio), (ours, peer) = _best([ours_f, peer_f], repeats)
+            (t_ours, t_same, t_peer), (r_ours, r_same), (ours, same, peer) = _best(
+                [ours_f, same_f, peer_f], repeats
+            )
             checked = planners.check(robot, ours, speed)
+            checked_same = planners.check(robot, same, speed)
             tool_full = planners.time_optimal(robot, path, full)
             checked_full = planners.check(robot, tool_full, full, path=path)
             p = pilz(robot, path, base, PILZ_SPEED, PILZ_ACCELERATION)
@@ -250,10 +255,14 @@ def run(count: int = 10, repeats: int = 3, arms: tuple[str, ...] = ("ur5", "pand
                     "ours_s": ours.duration,
                     "toppra_s": float(peer.duration),
                     "duration_ratio": ours.duration / float(peer.duration),
+                    "same_grid_s": same.duration,
+                    "same_grid_duration_ratio": same.duration / float(peer.duration),
                     "ours_wall_s": t_ours,
+                    "same_grid_wall_s": t_same,
                     "toppra_wall_s": t_peer,
-                    "wall_ratio": wall_ratio,
-                    "ours_ok": checked.ok and checked_full.ok,
+                    "wall_ratio": r_ours,
+                    "same_grid_wall_ratio": r_same,
+                    "ours_ok": checked.ok and checked_full.ok and checked_same.ok,
                     "tool_velocity_util": float(checked.utilisation["tool_velocity"][0]),
                     "ours_full_s": tool_full.duration,
                     "pilz_s": p["duration"],
@@ -273,6 +282,8 @@ def summary(rows: list[dict]) -> dict:
         rs = [r for r in rows if r["robot"] == name]
         d = np.array([r["duration_ratio"] for r in rs])
         w = np.array([r["wall_ratio"] for r in rs])
+        ws = np.array([r["same_grid_wall_ratio"] for r in rs])
+        ds = np.array([r["same_grid_duration_ratio"] for r in rs])
         pz = np.array([r["pilz_ratio"] for r in rs])
         out[name] = {
             "segments": len(rs),
@@ -281,6 +292,11 @@ def summary(rows: list[dict]) -> dict:
             "duration_ratio_median": float(np.median(d)),
             "wall_ratio_median": float(np.median(w)),
             "wall_ratio_max": float(w.max()),
+            "same_grid_duration_ratio_max": float(ds.max()),
+            "same_grid_wall_ratio_median": float(np.median(ws)),
+            "same_grid_wall_ratio_max": float(ws.max()),
+            "pilz_ratio_min": float(pz.min()),
+            "pilz_unscaled": int(sum(r["pilz_scale"] == 1.0 for r in rs)),
             "pilz_ratio_max": float(pz.max()),
             "pilz_ratio_median": float(np.median(pz)),
             "deviation_max": [max(r["deviation"][i] for r in rs) for i in (0, 1)],
@@ -290,16 +306,20 @@ def summary(rows: list[dict]) -> dict:
 
 def table(result: dict) -> str:
     lines = [
-        "| robot | segments | all checked ok | duration / toppra (median, max) "
-        "| wall / toppra (median, max) | duration / Pilz (median, max) | deviation (m, rad) |",
+        "| robot | segments | all checked ok | duration / toppra (median, max; same grid max) "
+        "| wall / toppra (median, max; same grid median, max) "
+        "| duration / Pilz (min, median, max; Pilz unscaled) | deviation (m, rad) |",
         "|---|---|---|---|---|---|---|",
     ]
     for name, s in result["summary"].items():
         lines.append(
             f"| {name} | {s['segments']} | {s['all_ok']} | "
-            f"{s['duration_ratio_median']:.4f}, {s['duration_ratio_max']:.4f} | "
-            f"{s['wall_ratio_median']:.3f}, {s['wall_ratio_max']:.3f} | "
-            f"{s['pilz_ratio_median']:.3f}, {s['pilz_ratio_max']:.3f} | "
+            f"{s['duration_ratio_median']:.4f}, {s['duration_ratio_max']:.4f}; "
+            f"{s['same_grid_duration_ratio_max']:.4f} | "
+            f"{s['wall_ratio_median']:.2f}, {s['wall_ratio_max']:.2f}; "
+            f"{s['same_grid_wall_ratio_median']:.2f}, {s['same_grid_wall_ratio_max']:.2f} | "
+            f"{s['pilz_ratio_min']:.3f}, {s['pilz_ratio_median']:.3f}, "
+            f"{s['pilz_ratio_max']:.3f}; {s['pilz_unscaled']} | "
             f"{s['deviation_max'][0]:.1e}, {s['deviation_max'][1]:.1e} |"
         )
     return "\n".join(lines)
