@@ -296,7 +296,7 @@ def summary(rows: list[dict]) -> dict:
             "same_grid_wall_ratio_median": float(np.median(ws)),
             "same_grid_wall_ratio_max": float(ws.max()),
             "pilz_ratio_min": float(pz.min()),
-            "pilz_unscaled": int(sum(r["pilz_scale"] == 1.0 for r in rs)),
+            "pilz_unscaled": int(sum(r["pilz_scale"] > 0.999 for r in rs)),
             "pilz_ratio_max": float(pz.max()),
             "pilz_ratio_median": float(np.median(pz)),
             "deviation_max": [max(r["deviation"][i] for r in rs) for i in (0, 1)],
