@@ -29,7 +29,7 @@ def test_tool_benchmark_tiny(tmp_path):
 def test_trapezoid_and_pilz_scaling():
     """The trapezoid covers its length at its speed; the Pilz scale is the largest that
     holds: a touch above it breaks a joint or torque limit."""
-    u, ud, udd, T = bench._trapezoid(0.3, 0.2, 1.0, np.array([0.0, 1.0]))
+    T = bench._trapezoid(0.3, 0.2, 1.0, np.array([0.0, 1.0]))[3]
     assert np.isclose(T, 0.3 / 0.2 + 0.2 / 1.0)
     u, ud, _, _ = bench._trapezoid(0.3, 0.2, 1.0, np.array([T]))
     assert np.isclose(u[0], 0.3) and np.isclose(ud[0], 0.0)
@@ -42,4 +42,5 @@ def test_trapezoid_and_pilz_scaling():
     p = bench.pilz(robot, path, lim, 3.0, 30.0)
     assert p["scale"] < 1
     assert bench.pilz(robot, path, lim, 3.0 * p["scale"], 30.0 * p["scale"])["scale"] > 0.999
-    assert bench.pilz(robot, path, lim, 3.0 * p["scale"] * 1.01, 30.0 * p["scale"] * 1.01)["scale"] < 1
+    k = p["scale"] * 1.01
+    assert bench.pilz(robot, path, lim, 3.0 * k, 30.0 * k)["scale"] < 1

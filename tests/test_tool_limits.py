@@ -275,10 +275,6 @@ def test_limits_keep_their_joint_behaviour():
 def test_bad_tool_input_to_time_optimal():
     robot, path = ur5_line()
     lim = planners.Limits(velocity=robot.qd_max, tool_acceleration=1.0)
-    with pytest.raises(ValueError, match="order=2"):
-        planners.time_optimal(
-            robot, path, planners.Limits(jerk=np.full(6, 50.0), tool_velocity=0.1), order=3
-        )
     with pytest.raises(ValueError, match="solver"):
         planners.time_optimal(robot, path, lim, solver="seidel")
     with pytest.raises(ValueError, match="tool"):
@@ -326,3 +322,44 @@ def test_constant_tool_speed_is_held_and_its_gaps_said():
     assert any("velocity of joint" in b["limit"] for b in slow.info["tool_speed"]["below"])
     with pytest.raises(ValueError, match="tool_speed"):
         planners.time_optimal(robot, path, lim, tool_speed=-1.0)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_third_order_holds_the_tool_limits_and_the_jerk(name):
+    robot = arm(name)
+    q0 = (
+        np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+        if name == "ur5"
+        else np.array([0.2, -0.3, 0.1, -2.0, 0.1, 1.8, 0.5])
+    )
+    T1 = td.fkine(robot, q0)
+    T1[:3, 3] += (0.2, -0.1, 0.05)
+    path = planners.CartesianPath(robot, q0, [("line", T1)])
+    n = robot.n
+    lim = planners.Limits(
+        velocity=robot.qd_max,
+        acceleration=np.full(n, 5.0),
+        jerk=np.full(n, 50.0),
+        torque=robot.tau_max,
+        tool_velocity=0.2,
+        tool_acceleration=1.0,
+    )
+    traj = planners.time_optimal(robot, path, lim, order=3)
+    seen = assert_holds(robot, traj, lim)
+    rep = planners.check(robot, traj, lim)
+    assert rep.ok, str(rep)
+    # the tool speed binds on the cruise
+    # the LPs hold the tool speed on the cruise (the sampled peak before the third
+    # order's final uniform time scale, which the jerk between gridpoints sets)
+    assert traj.info["sampled_peaks"]["tool_velocity"] >= 0.999
+    k = traj.info["time_scale"]
+    assert seen["tool_velocity"].max() == pytest.approx(
+        0.2 * traj.info["sampled_peaks"]["tool_velocity"] / k, rel=1e-3
+    )
+    two = planners.time_optimal(
+        robot, path, planners.Limits(
+            velocity=robot.qd_max, acceleration=np.full(n, 5.0), torque=robot.tau_max,
+            tool_velocity=0.2, tool_acceleration=1.0,
+        ),
+    )  # fmt: skip
+    assert two.duration <= traj.duration <= 1.5 * two.duration

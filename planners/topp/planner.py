@@ -76,7 +76,8 @@ def time_optimal(
     ones; ``planners.topp.tool``) bound the norms of the tool's velocity and
     acceleration, of the tool frame of a ``planners.CartesianPath`` (its
     ``tool``) or else of ``robot.tool`` followed by ``tool`` (a (4, 4) offset);
-    second order only, the acceleration ones with ``solver="trajdyn"``. The
+    at both orders (at the third as rows of its LPs, the final time scale also
+    covering them), the acceleration ones with ``solver="trajdyn"``. The
     returned plan holds them on dense samples with an error bound
     (``planners.verification.tool``); ``info["tool"]`` is the tool frame
     (``robot.tool`` with the offset), which ``planners.check`` reads.
@@ -140,17 +141,16 @@ def time_optimal(
         raise ValueError("tool: given without tool limits (tool_velocity=..., ...)")
     names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
     if order == 3:
-        if spec is not None:
-            raise ValueError(
-                f"limits: the tool limits {limits.tool_given()} are enforced at order=2 only"
-            )
         if limits.jerk is None:
             raise ValueError("limits: order=3 needs a jerk limit")
         if sd_start or sd_end:
             raise ValueError("sd_start, sd_end: at third order the motion is rest to rest (0, 0)")
         auto = isinstance(gridpoints, str)
         gp = make_gridpoints(path, THIRD_ORDER_GRIDPOINTS if auto else gridpoints)
-        return third_order.plan(robot, path, gp, limits, names=names, verify=verify)
+        traj = third_order.plan(robot, path, gp, limits, names=names, verify=verify, tool=spec)
+        if tool_speed is not None:
+            traj.info["tool_speed"] = speed_report(robot, path, traj, commanded, spec, tool_speed)
+        return traj
     if limits.jerk is not None:
         raise ValueError(
             "limits: a jerk limit is given but order=2 does not enforce it; "

@@ -108,6 +108,7 @@ def plan(
     iterations: int = 12,
     rtol: float = 1e-3,
     verify: bool = True,
+    tool: Any = None,
 ) -> Trajectory:
     """The jerk-limited time-optimal motion along ``path`` (module docstring).
 
@@ -115,8 +116,10 @@ def plan(
     gridpoints over its interval; ``limits``: with ``jerk`` (and any of velocity,
     acceleration, torque); ``names``: the joint names. ``iterations``: at most
     this many LPs; stops when the duration changes by less than ``rtol``
-    (relative). Returns a ``Trajectory`` (method ``"time_optimal"``, ``info["order"]
-    = 3``); raises ``InfeasibleError`` naming the limit when no motion exists.
+    (relative). ``tool``: a ``planners.topp.tool.ToolLimits``, whose rows join the
+    gridpoint rows (and its speed caps the velocity bound). Returns a
+    ``Trajectory`` (method ``"time_optimal"``, ``info["order"] = 3``); raises
+    ``InfeasibleError`` naming the limit when no motion exists.
     """
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
@@ -125,11 +128,13 @@ def plan(
         velocity=limits.velocity, acceleration=limits.acceleration, torque=limits.torque
     )
     t0 = time.perf_counter()
-    pp, gp, prob = _setup(robot, path, gp, limits, n)
+    pp, gp, prob = _setup(robot, path, gp, limits, n, tool)
     rest = prob.rest
     timings["setup_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    second = second_order.plan(robot, path, second_limits, names=names, gridpoints=gp, verify=False)
+    second = second_order.plan(
+        robot, path, second_limits, names=names, gridpoints=gp, verify=False, tool=tool
+    )
     timings["second_order_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -166,6 +171,8 @@ def plan(
         "coarse_lp_stats": None if coarse is None else coarse[0].stats,
         "time_scale": 1.0,
     }
+    if tool is not None:
+        info["tool"] = np.asarray(tool.robot.tool).tolist()
     traj = Trajectory(ppt, names, "time_optimal", info)
     timings["parametrize_s"] = time.perf_counter() - t0
     if verify:
@@ -189,7 +196,9 @@ def build_problem(robot: Any, path: Any, limits: Limits, gridpoints: Any) -> tup
     return prob, gp
 
 
-def _setup(robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int) -> tuple:
+def _setup(
+    robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int, tool: Any = None
+) -> tuple:
     pp = as_ppoly(path)
     if pp is None:
         # a path that exposes no polynomial pieces: the quintic Hermite interpolant of
@@ -216,7 +225,11 @@ def _setup(robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int) -> tup
     xmax = second_order._xmax(ps, limits.bounds("velocity", n))
     jb = limits.bounds("jerk", n)
     ab = limits.bounds("acceleration", n)
-    return pp, gp, _Problem(gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax)
+    rows = None
+    if tool is not None:  # the tool rows (planners.topp.tool), 1e-4 inside
+        rows = tool.at(path, gp, inner=True)
+        xmax = rows.xcap if xmax is None else np.minimum(xmax, rows.xcap)
+    return pp, gp, _Problem(gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax, rows)
 
 
 def _ramp_gridpoints(
@@ -306,8 +319,8 @@ def _check_segments(gp: np.ndarray, rest: np.ndarray) -> None:
 class _Problem:
     """The LP data that do not change between iterations, and the SLP loop."""
 
-    def __init__(self, gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax):
-        self._args = (gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax)
+    def __init__(self, gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax, tool=None):
+        self._args = (gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax, tool)
         self.gp, self.rest = gp, rest
         M = gp.size
         N = M - 1
@@ -379,6 +392,11 @@ class _Problem:
             lin_b.append(pss[mv])
             lo.append(np.broadcast_to(ab[0], (mv.size, n)))
             hi.append(np.broadcast_to(ab[1], (mv.size, n)))
+        if tool is not None and tool.a.shape[1]:  # a u + b x <= hi (planners.topp.tool)
+            lin_a.append(tool.a[mv])
+            lin_b.append(tool.b[mv])
+            lo.append(np.full(tool.a[mv].shape, -np.inf))
+            hi.append(tool.hi[mv])
         self.g_a = np.concatenate(lin_a, axis=1) if lin_a else np.zeros((mv.size, 0))
         self.g_b = np.concatenate(lin_b, axis=1) if lin_b else np.zeros((mv.size, 0))
         self.g_lo = np.concatenate(lo, axis=1) if lo else np.zeros((mv.size, 0))
@@ -389,7 +407,7 @@ class _Problem:
         """The same problem on every ``step``-th gridpoint (the rest points and their
         neighbours kept), and the indices kept; None where that leaves fewer than
         3 intervals between rest points or not fewer gridpoints."""
-        gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax = self._args
+        gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax, tool = self._args
         keep = np.zeros(self.M, dtype=bool)
         keep[::step] = True
         r = np.flatnonzero(rest)
@@ -400,8 +418,9 @@ class _Problem:
             return None
         sub = None if coef is None else {k: v[idx] for k, v in coef.items()}
         xm = None if xmax is None else xmax[idx]
+        tl = None if tool is None else type(tool)(*(v[idx] for v in tool))
         return (
-            _Problem(gp[idx], rest[idx], ps[idx], pss[idx], psss[idx], ab, tb, jb, sub, xm),
+            _Problem(gp[idx], rest[idx], ps[idx], pss[idx], psss[idx], ab, tb, jb, sub, xm, tl),
             idx,
         )
 
@@ -804,7 +823,12 @@ def _scale_needed(
             "jerk-limited TOPP: the output has an acceleration jump", limit="jerk"
         )
     k = 1.0
-    for kd, power in (("velocity", 1.0), ("acceleration", 2.0), ("jerk", 3.0)):
+    for kd, b in rep.extra.get("tool_bound", {}).items():  # a norm's bound between samples
+        peaks[kd] = max(peaks[kd], b)
+    powers = {"velocity": 1.0, "acceleration": 2.0, "jerk": 3.0, "tool_velocity": 1.0,
+              "tool_acceleration": 2.0, "tool_angular_velocity": 1.0,
+              "tool_angular_acceleration": 2.0}  # fmt: skip
+    for kd, power in powers.items():
         if kd in peaks:
             k = max(k, (peaks[kd] / target) ** (1.0 / power))
     if peaks.get("torque", 0.0) > target or peaks.get("position", 0.0) > 1.0 + 1e-9:
