@@ -26,6 +26,29 @@ reports per segment:
   ratio (ours / Pilz, goal < 1).
 
 Every plan of ours is re-checked by ``planners.check`` (tool limits included).
+
+Measured (``python -m benchmarks.tool --segments 10 --repeats 3``: 10 lines and
+10 arcs per arm, 0.15-0.6 m; the shared 2-core machine, ours and toppra
+interleaved in one run):
+
+- Panda, 20 segments, all checked ok: duration / toppra median 1.0000, max
+  1.0005 (same grid: max 1.0008); wall / toppra median 0.92, max 1.83 (same
+  grid: median 0.68, max 0.96); duration / Pilz min 0.633, median 0.779, max
+  0.916, Pilz scaled on all 20; deviation 8.9e-08 m, 1.8e-07 rad.
+- UR5, 20 segments, all checked ok: duration / toppra median 1.0000, max
+  1.0001 (same grid: max 1.0007); wall / toppra median 0.70, max 1.49 (same
+  grid: median 0.56, max 0.74); duration / Pilz min 0.649, median 0.836, max
+  1.001, Pilz unscaled on 2; deviation 2.6e-09 m, 4.0e-09 rad.
+
+The durations are within +0.1 % of toppra's (whose spline output is not
+checked). The Pilz profile needs scaling on 38 of the 40 segments, and there
+ours is 8-37 % shorter (it slows down only where a joint or torque binds);
+on the two UR5 lines where no joint limit binds the trapezoid is itself time
+optimal and ours matches it to 0.1 % (the grid and the 1e-4 margin). The wall
+time is not yet at 0.5x: our plan without verification takes 0.15x toppra's
+time on these paths, the exact verification and repair of the joint limits
+(torque at dense samples) bring it to 0.53-0.62x on the same grid, and the tool
+rows and their dense check add 0.07-0.13x.
 """
 
 from __future__ import annotations
