@@ -355,8 +355,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--segments", type=int, default=10, help="lines (and as many arcs) per arm")
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
+    parser.add_argument(
+        "--robots", nargs="+", default=["ur5", "panda"], choices=["ur5", "panda"], help="arms"
+    )
     args = parser.parse_args(argv)
-    result = run(args.segments, args.repeats)
+    result = run(args.segments, args.repeats, tuple(args.robots))
     print(table(result))
     if args.out:
         with open(args.out, "w") as f:

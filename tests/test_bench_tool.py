@@ -22,8 +22,9 @@ def test_tool_benchmark_tiny(tmp_path):
         assert r["deviation"][0] <= 1e-5 and r["deviation"][1] <= 1e-4
     assert "| ur5 | 2 | True |" in bench.table(result)
     out = tmp_path / "tool.json"
-    assert bench.main(["--segments", "1", "--repeats", "1", "--out", str(out)]) == 0
-    assert set(json.loads(out.read_text())["summary"]) == {"ur5", "panda"}
+    argv = ["--segments", "1", "--repeats", "1", "--robots", "panda", "--out", str(out)]
+    assert bench.main(argv) == 0
+    assert set(json.loads(out.read_text())["summary"]) == {"panda"}
 
 
 def test_trapezoid_and_pilz_scaling():

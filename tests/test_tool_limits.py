@@ -25,7 +25,8 @@ from hypothesis import strategies as st
 import planners
 import trajdyn as td
 from planners.limits import TOOL_KINDS
-from planners.topp.tool import kinematic_robot
+from planners.topp.tool import ToolLimits, disk_rows, kinematic_robot
+from planners.topp.tool import plan as tool_plan
 from trajdyn import models, urdf
 
 EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0)
@@ -363,3 +364,56 @@ def test_third_order_holds_the_tool_limits_and_the_jerk(name):
         ),
     )  # fmt: skip
     assert two.duration <= traj.duration <= 1.5 * two.duration
+
+
+@settings(max_examples=EXAMPLES or 30, deadline=None, derandomize=not EXAMPLES)
+@given(
+    w=st.lists(st.floats(-2, 2), min_size=3, max_size=3),
+    ws=st.lists(st.floats(-5, 5), min_size=3, max_size=3),
+    sides=st.integers(2, 64),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_disk_rows_are_an_inner_polygon_of_the_norm_bound(w, ws, sides, seed):
+    """Every (u, x) the rows admit has |w u + ws x| <= A (inner), and every (u, x) with
+    |w u + ws x| <= A cos(pi / 2 sides) is admitted (the loss is at most that)."""
+    w, ws = np.array([w]), np.array([ws])
+    a, b = disk_rows(w, ws, sides)
+    A = 1.0
+    c = A * np.cos(np.pi / (2 * sides))
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-5, 5, 4000)
+    x = rng.uniform(0, 5, 4000)
+    norm = np.linalg.norm(w[0][None, :] * u[:, None] + ws[0][None, :] * x[:, None], axis=1)
+    inside = np.all(a[0][None, :] * u[:, None] + b[0][None, :] * x[:, None] <= c, axis=1)
+    assert np.all(norm[inside] <= A * (1 + 1e-12))
+    assert np.all(inside[norm <= c * (1 - 1e-12)])
+    # where w and ws are parallel (a straight line), the full disk is held along it
+    if np.linalg.norm(w) > 1e-3:
+        a2, b2 = disk_rows(w, 0.7 * w, sides)
+        e = np.linalg.norm(w)
+        # u = A / |w| - 0.7 x gives |a| = A exactly
+        xs = np.linspace(0, 0.5, 5)
+        us = A / e - 0.7 * xs
+        assert np.all(a2[0][None, :] * us[:, None] + b2[0][None, :] * xs[:, None] <= c + 1e-9)
+
+
+def test_polygon_costs_at_most_its_stated_fraction_on_an_arc():
+    """On an arc (centripetal and tangential acceleration both), 32 sides against 512:
+    the duration differs by at most 1 - cos(pi / 64) (0.12 %) plus the grid's noise."""
+    robot = arm("ur5")
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    T0 = td.fkine(robot, q0)
+    T1 = T0.copy()
+    T1[:3, 3] += (0.2, 0.0, 0.0)
+    via = T0[:3, 3] + (0.1, 0.08, 0.0)
+    path = planners.CartesianPath(robot, q0, [("arc", via, T1)])
+    lim = planners.Limits(velocity=robot.qd_max, tool_acceleration=1.0)
+    kin = kinematic_robot(robot, path)
+    durations = []
+    for sides in (32, 512):
+        spec = ToolLimits(kin, lim, sides=sides)
+        traj = tool_plan(robot, path, lim, spec, names=tuple(robot.joint_names), gridpoints=800)
+        assert_holds(robot, traj, lim)
+        durations.append(traj.duration)
+    loss = durations[0] / durations[1] - 1
+    assert 0 <= loss <= 1 - np.cos(np.pi / 64) + 2e-4
