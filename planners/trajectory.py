@@ -109,6 +109,15 @@ class Trajectory:
                 x[held] = 0.0
         return Sample(q, qd, qdd, jerk)
 
+    def to_html(
+        self, path: Any, robot: Any, *, scene: Any = None, limits: Any = None, **options: Any
+    ) -> Any:
+        """This trajectory's 3-D page, one offline HTML file (``planners.viewer.write_html``:
+        the arm, a time slider, the tool path, the scene, the limits' utilisation)."""
+        from planners.viewer import write_html
+
+        return write_html(path, self, robot, scene=scene, limits=limits, **options)
+
     def at_time(self, t: float) -> Sample:
         """ruckig-style alias of ``sample`` for one time."""
         return self.sample(float(t))
@@ -360,7 +369,7 @@ def _from_points(points: Any, n: int) -> PPoly:
 
 
 def exact_rest(pp: PPoly, start: bool = True, end: bool = True) -> PPoly:
-    """``pp`` with its velocity at the start and/or end exactly zero (issue 15 4: a
+    """``pp`` with its velocity at the start and/or end exactly zero (a
     planned rest must not leave a round-off velocity of 1e-16, whose sign would
     switch on full Coulomb friction in ``rne``).
 

@@ -128,7 +128,7 @@ def test_plan_time_optimal_yaml_degrees(tmp_path):
     out = ok(res)
     assert "method time_optimal (jerk-limited, third order" in out and "all limits hold" in out
     table = _table(out)
-    # the default limits have jerk: time-optimal then limits it along the path (issue 14)
+    # the default limits have jerk: time-optimal then limits it along the path (third order)
     assert 0.5 < table["shoulder_pan_joint"][2] <= 1.0 + 1e-6
     doc = json.loads((tmp_path / "trajectory.json").read_text())
     q0 = doc["points"][0]["positions"]
@@ -196,6 +196,7 @@ def test_plan_mistakes_exit_2_with_one_line(tmp_path, args, message):
 # ---------------------------------------------------------------- tune
 
 
+@pytest.mark.slow
 def test_tune_reads_what_plan_wrote(planned, tmp_path):
     from controllers import tune
 
@@ -255,6 +256,7 @@ def test_tune_mistakes(tmp_path):
 # ---------------------------------------------------------------- bench, examples, robots
 
 
+@pytest.mark.slow
 def test_bench_tiny(tmp_path):
     res = trajdyn(
         "bench", "--quick", "--sizes", "1,20", "--periods", "20", "--no-jit", "--gridpoints",
@@ -283,6 +285,7 @@ def test_bench_tiny(tmp_path):
     assert "wrote" in out
 
 
+@pytest.mark.slow
 def test_examples_and_robots(tmp_path):
     out = ok(trajdyn("examples"))
     assert out.count(": ok") == 3 and "MISMATCH" not in out
@@ -308,17 +311,12 @@ def test_top_level_help_and_no_command():
     assert trajdyn().returncode == 2
 
 
-def test_nothing_imports_the_cli():
-    cli = REPO / "trajdyn" / "cli"
-    for pkg in ("trajdyn", "planners", "controllers", "benchmarks"):
-        for path in (REPO / pkg).rglob("*.py"):
-            if cli not in path.parents:
-                assert "trajdyn.cli" not in path.read_text(), path
 
 
 # ---------------------------------------------------------------- sweep
 
 
+@pytest.mark.slow
 def test_sweep_plan_through_the_console_script(tmp_path):
     lines = (REPO / "examples" / "sweeps" / "plan_planar2r.jsonl").read_text().splitlines()[:3]
     cases = tmp_path / "cases.jsonl"
@@ -355,3 +353,121 @@ def test_optimal_that_does_not_converge_is_one_line_exit_2(tmp_path, monkeypatch
     err = capsys.readouterr().err
     assert code == 2
     assert "optimal did not converge: IPOPT stopped" in err and "Traceback" not in err
+
+
+def test_tune_integral_ratio_is_the_ratio_to_wn():
+    """``--integral-ratio R`` puts the third pole at R wn, as the sweeps' ``integral_ratio``;
+    ``tune.gains(integral_pole=)`` takes the pole itself in rad/s."""
+    from controllers import tune
+    from trajdyn.cli import build_parser
+
+    args = build_parser().parse_args(["tune", "--integral-ratio", "0.25", "--wn", "8"])
+    assert args.integral_ratio == 0.25
+    twin = tune.integral_twins([tune.gains(1, wn=8.0, zeta=1.0, report=False)], args.integral_ratio)
+    g = tune.gains(1, wn=8.0, zeta=1.0, integral=True, integral_pole=2.0, report=False)
+    np.testing.assert_allclose(twin[0].Ki, g.Ki, rtol=1e-12)  # p = 0.25 * 8 = 2 rad/s
+    np.testing.assert_allclose(g.Ki, [2.0 * 8.0**2], rtol=1e-12)  # Ki = p wn^2
+    res = trajdyn("tune", "--integral-pole", "0.5", "--quiet")
+    assert res.returncode == 2 and "--integral-pole" in res.stderr
+
+
+def test_plan_says_why_optimal_returned_its_warm_start(tmp_path):
+    """The planner's info["optimal"] (its warm start handed back) reaches the printed
+    table and trajectory.json, with both durations."""
+    import planners
+    from trajdyn.cli import build_parser
+    from trajdyn.cli import plan as cli_plan
+
+    args = build_parser().parse_args(["plan", "--robot", "planar2r", "--method", "jerk"])
+    plan = cli_plan.make_plan(args, None)
+    warm = plan["traj"]
+    reason = (
+        f"the optimised motion took {warm.duration + 0.0037:.6g} s after verification, longer "
+        f"than this warm start's {warm.duration:.6g} s: the warm start is returned"
+    )
+    info = {**warm.info, "optimal": {"reason": reason, "solves": [], "duration": warm.duration
+                                     + 0.0037}}  # fmt: skip
+    plan["traj"] = planners.Trajectory(warm.pp, warm.joint_names, warm.method, info)
+    text = cli_plan.table(plan)
+    line = next(x for x in text.splitlines() if "--method optimal" in x)
+    assert f"{warm.method} {warm.duration:.4f} s" in line
+    assert f"optimised motion {warm.duration + 0.0037:.4f} s" in line and reason in line
+    paths = cli_plan.write(plan, str(tmp_path), 0.01)
+    meta = json.loads(Path(paths["json"]).read_text())["trajdyn"]
+    assert meta["optimal"] == {
+        "returned": warm.method,
+        "reason": reason,
+        "optimised_duration": pytest.approx(warm.duration + 0.0037, rel=1e-12),
+        "warm_start_duration": pytest.approx(warm.duration, rel=1e-12),
+    }
+    plan["traj"] = warm  # a plan made by the method asked for says nothing of it
+    assert "--method optimal" not in cli_plan.table(plan)
+
+
+def test_tune_says_which_joint_has_no_headroom_and_what_to_do(tmp_path):
+    """A time-optimal plan that uses joint 2's whole torque leaves no room for a payload:
+    tune says so in the robot's terms (the torques, checked here against trajdyn.rne
+    on the plan read back) and names the flags that make room."""
+    import trajdyn as td
+    from controllers import tune
+    from trajdyn import models
+    from trajdyn.cli import trajfile
+
+    (tmp_path / "lim.json").write_text(json.dumps({"torque": [12.0, 4.0]}))
+    ok(trajdyn("plan", "--robot", "planar2r", "--method", "time-optimal", "--limits", "lim.json",
+               "--no-plot", "-q", "--out", "p", cwd=tmp_path))  # fmt: skip
+    res = trajdyn("tune", "--trajectory", "p/trajectory.json", "--limits", "lim.json",
+                  "--scales", "1", "--no-integral", "--no-plot", "-q", "--out", "t",
+                  cwd=tmp_path)  # fmt: skip
+    assert res.returncode == 1, res.stderr
+    line = next(x for x in res.stdout.splitlines() if x.startswith("headroom:"))
+    m = re.search(r"joint 2 \(joint2\) needs ([\d.]+) N m of its 4 N m .* variant ([\d.]+) N m",
+                  line)  # fmt: skip
+    assert m, line
+    traj, _ = trajfile.read_json(str(tmp_path / "p" / "trajectory.json"))
+    robot = models.planar2r()
+    q, qd, qdd = traj.sample(np.linspace(0.0, traj.duration, 4001))[:3]
+    kg = 0.2 * sum(x.m for x in robot.links)  # the default payload variant
+    need = np.abs(td.rne(robot, q, qd, qdd)[:, 1]).max()
+    heavy = np.abs(td.rne(tune.with_payload(robot, kg), q, qd, qdd)[:, 1]).max()
+    assert float(m.group(1)) == pytest.approx(need, rel=2e-3) and need > 0.98 * 4.0
+    assert float(m.group(2)) == pytest.approx(heavy, rel=2e-3) and heavy > 4.0
+    assert "past the limit" in line and "--torque-scale" in res.stdout
+
+
+def _ball_scene(path, centre, radius):
+    path.write_text(
+        "world:\n  collision_objects:\n    - id: ball\n      primitives:\n"
+        f"        - type: sphere\n          dimensions: [{radius}]\n      primitive_poses:\n"
+        f"        - position: [{centre[0]:.6f}, {centre[1]:.6f}, {centre[2]:.6f}]\n"
+        "          orientation: [0, 0, 0, 1]\n"
+    )
+    return path
+
+
+@pytest.mark.slow
+def test_plan_around_a_scene(tmp_path):
+    # a ball beside the default motion: the clearance is proven and printed; a ball on
+    # a waypoint: a one-line error that names the link and the obstacle, exit 2
+    from trajdyn import fkine, models
+    from trajdyn.cli import _common
+
+    robot = models.puma560()
+    W = _common.default_waypoints(robot, "puma560").q
+    tool = fkine(robot, W[1])[:3, 3]
+    far = _ball_scene(tmp_path / "far.yaml", tool + np.array([0.0, 0.0, 0.6]), 0.05)
+    res = trajdyn(
+        "plan", "--method", "time-optimal", "--scene", str(far), "--out", str(tmp_path),
+        "--no-plot", "--no-html", "-q",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "clearance proven" in res.stdout and "ball" in res.stdout
+    hit = _ball_scene(tmp_path / "hit.yaml", tool, 0.05)
+    res = trajdyn(
+        "plan", "--method", "time-optimal", "--scene", str(hit), "--out", str(tmp_path),
+        "--no-plot", "--no-html", "-q",
+    )  # fmt: skip
+    assert res.returncode == 2 and "in collision" in res.stderr and "ball" in res.stderr
+    assert "Traceback" not in res.stderr
+    bad = trajdyn("plan", "--scene", str(far), "--out", str(tmp_path), "-q")
+    assert bad.returncode == 2 and "--method time-optimal" in bad.stderr

@@ -133,6 +133,7 @@ def test_plant_variations():
     assert len(tune.plant_variations(puma, combine=True)) == 18
 
 
+@pytest.mark.slow
 def test_robust_pick():
     puma = testing.puma()
     q0, q1 = np.zeros(6), np.array([0.8, 0.5, -0.6, 0.5, 0.6, 0.7])
@@ -145,6 +146,7 @@ def test_robust_pick():
         variants=variants,
         noise=(2e-4, 2e-2),
         dt=2e-3,
+        integral=False,
     )
     assert len(res.rows) == 3 * len(variants) and len(res.summary) == 3
     feasible = [s for s in res.summary if s["feasible"]]

@@ -25,11 +25,14 @@ from trajdyn import native
 from trajdyn._kernel import SMALL
 from trajdyn.models import planar2r, puma560
 
-pytestmark = pytest.mark.skipif(
-    shutil.which("gcc") is None
-    or not Path(sysconfig.get_paths()["include"], "Python.h").exists(),
-    reason="needs a C compiler and Python's headers (the ordinary path is tested everywhere)",
-)
+pytestmark = [
+    pytest.mark.slow,  # compiles a C module per robot
+    pytest.mark.skipif(
+        shutil.which("gcc") is None
+        or not Path(sysconfig.get_paths()["include"], "Python.h").exists(),
+        reason="needs a C compiler and Python's headers (the ordinary path is tested everywhere)",
+    ),
+]
 
 TOL = 1e-9  # vs Pinocchio, as tests/test_pinocchio.py
 NAMES = ("rne", "inertia", "gravload", "coriolis", "accel", "fkine", "jacobian", "path_torque")
@@ -146,7 +149,7 @@ def test_declined_input_takes_the_ordinary_path_and_its_messages(robots):
     assert mod.rne(q, q, q, [0.0, 0.0, -9.81]) is None
     assert mod.rne(q.astype(">f8"), q, q, None) is None
     assert mod.rne(np.zeros((0, n)), np.zeros((0, n)), np.zeros((0, n)), None) is None
-    # ... and the public functions still convert or raise as before
+    # ... and the public functions convert or raise as they do without the module
     assert np.allclose(td.rne(robot, [0.0] * n, q, q), td.rne(robot, q, q, q))
     assert td.rne(robot, np.zeros((0, n)), np.zeros((0, n)), np.zeros((0, n))).shape == (0, n)
     bad = q.copy()

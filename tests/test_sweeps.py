@@ -199,6 +199,7 @@ def test_tune_case(tmp_path):
         "gains": [{"wn": 20.0, "zeta": 1.0}, {"Kp": [900.0, 900.0], "Kd": [60.0, 60.0]}],
         "variant": ["nominal", {"payload": 0.5, "name": "half kg"}],
         "dt": 0.005,
+        "integral": False,
     }
     planned = {
         **tune_case,
@@ -295,3 +296,17 @@ def test_cli_main_and_module(tmp_path, capsys):
         "ok",
         "ok",
     ]
+
+
+def test_in_process_sweeps_run_blas_single_threaded():
+    from threadpoolctl import threadpool_info
+
+    from sweeps._threads import single_blas_thread
+
+    blas = [x for x in threadpool_info() if x["user_api"] == "blas"]
+    before = [x["num_threads"] for x in blas]
+    with single_blas_thread():
+        inside = [x["num_threads"] for x in threadpool_info() if x["user_api"] == "blas"]
+        assert inside and all(n == 1 for n in inside)
+    after = [x["num_threads"] for x in threadpool_info() if x["user_api"] == "blas"]
+    assert after == before

@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from trajdyn.chain import chain
-from trajdyn.robot import Link, Robot
+from trajdyn.robot import Link, Robot, register_conversions
 
 _REVOLUTE = {
     "JointModelRX",
@@ -499,3 +499,6 @@ def to_pinocchio(robot: Robot) -> Any:
 def _se3(pin: Any, T: np.ndarray) -> Any:
     T = np.asarray(T, dtype=float)
     return pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+
+
+register_conversions(from_urdf=from_urdf, from_pinocchio=from_pinocchio, to_pinocchio=to_pinocchio)

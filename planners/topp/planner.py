@@ -18,8 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from planners.clearance import clearance_check
+from planners.errors import InfeasibleError
 from planners.limits import Limits
 from planners.path import JointPath
+from planners.pathfinding import collision_free_path
 from planners.topp import second_order, third_order
 from planners.topp.grid import THIRD_ORDER_GRIDPOINTS, make_gridpoints
 from planners.topp.tool import plan as tool_plan
@@ -45,6 +48,10 @@ def time_optimal(
     solver: str = "trajdyn",
     tool: Any = None,
     tool_speed: float | None = None,
+    scene: Any = None,
+    clearance: float = 0.005,
+    geometry: Any = None,
+    seed: int | None = 0,
 ) -> Trajectory:
     """The fastest motion along a path under joint velocity, acceleration, jerk and
     torque limits.
@@ -71,6 +78,12 @@ def time_optimal(
     ``planners.topp.passes``) or one of toppra's solver wrappers (``"seidel"``,
     ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same
     constraints. ``viscous_passes``: tangent passes for viscous friction.
+    ``scene`` (a ``planners.Scene``): the motion keeps ``clearance`` (m) from its
+    obstacles, proven between samples (``planners.clearance_check`` with the
+    robot's ``geometry``, default capsules along its links). Waypoints whose
+    straight or spline path collides are joined by a collision-free path first
+    (``planners.collision_free_path``: OMPL's RRT-Connect, simplified, with
+    ``seed``); a path object is timed as given and must keep the clearance.
 
     Tool limits (``limits.tool_velocity``, ``tool_acceleration`` and the angular
     ones; ``planners.topp.tool``) bound the norms of the tool's velocity and
@@ -115,6 +128,15 @@ def time_optimal(
     for name, v in (("sd_start", sd_start), ("sd_end", sd_end)):
         if not np.isfinite(v) or v < 0:
             raise ValueError(f"{name}: expected a non-negative path velocity, got {v}")
+    planned = None
+    if scene is not None:
+        if robot is None:
+            raise ValueError("robot: needed to plan around a scene")
+        if isinstance(path, np.ndarray | list | tuple):
+            planned = collision_free_path(
+                robot, path, scene, geometry=geometry, clearance=clearance, seed=seed
+            )
+            path = planned.path
     path = _as_path(robot, path, path_kind)
     n = path.dof if robot is None else robot.n
     limits.check_n(n)
@@ -150,7 +172,7 @@ def time_optimal(
         traj = third_order.plan(robot, path, gp, limits, names=names, verify=verify, tool=spec)
         if tool_speed is not None:
             traj.info["tool_speed"] = speed_report(robot, path, traj, commanded, spec, tool_speed)
-        return traj
+        return _clear(robot, traj, scene, clearance, geometry, planned)
     if limits.jerk is not None:
         raise ValueError(
             "limits: a jerk limit is given but order=2 does not enforce it; "
@@ -172,6 +194,35 @@ def time_optimal(
     )
     if tool_speed is not None:
         traj.info["tool_speed"] = speed_report(robot, path, traj, commanded, spec, tool_speed)
+    return _clear(robot, traj, scene, clearance, geometry, planned)
+
+
+def _clear(
+    robot: Any, traj: Trajectory, scene: Any, clearance: float, geometry: Any, planned: Any
+) -> Trajectory:
+    """``traj`` with its proven clearance from ``scene`` in ``info["clearance"]`` (and the
+    collision-free path's legs); ``InfeasibleError`` where it is not proven."""
+    if scene is None:
+        return traj
+    report = clearance_check(robot, traj, scene, clearance, geometry=geometry)
+    if not report.ok:
+        raise InfeasibleError(
+            f"time_optimal: the motion does not keep its clearance: {report}",
+            limit="clearance",
+            where=float(report.time),
+        )
+    traj.info["clearance"] = {
+        "ok": True,
+        "clearance": clearance,
+        "min_distance": report.min_distance,
+        "lower_bound": report.lower_bound,
+        "time": report.time,
+        "link": report.link,
+        "obstacle": report.obstacle,
+    }
+    if planned is not None:
+        traj.info["clearance"]["legs"] = list(planned.legs)
+        traj.info["clearance"]["planning_time_s"] = planned.planning_time
     return traj
 
 

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from planners.clearance import ClearanceReport, clearance_check
 from planners.limits import KINDS, Limits, joint_label, unit
 from planners.trajectory import Trajectory
 from planners.verification.exact import (
@@ -67,6 +68,8 @@ class CheckReport:
     ``"position"`` (the robot's ``qlim``, where finite); a tool limit's entry is
     (1,) (a norm). ``extra``: ``"tool_bound"`` (each tool limit's utilisation
     bound between samples), ``"deviation"`` ((m, rad) from a path's geometry).
+    ``clearance``: with a scene, what ``planners.clearance_check`` proved (``None``
+    without one).
     """
 
     utilisation: dict[str, np.ndarray]
@@ -75,10 +78,12 @@ class CheckReport:
     samples: int
     rtol: float
     extra: dict = field(default_factory=dict)
+    clearance: ClearanceReport | None = None
 
     @property
     def ok(self) -> bool:
-        return not self.violations
+        """No limit exceeded, and with a scene the clearance proven at every time."""
+        return not self.violations and (self.clearance is None or self.clearance.ok)
 
     @property
     def peak(self) -> float:
@@ -95,6 +100,7 @@ class CheckReport:
             "samples": self.samples,
             "utilisation": {k: v.tolist() for k, v in self.utilisation.items()},
             "violations": [str(v) for v in self.violations],
+            **({"clearance": str(self.clearance)} if self.clearance is not None else {}),
         }
 
     def __str__(self) -> str:
@@ -102,6 +108,8 @@ class CheckReport:
         for k, u in self.utilisation.items():
             lines.append(f"  {k:12s} peak " + " ".join(f"{x:7.3%}" for x in u))
         lines += [f"  ! {v}" for v in self.violations]
+        if self.clearance is not None:
+            lines.append(f"  {self.clearance}")
         return "\n".join(lines)
 
 
@@ -112,6 +120,10 @@ def check(
     samples: int | None = None,
     rtol: float = TORQUE_RTOL,
     kin_rtol: float = KIN_RTOL,
+    *,
+    scene: Any = None,
+    clearance: float = 0.005,
+    geometry: Any = None,
     path: Any = None,
 ) -> CheckReport:
     """Measure ``trajectory`` against ``limits`` with ``planners.verify``.
@@ -132,7 +144,10 @@ def check(
     frame is ``trajectory.info["tool"]`` where the planner put it, else
     ``robot.tool``. ``path``: a ``planners.CartesianPath`` the trajectory
     follows: its deviation from the geometry goes in ``extra["deviation"]``.
-    Returns a ``CheckReport``.
+    ``scene`` (a ``planners.Scene``): also prove that the robot keeps
+    ``clearance`` (m) from every obstacle between samples too
+    (``planners.clearance_check``, with the robot's ``geometry``: default capsules
+    along its links). Returns a ``CheckReport``.
     """
     n = trajectory.n
     if not isinstance(limits, Limits):
@@ -189,4 +204,9 @@ def check(
     if path is not None:
         extra["deviation"] = path_deviation(path)
     count = ver.samples or 2 * (len(trajectory.pp.x) - 1)
-    return CheckReport(util, peak_t, violations, int(count), rtol, extra)
+    proof = None
+    if scene is not None:
+        if robot is None:
+            raise ValueError("robot: needed to check the clearance from a scene")
+        proof = clearance_check(robot, trajectory, scene, clearance, geometry=geometry)
+    return CheckReport(util, peak_t, violations, int(count), rtol, extra, proof)

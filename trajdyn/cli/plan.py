@@ -1,5 +1,6 @@
 """``trajdyn plan``: a torque- and jerk-limited trajectory through waypoints, its
-utilisation table, the trajectory as JSON and CSV (ROS JointTrajectory layout) and a plot."""
+utilisation table, the trajectory as JSON and CSV (ROS JointTrajectory layout), a plot
+and the 3-D page."""
 
 from __future__ import annotations
 
@@ -27,8 +28,8 @@ def add_parser(sub: Any) -> None:
         help="plan a limited trajectory through waypoints; table, JSON/CSV, plot",
         description="Plan a trajectory through waypoints under the robot's velocity, "
         "acceleration, jerk and torque limits. Prints the duration and the peak "
-        "utilisation of each limit per joint, and writes trajectory.json, trajectory.csv "
-        "and plan.png into --out.",
+        "utilisation of each limit per joint, and writes trajectory.json, trajectory.csv, "
+        "plan.png and motion.html (the motion in 3-D, for a browser) into --out.",
         epilog=EXAMPLE,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -50,6 +51,7 @@ def add_parser(sub: Any) -> None:
         "and torque limits are then the rigid-body torque and motor inertia only)",
     )
     p.add_argument("--no-plot", action="store_true", help="do not write plan.png")
+    p.add_argument("--no-html", action="store_true", help="do not write motion.html (the 3-D page)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -99,6 +101,24 @@ def add_plan_options(p: Any) -> None:
         default=50,
         metavar="N",
         help="intervals of --method optimal, spread over the segments (default %(default)s)",
+    )
+    p.add_argument(
+        "--scene",
+        metavar="FILE.yaml",
+        help="obstacles (a MoveIt planning-scene YAML): plan around them with the clearance "
+        "proven between samples (--method time-optimal)",
+    )
+    p.add_argument(
+        "--clearance",
+        type=float,
+        default=0.005,
+        metavar="M",
+        help="distance the robot keeps from the scene's obstacles, m (default %(default)s)",
+    )
+    p.add_argument(
+        "--base-frame",
+        metavar="NAME",
+        help="the frame the scene file calls the robot's base (e.g. base_link)",
     )
     c.add_limit_options(p)
 
@@ -151,13 +171,17 @@ def make_plan(args: Any, bar: Any = None) -> dict:
         raise c.UserError("--method optimal needs torque limits; give them with --limits")
     import planners  # after the inputs are checked: mistakes are reported fast
 
+    scene = _scene(args, robot, fixed)
+
     limits = planners.Limits(**{k: lim[k] for k in enforced})
     if bar is not None:
         bar.set_postfix_str(f"{method} on {robot.name}")
     try:
-        traj = _plan(method, robot, wp, limits, args)
+        traj = _plan(method, robot, wp, limits, args, scene)
     except planners.InfeasibleError as exc:  # its message counts joints from 1 and names them
         raise c.UserError(f"infeasible ({method}): {exc}") from None
+    except ValueError as exc:  # input the planner refuses (a waypoint in collision, say)
+        raise c.UserError(f"{method}: {exc}") from None
     except RuntimeError as exc:
         from planners import ConvergenceError
 
@@ -168,10 +192,11 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     if bar is not None:
         bar.update()
         bar.set_postfix_str("checking")
-    report = planners.check(robot, traj, limits)
+    report = planners.check(robot, traj, limits, **(scene or {}))
     if bar is not None:
         bar.update()
     return {
+        "scene": scene,
         "robot": robot,
         "fixed": fixed,
         "key": key,
@@ -184,7 +209,34 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     }
 
 
-def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any) -> Any:
+def _scene(args: Any, robot: Any, fixed: Any) -> dict | None:
+    """``--scene``: the planners' keywords (scene, clearance, the robot's geometry: a URDF
+    robot's collision elements, capsules along a built-in model's links)."""
+    path = getattr(args, "scene", None)
+    if not path:
+        return None
+    import planners
+    from trajdyn import geometry
+
+    clearance = float(args.clearance)
+    if not (math.isfinite(clearance) and clearance >= 0):
+        raise c.UserError(f"--clearance: expected a distance >= 0 m, got {args.clearance}")
+    if args.method != "time-optimal":
+        raise c.UserError("--scene: --method time-optimal plans around obstacles")
+    try:
+        scene = planners.Scene.from_yaml(path, base_frame=getattr(args, "base_frame", None))
+        urdf = str(args.robot)
+        geo = (
+            geometry.from_urdf(urdf, robot, fixed_joints=fixed or None)
+            if urdf.lower().endswith(".urdf")
+            else None
+        )
+    except (OSError, ValueError) as exc:
+        raise c.UserError(f"--scene: {exc}") from None
+    return {"scene": scene, "clearance": clearance, "geometry": geo}
+
+
+def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any, scene: Any = None) -> Any:
     import planners
 
     if method == "jerk":
@@ -193,7 +245,7 @@ def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any) -> Any:
         # the jerk limits given are meant to hold: third order along the path
         order = 3 if limits.jerk is not None else 2
         return planners.time_optimal(
-            robot, wp.q, limits, order=order, gridpoints=args.gridpoints
+            robot, wp.q, limits, order=order, gridpoints=args.gridpoints, **(scene or {})
         )
     if args.intervals < 2:
         raise c.UserError(f"--intervals: expected at least 2, got {args.intervals}")
@@ -268,6 +320,39 @@ def _order_note(traj: Any) -> str:
     return f" (jerk-limited, third order; without the jerk limit {second:.4f} s)"
 
 
+def returned_instead(traj: Any) -> dict | None:
+    """Why ``--method optimal`` returned another method's plan (its warm start), or None.
+
+    ``{"returned": method, "reason": ..., "optimised_duration": s or None,
+    "warm_start_duration": s}`` from ``traj.info["optimal"]``, which the planner
+    fills when it hands back its warm start (the optimised motion was not
+    shorter after verification, or could not be verified).
+    """
+    why = traj.info.get("optimal")
+    if traj.method == "optimal" or not isinstance(why, dict):
+        return None
+    d = why.get("duration")
+    return {
+        "returned": traj.method,
+        "reason": str(why.get("reason", "")),
+        "optimised_duration": None if d is None else float(d),
+        "warm_start_duration": float(traj.duration),
+    }
+
+
+def _returned_line(traj: Any) -> list[str]:
+    r = returned_instead(traj)
+    if r is None:
+        return []
+    opt = r["optimised_duration"]
+    shown = "no optimised motion" if opt is None else f"the optimised motion {opt:.4f} s"
+    warm = r["warm_start_duration"]
+    return [
+        f"  (--method optimal returned its warm start, {r['returned']} {warm:.4f} s, over "
+        f"{shown}: {r['reason']})"
+    ]
+
+
 def table(plan: dict) -> str:
     """The printed table: method, duration, peak utilisation per joint and limit."""
     robot, traj, rep = plan["robot"], plan["traj"], plan["report"]
@@ -276,6 +361,7 @@ def table(plan: dict) -> str:
     lines = [
         f"robot {robot.name} ({robot.n} joints), {len(wp.q)} waypoints ({wp.source}, {wp.units})",
         f"method {traj.method}{_order_note(traj)}, duration {traj.duration:.4f} s",
+        *_returned_line(traj),
         *(
             [
                 "  (time-optimal without a jerk limit along a spline through the same waypoints: "
@@ -310,10 +396,10 @@ def table(plan: dict) -> str:
             vals = ", ".join(f"{x:g}" for x in plan["limits"][k])
             off = "" if k in plan["enforced"] else f"; not enforced by {traj.method}"
             lines.append(f"  {k:<13}[{vals}] {units[k]}  ({plan['sources'][k]}{off})")
-    lines.append(
-        "check: "
-        + ("all limits hold" if rep.ok else "VIOLATED: " + "; ".join(map(str, rep.violations)))
-    )
+    if rep.clearance is not None:
+        lines.append(str(rep.clearance))
+    held = "all limits hold" if not rep.violations else "VIOLATED: "
+    lines.append("check: " + held + "; ".join(map(str, rep.violations)))
     return "\n".join(line.rstrip() for line in lines)
 
 
@@ -342,6 +428,8 @@ def write(plan: dict, out: str, dt: float) -> dict:
     }
     if "time_optimal_duration" in traj.info:
         meta["time_optimal_duration"] = float(traj.info["time_optimal_duration"])
+    if returned_instead(traj) is not None:
+        meta["optimal"] = returned_instead(traj)
     trajfile.write_json(traj, paths["json"], dt=dt, robot=robot, meta=meta)
     traj.to_csv(paths["csv"], dt=dt, robot=robot)
     return paths
@@ -372,10 +460,36 @@ def run(args: Any) -> int:
                 waypoint_times=waypoint_times(traj, plan["waypoints"].q),
                 jerk_limited="jerk" in plan["enforced"],
             )
+        if not args.no_html:
+            paths["html"] = write_page(plan, os.path.join(out, "motion.html"))
         bar.update()
     print(table(plan))
     print("wrote " + ", ".join(paths.values()))
+    if "html" in paths:
+        print(f"motion.html: {os.path.getsize(paths['html']) / 1e6:.2f} MB, open it in a browser")
     return 0 if plan["report"].ok else 1
+
+
+def write_page(plan: dict, path: str) -> str:
+    """The plan's 3-D page (``planners.viewer.write_html``): the arm (a URDF robot
+    with its visual meshes), the tool path through the waypoints, and the velocity
+    and torque utilisation of the table."""
+    import planners
+    from planners.viewer import write_html
+
+    kinds = {k: v for k, v in plan["limits"].items() if k in ("velocity", "torque")}
+    arg = str(plan.get("robot_arg") or "")
+    return str(
+        write_html(
+            path,
+            plan["traj"],
+            plan["robot"],
+            limits=planners.Limits(**kinds),
+            waypoints=plan["waypoints"].q,
+            scene=(plan.get("scene") or {}).get("scene"),
+            urdf=arg if arg.lower().endswith(".urdf") and os.path.isfile(arg) else None,
+        )
+    )
 
 
 def _gridpoints(text: str) -> int | str:
