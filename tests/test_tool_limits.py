@@ -280,6 +280,8 @@ def test_bad_tool_input_to_time_optimal():
         planners.time_optimal(robot, path, lim, solver="seidel")
     with pytest.raises(ValueError, match="tool"):
         planners.time_optimal(robot, path, planners.Limits(velocity=robot.qd_max), tool=np.eye(4))
+    with pytest.raises(ValueError, match="own tool frame"):
+        planners.time_optimal(robot, path, lim, tool=np.eye(4))
     with pytest.raises(ValueError, match="tool"):
         planners.time_optimal(robot, path(np.linspace(0, path.duration, 5)), lim, tool=np.eye(3))
     with pytest.raises(ValueError, match="robot"):

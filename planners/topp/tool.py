@@ -181,7 +181,12 @@ def tool_limits(robot: Any, path: Any, limits: Limits, tool: Any = None) -> Tool
 def kinematic_robot(robot: Any, path: Any, tool: Any = None) -> Any:
     """The robot whose ``fkine``/``jacobian`` give the tool frame (see ``tool_limits``)."""
     own = getattr(path, "robot", None)
-    if tool is None and own is not None and getattr(own, "n", None) == path.dof:
+    if own is not None and getattr(own, "n", None) == path.dof:
+        if tool is not None:
+            raise ValueError(
+                "tool: the path has its own tool frame (CartesianPath(..., tool=...)); "
+                "give the offset there"
+            )
         return own
     if robot is None:
         raise ValueError("robot: needed for tool limits (the tool's kinematics)")
