@@ -32,12 +32,12 @@ Measured (``python -m benchmarks.tool --segments 10 --repeats 3``: 10 lines and
 interleaved in one run):
 
 - Panda, 20 segments, all checked ok: duration / toppra median 1.0000, max
-  1.0005 (same grid: max 1.0008); wall / toppra median 0.92, max 1.83 (same
-  grid: median 0.68, max 0.96); duration / Pilz min 0.633, median 0.779, max
+  1.0005 (same grid: max 1.0008); wall / toppra median 0.87, max 2.25 (same
+  grid: median 0.68, max 1.08); duration / Pilz min 0.633, median 0.779, max
   0.916, Pilz scaled on all 20; deviation 8.9e-08 m, 1.8e-07 rad.
 - UR5, 20 segments, all checked ok: duration / toppra median 1.0000, max
-  1.0001 (same grid: max 1.0007); wall / toppra median 0.70, max 1.49 (same
-  grid: median 0.56, max 0.74); duration / Pilz min 0.649, median 0.836, max
+  1.0001 (same grid: max 1.0007); wall / toppra median 0.80, max 1.60 (same
+  grid: median 0.58, max 0.81); duration / Pilz min 0.649, median 0.836, max
   1.001, Pilz unscaled on 2; deviation 2.6e-09 m, 4.0e-09 rad.
 
 The durations are within +0.1 % of toppra's (whose spline output is not
