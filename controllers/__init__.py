@@ -8,7 +8,10 @@ gains, then called each control period as
 - ``ComputedTorque``: ``M(q) (qdd_ref + Kd ed + Kp e) + h(q, qd)`` (``+ M Ki z``).
 - ``JointQP``: the closest torque-feasible acceleration to the computed-torque
   one, a QP solved by OSQP each period.
-- ``TaskQP``: end-effector pose task plus a posture task, the same QP.
+- ``TaskQP``: end-effector pose task plus a posture task, the same QP; its task
+  reference the joint reference's tool motion, or a Cartesian one
+  (``tool_reference=True``: ``ToolReference``, a ``planners.CartesianPath`` timed
+  at a tool speed, gives the tool's pose, twist and acceleration).
 - Integral action (``Ki``, every law): ``z`` the integral of the position
   error, kept in the controller (``integral``, zeroed by ``reset()``), with
   conditional-integration anti-windup (``controllers.laws.integral``).
@@ -26,8 +29,10 @@ holds ``simulate``; ``controllers.testing`` reference motions and arms for tests
 """
 
 from controllers import tune
+from controllers.cartesian import ToolReference, ToolSample
 from controllers.closed_loop import SimResult, simulate
 from controllers.laws import ComputedTorque, Controller, JointQP, PDGravity, TaskQP
+from controllers.laws.qp import tool_vector
 from controllers.plants import Plant, RobotPlant
 
 __all__ = [
@@ -39,6 +44,9 @@ __all__ = [
     "RobotPlant",
     "SimResult",
     "TaskQP",
+    "ToolReference",
+    "ToolSample",
     "simulate",
+    "tool_vector",
     "tune",
 ]

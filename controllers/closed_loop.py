@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
+import trajdyn as td
 from controllers.laws.base import Controller, check_reference, clock, positive
+from controllers.laws.qp import tool_vector
 from controllers.plants.robot import as_plant
 
 
@@ -31,6 +33,9 @@ class SimResult:
     delivered (saturated at the plant's limits when ``saturate``; disturbances
     not included); ``ctrl_ns`` (K,): controller time per period, ``dyn_ns`` and
     ``qp_ns`` (K,) its split; ``stats``: the summary (see ``simulate``).
+    ``tool_pose_ref`` (K + 1, 4, 4): the tool's reference pose; ``tool_position_error``
+    (K + 1,, m) and ``tool_orientation_error`` (K + 1,, rad): the distance of the
+    plant's tool from it and the angle of ``R_ref R^T`` (NaN after a divergence).
     """
 
     t: np.ndarray
@@ -47,6 +52,9 @@ class SimResult:
     dyn_ns: np.ndarray
     qp_ns: np.ndarray
     stats: dict = field(default_factory=dict)
+    tool_pose_ref: np.ndarray | None = None
+    tool_position_error: np.ndarray | None = None
+    tool_orientation_error: np.ndarray | None = None
 
 
 Disturbance = None | np.ndarray | Callable[[float], Any]
@@ -91,13 +99,24 @@ def simulate(
     ``reset()`` first (integral, warm start, counters), so runs with the same
     controller do not carry state over.
 
+    Tool-space motion: a ``trajectory`` with ``tool_sample(t)`` and ``robot`` (a
+    ``controllers.ToolReference``) gives the tool's reference pose, twist and
+    acceleration; a controller built with ``tool_reference=True`` (``TaskQP``)
+    receives them each period (after the end: the end pose at rest). Its robot's
+    tool frame must be the reference's.
+
     ``stats``: ``rms_error`` and ``max_error`` per joint (rad), ``max_error_all``,
         ``peak_torque_utilisation`` per joint (max |applied| / tau_max, NaN where no
         limit), ``saturated_periods`` (periods where any joint's command was
         clipped), ``fallbacks`` (QP periods that used the saturated computed-torque
         fallback), ``ctrl_us_median``, ``ctrl_us_p99`` (controller time per
         period), ``diverged`` (the plant state left the finite numbers; the run
-        stops there).
+        stops there), ``tool``: the tool's error, ``position_max``, ``position_rms``,
+        ``position_end`` (m) and ``orientation_max``, ``orientation_rms``,
+        ``orientation_end`` (rad), ``fkine`` of the plant's q against the
+        reference pose (the trajectory's tool reference where it has one, else
+        ``fkine`` of ``q_ref``; the frame of the trajectory's ``robot``, else the
+        controller's model's); ``end`` is the last simulated period boundary.
 
         Raises ``ValueError`` for bad arguments, a ``dt`` other than the period the
     controller was built for, or a reference outside the plant's or the
@@ -114,6 +133,7 @@ def simulate(
         raise ValueError(f"controller: has {controller.n} joints, the plant {n}")
     dt = _period(controller, dt)
     t, q_ref, qd_ref, qdd_ref = _reference(trajectory, dt, t_final, n)
+    kin, pose_ref, tool_ref = _tool_reference(trajectory, controller, t, q_ref)
     check_reference(plant.qlim, q_ref, "trajectory (plant limits)")
     check_reference(controller.robot.qlim, q_ref, "trajectory (controller limits)")
     K = t.size - 1
@@ -142,7 +162,10 @@ def simulate(
             qdm = qd + sig_qd * rng.standard_normal(n)
         f0 = controller.fallbacks
         t0 = clock()
-        cmd = controller.compute(qm, qdm, q_ref[k], qd_ref[k], qdd_ref[k])
+        if tool_ref is None:
+            cmd = controller.compute(qm, qdm, q_ref[k], qd_ref[k], qdd_ref[k])
+        else:
+            cmd = controller.compute(qm, qdm, q_ref[k], qd_ref[k], qdd_ref[k], tool=tool_ref[k])
         ctrl_ns[k] = clock() - t0
         dyn_ns[k], qp_ns[k] = controller.last_dyn_ns, controller.last_qp_ns
         fb[k] = controller.fallbacks > f0
@@ -175,8 +198,65 @@ def simulate(
         dyn_ns=dyn_ns,
         qp_ns=qp_ns,
     )
+    _tool_errors(res, kin, pose_ref, done)
     res.stats = _stats(res, lim, diverged, done)
     return res
+
+
+def _tool_reference(
+    trajectory: Any, controller: Controller, t: np.ndarray, q_ref: np.ndarray
+) -> tuple[Any, np.ndarray, np.ndarray | None]:
+    """(the robot whose tool frame is measured, the reference poses (K + 1, 4, 4), the
+    controller's per-period tool reference (K + 1, 24) or None)."""
+    wants = bool(getattr(controller, "tool_reference", False))
+    sampler = getattr(trajectory, "tool_sample", None)
+    if sampler is None:
+        if wants:
+            raise ValueError(
+                "trajectory: the controller takes a tool reference (tool_reference=True); "
+                "expected one with tool_sample(t), e.g. a controllers.ToolReference"
+            )
+        kin = controller.robot
+        return kin, td.fkine(kin, q_ref).reshape(-1, 4, 4), None
+    kin = getattr(trajectory, "robot", None)
+    if kin is None:
+        raise ValueError("trajectory: one with tool_sample(t) must also have robot")
+    pose, twist, acc = (np.array(x, dtype=float) for x in sampler(t))
+    K1 = t.size
+    if pose.shape != (K1, 4, 4) or twist.shape != (K1, 6) or acc.shape != (K1, 6):
+        raise ValueError(
+            "trajectory: tool_sample(t) must give poses (N, 4, 4), twists and accelerations (N, 6)"
+        )
+    after = t > float(trajectory.duration)  # the end pose at rest, as the joint reference
+    if after.any():
+        pose[after] = np.asarray(sampler(float(trajectory.duration))[0], dtype=float)
+        twist[after], acc[after] = 0.0, 0.0
+    for name, arr in (("pose", pose), ("twist", twist), ("acceleration", acc)):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"trajectory: the tool {name} contains NaN or infinite values")
+    if not wants:
+        return kin, pose, None
+    tool_c = np.asarray(controller.robot.tool, dtype=float)
+    if np.abs(tool_c - np.asarray(kin.tool, dtype=float)).max() > 1e-12:
+        raise ValueError(
+            "controller: its model's tool frame differs from the trajectory's "
+            "(build the controller on the path's robot, path.robot)"
+        )
+    return kin, pose, tool_vector(pose, twist, acc)
+
+
+def _tool_errors(res: SimResult, kin: Any, pose_ref: np.ndarray, done: int) -> None:
+    """The plant's tool against ``pose_ref``: position (m) and orientation (rad) errors."""
+    K1 = res.t.size
+    dp, dr = np.full(K1, np.nan), np.full(K1, np.nan)
+    T = td.fkine(kin, res.q[: done + 1]).reshape(-1, 4, 4)
+    G = pose_ref[: done + 1]
+    dp[: done + 1] = np.linalg.norm(G[:, :3, 3] - T[:, :3, 3], axis=1)
+    R = G[:, :3, :3] @ np.swapaxes(T[:, :3, :3], 1, 2)
+    # the angle of R_ref R^T from its skew part and trace: accurate near zero, unlike arccos
+    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    dr[: done + 1] = np.arctan2(0.5 * np.linalg.norm(w, axis=1), 0.5 * (np.trace(R, 0, 1, 2) - 1))
+    res.tool_pose_ref, res.tool_position_error, res.tool_orientation_error = pose_ref, dp, dr
 
 
 def _period(controller: Controller, dt: float | None) -> float:
@@ -228,6 +308,15 @@ def _actuator_limits(plant: Any, controller: Controller, tau_max: Any) -> np.nda
 
 def _stats(res: SimResult, lim: np.ndarray, diverged: bool, done: int) -> dict:
     err = res.error[: done + 1]
+    dp, dr = res.tool_position_error[: done + 1], res.tool_orientation_error[: done + 1]
+    tool = {
+        "position_max": float(dp.max()),
+        "position_rms": float(np.sqrt(np.mean(dp**2))),
+        "position_end": float(dp[-1]),
+        "orientation_max": float(dr.max()),
+        "orientation_rms": float(np.sqrt(np.mean(dr**2))),
+        "orientation_end": float(dr[-1]),
+    }
     app = res.tau_applied[:done]
     finite_lim = np.where(np.isfinite(lim), lim, np.nan)
     util = np.nanmax(np.abs(app), axis=0) / finite_lim if done else np.full(lim.shape, np.nan)
@@ -247,6 +336,7 @@ def _stats(res: SimResult, lim: np.ndarray, diverged: bool, done: int) -> dict:
         "dyn_us_median": float(np.median(res.dyn_ns[:done]) / 1e3) if done else 0.0,
         "qp_us_median": float(np.median(res.qp_ns[:done]) / 1e3) if done else 0.0,
         "diverged": bool(diverged),
+        "tool": tool,
     }
 
 

@@ -94,10 +94,10 @@ def _dyn(robot: Robot, q: ca.SX, qd: ca.SX) -> tuple[ca.SX, ca.SX]:
     return M, h
 
 
-def _fn(name: str, x: ca.SX, outs: list) -> ca.Function:
+def _fn(name: str, x: ca.SX, outs: list, *more: ca.SX) -> ca.Function:
     # one cse over all outputs: M, h and the bounds feed several outputs, and a cse per
     # output would rebuild them in each (the function then evaluates them twice)
-    return ca.Function(name, [x], ca.cse([ca.densify(o) for o in outs]))
+    return ca.Function(name, [x, *more], ca.cse([ca.densify(o) for o in outs]))
 
 
 def pd_law(
@@ -279,6 +279,7 @@ def task_qp_law(
     weight,
     w_posture: float,
     integ: dict | None = None,
+    tool_reference: bool = False,
 ) -> ca.Function:
     """``x -> (Px, c, Ax, l, u, M, h, qdd_post)`` of ``TaskQP``'s QP (Px: upper triangle, CSC).
 
@@ -286,6 +287,12 @@ def task_qp_law(
     ``x`` is ``z = [z_posture (n), z_task (6)]``: ``qdd_post`` gains
     ``Ki[:n] z_posture``, ``xdd_des`` gains ``Ki[n:] z_task``, and the errors
     ``[e; err_task]`` (n + 6,) are appended (for ``task_qp_windup_law``).
+
+    The task reference is the tool motion of the joint reference (``fkine``,
+    ``J qd_ref``, ``J qdd_ref + Jdot qd_ref`` at ``q_ref``), or with
+    ``tool_reference`` a second input ``ref`` (24,) = ``[p_r (3), R_r (9, column
+    by column), v_r (6), a_r (6)]`` (world frame, linear first): the function is
+    then ``(x, ref) -> ...``.
     """
     n = robot.n
     x, (q, qd, qr, qdr, qddr, z) = _split(n, _size(integ))
@@ -297,9 +304,13 @@ def task_qp_law(
     qdd_post = qddr + _c(Kd) * (qdr - qd) + _c(Kp) * e + ff
     p, R, J = tool_kinematics(robot, q)
     jdqd = ca.jtimes(ca.mtimes(J, qd), q, qd)
-    pr, Rr, Jr = tool_kinematics(robot, qr)
-    vr = ca.mtimes(Jr, qdr)
-    ar = ca.mtimes(Jr, qddr) + ca.jtimes(vr, qr, qdr)
+    if tool_reference:
+        ref = ca.SX.sym("tool_ref", 24)
+        pr, Rr, vr, ar = ref[:3], ca.reshape(ref[3:12], 3, 3), ref[12:18], ref[18:]
+    else:
+        pr, Rr, Jr = tool_kinematics(robot, qr)
+        vr = ca.mtimes(Jr, qdr)
+        ar = ca.mtimes(Jr, qddr) + ca.jtimes(vr, qr, qdr)
     err = ca.vertcat(pr - p, _rotvec(ca.mtimes(Rr, R.T)))
     xdd_des = ar + _c(Kd_task) * (vr - ca.mtimes(J, qd)) + _c(Kp_task) * err
     if not isinstance(ff, float):  # the same joint-space shift of the task's optimum
@@ -314,4 +325,5 @@ def task_qp_law(
     Px = ca.vertcat(*[P[: j + 1, j] for j in range(n)])
     lo, hi = _bounds(q, qd, h, lim, _rows_damping(robot, M, lim))
     out = [Px, c, _ax(M, n), lo, hi, M, h, qdd_post]
-    return _fn("task_qp_law", x, [*out, ca.vertcat(e, err)] if integ is not None else out)
+    out = [*out, ca.vertcat(e, err)] if integ is not None else out
+    return _fn("task_qp_law", x, out, *([ref] if tool_reference else []))

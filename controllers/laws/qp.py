@@ -83,7 +83,15 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from controllers.laws.base import clock, gain_vector, limit_vector, per_joint, positive
+from controllers.laws.base import (
+    _state,
+    check_reference,
+    clock,
+    gain_vector,
+    limit_vector,
+    per_joint,
+    positive,
+)
 from controllers.laws.compiled import LawController, jit_compile
 from controllers.laws.expressions import joint_qp_law, task_qp_law
 from controllers.laws.integral import joint_qp_windup_law, task_qp_windup_law
@@ -403,6 +411,15 @@ class TaskQP(_QPController):
     default none). Every integral stops while any QP row is at its bound
     (``controllers.laws.integral.task_qp_windup_law`` says why not per axis). ``integral`` and
     ``Ki`` are stacked the same way, ``[posture (n), task (6)]``.
+
+    Cartesian reference (``tool_reference=True``): the task reference is given
+    each period instead of taken from the joint reference's kinematics, straight
+    from a Cartesian plan (``controllers.ToolReference``; ``simulate`` passes it):
+    ``controller(q, qd, q_ref, qd_ref, qdd_ref, tool=(pose, twist,
+    acceleration))`` with the tool pose (4, 4), twist and acceleration (6,) each
+    (world frame, linear rows first, of the frame ``fkine(robot, q)`` gives),
+    and ``compute(..., tool=ref)`` with ``ref`` the (24,) vector ``tool_vector``
+    packs. The joint reference stays the posture target.
     """
 
     def __init__(
@@ -417,9 +434,13 @@ class TaskQP(_QPController):
         task_weight: Any = 1.0,
         w_posture: float = 1e-2,
         Ki_task: Any = None,
+        tool_reference: bool = False,
         **kwargs: Any,
     ) -> None:
         super().__init__(robot, Kp, Kd, dt, **kwargs)
+        if not isinstance(tool_reference, bool):
+            raise ValueError(f"tool_reference: expected True or False, got {tool_reference!r}")
+        self.tool_reference = tool_reference
         n = self.n
         ki = np.zeros(n) if self._ki_arg is None else per_joint(self._ki_arg, n, "Ki", False)
         kt = np.zeros(6) if Ki_task is None else per_joint(Ki_task, 6, "Ki_task", False)
@@ -447,10 +468,12 @@ class TaskQP(_QPController):
                 self.task_weight,
                 self.w_posture,
                 {"Ki": self.Ki, "dt": self.dt} if self.has_integral else None,
+                tool_reference,
             ),
             symmetric=(5,),  # M
             jit=self._jit,
         )
+        self._tool = self._ev.inputs[1] if tool_reference else None
         if self.has_integral:
             o = self._out
             fn = task_qp_windup_law(n, n + 6, self.dt, self._bound_tol)
@@ -459,8 +482,32 @@ class TaskQP(_QPController):
         P.data[:] = np.where(tri % (n + 1) == 0, 1.0, 0.0)  # identity, full upper pattern
         self._setup(P)
 
-    def compute(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
+    def __call__(
+        self, q: Any, qd: Any, q_ref: Any, qd_ref: Any, qdd_ref: Any, tool: Any = None
+    ) -> np.ndarray:
+        """Torque command (n,); ``tool``: ``(pose (4, 4), twist (6,), acceleration (6,))``,
+        required with ``tool_reference`` and refused without it (class docstring)."""
+        if not self.tool_reference:
+            if tool is not None:
+                raise ValueError("tool: this TaskQP was built without tool_reference=True")
+            return super().__call__(q, qd, q_ref, qd_ref, qdd_ref)
+        if tool is None:
+            raise ValueError("tool: a TaskQP with tool_reference=True needs (pose, twist, acc.)")
+        if not isinstance(tool, tuple | list) or len(tool) != 3:
+            raise ValueError("tool: expected (pose (4, 4), twist (6,), acceleration (6,))")
+        ref = tool_vector(*tool)
+        args = [
+            _state(v, self.n, name)
+            for name, v in (("q", q), ("qd", qd), ("q_ref", q_ref), ("qd_ref", qd_ref))
+        ]
+        args.append(_state(qdd_ref, self.n, "qdd_ref"))
+        check_reference(self._qlim, args[2][None], "q_ref")
+        return self.compute(*args, tool=ref)
+
+    def compute(self, q, qd, q_ref, qd_ref, qdd_ref, tool=None) -> np.ndarray:
         t0 = clock()
+        if self._tool is not None:
+            np.copyto(self._tool, tool)
         Px, c, Ax, l, u, M, h, qdd_post = self._eval(q, qd, q_ref, qd_ref, qdd_ref)[:8]
         t1 = clock()
         tau = self._solve(Px, c, Ax, l, u, M, h, qdd_post)
@@ -469,3 +516,32 @@ class TaskQP(_QPController):
         self.last_dyn_ns = t1 - t0
         self.last_qp_ns = clock() - t1
         return tau
+
+
+def tool_vector(pose: Any, twist: Any, acceleration: Any) -> np.ndarray:
+    """A tool reference as ``TaskQP.compute`` takes it: (24,) = ``[p (3), R (9, column by
+    column), twist (6), acceleration (6)]`` from the pose (4, 4) and the twist and
+    acceleration (6,) (world frame, linear rows first); a batch (N, 4, 4), (N, 6), (N, 6)
+    gives (N, 24). ``ValueError`` for wrong shapes, non-finite values or a pose whose
+    rotation is not orthonormal."""
+    T = np.asarray(pose, dtype=float)
+    V = np.asarray(twist, dtype=float)
+    A = np.asarray(acceleration, dtype=float)
+    single = T.ndim == 2
+    if T.shape[-2:] != (4, 4) or T.ndim not in (2, 3):
+        raise ValueError(f"pose: expected (4, 4) or (N, 4, 4), got {T.shape}")
+    T = T.reshape(-1, 4, 4)
+    N = T.shape[0]
+    for name, X in (("twist", V), ("acceleration", A)):
+        if X.shape != ((6,) if single else (N, 6)):
+            want = "(6,)" if single else f"({N}, 6)"
+            raise ValueError(f"{name}: expected shape {want}, got {X.shape}")
+    V, A = V.reshape(N, 6), A.reshape(N, 6)
+    for name, X in (("pose", T), ("twist", V), ("acceleration", A)):
+        if not np.all(np.isfinite(X)):
+            raise ValueError(f"{name}: contains NaN or infinite values")
+    R = T[:, :3, :3]
+    if np.abs(R @ np.swapaxes(R, 1, 2) - np.eye(3)).max() > 1e-6 or np.any(np.linalg.det(R) < 0):
+        raise ValueError("pose: the rotation is not orthonormal with det +1")
+    out = np.concatenate([T[:, :3, 3], np.swapaxes(R, 1, 2).reshape(N, 9), V, A], axis=1)
+    return out[0] if single else out
