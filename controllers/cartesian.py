@@ -19,11 +19,10 @@ geometry's twist per unit arc length). On a joint move it is ``fkine``, ``J qd``
 and ``J qdd + Jdot qd`` of the joint line. The joint reference (for the
 posture task and the joint limits) is the path's own ``q(s)`` at the ``s``
 whose arc length is ``u`` (the path's parameter is the smoothstep of ``u``,
-inverted here), with the joint velocity and acceleration of the differential
-kinematics, ``qd = J^+ v``, ``qdd = J^+ (a - Jdot qd)``, the minimum-norm flow
-the path's joint samples follow (``planners.cartesian.tool_path``); inverting
-the smoothstep for them instead would divide by ``du/ds = 0`` at every
-junction.
+inverted here) and its exact time derivatives (``ToolReference._joint``: the
+chain rule through the inverse, well conditioned up to the junctions, where
+``du/ds = 0``). The joint reference's tool is the geometric one to the path's
+tolerance (``CartesianPath.tolerance``).
 """
 
 from __future__ import annotations
@@ -149,21 +148,41 @@ class ToolReference:
                     robot, q[m], qd[m]
                 ).reshape(-1, 6)
                 continue
-            s0 = path.ss_waypoints[j]
-            q[m] = path(s0 + L * _inverse_smoothstep(u[m] / L))
+            x = _inverse_smoothstep(u[m] / L)
             pose[m] = seg.pose(u[m])
             g1, g2 = seg.twist(u[m])
             tw[m] = g1 * ud[m, None]
             acc[m] = g2 * ud[m, None] ** 2 + g1 * udd[m, None]
-            Jp = np.linalg.pinv(td.jacobian(robot, q[m]).reshape(-1, 6, n))
-            qd[m] = np.einsum("kij,kj->ki", Jp, tw[m])
-            jd = td.jacobian_dot(robot, q[m], qd[m]).reshape(-1, 6)
-            qdd[m] = np.einsum("kij,kj->ki", Jp, acc[m] - jd)
+            q[m], qd[m], qdd[m] = self._joint(j, x, ud[m], udd[m], g1)
         js, ts = JointSample(q, qd, qdd), ToolSample(pose, tw, acc)
         if scalar:
             js = JointSample(*(x[0] for x in js))
             ts = ToolSample(*(x[0] for x in ts))
         return js, ts
+
+    def _joint(self, j: int, x: np.ndarray, ud: np.ndarray, udd: np.ndarray, g1: np.ndarray):
+        """q, qd, qdd (N, n) on line or arc segment ``j`` at ``x = (s - s_j) / L`` (N,).
+
+        With ``u = L sigma(x)``: ``sd = u' / sigma'``, ``qd = q_u u'`` where
+        ``q_u = p'(s) / sigma'(x)``, and ``qdd = p''(s) sd^2 + q_u (u'' - sigma''(x) sd^2 / L)``
+        (the bracket is ``sigma' sdd``, of the order of ``u''``: no cancellation).
+        Where ``sigma'`` vanishes (within 1e-9 of a junction, at rest to ~1e-10) ``q_u``
+        is its limit, ``J^+ G'(u)``, the path's own derivative at its junction samples.
+        """
+        path, L = self.path, self._L[j]
+        s = path.ss_waypoints[j] + L * x
+        q = path(s)
+        sg1 = 30 * x * x * (1 - x) ** 2
+        sg2 = 60 * x * (1 - x) * (1 - 2 * x)
+        ok = sg1 > 1e-9
+        sd = np.where(ok, ud / np.where(ok, sg1, 1.0), 0.0)
+        q_u = path(s, 1) / np.where(ok, sg1, 1.0)[:, None]
+        if not ok.all():
+            Jp = np.linalg.pinv(td.jacobian(self.robot, q[~ok]).reshape(-1, 6, self.robot.n))
+            q_u[~ok] = np.einsum("kij,kj->ki", Jp, g1[~ok])
+        qd = q_u * ud[:, None]
+        qdd = path(s, 2) * (sd * sd)[:, None] + q_u * (udd - sg2 * sd * sd / L)[:, None]
+        return q, qd, qdd
 
     def sample(self, t: Any) -> JointSample:
         """The joint reference at ``t`` (s, scalar or (N,)): q, qd, qdd ((n,) or (N, n))."""
