@@ -249,13 +249,15 @@ def _tool_errors(res: SimResult, kin: Any, pose_ref: np.ndarray, done: int) -> N
     """The plant's tool against ``pose_ref``: position (m) and orientation (rad) errors."""
     K1 = res.t.size
     dp, dr = np.full(K1, np.nan), np.full(K1, np.nan)
-    T = td.fkine(kin, res.q[: done + 1]).reshape(-1, 4, 4)
-    G = pose_ref[: done + 1]
-    dp[: done + 1] = np.linalg.norm(G[:, :3, 3] - T[:, :3, 3], axis=1)
+    ok = np.zeros(K1, bool)
+    ok[: done + 1] = np.all(np.isfinite(res.q[: done + 1]), axis=1)  # not a diverged last state
+    T = td.fkine(kin, res.q[ok]).reshape(-1, 4, 4)
+    G = pose_ref[ok]
+    dp[ok] = np.linalg.norm(G[:, :3, 3] - T[:, :3, 3], axis=1)
     R = G[:, :3, :3] @ np.swapaxes(T[:, :3, :3], 1, 2)
     # the angle of R_ref R^T from its skew part and trace: accurate near zero, unlike arccos
     w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
-    dr[: done + 1] = np.arctan2(0.5 * np.linalg.norm(w, axis=1), 0.5 * (np.trace(R, 0, 1, 2) - 1))
+    dr[ok] = np.arctan2(0.5 * np.linalg.norm(w, axis=1), 0.5 * (np.trace(R, 0, 1, 2) - 1))
     res.tool_pose_ref, res.tool_position_error, res.tool_orientation_error = pose_ref, dp, dr
 
 
@@ -308,7 +310,8 @@ def _actuator_limits(plant: Any, controller: Controller, tau_max: Any) -> np.nda
 
 def _stats(res: SimResult, lim: np.ndarray, diverged: bool, done: int) -> dict:
     err = res.error[: done + 1]
-    dp, dr = res.tool_position_error[: done + 1], res.tool_orientation_error[: done + 1]
+    ok = np.isfinite(res.tool_position_error[: done + 1])  # all but a diverged run's last
+    dp, dr = res.tool_position_error[: done + 1][ok], res.tool_orientation_error[: done + 1][ok]
     tool = {
         "position_max": float(dp.max()),
         "position_rms": float(np.sqrt(np.mean(dp**2))),

@@ -369,3 +369,19 @@ def test_tool_vector_layout():
     X = tool_vector(np.stack([T, T]), np.stack([v, v]), np.stack([a, a]))
     assert X.shape == (2, 24)
     np.testing.assert_array_equal(X[1], x)
+
+
+def test_tool_errors_of_a_diverged_run():
+    """A run that leaves the finite numbers reports the tool's errors up to its last
+    finite state."""
+    arm = testing.arm7()
+    traj = testing.quintic(arm, Q0, Q0 + 0.05, 0.2)
+    # Kd dt = 10: the sampled loop is unstable (|1 - Kd dt| > 1)
+    res = simulate(arm, controllers.ComputedTorque(arm, 1e2, 1e4), traj, saturate=False)
+    assert res.stats["diverged"]
+    finite = np.isfinite(res.tool_position_error)
+    assert finite[0] and not finite[-1]
+    s = res.stats["tool"]
+    assert all(np.isfinite(v) for v in s.values())
+    assert s["position_max"] == pytest.approx(np.nanmax(res.tool_position_error))
+    assert s["position_end"] == res.tool_position_error[finite][-1]
