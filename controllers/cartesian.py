@@ -92,7 +92,7 @@ class ToolReference:
         if segs is None or not hasattr(path, "ss_waypoints") or not hasattr(path, "robot"):
             raise ValueError(f"path: expected a planners.CartesianPath, got {type(path).__name__}")
         for name, v in (("speed", speed), ("acceleration", acceleration)):
-            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a positive finite number, got {v!r}")
         self.path = path
         self.robot = path.robot
