@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import os
 
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from properties import property_settings
 
 import controllers
 import planners
@@ -33,13 +33,7 @@ import trajdyn as td
 from controllers import TaskQP, ToolReference, simulate, testing, tool_vector, tune
 from trajdyn import models
 
-EXAMPLES = int(os.environ.get("TRAJDYN_PROPERTY_EXAMPLES", "0") or 0)
-SETTINGS = settings(
-    max_examples=EXAMPLES or 5,
-    deadline=None,
-    derandomize=not EXAMPLES,
-    suppress_health_check=[HealthCheck.too_slow],
-)
+SETTINGS = property_settings(5)
 DT = 1e-3
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785])  # the Panda, elbow bent, wrist clear
 LINE = np.array([0.0, 0.3, 0.0])  # m, in the world frame
