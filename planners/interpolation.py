@@ -253,6 +253,11 @@ def jerk_limited(
             "(the planners take robot, waypoints, limits in that order)"
         )
     limits.check_n(n)
+    if limits.tool_given():  # never a limit silently left out
+        raise ValueError(
+            f"limits: jerk_limited does not enforce tool limits "
+            f"({', '.join(limits.tool_given())}); plan with planners.time_optimal, or leave them out"
+        )
     missing = [k for k in ("velocity", "acceleration", "jerk") if getattr(limits, k) is None]
     if missing:
         raise ValueError(

@@ -207,6 +207,11 @@ def optimal(
     if not isinstance(limits, Limits):
         raise ValueError(f"limits: expected planners.Limits, got {type(limits).__name__}")
     limits.check_n(n)
+    if limits.tool_given():  # never a limit silently left out
+        raise ValueError(
+            f"limits: optimal does not enforce tool limits "
+            f"({', '.join(limits.tool_given())}); plan with planners.time_optimal, or leave them out"
+        )
     tb = limits.bounds("torque", n)
     if tb is None:
         raise ValueError("limits: optimal needs a torque limit (the torque is what it bounds)")

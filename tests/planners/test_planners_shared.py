@@ -1,6 +1,7 @@
 """Limits, JointPath, Trajectory export and check."""
 
 import csv
+import dataclasses
 import io
 import json
 
@@ -241,3 +242,15 @@ def test_a_waypoint_outside_the_joint_range_is_bad_input_in_every_planner():
         with pytest.raises(ValueError, match=r"^waypoint 2: joint 2 .*is outside its") as e:
             call()
         assert not isinstance(e.value, InfeasibleError), name
+
+
+def test_a_planner_that_cannot_hold_a_tool_limit_refuses_it():
+    import planners
+
+    r = models.ur5()
+    W = np.array([[0.0, -1.2, 1.0, -0.5, 0.3, 0.0], [1.2, -0.6, 0.3, 0.4, -0.5, 1.0]])
+    lim = Limits.from_robot(r, acceleration=np.full(6, 40.0), jerk=np.full(6, 400.0))
+    tool = dataclasses.replace(lim, tool_velocity=0.5)
+    for plan in (planners.jerk_limited, planners.optimal):
+        with pytest.raises(ValueError, match="does not enforce tool limits"):
+            plan(r, W, tool)
