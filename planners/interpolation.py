@@ -256,7 +256,7 @@ def jerk_limited(
     if limits.tool_given():  # never a limit silently left out
         raise ValueError(
             f"limits: jerk_limited does not enforce tool limits "
-            f"({', '.join(limits.tool_given())}); plan with planners.time_optimal, or leave them out"
+            f"({', '.join(limits.tool_given())}); plan with planners.time_optimal or leave them"
         )
     missing = [k for k in ("velocity", "acceleration", "jerk") if getattr(limits, k) is None]
     if missing:

@@ -210,7 +210,7 @@ def optimal(
     if limits.tool_given():  # never a limit silently left out
         raise ValueError(
             f"limits: optimal does not enforce tool limits "
-            f"({', '.join(limits.tool_given())}); plan with planners.time_optimal, or leave them out"
+            f"({', '.join(limits.tool_given())}); plan with planners.time_optimal or leave them"
         )
     tb = limits.bounds("torque", n)
     if tb is None:
