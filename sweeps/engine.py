@@ -37,7 +37,7 @@ from sweeps.jobs import run_group
 DONE = ("ok", "infeasible")  # statuses a rerun skips; "error" cases are run again
 
 # Measured on the project's 2-core machine under the other engineers' load
-# (python -m benchmarks.sweep); see choose_group_size and the issue's report.
+# (python -m benchmarks.sweep); see choose_group_size.
 TASK_OVERHEAD_S = 0.010  # no-op task through a LocalCluster scheduler: 4.5-12 ms
 CLUSTER_START_S = 8.0  # LocalCluster(2 workers) start 2-3 s + the workers' imports 3-5 s
 CASE_COST_S = {"time_optimal": 0.02, "jerk_limited": 0.06, "optimal": 2.0}  # Puma, 30 gridpoints

@@ -16,7 +16,7 @@ inequalities; the returned torque is clipped to the limits afterwards (a change
 of at most that tolerance).
 
 Friction and the reference-velocity feedforward (``friction="reference"``,
-the default; issue 15): ``h`` in the rows is the model at the *measured*
+the default): ``h`` in the rows is the model at the *measured*
 state, ``h = C qd + G + B qd + Tc(s)`` (``s`` the Coulomb direction the law
 takes from the reference), so ``qdd`` is the acceleration the model predicts
 for the torque ``tau = M qdd + h``, the torque that is applied. The viscous

@@ -151,7 +151,7 @@ def _raw_coefficients(robot: Any, path: Any, gp: np.ndarray) -> dict:
 
 def with_crossings(path: Any, gp: np.ndarray) -> np.ndarray:
     """``gp`` with the path positions where some p'_j(s) changes sign added (there a joint
-    velocity crosses zero and its Coulomb friction flips; issue 16 C)."""
+    velocity crosses zero and its Coulomb friction flips)."""
     from planners.verification.polynomials import velocity_roots
 
     pp = as_ppoly(path)

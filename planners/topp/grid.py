@@ -50,7 +50,8 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
 AUTO_START = 201  # gridpoints of the estimating solve
 AUTO_TOLERANCE = 6e-4  # the local split's target excess (it over-delivers: 0.01-0.06 %)
 AUTO_MAX = 4001
-THIRD_ORDER_GRIDPOINTS = 400  # "auto" with a jerk limit (planners.topp3: an LP per plan)
+# "auto" with a jerk limit (planners.topp.third_order: an LP per plan)
+THIRD_ORDER_GRIDPOINTS = 400
 
 
 def auto_gridpoints(
@@ -73,17 +74,17 @@ def auto_gridpoints(
     the points for a total of ``AUTO_TOLERANCE`` T (at most ``AUTO_MAX``). The
     grid never gets coarser than the uniform one. Measured (``python -m
     benchmarks.planning --default-grid``): 281-423 points, 0.007-0.06 % over
-    the converged duration on the benchmark arms and a Puma with friction. Tried
-    and dropped: a non-uniform grid equidistributing the measured excess with
-    fewer points (2-30 % slow: sparse stretches lose more than the model says),
-    and a uniform refinement to the estimate (the same accuracy with 2-10x the
-    points). ``coefficients(gp, reuse=None)``: the torque coefficients (None
-    without torque limits; ``reuse``: an earlier grid's, see ``torque_coefficients``);
-    ``topp_sd(gp, coef)``: TOPP-RA's path velocities with the plan's
-    bounds. Returns the gridpoints, their coefficients and ``info``: the estimated
-    excess of the uniform grid and (``"_x_first"``) the first pass's x = sd^2 on
-    the returned grid (the uniform grid's, linear in s in between): the viscous
-    tangent pass starts from it rather than from a first pass of its own.
+    the converged duration on the benchmark arms and a Puma with friction. Why split
+    intervals rather than re-grid: equidistributing the measured excess over fewer
+    points leaves sparse stretches that lose more time than the estimate says (2-30 %
+    over), and refining uniformly to the estimate needs 2-10x the points for the same
+    accuracy. ``coefficients(gp, reuse=None)``: the torque coefficients (None without
+    torque limits; ``reuse``: an earlier grid's, see ``torque_coefficients``);
+    ``topp_sd(gp, coef)``: TOPP-RA's path velocities with the plan's bounds. Returns the
+    gridpoints, their coefficients and ``info``: the estimated excess of the uniform
+    grid and (``"_x_first"``) the first pass's x = sd^2 on the returned grid (the
+    uniform grid's, linear in s in between): the viscous tangent pass starts from it
+    rather than from a first pass of its own.
     """
     gp = grid(AUTO_START)
     coef = coefficients(gp)

@@ -1,7 +1,7 @@
 """Time-optimal path parametrization (TOPP-RA) under joint velocity, acceleration and
 torque limits, with the torque coefficients from batched trajdyn.
 
-The two TOPP-RA passes run in ``planners.reachability`` (vectorised over the
+The two TOPP-RA passes run in ``planners.topp.passes`` (vectorised over the
 gridpoints; the default ``solver="trajdyn"``) or in toppra's own ``TOPPRA``
 (``solver="seidel"`` or another toppra solver wrapper) on the same constraints:
 the profiles agree to round-off (tests/planners/test_planners_reach.py), ours in a
@@ -36,7 +36,7 @@ costs is about half of that) or after ``viscous_passes``: a first x0 that is
 far off (heavy viscous friction, or an estimate from a coarser grid, low
 where the fine grid is faster) needs a few.
 
-Output parametrizer (``planners.parametrize``): constant acceleration over each
+Output parametrizer (``planners.topp.timelaw``): constant acceleration over each
 grid interval, as toppra's ``ParametrizeConstAccel`` (its spline parametrizer
 is known to violate the constraints, toppra issues 41, 56, 150), composed
 exactly with the path, and a quintic time law on the intervals that cruise at
@@ -49,13 +49,15 @@ default) the passes hold every limit 1e-4 inside and the velocity bound of
 each gridpoint is lowered so that the joint velocities also hold at each
 interval's quarter points (``_between``), which removes most of those
 overshoots; then
-``planners.verify`` checks the output exactly (kinematic extremes from the
+``planners.verification`` checks the output exactly (kinematic extremes from the
 roots of each piece's derivative; torque with one-sided friction at every
 velocity zero crossing and an error bound between samples), and an interval
 that still exceeds a limit is repaired locally: the limit is tightened at its
 two gridpoints by what it was exceeded by and a window of gridpoints around
-it is re-solved with the profile outside kept (``_repair``; issue 16 D: a
-uniform slow-down cost 1.7 % for a 0.56 % overshoot at one place). The torque
+it is re-solved with the profile outside kept (``_repair``: local, because a
+uniform slow-down costs the whole motion for an overshoot at one place, 1.7 %
+of the duration for a 0.56 % overshoot on a UR5 case, where the local repair
+stays within 0.5 % of toppra: tests/planners/test_planners_verify.py). The torque
 margin is a share of what each row can use beyond its static load
 (``_torque_margin``). Where a joint velocity changes sign inside the path
 (p'_j(s) = 0), that path position becomes a gridpoint; its rows leaving it
@@ -308,7 +310,7 @@ def _solve(
     The first pass leaves viscous friction out; each further pass bounds it by
     tangents at the previous pass's x (module docstring). Tangents at a profile
     that is too fast can exclude every speed somewhere (their offset
-    beta sqrt(x0) / 2 at small x; issue 16 A): the tangent points are then
+    beta sqrt(x0) / 2 at small x): the tangent points are then
     lowered tenfold until the pass succeeds (as x0 -> 0 the rows tend to the
     static load, which ``_static_check`` has admitted), and the passes that
     follow take their tangents at that feasible profile, which stays feasible
@@ -428,7 +430,7 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable:
 
 
 def _own_pass(problem: _Problem) -> Callable:
-    """One pass through ``planners.reachability`` on the same constraints.
+    """One pass through ``planners.topp.passes`` on the same constraints.
 
     The returned ``solve(x0, tight=None, window=None, ends=None)``: ``x0`` the
     viscous tangent point (``None``: first pass); ``tight`` per kind (N + 1, n)
@@ -445,7 +447,7 @@ def _own_pass(problem: _Problem) -> Callable:
     # the limits as TOPP-RA holds them at the gridpoints (velocity also at midpoints,
     # below), 1e-4 inside: between those points p' turns and the joint velocity, the
     # acceleration and the torque overshoot by ~1e-5, which verification would then
-    # have to repair all along a stretch at a limit (issue 16 D); the margin costs at
+    # have to repair all along a stretch at a limit; the margin costs at
     # most 1e-4 of the duration
     vmargin = 1.0 - _MARGIN if inner else 1.0
     x_max = np.full(gp.size, np.inf) if xmax is None else xmax * vmargin**2
@@ -581,7 +583,7 @@ def _between(
     TOPP-RA bounds x = sd^2 at the gridpoints; between them x is linear in s
     and p' turns, so with both ends at their bound a joint velocity
     p'_j(s) sqrt(x(s)) can exceed its limit (~1e-5 on a curved path at the
-    velocity limit; issue 16 D). At quarter points s_q of each interval, two
+    velocity limit). At quarter points s_q of each interval, two
     pairs of end bounds each keep x(s_q) (a convex combination of the ends' x)
     within B_q = min_j v_j^2 / p'_j(s_q)^2: (a) both ends' bounds divided by
     phi = max_q x_bound(s_q) / B_q, tight where both ends sit at a smooth limit

@@ -1,12 +1,12 @@
-"""Verification and local repair of ``time_optimal``'s output (issue 16 D), and the
+"""Verification and local repair of ``time_optimal``'s output, and the
 uniform time scale that remains the last resort (``measure``, also used by
 ``optimal``).
 
-``repair`` verifies a TOPP-RA trajectory with ``planners.verify`` and, where a
+``repair`` verifies a TOPP-RA trajectory with ``planners.verification`` and, where a
 piece exceeds a limit, tightens that limit at the two gridpoints of its
 interval and re-solves only a window of gridpoints around it (both ends of
 the window fixed to the profile outside), so the slow-down stays where the
-overshoot was; only the re-solved intervals are verified again.
+overshoot is; only the re-solved intervals are verified again.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ def _grid_interval(traj: Trajectory, gp: np.ndarray, sd: np.ndarray) -> np.ndarr
 
 
 def repair(robot: Any, traj: Trajectory, limits: Limits, plan: Any, profile: Any) -> Trajectory:
-    """Verify (``planners.verify``) and, where a piece exceeds a limit, slow down only
+    """Verify (``planners.verification``) and, where a piece exceeds a limit, slow down only
     there: the exceeded limit is tightened at the two gridpoints of that interval
     by the factor the piece exceeded it by, and TOPP-RA re-solves a window of
     gridpoints around it with the profile outside kept (both ends of the window
@@ -242,7 +242,7 @@ def measure(
         t_over, tau = t[rows], tau[rows]
         q, qd = smp.q[rows], smp.qd[rows]
         # a time scale k leaves gravity and Coulomb friction, divides viscous friction
-        # by k and the rest by k^2 (issue 16 B: viscous friction is no static load)
+        # by k and the rest by k^2 (viscous friction is no static load: it falls with the speed)
         static = trajdyn.gravload(robot, q)
         visc = np.zeros_like(static)
         if has_friction(robot):

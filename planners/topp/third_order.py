@@ -49,18 +49,18 @@ x coefficients in place and restart from the previous basis (0-25 simplex
 iterations). A coarse pre-solve on every 4th gridpoint gives the fine LP's
 first linearisation point, which saves one fine LP.
 
-Measured on the benchmark arms at 400 gridpoints (CPU time, this machine;
-``python -m benchmarks.planning --third-order`` for the wall ratios): scipy's
-``linprog`` per LP, cold, all rows: 1 200-1 500 dual simplex iterations, 100-400
-ms, 3 per plan (24-44x the second order). Kept model + warm starts: later LPs
-0-25 iterations. Crash basis: the first LP 1 500-1 900 -> 140-550 iterations.
-Seeding with near-binding rows only: 20-36 row-generation rounds (a missing
-jerk row lets u jump, which violates the next gridpoint's, one per round); the
-gripping rows bring it to 1-5. Devex pricing instead of dual steepest edge (its
-weights are re-initialised after each change). Tried and dropped: HiGHS's
-interior point (slower), presolve (undoes warm starts), the crash from the
-coarse solution interpolated (480-920 iterations: its rows tie), shrinking the
-crash's velocity-limited stretches by a_max / j_max (worse, 440-1 070).
+Why this set-up (CPU time on the benchmark arms at 400 gridpoints,
+``python -m benchmarks.planning --third-order`` for the wall ratios): a cold LP
+on all rows (scipy's ``linprog``) takes 1 200-1 500 dual simplex iterations,
+100-400 ms, 3 per plan; a warm-started one on the kept model 0-25. The crash
+basis brings the first LP from 1 500-1 900 to 140-550 iterations. Seeding with
+near-binding rows only needs 20-36 row-generation rounds (a missing jerk row
+lets u jump, which violates the next gridpoint's, one per round); the gripping
+rows bring it to 1-5. Devex pricing, because dual steepest edge re-initialises
+its weights after each change. HiGHS's interior point is slower, presolve would
+undo the warm starts, a crash from the interpolated coarse solution ties its
+rows (480-920 iterations), and shrinking the crash's velocity-limited stretches
+by a_max / j_max costs more (440-1 070).
 
 Output: the time law s(t) is the C2 quintic Hermite interpolant of (s, sd, sdd)
 at the gridpoint times (which makes the constant-jerk rest intervals exact
@@ -611,7 +611,7 @@ class _Model:
         self.h.setOptionValue("output_flag", False)
         self.h.setOptionValue("presolve", "off")  # warm starts; presolve would undo them
         # Devex pricing: dual steepest edge re-initialises its weights after each change
-        # (rows added, coefficients changed), which cost more than it saved here
+        # (rows added, coefficients changed), which costs more than it saves on these LPs
         self.h.setOptionValue("simplex_dual_edge_weight_strategy", 1)
         self.h.setOptionValue("simplex_strategy", 1)  # serial dual: it keeps a given basis
         self.sel = None  # indices (into all rows) of the model's rows after the equalities

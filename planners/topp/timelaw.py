@@ -6,8 +6,9 @@ Between gridpoints the path acceleration is constant (toppra's
 constraints, toppra issues 41, 56, 150), so s(t) is quadratic and a cubic path
 piece becomes a degree-6 polynomial in t. Where both ends of an interval sit on
 the velocity limit curve, a quintic time law follows the curve instead, holding
-the limiting joint's acceleration at zero (no zig-zag around zero at the limit:
-issue 15 point 6).
+the limiting joint's acceleration at zero (no zig-zag of the acceleration around
+zero at the limit, as toppra's constant-acceleration pieces show on the maximum
+velocity curve: tests/planners/test_planners_cruise.py).
 """
 
 from __future__ import annotations

@@ -126,7 +126,8 @@ def check(
     geometry: Any = None,
     path: Any = None,
 ) -> CheckReport:
-    """Measure ``trajectory`` against ``limits`` with ``planners.verify``.
+    """Measure ``trajectory`` against ``limits`` with the exact verifier
+    (``planners.verification.exact``).
 
     Position (the robot's ``qlim``, where finite), velocity, acceleration and
     jerk: the exact extremes of every polynomial piece (from the roots of its

@@ -142,8 +142,8 @@ def test_block_thrown_up_the_slope_stops_then_sticks_or_slides_back(holds):
         assert np.all(qd[t > t1, 0] == 0.0)
 
 
-def test_frictionless_and_viscous_only_paths_unchanged():
-    # no dry friction: fdyn takes its previous path (no events), bit for bit
+def test_frictionless_and_viscous_only_paths_match_plain_dop853():
+    # no dry friction: fdyn integrates ``accel`` in one smooth phase (no events), bit for bit
     robot = puma560().without_friction()
     q0 = np.deg2rad([10, 20, -30, 40, 10, 5])
     _t, q, _qd = td.fdyn(robot, 0.2, q0, np.zeros(6), t_eval=[0.2])
