@@ -1,9 +1,9 @@
-/* TOPP-RA's two passes in C: planners.reachability.solve's compiled path.
+/* TOPP-RA's two passes in C: planners.topp.passes.solve's compiled path.
  *
  * Compiled at first use into trajdyn's cache (trajdyn.native.load_source);
- * without a C compiler the NumPy implementation in planners/reachability.py
+ * without a C compiler the NumPy implementation in planners/topp/passes.py
  * runs. Same problem, same
- * answer to round-off (tests/test_planners_reach.py compares the two):
+ * answer to round-off (tests/planners/test_planners_reach.py compares the two):
  *
  *   stage i (0..N-1): rows  LO[i,r] <= A[i,r] u + B[i,r] x <= HI[i,r],
  *                     0 <= x <= xmax[i],  x_{i+1} = x + d[i] u in K_{i+1}.

@@ -1,6 +1,6 @@
 """TOPP-RA's two passes (Pham & Pham 2018): in C where a compiler works, else NumPy.
 
-``solve`` runs the compiled passes of ``planners/_reach.c`` (``compiled_passes``:
+``solve`` runs the compiled passes of ``planners/topp/_reach.c`` (``compiled_passes``:
 built into trajdyn's cache at first use; per stage Newton steps on the active
 pair of bounds, the next controllable set's two lines among them) and falls
 back to the NumPy implementation below, vectorised over all gridpoints, where
@@ -46,7 +46,7 @@ _SOURCE = Path(__file__).with_name("_reach.c")
 
 
 def compiled_passes() -> ModuleType | None:
-    """The C passes of ``planners/_reach.c``, compiled into trajdyn's cache at first use
+    """The C passes of ``planners/topp/_reach.c``, compiled into trajdyn's cache at first use
     (``trajdyn.native.load_source``, ~0.3 s once per machine); ``None`` where no C compiler
     works or ``TRAJDYN_NO_COMPILE`` is set: this module's NumPy passes run instead."""
     if native.disabled():
@@ -246,7 +246,7 @@ def _compiled(
     x_end: float,
     d: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``solve``'s passes in C (``planners/_reach.c``), with its errors."""
+    """``solve``'s passes in C (``planners/topp/_reach.c``), with its errors."""
     N, M = A.shape
     f = np.ascontiguousarray
     x, K = np.empty(N + 1), np.empty((N + 1, 2))
