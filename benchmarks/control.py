@@ -294,7 +294,7 @@ def _tour(robot: Any) -> np.ndarray:
 
 
 def payload_case(
-    laws: tuple[str, ...] = ("PDGravity", "ComputedTorque", "JointQP", "TaskQP"),
+    laws: tuple[str, ...] = ("PDGravity", "PDGravity diag", "ComputedTorque", "JointQP", "TaskQP"),
     hold: float = 1.0,
     payload: float = 2.0,
 ) -> dict:
@@ -306,7 +306,9 @@ def payload_case(
     margin), 1 kHz, the reference held ``hold`` s after its end. PD: Kp = 400,
     Kd = 40 (wn = 20, zeta = 1); PID: ``tune.gains(7, wn=20, zeta=1,
     integral=True)`` (third pole at 10 rad/s: Kp = 800, Kd = 50, Ki = 4000).
-    PDGravity's gains are those times diag M at the start. Per law, gains and
+    ``PDGravity`` takes them times the model's inertia at the reference
+    (``inertia="reference"``); ``PDGravity diag``, the same law with constant
+    torque gains, those times diag M at the start. Per law, gains and
     plant (``exact``; ``payload``: ``payload`` kg at the tool point, unknown
     to the controller): ``end_error`` (max |e| over the joints at the last
     period, rad), ``max_error_motion`` (up to the reference's end),
@@ -328,6 +330,10 @@ def payload_case(
 
     def make(law: str, kp: Any, kd: Any, ki: Any) -> Any:
         if law == "PDGravity":
+            return PDGravity(
+                robot, kp, kd, Ki=ki, dt=dt, tau_max=tau, saturate=True, inertia="reference"
+            )
+        if law == "PDGravity diag":
             kit = None if ki is None else Md * ki
             return PDGravity(robot, Md * kp, Md * kd, Ki=kit, dt=dt, tau_max=tau, saturate=True)
         if law == "ComputedTorque":

@@ -8,6 +8,7 @@ placement checked against the analytic PID coefficients.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 
@@ -324,7 +325,7 @@ def test_integral_arguments_are_checked():
 
 # ---------------------------------------------------------------- 2. property suite, planar 2R
 
-LAWS = ("pd_gravity", "computed_torque", "joint_qp")
+LAWS = ("pd_gravity", "pd_gravity_inertia", "computed_torque", "joint_qp")
 
 
 @settings(max_examples=EXAMPLES, deadline=None)
@@ -356,6 +357,10 @@ def test_property_limits_windup_and_steady_state(
         ctrl = PDGravity(
             model, Mref * g.Kp, Mref * g.Kd, Ki=Mref * g.Ki, dt=DT, tau_max=tau_max, saturate=True
         )
+    elif law == "pd_gravity_inertia":
+        ctrl = PDGravity(
+            model, g.Kp, g.Kd, Ki=g.Ki, dt=DT, tau_max=tau_max, saturate=True, inertia="reference"
+        )
     elif law == "computed_torque":
         ctrl = ComputedTorque(model, g.Kp, g.Kd, Ki=g.Ki, dt=DT, tau_max=tau_max, saturate=True)
     else:
@@ -371,15 +376,18 @@ def test_property_limits_windup_and_steady_state(
     # torque inside the limits in every period
     assert np.all(np.abs(tau) <= tau_max * (1 + 1e-12))
     # the integral never grows in a saturated direction: with s_i = sign of a torque at
-    # its limit, the increment's torque effect s_i (A Ki dz)_i <= 0, A = I for PD + gravity
-    # and M(q) (trajdyn.inertia, the oracle) for the computed-torque laws
+    # its limit, the increment's torque effect s_i (A Ki dz)_i <= 0, A = I for PD + gravity,
+    # M(q_ref) = M(q_star) for its inertia-scaled form and M(q) for the computed-torque
+    # laws (trajdyn.inertia, the oracle)
     dz = np.diff(z, axis=0)
     tol = 1e-5 if law == "joint_qp" else 1e-12  # the controller's: >= 1e-5 + 1e-5 |bound|
     for k in range(len(dz)):
         s = np.where(np.abs(tau[k]) >= tau_max - tol, np.sign(tau[k]), 0.0)
         if not s.any():
             continue
-        A = np.eye(2) if law == "pd_gravity" else trajdyn.inertia(model, qs[k])
+        A = {"pd_gravity": np.eye(2), "pd_gravity_inertia": trajdyn.inertia(model, q_star)}.get(
+            law, trajdyn.inertia(model, qs[k])
+        )
         assert np.all(s * (A @ (ctrl.Ki * dz[k])) <= 1e-12), (k, s, dz[k])
     # the load is within the limits: the error goes to zero
     if law != "pd_gravity":
@@ -455,3 +463,117 @@ def test_cli_tune_runs_pd_and_pid_and_says_which_won(tmp_path):
     assert res.returncode == 0 and "integral action: off (--no-integral)" in res.stdout
     doc = json.loads((tmp_path / "pd" / "gains.json").read_text())
     assert doc["Ki"] is None and not any(r["integral"] for r in doc["runs"])
+
+
+# ------------------------------------------- PD + gravity scaled by the inertia at the reference
+
+
+def _zoh_pid_from(Kp, Kd, Ki, e0, K):
+    """Exact ZOH recursion of ``e'' = -(Kp e + Kd e' + Ki z)`` from ``e(0) = e0`` at rest,
+    ``z(0) = 0`` (the integral one period behind, as the controllers update it), (K + 1,)."""
+    e, ed, z = float(e0), 0.0, 0.0
+    out = np.zeros(K + 1)
+    out[0] = e
+    for k in range(K):
+        a = -(Kp * e + Kd * ed + Ki * z)
+        z += DT * e
+        e, ed = e + DT * ed + 0.5 * DT * DT * a, ed + DT * a
+        out[k + 1] = e
+    return out
+
+
+def test_inertia_scaled_pd_gravity_has_the_placed_poles_on_a_coupled_arm():
+    # the Panda held at trajdyn plan's start, a 1e-4 rad offset on every joint, exact
+    # model: linearised, M(q*) e''' + M(q*) (Kd e'' + Kp e' + Ki e) = 0, i.e. each joint
+    # follows the one-joint ZOH recursion (the oracle) up to the O(e) change of M(q) and
+    # the O(qd^2) Coriolis terms; diag M(q*) gains couple the joints and miss it
+    from benchmarks.control import _tour
+
+    robot = models.panda()
+    q_star = _tour(robot)[0]
+    delta = 1e-4 * np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0])
+    g = tune.gains(7, wn=20.0, zeta=1.0, integral=True, report=False)
+    T, K = 0.6, 600
+    ref = still(7, q_star, T)
+    exact = np.stack([_zoh_pid_from(g.Kp[j], g.Kd[j], g.Ki[j], -delta[j], K) for j in range(7)], 1)
+    ctrl = PDGravity(robot, g.Kp, g.Kd, Ki=g.Ki, dt=DT, inertia="reference")
+    res = simulate(robot, ctrl, ref, DT, q0=q_star + delta)
+    assert np.abs(res.error - exact).max() < 2e-3 * np.abs(delta).max()
+    Md = np.diag(trajdyn.inertia(robot, q_star))
+    diag = PDGravity(robot, Md * g.Kp, Md * g.Kd, Ki=Md * g.Ki, dt=DT)
+    off = simulate(robot, diag, ref, DT, q0=q_star + delta)
+    assert np.abs(off.error - exact).max() > 0.2 * np.abs(delta).max()
+    with pytest.raises(ValueError, match="inertia"):
+        PDGravity(robot, g.Kp, g.Kd, inertia="measured")
+
+
+def test_inertia_scaled_saturation_keeps_the_feedback_direction():
+    # tau = G + alpha M(q_ref) v with the largest alpha in [0, 1] inside the limits
+    # (oracle: trajdyn.inertia and trajdyn.gravload), not each row clipped
+    robot = models.panda()
+    rng = np.random.default_rng(3)
+    tau_max = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+    ctrl = PDGravity(robot, 400.0, 40.0, tau_max=tau_max, saturate=True, inertia="reference")
+    free = PDGravity(robot, 400.0, 40.0, tau_max=tau_max, inertia="reference")
+    hit = 0
+    for _ in range(20):
+        mid, half = robot.qlim.mean(axis=1), 0.4 * np.ptp(robot.qlim, axis=1)
+        q_ref = mid + rng.uniform(-1.0, 1.0, 7) * half
+        q = q_ref + rng.uniform(-0.5, 0.5, 7)
+        qd, qd_ref = rng.uniform(-1, 1, 7), rng.uniform(-1, 1, 7)
+        v = 400.0 * (q_ref - q) + 40.0 * (qd_ref - qd)
+        base = trajdyn.gravload(robot, q)
+        fb = trajdyn.inertia(robot, q_ref) @ v
+        tau = ctrl(q, qd, q_ref, qd_ref, np.zeros(7))
+        np.testing.assert_allclose(free(q, qd, q_ref, qd_ref, np.zeros(7)), base + fb, atol=1e-9)
+        assert np.all(np.abs(tau) <= tau_max * (1 + 1e-12))
+        alpha = min(1.0, *((np.sign(f) * t - b) / f for f, t, b in zip(fb, tau_max, base)))
+        np.testing.assert_allclose(tau, base + alpha * fb, atol=1e-9)
+        hit += alpha < 1
+    assert hit > 10  # the draws saturate
+
+
+@functools.lru_cache(maxsize=1)
+def _panda_case():
+    """The benchmark's payload case reference (``benchmarks.control.payload_case``)."""
+    import planners
+    from benchmarks.control import _tour
+
+    robot = models.panda()
+    tau = np.asarray(robot.tau_max, dtype=float)
+    lim = planners.Limits(velocity=robot.qd_max, acceleration=np.full(7, 40.0), torque=0.7 * tau)
+    return robot, tau, planners.time_optimal(robot, _tour(robot), lim)
+
+
+def test_pd_gravity_pid_meets_the_held_payload_goals():
+    """The Panda's payload case for PD + gravity (``python -m benchmarks.control
+    --payload-case``): PID 1 s after the end < 1e-4 rad on the exact model, < 5e-3 rad
+    with an unknown 2 kg at the tool, inside the torque limits; with diag M(q0) torque
+    gains the same law ends 2.4e-4 / 2.6e-3 rad off (its slowest pole at -6.6 / -2.3
+    rad/s), ramping to 6.2e-3 rad at 1.5 s."""
+    from benchmarks import control
+
+    run = control.payload_case(laws=("PDGravity",))["runs"]
+    pid, pd = run["PDGravity PID payload 2 kg"], run["PDGravity PD payload 2 kg"]
+    assert pid["end_error"] < 5e-3 < pd["end_error"]  # PID 1.5e-4, PD 6.5e-2
+    assert pid["max_error_motion"] <= pd["max_error_motion"]  # 0.28 vs 0.38 rad
+    assert run["PDGravity PID exact"]["end_error"] < 1e-4  # 8e-6
+    assert run["PDGravity PD exact"]["end_error"] < 1e-4  # 5e-9
+    for r in run.values():
+        assert r["max_torque_utilisation"] <= 1 + 1e-12 and not r["diverged"]
+
+
+@settings(max_examples=max(2, EXAMPLES // 2), deadline=None)
+@given(mass=st.floats(0.0, 2.0), hold=st.floats(1.0, 1.5))
+def test_property_pd_gravity_pid_end_error_with_any_payload(mass, hold):
+    # any unknown payload up to 2 kg at the tool, any hold from 1 s: the PID's end error
+    # stays under the goal (5e-3 rad), the torque inside the limits
+    robot, tau, traj = _panda_case()
+    g = tune.gains(7, wn=20.0, zeta=1.0, integral=True, report=False)
+    ctrl = PDGravity(
+        robot, g.Kp, g.Kd, Ki=g.Ki, dt=DT, tau_max=tau, saturate=True, inertia="reference"
+    )
+    plant = tune.with_payload(robot, mass)
+    res = simulate(plant, ctrl, traj, DT, t_final=traj.duration + hold, tau_max=tau)
+    assert not res.stats["diverged"] and res.stats["max_torque_utilisation"] <= 1 + 1e-12
+    assert np.abs(res.error[-1]).max() < 5e-3

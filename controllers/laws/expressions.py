@@ -101,31 +101,67 @@ def _fn(name: str, x: ca.SX, outs: list) -> ca.Function:
 
 
 def pd_law(
-    robot: Robot, Kp, Kd, tau_max, saturate: bool, integ: dict | None = None, mode: str = "none"
+    robot: Robot,
+    Kp,
+    Kd,
+    tau_max,
+    saturate: bool,
+    integ: dict | None = None,
+    mode: str = "none",
+    inertia: str | None = None,
 ) -> ca.Function:
-    """``x -> tau = Kp e + Kd ed + Ki z + G(q) + F``; with ``integ`` also ``(z_next, allow)``.
+    """``x -> tau = A (Kp e + Kd ed + Ki z) + G(q) + F``; with ``integ`` also ``(z_next, allow)``.
 
+    ``A``: the identity (``inertia=None``: torque gains) or, with
+    ``inertia="reference"``, the model's inertia at the reference ``M(q_ref)``.
     ``F``: the friction feedforward of ``mode`` (``friction``'s ``applied``; Coulomb
     direction from ``qd_ref + (Kp / Kd) e``).
 
     ``integ``: ``{"Ki": (n,), "dt": s}``; the integral ``z`` of ``e`` is the last
-    block of ``x`` and enters joint j's torque alone, so joint j integrates
-    unless its unsaturated torque is at the limit ``tau_max`` in the direction
-    ``e_j`` pushes (``windup_update``).
+    block of ``x``. With ``A = I`` it enters joint j's torque alone, so joint j
+    integrates unless its unsaturated torque is at the limit ``tau_max`` in the
+    direction ``e_j`` pushes; with ``A = M(q_ref)`` joint j integrates unless
+    ``A[:, j] e_j`` pushes a torque at its limit further out (``windup_update``).
     """
     n = robot.n
     x, (q, qd, qr, qdr, _, z) = _split(n, _size(integ))
     G = symbolic.gravload(robot)(q, ca.DM(np.asarray(robot.gravity)))
     e = qr - q
-    tau = _c(Kp) * e + _c(Kd) * (qdr - qd) + G
-    tau = tau + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)[0]
+    v = _c(Kp) * e + _c(Kd) * (qdr - qd)
+    if integ is not None:
+        v = v + _c(integ["Ki"]) * z
+    A = None if inertia is None else symbolic.inertia(robot)(qr)
+    base = G + friction(robot, mode, np.asarray(Kp) / np.asarray(Kd), qd, qdr, e)[0]
+    fb = v if A is None else ca.mtimes(A, v)
+    tau = base + fb
+    if A is None or not saturate:
+        out = _sat(tau, tau_max) if saturate else tau
+    else:
+        out = _sat(base + _feasible_share(base, fb, tau_max) * fb, tau_max)
     if integ is None:
-        return _fn("pd_law", x, [_sat(tau, tau_max) if saturate else tau])
-    tau = tau + _c(integ["Ki"]) * z
+        return _fn("pd_law", x, [out])
     lim = _c(np.minimum(tau_max, BIG))
     s = saturation(tau, -lim, lim)
-    z_next, allow = windup_update(z, e, integ["dt"], s, None, s)
-    return _fn("pid_law", x, [_sat(tau, tau_max) if saturate else tau, z_next, allow])
+    own = s if A is None else ca.DM.zeros(n)
+    z_next, allow = windup_update(z, e, integ["dt"], s, A, own)
+    return _fn("pid_law", x, [out, z_next, allow])
+
+
+def _feasible_share(base: ca.SX, fb: ca.SX, tau_max: np.ndarray) -> ca.SX:
+    """The largest ``alpha`` in [0, 1] with ``|base + alpha fb| <= tau_max`` on every row
+    where ``|base| <= tau_max`` (0 where ``base`` alone is out: the clip then acts).
+
+    Scaling the feedback keeps its direction; clipping each row of a feedback
+    coupled through ``M(q_ref)`` turns it, and can push a joint away from its
+    reference (the Panda with an unknown 2 kg at the tool under PD 400 / 40:
+    2.2 rad max error with per-row clipping, 0.38 rad scaled, 0.30 rad with no
+    torque limits at all).
+    """
+    lim = _c(np.minimum(tau_max, BIG))
+    room = ca.if_else(fb > 0, lim - base, -lim - base)  # the share's bound per row times fb
+    safe = ca.fabs(fb) > 1e-300
+    share = ca.if_else(safe, room / ca.if_else(safe, fb, 1.0), 1.0)
+    return ca.fmax(ca.fmin(ca.mmin(ca.fmin(share, 1.0)), 1.0), 0.0)
 
 
 def ct_law(

@@ -16,6 +16,7 @@ from controllers.laws.expressions import ct_law, pd_law
 from trajdyn.robot import Robot
 
 FRICTION_MODES = ("reference", "measured", "none")
+INERTIA_MODES = (None, "reference")
 
 
 def friction_mode(mode: Any) -> str:
@@ -46,6 +47,24 @@ class PDGravity(LawController):
     the direction of ``qd_ref + (Kp / Kd) e`` (what ``trajdyn tune`` uses: on a
     joint whose damping dominates its inertia the PD gains, scaled by that
     inertia, cannot hold the reference against ``B qd_ref`` alone).
+
+    ``inertia="reference"``: ``Kp`` (1/s^2), ``Kd`` (1/s) and ``Ki`` (1/s^3) are
+    error-dynamics gains (``controllers.tune.gains``), and the torque gains are
+    those times the model's inertia at the reference, evaluated each period:
+    ``tau = M(q_ref) (Kp e + Kd ed + Ki z) + G(q) + F``. Where the reference
+    holds a configuration ``q*`` they are constant gain matrices, and with an
+    exact model the error dynamics linearised there are
+    ``e''' + Kd e'' + Kp e' + Ki e = 0`` per joint: the placed poles. Constant
+    diagonal torque gains ``m * Kp`` cannot give that on an arm with coupled
+    inertia: each mode's stiffness is ``lambda Kp``, ``lambda`` an eigenvalue of
+    ``M(q*)^-1 diag(m)``. On the Panda at ``trajdyn plan``'s start with
+    ``m = diag M`` there, ``lambda`` runs from 0.40 to 30.6, and the PID's
+    slowest pole is -6.6 rad/s instead of -10 (wn = 20, p = 10); with an
+    unknown 2 kg at the tool it runs from 0.21 and the slowest pole is
+    -2.3 rad/s (below ``lambda = Ki / (Kp Kd)``, 0.1 here, the loop is
+    unstable). The integral then enters every torque through ``M(q_ref)``:
+    joint j integrates unless ``M(q_ref)[:, j] e_j`` pushes a torque at
+    ``tau_max`` further out. Default None: torque gains, as above.
     """
 
     def __init__(
@@ -60,15 +79,20 @@ class PDGravity(LawController):
         tau_max: Any = None,
         saturate: bool = False,
         jit: bool = False,
+        inertia: str | None = None,
     ) -> None:
         super().__init__(robot, Kp, Kd, tau_max)
         self.dt = None if dt is None else positive(dt, "dt")
         self._set_integral(Ki, self.n, self.dt)
         self.saturate = bool(saturate)
         self.friction = friction_mode(friction)
+        if inertia not in INERTIA_MODES:
+            raise ValueError(f"inertia: expected one of {INERTIA_MODES}, got {inertia!r}")
+        self.inertia = inertia
         law = pd_law(
-            robot, self.Kp, self.Kd, self.tau_max, self.saturate, self._integ(), self.friction
-        )
+            robot, self.Kp, self.Kd, self.tau_max, self.saturate, self._integ(), self.friction,
+            inertia,
+        )  # fmt: skip
         self._set_law(law, jit=jit)
 
     def compute(self, q, qd, q_ref, qd_ref, qdd_ref) -> np.ndarray:
