@@ -577,3 +577,39 @@ def test_property_pd_gravity_pid_end_error_with_any_payload(mass, hold):
     res = simulate(plant, ctrl, traj, DT, t_final=traj.duration + hold, tau_max=tau)
     assert not res.stats["diverged"] and res.stats["max_torque_utilisation"] <= 1 + 1e-12
     assert np.abs(res.error[-1]).max() < 5e-3
+
+
+def test_default_tune_pick_on_the_dry_friction_plant_is_held_by_its_friction():
+    """Why ``trajdyn tune``'s default pick (JointQP, PID wn = 40, p = 20, damping-aware)
+    ends 5.1e-4 rad off after its 0.2 s hold: on the friction x1.5 plant every joint is
+    stuck from the end of the motion on, the net torque inside the plant's stick band
+    (oracle: ``trajdyn.gravload`` and the plant's 1.5 x Tc), while the integral unwinds
+    the extra Coulomb torque it learned in the last motion's direction; the error then
+    goes (1.5e-7 rad 2 s after the end). The placement with the damping does not cause it:
+    the plain double-integrator gains end 5.8e-4 rad off the same way."""
+    from trajdyn.chain import chain
+    from trajdyn.cli import build_parser
+    from trajdyn.cli.plan import make_plan
+
+    args = build_parser().parse_args(["tune"])
+    args.robot = args.robot_spec = "puma560"
+    plan = make_plan(args, None)
+    robot, traj = plan["robot"], plan["traj"]
+    tau = np.asarray(plan["limits"]["torque"], dtype=float)
+    plant = tune.scaled(robot, friction=1.5)
+    q0 = traj.sample(0.0).q
+    k_end = round(traj.duration / DT)
+    hold = round(0.2 / DT)
+    for damping in (tune.joint_damping(robot, q0), None):
+        g = tune.gains(6, wn=40.0, zeta=1.0, integral=True, integral_pole=20.0, report=False,
+                       damping=damping)  # fmt: skip
+        ctrl = JointQP(robot, g.Kp, g.Kd, DT, Ki=g.Ki, tau_max=tau)
+        res = simulate(plant, ctrl, traj, DT, t_final=traj.duration + 2.0, tau_max=tau)
+        held = slice(k_end, k_end + hold + 1)
+        assert np.all(res.qd[held] == 0.0)  # stuck: the error frozen over the hold
+        assert np.all(res.error[held] == res.error[k_end])
+        assert 1.5e-4 < np.abs(res.error[k_end + hold]).max() < 1e-3  # 5.1e-4, 5.8e-4
+        Tc = 1.5 * np.asarray(chain(robot).Tc, dtype=float)  # (n, 2): + and - bounds
+        net = res.tau_applied[held] - trajdyn.gravload(plant, res.q[held])
+        assert np.all((net <= Tc[:, 0]) & (net >= Tc[:, 1]))
+        assert np.abs(res.error[-1]).max() < 1e-6  # the integral breaks it free
