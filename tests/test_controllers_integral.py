@@ -550,7 +550,7 @@ def test_pd_gravity_pid_meets_the_held_payload_goals():
     --payload-case``): PID 1 s after the end < 1e-4 rad on the exact model, < 5e-3 rad
     with an unknown 2 kg at the tool, inside the torque limits; with diag M(q0) torque
     gains the same law ends 2.4e-4 / 2.6e-3 rad off (its slowest pole at -6.6 / -2.3
-    rad/s), ramping to 6.2e-3 rad at 1.5 s."""
+    rad/s), and 6.2e-3 rad at 1.5 s."""
     from benchmarks import control
 
     run = control.payload_case(laws=("PDGravity",))["runs"]
