@@ -110,7 +110,7 @@ class ComputedTorque(LawController):
     ``qd_ref + (Kp/Kd) e``, so the Coulomb term neither chatters with the
     measured velocity around zero nor leaves the arm stuck in the friction
     dead band when the reference stops with an error left, and the viscous
-    term feeds no sampled velocity back (issue 15: on a joint with
+    term feeds no sampled velocity back (on a joint with
     ``B dt / M >> 1``, the xArm7's wrist, ``B qd_k`` held over a period costs
     the loop all but ``(1 - exp(-x)) / x`` of its authority, and a model ``B``
     a fraction above the plant's makes it unstable; ``controllers.laws.expressions.friction``).
