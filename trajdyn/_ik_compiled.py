@@ -93,11 +93,84 @@ static int td_into_limits(double* q) {
   return inside;
 }
 
+/* the largest amount (rad, m) by which q, revolute joints turned into their limits where
+   whole turns can, lies outside a joint's limits; <= 0 inside */
+static double td_violation(const double* q) {
+  double qs[TD_N], worst = -INFINITY;
+  memcpy(qs, q, sizeof qs);
+  td_into_limits(qs);
+  for (int j = 0; j < TD_N; ++j) {
+    double v = fmax(td_lo[j] - qs[j], qs[j] - td_hi[j]);
+    if (v > worst) worst = v;
+  }
+  return worst;
+}
+
 typedef struct {
   const double *Tt, *tool;  /* target row-major 4x4; tool row-major 4x4 or NULL */
   int position_only;
-  double tol_p, tol_r, k, lam_min;
+  double tol_p, tol_r, k, lam_min, leave;
 } td_task;
+
+/* the library of starts: K configurations (K x n) and their tool poses as features, one
+   feature a row (13 x K: position, wr * rotation row-major, the squared norm of those 12),
+   so that the distances of a block of entries vectorise */
+typedef struct {
+  const double *q, *F;
+  long K;
+  int M;
+  double wr;
+} td_lib;
+
+#define TD_MAXM 64
+#define TD_BLOCK 64
+/* d[b] = sum_i F[i][k0 + b] f[i] over b < nb, the sum in the order of i */
+static void td_dots(const double* F, long K, long k0, int nb, const double* f, double* d) {
+  for (int b = 0; b < TD_BLOCK; ++b) d[b] = 0.0;
+  if (nb == TD_BLOCK) {
+    for (int i = 0; i < 12; ++i) {
+      const double* Fi = F + i * K + k0;
+      double fi = f[i];
+      for (int b = 0; b < TD_BLOCK; ++b) d[b] += Fi[b] * fi;
+    }
+  } else {
+    for (int i = 0; i < 12; ++i) {
+      const double* Fi = F + i * K + k0;
+      for (int b = 0; b < nb; ++b) d[b] += Fi[b] * f[i];
+    }
+  }
+}
+
+/* the (at most M) library entries whose tool poses lie nearest the target's in the
+   features' distance, nearest first, ties to the lower index; returns how many */
+static int td_nearest(const td_lib* lib, const double* Tt, long* order) {
+  double f[12], best[TD_MAXM], d[TD_BLOCK];
+  for (int i = 0; i < 3; ++i) {
+    f[i] = Tt[4 * i + 3];
+    for (int j = 0; j < 3; ++j) f[3 + 3 * i + j] = lib->wr * Tt[4 * i + j];
+  }
+  int m = 0, M = lib->M;
+  long K = lib->K;
+  const double* norm2 = lib->F + 12 * K;
+  for (long k0 = 0; k0 < K; k0 += TD_BLOCK) {
+    int nb = K - k0 < TD_BLOCK ? (int)(K - k0) : TD_BLOCK;
+    td_dots(lib->F, K, k0, nb, f, d);
+    for (int b = 0; b < nb; ++b) {
+      double dk = norm2[k0 + b] - 2.0 * d[b];  /* |f - F|^2 - |f|^2 */
+      if (m < M || dk < best[m - 1]) {
+        int j = m < M ? m++ : M - 1;
+        while (j > 0 && best[j - 1] > dk) {
+          best[j] = best[j - 1];
+          order[j] = order[j - 1];
+          --j;
+        }
+        best[j] = dk;
+        order[j] = k0 + b;
+      }
+    }
+  }
+  return m;
+}
 
 /* position and orientation error of q; fills e (6), J (6 x n row-major, tool point) */
 static void td_error(const td_task* t, const double* q, double* e, double* Jr, double* dp,
@@ -138,18 +211,25 @@ static void td_error(const td_task* t, const double* q, double* e, double* Jr, d
   *dr = sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]);
 }
 
-/* one target: returns ok; q in/out (start of search 0), counters out */
-static int td_solve_one(const td_task* t, const double* start, const double* configs,
-                        int first_config, int it_max, int s_max, double* qout, long* its,
+/* one target: returns ok. Search s starts at start (s = 0, when given), then at the
+   library's nearest entries, then at configs[0], configs[1], ... */
+static int td_solve_one(const td_task* t, const double* start, const td_lib* lib,
+                        const double* configs, int it_max, int s_max, double* qout, long* its,
                         long* searches, double* dp_out, double* dr_out) {
   double q[TD_N], e[6], J[6 * TD_N], A[TD_N * TD_N], g[TD_N], best[TD_N];
   double best_E = INFINITY;
-  memcpy(best, start, sizeof best);
+  long order[TD_MAXM];
+  int own = start ? 1 : 0, near = -1;  /* near: library entries, found when first needed */
   int m = t->position_only ? 3 : 6;
   *its = 0;
   for (int s = 0; s < s_max; ++s) {
     *searches = s + 1;
-    memcpy(q, s == 0 ? start : configs + (long)(s - 1 + first_config) * TD_N, sizeof q);
+    if (s >= own && near < 0) near = lib->M > 0 ? td_nearest(lib, t->Tt, order) : 0;
+    const double* q_s = s < own ? start
+                        : s < own + near ? lib->q + order[s - own] * TD_N
+                        : configs + (long)(s - own - near) * TD_N;
+    memcpy(q, q_s, sizeof q);
+    if (s == 0) memcpy(best, q, sizeof best);
     for (int it = 0;; ++it) {
       double dp, dr;
       td_error(t, q, e, J, &dp, &dr);
@@ -211,6 +291,8 @@ static int td_solve_one(const td_task* t, const double* start, const double* con
       }
       if (finite) memcpy(q, qn, sizeof q);
       ++*its;
+      /* far outside the limits: it would converge there, restart at once */
+      if (td_violation(q) > t->leave) break;
       if (!finite || moved < 1e-12) it = it_max;  /* checked once more, then a restart */
     }
   }
@@ -235,39 +317,71 @@ static const double* td_arr(PyObject* o, int nd, const npy_intp* shape) {
   return (const double*)PyArray_DATA(a);
 }
 
-/* solve(targets (N,4,4), starts (N,n), configs (C,n), tool (4,4) or None, position_only,
-         tol_p, tol_r, k, lam_min, it_max, s_max, first_config, q (N,n) out,
-         stats (5,N) out: ok, position and orientation residual, iterations, searches) */
+/* the library arguments (lib_q (K,n), lib_F (13,K), M, wr) into lib; 0 and a TypeError
+   if they do not fit */
+static int td_get_lib(PyObject* const* args, td_lib* lib, const char* fn) {
+  npy_intp s_lq[2] = {-1, TD_N}, s_lf[2] = {13, -1};
+  lib->q = td_arr(args[0], 2, s_lq);
+  lib->F = td_arr(args[1], 2, s_lf);
+  lib->M = (int)PyLong_AsLong(args[2]);
+  lib->wr = PyFloat_AsDouble(args[3]);
+  if (PyErr_Occurred()) return 0;
+  if (!lib->q || !lib->F || PyArray_DIMS((PyArrayObject*)args[0])[0]
+                                != PyArray_DIMS((PyArrayObject*)args[1])[1]) {
+    PyErr_Format(PyExc_TypeError, "%s: library arrays of the wrong type or shape", fn);
+    return 0;
+  }
+  lib->K = (long)PyArray_DIMS((PyArrayObject*)args[0])[0];
+  if (lib->M < 0 || lib->M > TD_MAXM || lib->M > lib->K) {
+    PyErr_Format(PyExc_TypeError, "%s: nearest entries out of range", fn);
+    return 0;
+  }
+  return 1;
+}
+
+/* the task's options (position_only, tol_p, tol_r, k, lam_min, leave) into t */
+static int td_get_task(PyObject* const* args, td_task* t) {
+  t->position_only = PyObject_IsTrue(args[0]);
+  t->tol_p = PyFloat_AsDouble(args[1]);
+  t->tol_r = PyFloat_AsDouble(args[2]);
+  t->k = PyFloat_AsDouble(args[3]);
+  t->lam_min = PyFloat_AsDouble(args[4]);
+  t->leave = PyFloat_AsDouble(args[5]);
+  return !PyErr_Occurred();
+}
+
+/* solve(targets (N,4,4), starts (N,n) or None, lib_q (K,n), lib_F (13,K), M, wr,
+         configs (C,n), tool (4,4) or None, position_only, tol_p, tol_r, k, lam_min, leave,
+         it_max, s_max, q (N,n) out,
+         stats (N,5) out: ok, position and orientation residual, iterations, searches) */
 static PyObject* py_solve(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
-  if (nargs != 14) { PyErr_SetString(PyExc_TypeError, "solve: 14 arguments"); return NULL; }
+  if (nargs != 18) { PyErr_SetString(PyExc_TypeError, "solve: 18 arguments"); return NULL; }
   PyArrayObject* ta = (PyArrayObject*)args[0];
   if (Py_TYPE(args[0]) != &PyArray_Type || PyArray_NDIM(ta) != 3) {
     PyErr_SetString(PyExc_TypeError, "solve: targets"); return NULL;
   }
   npy_intp N = PyArray_DIMS(ta)[0];
   npy_intp s_t[3] = {N, 4, 4}, s_q[2] = {N, TD_N}, s_c[2] = {-1, TD_N}, s_4[2] = {4, 4};
-  npy_intp s_v[2] = {5, N};
+  npy_intp s_v[2] = {N, 5};
   const double* Tt = td_arr(args[0], 3, s_t);
-  const double* st = td_arr(args[1], 2, s_q);
-  const double* cf = td_arr(args[2], 2, s_c);
-  const double* tool = args[3] == Py_None ? NULL : td_arr(args[3], 2, s_4);
-  double* qo = (double*)td_arr(args[12], 2, s_q);
-  double* so = (double*)td_arr(args[13], 2, s_v);
-  if (!Tt || !st || !cf || (args[3] != Py_None && !tool) || !qo || !so) {
+  const double* st = args[1] == Py_None ? NULL : td_arr(args[1], 2, s_q);
+  const double* cf = td_arr(args[6], 2, s_c);
+  const double* tool = args[7] == Py_None ? NULL : td_arr(args[7], 2, s_4);
+  double* qo = (double*)td_arr(args[16], 2, s_q);
+  double* so = (double*)td_arr(args[17], 2, s_v);
+  if (!Tt || (args[1] != Py_None && !st) || !cf || (args[7] != Py_None && !tool) || !qo
+      || !so) {
     PyErr_SetString(PyExc_TypeError, "solve: arrays of the wrong type or shape"); return NULL;
   }
+  td_lib lib;
+  if (!td_get_lib(args + 2, &lib, "solve")) return NULL;
   td_task t;
   t.tool = tool;
-  t.position_only = PyObject_IsTrue(args[4]);
-  t.tol_p = PyFloat_AsDouble(args[5]);
-  t.tol_r = PyFloat_AsDouble(args[6]);
-  t.k = PyFloat_AsDouble(args[7]);
-  t.lam_min = PyFloat_AsDouble(args[8]);
-  long it_max = PyLong_AsLong(args[9]), s_max = PyLong_AsLong(args[10]);
-  long first = PyLong_AsLong(args[11]);
-  npy_intp C = PyArray_DIMS((PyArrayObject*)args[2])[0];
+  if (!td_get_task(args + 8, &t)) return NULL;
+  long it_max = PyLong_AsLong(args[14]), s_max = PyLong_AsLong(args[15]);
+  npy_intp C = PyArray_DIMS((PyArrayObject*)args[6])[0];
   if (PyErr_Occurred()) return NULL;
-  if (C + 1 < s_max + first) {
+  if (C < s_max - (st ? 1 : 0)) {
     PyErr_SetString(PyExc_TypeError, "solve: too few configs");
     return NULL;
   }
@@ -276,10 +390,10 @@ static PyObject* py_solve(PyObject* self, PyObject* const* args, Py_ssize_t narg
     long its, searches;
     double dp, dr;
     t.Tt = Tt + 16 * k;
-    int ok = td_solve_one(&t, st + TD_N * k, cf, (int)first, (int)it_max, (int)s_max,
+    int ok = td_solve_one(&t, st ? st + TD_N * k : NULL, &lib, cf, (int)it_max, (int)s_max,
                           qo + TD_N * k, &its, &searches, &dp, &dr);
-    so[k] = ok; so[N + k] = dp; so[2 * N + k] = dr; so[3 * N + k] = (double)its;
-    so[4 * N + k] = (double)searches;
+    double* row = so + 5 * k;
+    row[0] = ok; row[1] = dp; row[2] = dr; row[3] = (double)its; row[4] = (double)searches;
   }
   Py_END_ALLOW_THREADS
   Py_RETURN_NONE;
@@ -302,28 +416,27 @@ static int td_pose_ok(const double* T) {
   return det >= 0;
 }
 
-/* solve1(target (4,4), configs (C,n), position_only, tol_p, tol_r, k, lam_min, it_max, s_max)
+/* solve1(target (4,4), lib_q, lib_F, M, wr, configs (C,n), position_only, tol_p, tol_r, k,
+          lam_min, leave, it_max, s_max)
    -> (q (n,), ok, position residual, orientation residual, iterations, searches), the
-   search from configs[0], then configs[1:]; None (declined) unless target is an exact
+   searches as solve's without a start; None (declined) unless target is an exact
    float64 C-contiguous ndarray passing check_poses's tests: the caller's general path
    then gives the documented error */
 static PyObject* py_solve1(PyObject* self, PyObject* const* args, Py_ssize_t nargs) {
-  if (nargs != 9) { PyErr_SetString(PyExc_TypeError, "solve1: 9 arguments"); return NULL; }
+  if (nargs != 14) { PyErr_SetString(PyExc_TypeError, "solve1: 14 arguments"); return NULL; }
   npy_intp s_4[2] = {4, 4}, s_c[2] = {-1, TD_N};
   const double* T = td_arr(args[0], 2, s_4);
-  const double* cf = td_arr(args[1], 2, s_c);
   if (T == NULL || !td_pose_ok(T)) Py_RETURN_NONE;
+  const double* cf = td_arr(args[5], 2, s_c);
   if (cf == NULL) { PyErr_SetString(PyExc_TypeError, "solve1: configs"); return NULL; }
+  td_lib lib;
+  if (!td_get_lib(args + 1, &lib, "solve1")) return NULL;
   td_task t;
   t.Tt = T;
   t.tool = NULL;
-  t.position_only = PyObject_IsTrue(args[2]);
-  t.tol_p = PyFloat_AsDouble(args[3]);
-  t.tol_r = PyFloat_AsDouble(args[4]);
-  t.k = PyFloat_AsDouble(args[5]);
-  t.lam_min = PyFloat_AsDouble(args[6]);
-  long it_max = PyLong_AsLong(args[7]), s_max = PyLong_AsLong(args[8]);
-  npy_intp C = PyArray_DIMS((PyArrayObject*)args[1])[0];
+  if (!td_get_task(args + 6, &t)) return NULL;
+  long it_max = PyLong_AsLong(args[12]), s_max = PyLong_AsLong(args[13]);
+  npy_intp C = PyArray_DIMS((PyArrayObject*)args[5])[0];
   if (PyErr_Occurred()) return NULL;
   if (C < s_max) { PyErr_SetString(PyExc_TypeError, "solve1: too few configs"); return NULL; }
   npy_intp dims[1] = {TD_N};
@@ -333,7 +446,7 @@ static PyObject* py_solve1(PyObject* self, PyObject* const* args, Py_ssize_t nar
   double dp, dr;
   int ok;
   Py_BEGIN_ALLOW_THREADS
-  ok = td_solve_one(&t, cf, cf, 1, (int)it_max, (int)s_max,
+  ok = td_solve_one(&t, NULL, &lib, cf, (int)it_max, (int)s_max,
                     (double*)PyArray_DATA((PyArrayObject*)q), &its, &searches, &dp, &dr);
   Py_END_ALLOW_THREADS
   return Py_BuildValue("(NNddll)", q, PyBool_FromLong(ok), dp, dr, its, searches);

@@ -45,6 +45,9 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,6 +60,10 @@ from trajdyn.robot import Robot
 _TWO_PI = 2.0 * np.pi
 _K = 0.1
 _LAM_MIN = 1e-9
+_LEAVE = 0.5  # rad (m): an iterate this far outside a joint's limits restarts
+_NEAREST = 8  # library entries tried first
+_W_ROT = 0.3  # the rotation's weight in the library distance, times the arm's size
+_MIN_CHUNK = 32  # targets per thread below which a batch is not split
 
 
 class IKError(ValueError):
@@ -257,21 +264,28 @@ def ik(
     tol_orientation: float | None = None,
     iterations: int = 15,
     searches: int = 300,
+    library: int = 1024,
     seed: int | np.random.Generator | None = 0,
+    threads: int | None = None,
     compiled: bool = True,
 ) -> IKResult:
     """Joint positions putting the tool at ``target``: (4, 4) or a batch (N, 4, 4).
 
-    ``q0``: (n,) or (N, n) start (clipped into the limits), default a random
-    configuration; the solution is then the one reached from ``q0`` (its branch)
+    ``q0``: (n,) or (N, n) start of the first search (clipped into the
+    limits); the solution is then the one reached from ``q0`` (its branch)
     with revolute joints at the turn nearest ``q0``. ``tool``: (4, 4) offset
     after the robot's tool (the pose solved for is ``fkine(q) @ tool``).
     ``position_only``: match the tool point only. ``tol``: position tolerance
     (m); ``tol_orientation``: orientation tolerance (rad), default ``tol``.
-    ``iterations``: steps per search; ``searches``: searches in all (random
-    restarts + 1); ``seed``: of the restarts' random configurations (one set
-    for the batch, so a target's answer does not depend on the others);
-    ``compiled=False``: the NumPy loop even where the compiled one is available.
+    ``iterations``: steps per search; ``searches``: searches in all;
+    ``library``: configurations whose tool poses are compared with each
+    target, the searches (after ``q0``'s) starting at the nearest 8 of them,
+    then at random configurations (0: at random ones only); ``seed``: of the
+    library and the random configurations (one set for the batch, so a
+    target's answer does not depend on the others); ``threads``: threads the
+    compiled loop splits a batch over (default: the CPUs this process may run
+    on; the answers do not depend on it); ``compiled=False``: the NumPy loop
+    even where the compiled one is available.
 
     Returns an ``IKResult`` (shapes follow ``target``). A target that is not
     reached is ``ok=False`` with its residuals said; with ``strict=True`` any
@@ -283,14 +297,16 @@ def ik(
     )
     it_max = _count(iterations, "iterations")
     s_max = _count(searches, "searches")
+    K = _count(library, "library", zero=True)
     if compiled and q0 is None and tool is None and type(target) is np.ndarray:
         # one target from the restarts alone: the C module checks it (or declines)
         fast = _ik_compiled.module(robot)
         if fast is not None and isinstance(seed, int) and not isinstance(seed, bool):
-            configs = _configs(robot, seed, s_max)
+            lib_q, lib_F, wr = _library(robot, seed, K, None, position_only)
             out = fast.solve1(
-                target, configs, position_only, tol_p, tol_r, _K, _LAM_MIN, it_max, s_max
-            )
+                target, lib_q, lib_F, min(_NEAREST, K), wr, _configs(robot, seed, s_max),
+                position_only, tol_p, tol_r, _K, _LAM_MIN, _LEAVE, it_max, s_max,
+            )  # fmt: skip
             if out is not None:
                 if strict and not out[1]:
                     _raise(True, 0, out[5], out[2], out[3], tol_p, tol_r, position_only)
@@ -298,15 +314,18 @@ def ik(
     Tt, single = check_poses(target)
     N, n = len(Tt), robot.n
     tool_T = _check_tool(tool)
+    n_threads = _threads(threads)
     lo, hi, slo, shi = _limits(robot)
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
         configs = _configs(robot, int(seed), s_max)
+        lib_q, lib_F, wr = _library(robot, int(seed), K, tool_T, position_only)
     else:
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         configs = rng.uniform(slo, shi, (s_max, n))
+        lib_q = rng.uniform(slo, shi, (K, n))
+        lib_F, wr = _features(robot, lib_q, tool_T, position_only)
     if q0 is None:
-        start = configs[:1] if N == 1 else np.ascontiguousarray(np.broadcast_to(configs[0], (N, n)))
-        first, q0_arr = 1, None
+        start, q0_arr = None, None
     else:
         q0_arr = _checks.finite_array(q0, "q0")
         if q0_arr.shape == (n,):
@@ -314,23 +333,26 @@ def ik(
         elif q0_arr.shape != (N, n):
             raise ValueError(f"q0: expected shape ({n},) or ({N}, {n}), got {q0_arr.shape}")
         start = _wrap_free(robot, np.clip(q0_arr, lo, hi))
-        first = 0
-    args = (tool_T, position_only, tol_p, tol_r, it_max, s_max)
+    lib = (lib_q, lib_F, min(_NEAREST, K), wr)
     fast = _ik_compiled.module(robot) if compiled else None
     if fast is not None:
         q = np.empty((N, n))
-        stats = np.empty((5, N))
-        fast.solve(
-            Tt, start, configs, tool_T, position_only, tol_p, tol_r, _K, _LAM_MIN,
-            it_max, s_max, first, q, stats,
-        )  # fmt: skip
+        stats = np.empty((N, 5))
+        opts = (tool_T, position_only, tol_p, tol_r, _K, _LAM_MIN, _LEAVE, it_max, s_max)
+
+        def part(a: int, b: int) -> None:
+            st = None if start is None else start[a:b]
+            fast.solve(Tt[a:b], st, *lib, configs, *opts, q[a:b], stats[a:b])
+
+        _split(part, N, n_threads)
         if single and q0 is None and not strict:  # the common single call, in Python floats
-            ok1, dp1, dr1, it1, s1 = (row[0] for row in stats.tolist())
+            ok1, dp1, dr1, it1, s1 = stats[0].tolist()
             return IKResult(q[0], ok1 > 0, dp1, dr1, int(it1), int(s1))
-        dp, dr = stats[1], stats[2]
-        ok, its, nsearch = stats[0] > 0, stats[3].astype(np.int64), stats[4].astype(np.int64)
+        dp, dr = stats[:, 1], stats[:, 2]
+        ok, its, nsearch = stats[:, 0] > 0, stats[:, 3].astype(np.int64), stats[:, 4].astype(np.int64)
     else:
-        q, ok, dp, dr, its, nsearch = _solve(robot, Tt, start, configs, first, *args)
+        args = (tool_T, position_only, tol_p, tol_r, it_max, s_max)
+        q, ok, dp, dr, its, nsearch = _solve(robot, Tt, start, lib, configs, *args)
     if q0_arr is not None:
         q = _nearest_turns(robot, q, q0_arr)
     if strict and not ok.all():
@@ -339,6 +361,30 @@ def ik(
     if single:
         return IKResult(q[0], bool(ok[0]), float(dp[0]), float(dr[0]), int(its[0]), int(nsearch[0]))
     return IKResult(q, ok, dp, dr, its, nsearch)
+
+
+def _threads(threads: int | None) -> int:
+    if threads is None:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # no affinity call on this platform
+            return os.cpu_count() or 1
+    return _count(threads, "threads")
+
+
+def _split(part: Callable[[int, int], None], N: int, threads: int) -> None:
+    """``part(a, b)`` over [0, N) in chunks, on up to ``threads`` threads (the compiled loop
+    releases the GIL). Each target is solved alone, so the split does not change a result."""
+    threads = min(threads, N // _MIN_CHUNK)
+    if threads <= 1:
+        part(0, N)
+        return
+    # chunks a few times smaller than a thread's share: a target's cost varies with its
+    # restarts, and the threads take the next chunk as they finish
+    size = max(_MIN_CHUNK, -(-N // (8 * threads)))
+    with ThreadPoolExecutor(threads) as pool:
+        for _ in pool.map(lambda a: part(a, min(N, a + size)), range(0, N, size)):
+            pass
 
 
 def _raise(
@@ -361,25 +407,103 @@ def _raise(
 
 @functools.lru_cache(maxsize=64)
 def _configs(robot: Robot, seed: int, searches: int) -> np.ndarray:
-    """The start configurations of the searches, uniform inside the limits (read-only)."""
+    """The random start configurations, uniform inside the limits (read-only)."""
     _, _, slo, shi = _limits(robot)
     out = np.random.default_rng(seed).uniform(slo, shi, (searches, robot.n))
     out.flags.writeable = False
     return out
 
 
-def _count(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+@functools.lru_cache(maxsize=64)
+def _library_q(robot: Robot, seed: int, size: int) -> np.ndarray:
+    """The library's configurations (size, n), uniform inside the limits (read-only)."""
+    _, _, slo, shi = _limits(robot)
+    q = np.random.default_rng((seed, 1)).uniform(slo, shi, (size, robot.n))
+    q.flags.writeable = False
+    return q
+
+
+@functools.lru_cache(maxsize=64)
+def _library_plain(
+    robot: Robot, seed: int, size: int, position_only: bool
+) -> tuple[np.ndarray, np.ndarray, float]:
+    q = _library_q(robot, seed, size)
+    F, wr = _features(robot, q, None, position_only)
+    F.flags.writeable = False
+    return q, F, wr
+
+
+def _library(
+    robot: Robot, seed: int, size: int, tool: np.ndarray | None, position_only: bool
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The library (configurations, features, rotation weight) for ``seed`` and ``tool``."""
+    if tool is None:
+        return _library_plain(robot, seed, size, position_only)
+    q = _library_q(robot, seed, size)
+    return (q, *_features(robot, q, tool, position_only))
+
+
+def _features(
+    robot: Robot, q: np.ndarray, tool: np.ndarray | None, position_only: bool
+) -> tuple[np.ndarray, float]:
+    """Tool poses of ``q`` (K, n) as (13, K) features, one a row, and the rotation weight.
+
+    An entry's feature is its tool position (m), ``wr`` times its rotation matrix
+    (row-major) and the squared norm of those 12; the squared distance of two
+    features weighs an orientation difference of angle a as ``wr^2 * 4 (1 - cos a)``.
+    ``wr`` is ``_W_ROT`` times the RMS distance of the library's tool points from
+    their mean (the arm's size), 0 with ``position_only``.
+    """
+    K = len(q)
+    F = np.zeros((13, K))
+    if K == 0:
+        return F, 0.0
+    T = fkine(robot, q).reshape(K, 4, 4)
+    if tool is not None:
+        T = T @ tool
+    p = T[:, :3, 3]
+    size = float(np.sqrt(((p - p.mean(axis=0)) ** 2).sum(axis=1).mean()))
+    wr = 0.0 if position_only else _W_ROT * size
+    F[:3] = p.T
+    F[3:12] = wr * T[:, :3, :3].reshape(K, 9).T
+    F[12] = (F[:12] ** 2).sum(axis=0)
+    return F, wr
+
+
+def _nearest(lib_F: np.ndarray, M: int, wr: float, Tt: np.ndarray) -> np.ndarray:
+    """(N, M) indices of the library entries nearest each target, nearest first (ties to
+    the lower index), as ``trajdyn._ik_compiled``'s ``td_nearest``."""
+    N, K = len(Tt), lib_F.shape[1]
+    if M == 0:
+        return np.zeros((N, 0), np.int64)
+    f = np.concatenate((Tt[:, :3, 3], wr * Tt[:, :3, :3].reshape(N, 9)), axis=1)
+    out = np.empty((N, M), np.int64)
+    for a in range(0, N, 256):
+        d = lib_F[12] - 2.0 * (f[a : a + 256] @ lib_F[:12])  # |f - F|^2 - |f|^2
+        part = np.argpartition(d, M - 1, axis=1)[:, :M] if M < K else np.argsort(d, axis=1)
+        dk = np.take_along_axis(d, part, axis=1)
+        order = np.lexsort((part, dk), axis=1)
+        out[a : a + 256] = np.take_along_axis(part, order, axis=1)
+    return out
+
+
+def _count(value: Any, name: str, zero: bool = False) -> int:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, np.integer))
+        or value < (0 if zero else 1)
+    ):
+        kind = "a non-negative" if zero else "a positive"
+        raise ValueError(f"{name}: expected {kind} integer, got {value!r}")
     return int(value)
 
 
 def _solve(
     robot: Robot,
     Tt: np.ndarray,
-    start: np.ndarray,
+    start: np.ndarray | None,
+    lib: tuple[np.ndarray, np.ndarray, int, float],
     configs: np.ndarray,
-    first: int,
     tool: np.ndarray | None,
     position_only: bool,
     tol_p: float,
@@ -389,19 +513,34 @@ def _solve(
 ) -> tuple[np.ndarray, ...]:
     """Batched damped least squares with restarts (module docstring), NumPy.
 
-    Search 0 of target k starts at ``start[k]``, search s >= 1 at
-    ``configs[s - 1 + first]``; ``trajdyn._ik_compiled`` runs the same loop in C.
+    Search s of target k starts at ``start[k]`` (s = 0, when given), then at the
+    ``M`` library entries nearest the target, then at ``configs[0]``,
+    ``configs[1]``, ...; ``trajdyn._ik_compiled`` runs the same loop in C.
     """
-    N, n = start.shape
+    lib_q, lib_F, M, wr = lib
+    N, n = len(Tt), robot.n
+    own = 0 if start is None else 1
+    order = _nearest(lib_F, M, wr, Tt) if s_max > own else np.zeros((N, 0), np.int64)
+
+    def start_of(k: np.ndarray, s: np.ndarray) -> np.ndarray:
+        out = np.empty((len(k), n))
+        mine, near = s < own, (s >= own) & (s < own + M)
+        far = ~mine & ~near
+        if mine.any():
+            out[mine] = start[k[mine]]  # type: ignore[index]
+        out[near] = lib_q[order[k[near], s[near] - own]]
+        out[far] = configs[s[far] - own - M]
+        return out
+
     lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
-    q = start.copy()
+    q = start_of(np.arange(N), np.zeros(N, np.int64))
     ok = np.zeros(N, bool)
     dp = np.full(N, np.inf)
     dr = np.full(N, np.inf)
     its = np.zeros(N, np.int64)
     nsearch = np.ones(N, np.int64)
     step = np.zeros(N, np.int64)  # steps in the current search
-    best = start.copy()
+    best = q.copy()
     best_E = np.full(N, np.inf)
     pt, Rt = Tt[:, :3, 3], Tt[:, :3, :3]
     active = np.arange(N)
@@ -432,6 +571,7 @@ def _solve(
         restart |= ~done & (step[active] >= it_max)
         go = ~done & ~restart
         idx = active[go]
+        left = np.zeros(0, np.int64)
         if idx.size:
             Jm = J[go, :m]
             Jt = Jm.transpose(0, 2, 1)
@@ -446,11 +586,14 @@ def _solve(
             step[idx] += 1
             stuck = moved < 1e-12
             step[idx[stuck]] = it_max + 1
+            # far outside the limits: it would converge there, restart at once
+            out = _violation(robot, qn) > _LEAVE
+            left, idx = idx[out], idx[~out]
         # restarts: the next search where one is left
-        ri = active[restart]
+        ri = np.concatenate((active[restart], left))
         redo = ri[nsearch[ri] < s_max]
         if redo.size:
-            q[redo] = configs[nsearch[redo] - 1 + first]
+            q[redo] = start_of(redo, nsearch[redo])
             nsearch[redo] += 1
             step[redo] = 0
         # targets whose step flagged them stuck restart on the next round's check
@@ -461,6 +604,14 @@ def _solve(
         q[fail] = np.clip(best[fail], lo, hi)
         dp[fail], dr[fail] = residuals(robot, q[fail], Tt[fail], tool)
     return q, ok, dp, dr, its, nsearch
+
+
+def _violation(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """(N,) the most (rad, m) by which a joint of ``q`` (N, n), turned by whole turns into
+    its limits where it can be, lies outside them; <= 0 inside."""
+    qs = _into_limits(robot, q)
+    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
+    return np.maximum(lo - qs, qs - hi).max(axis=1)
 
 
 def _errors(
