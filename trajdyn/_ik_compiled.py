@@ -4,8 +4,8 @@ The tool pose and geometric Jacobian are CasADi's generated C of the same
 expressions ``trajdyn.fkine`` and ``trajdyn.jacobian`` evaluate
 (``trajdyn.symbolic``, one Function with both outputs so that they share their
 subexpressions); the loop around them (error, damping, Cholesky solve, limits,
-restarts) is the NumPy loop's, step for step, with the same restart
-configurations. Results agree with the NumPy path to the solver's tolerance,
+the library's nearest starts, restarts) is the NumPy loop's, step for step,
+from the same starts. Results agree with the NumPy path to the solver's tolerance,
 not bit for bit (LAPACK's solve against the Cholesky factorisation here).
 
 The module is compiled once per robot through ``trajdyn.native.load_source``

@@ -19,23 +19,34 @@ Robotics Toolbox's ``ik_LM`` family and of TRAC-IK's KDL half:
   wrapped into [-pi, pi)); a converged solution is turned by whole turns into
   the limits where it can be, and a search whose solution stays outside them
   restarts (clipping every iterate stalls against the Panda's tight limits and
-  costs twice the steps), so every answer is inside the limits; a target that
-  is not reached returns the best iterate clipped into them;
+  costs twice the steps), so every answer is inside the limits; a search whose
+  iterate lies more than 0.5 (rad, m) outside a joint's limits restarts at
+  once (from a random start on the Panda, most searches that end outside the
+  limits leave them at the first step); a target that is not reached returns
+  the best iterate clipped into them;
 - a search stops when both residuals are within tolerance (``ok``), after
-  ``iterations`` steps or when a step no longer moves ``q``; the next starts
-  from a uniform random configuration inside the limits (TRAC-IK's and
-  ``ik_LM``'s remedy for local minima), at most ``searches`` in all. The
-  configurations are drawn once per ``seed``, the same for every target.
+  ``iterations`` steps or when a step no longer moves ``q``;
+- starts: ``q0`` when given, then the ``library`` configurations (uniform
+  inside the limits) whose tool poses lie nearest the target, the nearest 8 in
+  turn (distance: ``|dp|^2 + w^2 |R* - R|_F^2``, ``w`` 0.3 times the RMS spread
+  of the library's tool points), then uniform random configurations inside
+  the limits (TRAC-IK's and ``ik_LM``'s remedy for local minima), at most
+  ``searches`` in all. The library and the random configurations are drawn
+  once per ``seed``, the same for every target. On FK-sampled Panda targets
+  the nearest of 256 converges inside the limits about twice as often as a
+  random start, and the solve takes a third of the steps.
 
 The first search starts at ``q0`` when given: a target near ``fkine(q0)``
 converges to the solution on ``q0``'s branch, and a revolute joint whose range
 spans more than a turn is moved by whole turns to lie nearest ``q0`` (the tool
 does not see it). Where a C compiler works, the loop runs compiled per robot
 (``trajdyn._ik_compiled``, around CasADi's C of the same ``fkine`` and
-``jacobian`` expressions); otherwise the NumPy loop solves a batch together,
+``jacobian`` expressions), a batch split in chunks over ``threads`` threads (the
+loop releases the GIL; each target is solved alone, so the answers do not
+depend on the split); otherwise the NumPy loop solves a batch together,
 each step evaluating ``trajdyn.fkine`` and ``trajdyn.jacobian`` on the (N, n)
 batch of the targets still searching and solving their damped normal
-equations at once. Both take the same steps from the same restarts.
+equations at once. Both take the same steps from the same starts.
 
 Closed forms for the Puma 560 and UR5 geometries, every branch:
 ``trajdyn.ik_closed_form`` and ``trajdyn.ik_branches`` (``trajdyn.ik_closed_forms``).
@@ -264,7 +275,7 @@ def ik(
     tol_orientation: float | None = None,
     iterations: int = 15,
     searches: int = 300,
-    library: int = 1024,
+    library: int = 256,
     seed: int | np.random.Generator | None = 0,
     threads: int | None = None,
     compiled: bool = True,
@@ -280,7 +291,8 @@ def ik(
     ``iterations``: steps per search; ``searches``: searches in all;
     ``library``: configurations whose tool poses are compared with each
     target, the searches (after ``q0``'s) starting at the nearest 8 of them,
-    then at random configurations (0: at random ones only); ``seed``: of the
+    then at random configurations (0: at random ones only; a larger library
+    starts nearer but costs ~5 ns per entry and target); ``seed``: of the
     library and the random configurations (one set for the batch, so a
     target's answer does not depend on the others); ``threads``: threads the
     compiled loop splits a batch over (default: the CPUs this process may run
@@ -298,6 +310,7 @@ def ik(
     it_max = _count(iterations, "iterations")
     s_max = _count(searches, "searches")
     K = _count(library, "library", zero=True)
+    n_threads = _threads(threads)
     if compiled and q0 is None and tool is None and type(target) is np.ndarray:
         # one target from the restarts alone: the C module checks it (or declines)
         fast = _ik_compiled.module(robot)
@@ -314,7 +327,6 @@ def ik(
     Tt, single = check_poses(target)
     N, n = len(Tt), robot.n
     tool_T = _check_tool(tool)
-    n_threads = _threads(threads)
     lo, hi, slo, shi = _limits(robot)
     if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
         configs = _configs(robot, int(seed), s_max)

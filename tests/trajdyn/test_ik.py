@@ -27,6 +27,7 @@ from properties import property_settings
 import trajdyn as td
 from benchmarks.rne import humanoid_arm
 from trajdyn import _ik_compiled, models, native
+from trajdyn import inverse_kinematics as ikm
 from trajdyn import ik_closed_forms as cf
 from trajdyn.urdf import from_urdf
 
@@ -332,6 +333,9 @@ def test_bad_options():
         ({"tool": 2 * np.eye(4)}, "tool"),
         ({"q0": np.zeros(5)}, "q0"),
         ({"q0": [np.nan] * 6}, "q0"),
+        ({"library": -1}, "library"),
+        ({"threads": 0}, "threads"),
+        ({"threads": 1.5}, "threads"),
     ):
         with pytest.raises(ValueError, match=match):
             td.ik(robot, T, **kwargs)
@@ -485,6 +489,79 @@ def test_threads_share_nothing():
         threaded = list(pool.map(lambda T: td.ik(robot, T).q, targets))
     for a, b in zip(serial, threaded, strict=True):
         assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_threads_option_gives_the_serial_answers(compiled):
+    """A batch split over threads (chunks of 32 targets, taken as the threads finish)
+    returns what one thread returns, target for target, bit for bit."""
+    robot = arm("panda")
+    q = samples(robot, 21, 150)
+    target = oracle(robot, q)
+    q0 = np.clip(q + 0.3, robot.qlim[:, 0], robot.qlim[:, 1])
+    plain = td.ik(robot, target, threads=1, compiled=compiled)
+    for kwargs in ({}, {"q0": q0}, {"position_only": True}):
+        one = td.ik(robot, target, threads=1, compiled=compiled, **kwargs)
+        assert one.ok.all()
+        for threads in (2, 3, None):
+            many = td.ik(robot, target, threads=threads, compiled=compiled, **kwargs)
+            for field in ("q", "ok", "position_error", "orientation_error", "iterations"):
+                assert np.array_equal(getattr(many, field), getattr(one, field)), field
+            assert np.array_equal(many.searches, one.searches)
+    # and a target's answer does not depend on its neighbours in the batch
+    part = td.ik(robot, target[37:91], threads=2, compiled=compiled)
+    assert np.array_equal(part.searches, plain.searches[37:91])
+    assert np.abs(part.q - plain.q[37:91]).max() <= (0.0 if compiled else 1e-12)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_library_nearest_against_brute_force(name):
+    """The library entries tried first are the nearest in |dp|^2 + w^2 |R* - R|_F^2,
+    recomputed here from the oracle's poses of the library configurations."""
+    robot = arm(name)
+    lib_q, lib_F, wr = ikm._library(robot, 0, 256, None, False)
+    target = oracle(robot, samples(robot, 31, 40))
+    got = ikm._nearest(lib_F, 8, wr, target)
+    P = oracle(robot, lib_q)
+    p = P[:, :3, 3]
+    assert np.isclose(wr, 0.3 * np.sqrt(((p - p.mean(0)) ** 2).sum(1).mean()))
+    for k in range(len(target)):
+        d = ((P[:, :3, 3] - target[k, :3, 3]) ** 2).sum(1)
+        d += wr**2 * ((P[:, :3, :3] - target[k, :3, :3]) ** 2).sum(axis=(1, 2))
+        assert got[k].tolist() == np.argsort(d, kind="stable")[:8].tolist()
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_search_starts_at_the_nearest_library_entry(compiled):
+    """A target that is the tool pose of a library configuration is solved there at once:
+    no step, one search, that configuration (the compiled loop's own nearest search)."""
+    robot = arm("panda")
+    lib_q = ikm._library_q(robot, 0, 256)
+    pick = [3, 100, 255]
+    sol = td.ik(robot, oracle(robot, lib_q[pick]), compiled=compiled)
+    assert sol.ok.all() and (sol.iterations == 0).all() and (sol.searches == 1).all()
+    assert np.array_equal(sol.q, lib_q[pick])
+    one = td.ik(robot, oracle(robot, lib_q[100]), compiled=compiled)  # solve1 when compiled
+    assert one.iterations == 0 and np.array_equal(one.q, lib_q[100])
+    # another seed draws another library; library=0 starts at random configurations only
+    for kwargs in ({"seed": 5}, {"library": 0}):
+        other = td.ik(robot, oracle(robot, lib_q[pick]), compiled=compiled, **kwargs)
+        assert other.ok.all() and (other.iterations > 0).all()
+
+
+@SETTINGS
+@given(seed=seeds)
+def test_library_and_leave_rule_cut_the_steps_on_the_panda(seed):
+    """On FK-sampled Panda targets the library's starts take fewer steps than random
+    starts alone, and every answer still reaches its target inside the limits."""
+    robot = arm("panda")
+    target = oracle(robot, samples(robot, seed, 60))
+    lib = td.ik(robot, target)
+    bare = td.ik(robot, target, library=0)
+    assert lib.ok.all() and bare.ok.all() and inside(robot, lib.q).all()
+    dp, dr = errors(oracle(robot, lib.q), target)
+    assert dp.max() <= TOL and dr.max() <= TOL
+    assert lib.iterations.sum() < bare.iterations.sum()
 
 
 def test_position_only_with_prismatic_and_continuous_joints():
