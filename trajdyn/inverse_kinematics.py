@@ -361,7 +361,8 @@ def ik(
             ok1, dp1, dr1, it1, s1 = stats[0].tolist()
             return IKResult(q[0], ok1 > 0, dp1, dr1, int(it1), int(s1))
         dp, dr = stats[:, 1], stats[:, 2]
-        ok, its, nsearch = stats[:, 0] > 0, stats[:, 3].astype(np.int64), stats[:, 4].astype(np.int64)
+        ok = stats[:, 0] > 0
+        its, nsearch = stats[:, 3].astype(np.int64), stats[:, 4].astype(np.int64)
     else:
         args = (tool_T, position_only, tol_p, tol_r, it_max, s_max)
         q, ok, dp, dr, its, nsearch = _solve(robot, Tt, start, lib, configs, *args)

@@ -27,8 +27,8 @@ from properties import property_settings
 import trajdyn as td
 from benchmarks.rne import humanoid_arm
 from trajdyn import _ik_compiled, models, native
-from trajdyn import inverse_kinematics as ikm
 from trajdyn import ik_closed_forms as cf
+from trajdyn import inverse_kinematics as ikm
 from trajdyn.urdf import from_urdf
 
 DATA = Path(__file__).parents[1] / "data"
