@@ -17,11 +17,12 @@ the same joint placements, with ``tol = 5e-13`` on its ``E = e^T e / 2``, the
 tolerance that ``|e| <= 1e-6`` means. The two loops alternate in chunks of
 targets, so a change in the machine's load (it is shared) hits both alike.
 
-Then the batch: ``trajdyn.ik`` on all ``--batch`` Panda targets in one call
-(best of three, wall and CPU time: on a shared machine the wall time carries
-the other processes' load, said as the load average), and the same call on
-the NumPy loop (``compiled=False``: what runs without a C compiler) on the
-first ``NUMPY_TARGETS`` of them.
+Then the batch: ``trajdyn.ik`` on all ``--batch`` Panda targets in one call,
+split over the CPUs this process may run on and with ``threads=1``, the two
+interleaved (best of ``REPEATS`` each, wall and CPU time: on a shared machine
+the wall time carries the other processes' load, said as the load average),
+and the same call on the NumPy loop (``compiled=False``: what runs without a C
+compiler) on the first ``NUMPY_TARGETS`` of them.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from trajdyn.models import panda, puma560, ur5
 TOL = 1e-6
 CHUNK = 250
 NUMPY_TARGETS = 2000  # the NumPy loop's batch (it takes ~10x the compiled one)
+REPEATS = 5  # of the batch call, the best kept
 
 
 def robots() -> dict[str, td.Robot]:
@@ -157,22 +159,33 @@ def _robot_row(robot: td.Robot, N: int, with_peer: bool) -> dict:
 def _batch_row(robot: td.Robot, N: int) -> dict:
     T = targets(robot, N, seed=1)
     model = robot.to_pinocchio()
+    threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
     td.ik(robot, T[:2])
-    best, cpu, sol = float("inf"), float("inf"), None
-    for _ in range(3):
-        t0, c0 = time.perf_counter(), time.process_time()
-        sol = td.ik(robot, T)
-        best = min(best, time.perf_counter() - t0)
-        cpu = min(cpu, time.process_time() - c0)
+    wall = {1: float("inf"), threads: float("inf")}
+    cpu = dict(wall)
+    sols = {}
+    for _ in range(REPEATS):  # one thread and all, interleaved: the same load on both
+        for k in wall:
+            t0, c0 = time.perf_counter(), time.process_time()
+            sols[k] = td.ik(robot, T, threads=k)
+            wall[k] = min(wall[k], time.perf_counter() - t0)
+            cpu[k] = min(cpu[k], time.process_time() - c0)
+    sol = sols[threads]
     m = min(N, NUMPY_TARGETS)
     t0 = time.perf_counter()
     slow = td.ik(robot, T[:m], compiled=False)
     t_numpy = time.perf_counter() - t0
     return {
         "targets": N,
-        "trajdyn_s": best,
-        "trajdyn_cpu_s": cpu,
+        "threads": threads,
+        "trajdyn_s": wall[threads],
+        "trajdyn_cpu_s": cpu[threads],
+        "one_thread_s": wall[1],
+        "one_thread_cpu_s": cpu[1],
+        "same_answers": bool(np.array_equal(sols[1].q, sol.q)),
         "trajdyn_success": float(success(robot, model, sol.q, T).mean()),
+        "trajdyn_iterations": float(sol.iterations.mean()),
+        "trajdyn_searches": float(sol.searches.mean()),
         "numpy_targets": m,
         "numpy_s": t_numpy,
         "numpy_success": float(success(robot, model, slow.q, T[:m]).mean()),
@@ -224,10 +237,15 @@ def table(result: dict) -> str:
         "",
         "| Panda batch | targets | seconds (wall) | CPU seconds | success |",
         "|---|---:|---:|---:|---:|",
-        f"| trajdyn.ik, one call | {b['targets']} | {b['trajdyn_s']:.3f} "
+        f"| trajdyn.ik, one call, {b['threads']} threads | {b['targets']} | {b['trajdyn_s']:.3f} "
         f"| {b['trajdyn_cpu_s']:.3f} | {100 * b['trajdyn_success']:.2f} % |",
+        f"| the same, threads=1 | {b['targets']} | {b['one_thread_s']:.3f} "
+        f"| {b['one_thread_cpu_s']:.3f} | |",
         f"| the same, NumPy loop | {b['numpy_targets']} | {b['numpy_s']:.3f} | "
         f"| {100 * b['numpy_success']:.2f} % |",
+        "",
+        f"batch: {b['trajdyn_iterations']:.1f} steps and {b['trajdyn_searches']:.2f} searches "
+        f"per target; threads=1 gave the same answers: {b['same_answers']}",
         "",
         f"load average (1 min) before / after: {result['load_before']:.1f} / "
         f"{result['load_after']:.1f} on {os.cpu_count()} cores",

@@ -21,6 +21,7 @@ def test_ik_benchmark_tiny(tmp_path):
             assert np.isclose(r["ratio"], r["trajdyn_us"] / r["peer_us"])
     b = result["batch"]
     assert b["targets"] == 30 and b["trajdyn_success"] == 1.0 and b["numpy_success"] == 1.0
+    assert b["same_answers"] and b["threads"] >= 1 and b["one_thread_cpu_s"] > 0
     text = bench.table(result)
     assert "| puma560 | 6 | 12 | 100.00 % |" in text
     out = tmp_path / "ik.json"
