@@ -440,6 +440,7 @@ def _library_q(robot: Robot, seed: int, size: int) -> np.ndarray:
 def _library_plain(
     robot: Robot, seed: int, size: int, position_only: bool
 ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The library without an extra tool, cached (read-only)."""
     q = _library_q(robot, seed, size)
     F, wr = _features(robot, q, None, position_only)
     F.flags.writeable = False
