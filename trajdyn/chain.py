@@ -43,16 +43,17 @@ def _h(R: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
     return T
 
 
-def _z_to(axis: np.ndarray) -> np.ndarray:
-    """A rotation taking the z axis onto the unit vector ``axis`` (Rodrigues)."""
+def z_onto(u: np.ndarray, tol: float = 1e-15) -> np.ndarray:
+    """(3, 3) rotation taking the z axis onto the unit (3,) vector ``u`` (Rodrigues);
+    ``u`` within ``tol`` of +z or -z gets the identity or the half turn about x."""
     z = np.array([0.0, 0.0, 1.0])
-    c = float(z @ axis)
-    if c > 1 - 1e-15:
+    c = float(z @ u)
+    if c > 1 - tol:
         return np.eye(3)
-    if c < -1 + 1e-15:
+    if c < -1 + tol:
         return np.diag([1.0, -1.0, -1.0])
-    k = np.cross(z, axis)
-    s = np.linalg.norm(k)
+    k = np.cross(z, u)
+    s = float(np.linalg.norm(k))
     k = k / s
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + s * K + (1 - c) * K @ K
@@ -80,7 +81,7 @@ def link_ab(link: Link) -> tuple[np.ndarray, np.ndarray]:
         return np.eye(4), rotz(theta) @ transl(z=d) @ transl(x=link.a) @ rotx(link.alpha)
     if link.convention == "mdh":
         return rotx(link.alpha) @ transl(x=link.a) @ rotz(theta) @ transl(z=d), np.eye(4)
-    Ra = _h(_z_to(np.array(link.axis)))
+    Ra = _h(z_onto(np.array(link.axis)))
     return np.array(link.origin) @ Ra @ rotz(theta) @ transl(z=d), Ra.T
 
 

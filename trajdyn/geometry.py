@@ -39,6 +39,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from trajdyn import _checks
+from trajdyn.chain import z_onto
 from trajdyn.robot import Robot
 from trajdyn.shapes import (
     KINDS,
@@ -50,6 +51,7 @@ from trajdyn.shapes import (
     mesh,
     sphere,
 )
+from trajdyn.urdf import urdf_model
 
 __all__ = [
     "DEFAULT_RADIUS",
@@ -158,13 +160,7 @@ def from_urdf(
     joint-name mismatch with ``robot`` or an SRDF naming an unknown link.
     """
     pin = _pin()
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ValueError(f"path: no URDF file at {path!r}")
-    try:
-        model = pin.buildModelFromUrdf(path)
-    except (RuntimeError, ValueError) as exc:
-        raise ValueError(f"path: Pinocchio could not parse {path!r}: {exc}") from None
+    path, model = urdf_model(path)
     dirs = [os.path.dirname(os.path.abspath(path)), *(package_dirs or ())]
     try:
         gmodel = pin.buildGeomFromUrdf(model, path, pin.GeometryType.COLLISION, package_dirs=dirs)
@@ -305,25 +301,10 @@ def _segments(pts: list, radius: float, name: str, to_frame: np.ndarray) -> list
         if length < 1e-3:
             continue
         T = np.eye(4)
-        T[:3, :3] = _z_onto(seg / length)
+        T[:3, :3] = z_onto(seg / length, 1e-12)
         T[:3, 3] = (a + b) / 2
         out.append(Shape(name, "capsule", (length, radius), to_frame @ T))
     return out
-
-
-def _z_onto(u: np.ndarray) -> np.ndarray:
-    """A rotation taking the z axis onto the unit vector ``u``."""
-    z = np.array([0.0, 0.0, 1.0])
-    c = float(z @ u)
-    if c > 1 - 1e-12:
-        return np.eye(3)
-    if c < -1 + 1e-12:
-        return np.diag([1.0, -1.0, -1.0])
-    k = np.cross(z, u)
-    s = float(np.linalg.norm(k))
-    k /= s
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + s * K + (1 - c) * K @ K
 
 
 def self_pairs(

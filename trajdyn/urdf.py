@@ -88,6 +88,22 @@ def _pin() -> Any:
     return pinocchio
 
 
+def urdf_model(path: str | os.PathLike) -> tuple[str, Any]:
+    """The URDF file's path (str) and the Pinocchio model built from it.
+
+    Raises ``ValueError`` for a missing or unparsable file.
+    """
+    pin = _pin()
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"path: no URDF file at {path!r}")
+    try:
+        model = pin.buildModelFromUrdf(path)
+    except (RuntimeError, ValueError) as exc:
+        raise ValueError(f"path: Pinocchio could not parse {path!r}: {exc}") from None
+    return path, model
+
+
 def from_urdf(
     path: str | os.PathLike,
     *,
@@ -110,13 +126,7 @@ def from_urdf(
     base, an unlocked ``<mimic>`` joint or a joint type trajdyn does not model.
     """
     pin = _pin()
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ValueError(f"path: no URDF file at {path!r}")
-    try:
-        model = pin.buildModelFromUrdf(path)
-    except (RuntimeError, ValueError) as exc:
-        raise ValueError(f"path: Pinocchio could not parse {path!r}: {exc}") from None
+    path, model = urdf_model(path)
     _check_mimic(pin, path, fixed_joints)
     return from_pinocchio(model, fixed_joints=fixed_joints, tool=tool, name=name, gravity=gravity)
 
