@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from trajdyn._checks import positive
+
 KINDS = ("velocity", "acceleration", "jerk", "torque")
 TOOL_KINDS = (
     "tool_velocity",
@@ -32,13 +34,7 @@ def _norm_bound(value: Any, name: str) -> float | None:
         return None
     if isinstance(value, bool) or np.ndim(value) != 0:
         raise ValueError(f"{name}: expected one positive number (a norm bound), got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
-    return v
+    return positive(value, name)
 
 
 def _bound(value: Any, name: str) -> tuple[np.ndarray, np.ndarray] | None:

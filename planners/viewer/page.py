@@ -154,17 +154,11 @@ def write_html(
     trajectory: Any,
     robot: Any,
     *,
-    scene: Any = None,
-    limits: Any = None,
-    title: str | None = None,
-    waypoints: Any = None,
-    poses: Any = None,
     fps: float = 60.0,
-    urdf: str | os.PathLike | None = None,
-    package_dirs: Any = (),
+    **options: Any,
 ) -> Path:
     """Write the page of ``trajectory`` (a ``planners.Trajectory``) on ``robot`` to
-    ``path``; returns the path.
+    ``path``; returns the path. ``options`` are ``page_data``'s keywords:
 
     ``scene``: obstacles to draw (a ``planners.Scene`` or a sequence of
     obstacles; see ``bodies.obstacles``). ``limits``: the ``planners.Limits``
@@ -186,18 +180,7 @@ def write_html(
         raise ValueError(f"path: folder {str(out.parent)!r} does not exist")
     if not (math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps: expected a positive frame rate, got {fps}")
-    data = page_data(
-        trajectory,
-        robot,
-        scene=scene,
-        limits=limits,
-        title=title,
-        waypoints=waypoints,
-        poses=poses,
-        fps=fps,
-        urdf=urdf,
-        package_dirs=package_dirs,
-    )
+    data = page_data(trajectory, robot, fps=fps, **options)
     payload = json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     parts = {
         "CSS": _template("viewer.css"),
