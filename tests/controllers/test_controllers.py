@@ -17,11 +17,6 @@ Q1 = np.array([0.8, 0.5, -0.6, 0.5, 0.6, 0.7])
 
 
 @pytest.fixture(scope="module")
-def puma():
-    return testing.puma()
-
-
-@pytest.fixture(scope="module")
 def traj(puma):
     return testing.quintic(puma, Q0, Q1, 0.8)
 

@@ -16,11 +16,6 @@ Q1 = np.array([0.8, 0.5, -0.6, 0.5, 0.6, 0.7])
 
 
 @pytest.fixture(scope="module")
-def puma():
-    return testing.puma()
-
-
-@pytest.fixture(scope="module")
 def fast(puma):
     # too fast for joint 1's torque limit, then held still
     return testing.quintic(puma, Q0, Q1, 0.35, hold=0.45)

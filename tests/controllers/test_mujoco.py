@@ -37,15 +37,20 @@ def _states(robot, k=20, seed=0):
     return q, rng.uniform(-2, 2, (k, robot.n)), rng.uniform(-5, 5, (k, robot.n))
 
 
+def _worst_inverse_error(plant, robot, Q, QD, QDD):
+    """The largest relative gap, over the states, of MuJoCo's inverse dynamics to ``rne``."""
+    worst = 0.0
+    for q, qd, qdd in zip(Q, QD, QDD, strict=True):
+        tau = trajdyn.rne(robot, q, qd, qdd)
+        worst = max(worst, np.abs(plant.inverse(q, qd, qdd) - tau).max() / np.abs(tau).max())
+    return worst
+
+
 def test_mj_inverse_matches_rne_with_full_inertias():
     plant = _rigid(MujocoPlant.from_urdf(TESTBOT, tool="tool0"))
     robot = plant.robot
     bare = robot.without_friction()
-    Q, QD, QDD = _states(robot)
-    worst = 0.0
-    for q, qd, qdd in zip(Q, QD, QDD, strict=True):
-        tau = trajdyn.rne(bare, q, qd, qdd)
-        worst = max(worst, np.abs(plant.inverse(q, qd, qdd) - tau).max() / np.abs(tau).max())
+    worst = _worst_inverse_error(plant, bare, *_states(robot))
     assert worst < 1e-12, worst
 
 
@@ -171,11 +176,7 @@ def test_panda_urdf_in_mujoco_matches_trajdyns_dh_panda():
     # two independent descriptions of one arm: MuJoCo's import of the URDF, trajdyn's DH model
     plant = _rigid(MujocoPlant.from_urdf(PANDA, tool="panda_link8"))
     panda = models.panda()
-    Q, QD, QDD = _states(panda, 20, seed=5)
-    worst = 0.0
-    for q, qd, qdd in zip(Q, QD, QDD, strict=True):
-        tau = trajdyn.rne(panda, q, qd, qdd)
-        worst = max(worst, np.abs(plant.inverse(q, qd, qdd) - tau).max() / np.abs(tau).max())
+    worst = _worst_inverse_error(plant, panda, *_states(panda, 20, seed=5))
     assert worst < 1e-12, worst
 
 

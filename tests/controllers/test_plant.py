@@ -24,11 +24,6 @@ DATA = Path(__file__).parents[1] / "data"
 STIFF = DATA / "stiff_damping_arm.urdf"
 
 
-@pytest.fixture(scope="module")
-def puma():
-    return testing.puma()
-
-
 def _dry(robot):
     return np.array([abs(x.G) * x.Tc[0] for x in robot.links])
 
