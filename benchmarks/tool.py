@@ -70,7 +70,9 @@ PILZ_SPEED = 2.0  # m/s, the Pilz comparison: fast enough for joint limits to bi
 PILZ_ACCELERATION = 15.0  # m/s^2
 
 
-def _start(name: str, robot: Any, rng: np.random.Generator) -> np.ndarray:
+def start_configuration(name: str, robot: Any, rng: np.random.Generator) -> np.ndarray:
+    """A random (n,) configuration of arm ``name`` ("ur5" or another, e.g. "panda")
+    inside the limits, the elbow bent, the wrist away from singular (rad)."""
     if name == "ur5":
         return np.array(
             [
@@ -99,7 +101,7 @@ def segments(name: str, robot: Any, count: int, seed: int = 0) -> list[tuple[str
         if all(len(v) >= count for v in out.values()):
             break
         kind = "line" if len(out["line"]) < count else "arc"
-        q0 = _start(name, robot, rng)
+        q0 = start_configuration(name, robot, rng)
         q1 = q0 + rng.uniform(-0.5, 0.5, robot.n)
         T0, T1 = td.fkine(robot, q0), td.fkine(robot, q1)
         L = np.linalg.norm(T1[:3, 3] - T0[:3, 3])

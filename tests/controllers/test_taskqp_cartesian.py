@@ -26,12 +26,12 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from properties import property_settings
+from tool_frames import arm, placements
 
 import controllers
 import planners
 import trajdyn as td
 from controllers import TaskQP, ToolReference, simulate, testing, tool_vector, tune
-from trajdyn import models
 
 SETTINGS = property_settings(5)
 DT = 1e-3
@@ -42,22 +42,6 @@ PAYLOAD = 2.0  # kg, at the tool point, unknown to the controller
 WN = 80.0  # rad/s, zeta = 1, integral pole wn / 2 (tune.gains' default)
 
 
-@functools.cache
-def panda():
-    robot = models.panda()
-    model = robot.to_pinocchio()
-    return robot, model, model.createData(), model.getFrameId("tool")
-
-
-def placements(q: np.ndarray) -> np.ndarray:
-    _, model, data, fid = panda()
-    out = np.empty((len(q), 4, 4))
-    for k, qk in enumerate(q):
-        pin.framesForwardKinematics(model, data, qk)
-        out[k] = data.oMf[fid].homogeneous
-    return out
-
-
 def angles(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
     R = Ra @ np.swapaxes(Rb, -1, -2)
     return np.array([np.linalg.norm(pin.log3(r)) for r in R.reshape(-1, 3, 3)])
@@ -65,7 +49,7 @@ def angles(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
 
 @functools.cache
 def line_path(length: float = 0.3):
-    robot = panda()[0]
+    robot = arm("panda")[0]
     T1 = td.fkine(robot, Q0).copy()
     T1[:3, 3] += LINE / np.linalg.norm(LINE) * length
     return planners.CartesianPath(robot, Q0, [("line", T1)])
@@ -109,7 +93,7 @@ def test_goal_panda_line_with_an_unknown_payload():
 
 def test_tool_errors_against_pinocchio():
     ref, res = goal_run()
-    P = placements(res.q)
+    P = placements("panda", res.q)
     # the reference pose: the line written out, the start orientation held
     T0 = td.fkine(ref.robot, Q0)
     _, u, _, _ = ref.arc_length(np.minimum(res.t, ref.duration))
@@ -138,7 +122,7 @@ def test_joint_reference_tracks_the_line():
     ref = ToolReference(path, SPEED, ACCEL)
     t = np.linspace(0.0, ref.duration, 401)
     js, ts = ref.sample(t), ref.tool_sample(t)
-    P = placements(js.q)
+    P = placements("panda", js.q)
     np.testing.assert_allclose(P[:, :3, 3], ts.pose[:, :3, 3], atol=2e-6)
     assert angles(P[:, :3, :3], ts.pose[:, :3, :3]).max() < 2e-5
     # central differences: O(h) where the path's third derivative jumps (its pieces' ends)
@@ -153,7 +137,7 @@ def test_joint_reference_tracks_the_line():
     assert np.max(ts.twist[:, :3] @ d) == pytest.approx(SPEED)
     assert np.max(np.abs(ts.acceleration[:, :3] @ d)) <= ACCEL * (1 + 1e-9)
     # the joint velocity moves Pinocchio's tool at the reference twist (the path's tolerance)
-    _, model, data, fid = panda()
+    _, model, data, fid = arm("panda")
     for qk, qdk, vk in zip(js.q[::20], js.qd[::20], ts.twist[::20], strict=True):
         pin.computeJointJacobians(model, data, qk)
         pin.framesForwardKinematics(model, data, qk)
@@ -165,7 +149,7 @@ def test_line_joint_move_and_arc():
     """Three segments, each from rest to rest: the tool reference of the joint move is
     Pinocchio's tool on the joint line, of the arc the circle; the joint reference's
     derivatives are its samples' (central differences)."""
-    robot = panda()[0]
+    robot = arm("panda")[0]
     T0 = td.fkine(robot, Q0)
     T1 = T0.copy()
     T1[:3, 3] += [0.0, 0.05, 0.0]
@@ -179,7 +163,7 @@ def test_line_joint_move_and_arc():
     assert ref.segment_times.size == 4
     t = np.linspace(0.0, ref.duration, 601)
     js, ts = ref.sample(t), ref.tool_sample(t)
-    P = placements(js.q)
+    P = placements("panda", js.q)
     np.testing.assert_allclose(P[:, :3, 3], ts.pose[:, :3, 3], atol=2e-6)
     assert angles(P[:, :3, :3], ts.pose[:, :3, :3]).max() < 2e-5
     k, _, ud, _ = ref.arc_length(t)
@@ -293,7 +277,7 @@ def test_tool_errors_of_a_joint_reference():
     q1 = Q0 + np.array([0.2, 0.1, -0.1, 0.2, 0.1, -0.1, 0.2])
     traj = testing.quintic(arm, Q0, q1, 0.2)
     res = simulate(tune.with_payload(arm, 1.0), controllers.ComputedTorque(arm, 400.0, 40.0), traj)
-    P, Pr = placements(res.q), placements(res.q_ref)
+    P, Pr = placements("panda", res.q), placements("panda", res.q_ref)
     dp = np.linalg.norm(P[:, :3, 3] - Pr[:, :3, 3], axis=1)
     np.testing.assert_allclose(res.tool_position_error, dp, rtol=1e-6, atol=1e-12)
     np.testing.assert_allclose(

@@ -12,7 +12,6 @@ A few examples by default; ``TRAJDYN_PROPERTY_EXAMPLES=200`` for more.
 
 from __future__ import annotations
 
-import functools
 import itertools
 
 import numpy as np
@@ -21,30 +20,15 @@ import pytest
 from hypothesis import HealthCheck, assume, given
 from hypothesis import strategies as st
 from properties import property_settings
+from tool_frames import arm, placements
 
 import planners
 import trajdyn as td
+from benchmarks.tool import start_configuration
 from planners.cartesian import CartesianPath, CartesianPathError
-from trajdyn import models
 
 SETTINGS = property_settings(6, HealthCheck.filter_too_much)
 DEV_P, DEV_R = 1e-5, 1e-4  # the bound the tool's deviation must meet (m, rad)
-
-
-@functools.cache
-def arm(name: str):
-    robot = {"ur5": models.ur5, "panda": models.panda}[name]()
-    model = robot.to_pinocchio()
-    return robot, model, model.createData(), model.getFrameId("tool")
-
-
-def placements(name: str, q: np.ndarray) -> np.ndarray:
-    _, model, data, fid = arm(name)
-    out = np.empty((len(q), 4, 4))
-    for k, qk in enumerate(q):
-        pin.framesForwardKinematics(model, data, qk)
-        out[k] = data.oMf[fid].homogeneous
-    return out
 
 
 def angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
@@ -56,33 +40,12 @@ def rot(axis, a):
     return pin.exp3(np.asarray(axis, float) / np.linalg.norm(axis) * a)
 
 
-def start(name: str, rng: np.random.Generator) -> np.ndarray:
-    """A configuration inside the limits, the elbow bent, the wrist away from singular."""
-    if name == "ur5":
-        return np.array(
-            [
-                rng.uniform(-2, 2),
-                rng.uniform(-2.2, -0.8),
-                rng.uniform(1.0, 2.2),
-                rng.uniform(-2.5, -0.5),
-                rng.choice([-1, 1]) * rng.uniform(0.8, 2.3),
-                rng.uniform(-2, 2),
-            ]
-        )
-    robot = arm(name)[0]
-    lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
-    q = rng.uniform(lo + 0.3 * (hi - lo), hi - 0.3 * (hi - lo))
-    q[3] = rng.uniform(-2.5, -1.0)  # elbow bent
-    q[5] = rng.uniform(1.0, 2.5)
-    return q
-
-
 @SETTINGS
 @given(name=st.sampled_from(("ur5", "panda")), seed=st.integers(0, 2**31 - 1))
 def test_line_arc_joint_follow_the_geometry(name, seed):
     robot = arm(name)[0]
     rng = np.random.default_rng(seed)
-    q0 = start(name, rng)
+    q0 = start_configuration(name, robot, rng)
     T0 = td.fkine(robot, q0)
     # the ends are poses of configurations near q0: inside the workspace
     q1 = q0 + rng.uniform(-0.15, 0.15, robot.n)

@@ -24,6 +24,7 @@ from hypothesis import strategies as st
 
 import planners
 import trajdyn as td
+from benchmarks.tool import start_configuration
 from planners.limits import TOOL_KINDS
 from planners.topp.tool import ToolLimits, disk_rows, kinematic_robot
 from planners.topp.tool import plan as tool_plan
@@ -169,22 +170,7 @@ def test_joint_waypoints_with_a_tool_offset():
 
 def _segments(name, rng):
     robot = arm(name)
-    if name == "ur5":
-        q0 = np.array(
-            [
-                rng.uniform(-2, 2),
-                rng.uniform(-2.2, -0.8),
-                rng.uniform(1.0, 2.2),
-                rng.uniform(-2.5, -0.5),
-                rng.choice([-1, 1]) * rng.uniform(0.8, 2.3),
-                rng.uniform(-2, 2),
-            ]
-        )
-    else:
-        lo, hi = robot.qlim[:, 0], robot.qlim[:, 1]
-        q0 = rng.uniform(lo + 0.3 * (hi - lo), hi - 0.3 * (hi - lo))
-        q0[3] = rng.uniform(-2.5, -1.0)
-        q0[5] = rng.uniform(1.0, 2.5)
+    q0 = start_configuration(name, robot, rng)
     q1 = q0 + rng.uniform(-0.2, 0.2, robot.n)
     q2 = q1 + rng.uniform(-0.2, 0.2, robot.n)
     smin = np.linalg.svd(td.jacobian(robot, np.stack((q0, q1, q2))), compute_uv=False)[:, -1]
