@@ -228,6 +228,28 @@ def run(quick: bool = False, periods: int | None = None, seed: int = 0, jit: boo
     return results
 
 
+def mass_mismatch(puma: Any, q0: np.ndarray, q1: np.ndarray) -> dict[str, Any]:
+    """PDGravity, ComputedTorque and JointQP (wn = 30 rad/s, their model ``puma``)
+    on a plant whose links are all 20 % heavier, along a 0.6 s quintic from ``q0``
+    to ``q1`` (rad) held 0.1 s, at dt = 1 ms: the ``SimResult`` of each, by name."""
+    import dataclasses
+
+    from controllers import simulate
+
+    heavy = puma.with_links([dataclasses.replace(x, m=1.2 * x.m) for x in puma.links])
+    traj = testing.quintic(puma, q0, q1, 0.6, hold=0.1)
+    m = np.diag(trajdyn.inertia(puma, q0))
+    wn = 30.0
+    return {
+        name: simulate(heavy, c, traj, 1e-3)
+        for name, c in (
+            ("PDGravity", PDGravity(puma, m * wn**2, m * 2 * wn)),
+            ("ComputedTorque", ComputedTorque(puma, wn**2, 2 * wn)),
+            ("JointQP", JointQP(puma, wn**2, 2 * wn, 1e-3)),
+        )
+    }
+
+
 def accuracy() -> dict:
     """Closed-loop accuracy on the Puma 560 (dt = 1 ms unless stated).
 
@@ -237,7 +259,6 @@ def accuracy() -> dict:
     controller and the PD / CT RMS ratio; ``torque_limited``: a motion too fast
     for joint 1's limit, unconstrained CT's peak |tau| / tau_max, and JointQP's.
     """
-    import dataclasses
 
     from controllers import simulate
 
@@ -255,18 +276,9 @@ def accuracy() -> dict:
         "max_error_rad": errs,
         "order": np.log2(np.array(errs[:-1]) / errs[1:]).tolist(),
     }
-    heavy = puma.with_links([dataclasses.replace(x, m=1.2 * x.m) for x in puma.links])
-    traj = testing.quintic(puma, q0, q1, 0.6, hold=0.1)
-    m = np.diag(trajdyn.inertia(puma, q0))
-    wn = 30.0
     mm = {}
-    for name, c in (
-        ("PDGravity", PDGravity(puma, m * wn**2, m * 2 * wn)),
-        ("ComputedTorque", ComputedTorque(puma, wn**2, 2 * wn)),
-        ("JointQP", JointQP(puma, wn**2, 2 * wn, 1e-3)),
-    ):
-        s = simulate(heavy, c, traj, 1e-3).stats
-        mm[name] = {k: s[k] for k in ("rms_error_all", "max_error_all", "diverged")}
+    for name, res in mass_mismatch(puma, q0, q1).items():
+        mm[name] = {k: res.stats[k] for k in ("rms_error_all", "max_error_all", "diverged")}
     mm["pd_over_ct_rms"] = mm["PDGravity"]["rms_error_all"] / mm["ComputedTorque"]["rms_error_all"]
     out["mass_mismatch"] = mm
     fast = testing.quintic(puma, q0, q1, 0.35, hold=0.45)

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
 import trajdyn
-from controllers import ComputedTorque, JointQP, PDGravity, TaskQP, simulate, testing
+from controllers import ComputedTorque, JointQP, TaskQP, simulate, testing
 
 Q0 = np.zeros(6)
 Q1 = np.array([0.8, 0.5, -0.6, 0.5, 0.6, 0.7])
@@ -97,22 +95,16 @@ def test_fallback_never_raises(puma, fast):
 
 
 def test_mass_mismatch_all_stable(puma):
-    heavy = puma.with_links([dataclasses.replace(x, m=1.2 * x.m) for x in puma.links])
-    traj = testing.quintic(puma, Q0, Q1, 0.6, hold=0.1)
-    m = np.diag(trajdyn.inertia(puma, Q0))
-    wn = 30.0
+    # the benchmark's case (benchmarks.control.accuracy): links 20 % heavier than the model
+    from benchmarks.control import mass_mismatch
+
     errs = {}
-    for name, c in (
-        ("pd", PDGravity(puma, m * wn**2, m * 2 * wn)),
-        ("ct", ComputedTorque(puma, wn**2, 2 * wn)),
-        ("qp", JointQP(puma, wn**2, 2 * wn, 1e-3)),
-    ):
-        res = simulate(heavy, c, traj, 1e-3)
+    for name, res in mass_mismatch(puma, Q0, Q1).items():
         assert not res.stats["diverged"], name
         assert np.abs(res.error[-1]).max() < 0.02, name
         errs[name] = res.stats["rms_error_all"]
-    assert errs["pd"] / errs["ct"] > 3.0, errs
-    assert errs["qp"] == pytest.approx(errs["ct"], rel=0.1)
+    assert errs["PDGravity"] / errs["ComputedTorque"] > 3.0, errs
+    assert errs["JointQP"] == pytest.approx(errs["ComputedTorque"], rel=0.1)
 
 
 def test_task_qp_tracks_on_a_7_joint_arm():
