@@ -36,6 +36,7 @@ import osqp
 import scipy.sparse as sp
 
 import trajdyn
+from benchmarks import _cli
 from controllers import ComputedTorque, JointQP, PDGravity, TaskQP, testing, tune
 from controllers.laws import compiled as _model
 from controllers.laws import qp
@@ -467,9 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.payload_case:
         res["payload_case"] = payload_case()
         print(payload_table(res["payload_case"]))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(res, f, indent=2)
+    _cli.write_json(res, args.out, indent=2)
     return 0
 
 

@@ -50,8 +50,6 @@ through the waypoints beside ``time_optimal`` and ``jerk_limited``.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from collections.abc import Callable
@@ -59,6 +57,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks import _cli
 from planners import (
     ConvergenceError,
     InfeasibleError,
@@ -791,9 +790,7 @@ def default_grid_table(rows: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.planning", description=__doc__.split("\n")[0]
-    )
+    parser = _cli.parser("benchmarks.planning", __doc__)
     parser.add_argument("--quick", action="store_true", help="100 and 400 gridpoints, 2 repeats")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
     parser.add_argument("--gridpoints", type=int, nargs="+", help="gridpoint counts")
@@ -823,9 +820,7 @@ def main(argv: list[str] | None = None) -> int:
             quick=args.quick, rockit=True, progress=lambda s: print(s, file=sys.stderr, flush=True)
         )
         print(optimal_table(rows))
-        if args.out:
-            with open(args.out, "w") as f:
-                json.dump({"benchmark": "planning", "optimal": rows}, f, indent=1)
+        _cli.write_json({"benchmark": "planning", "optimal": rows}, args.out)
         return 0
     result = run(
         quick=args.quick,
@@ -835,9 +830,7 @@ def main(argv: list[str] | None = None) -> int:
         progress=lambda s: print(s, file=sys.stderr, flush=True),
     )
     print(table(result))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=1)
+    _cli.write_json(result, args.out)
     return 0
 
 

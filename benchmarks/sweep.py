@@ -34,7 +34,6 @@ recorded with the numbers.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -45,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks import _cli
 from sweeps.engine import choose_group_size
 
 PROJECTION_CASES = 1_000_000
@@ -308,9 +308,7 @@ def table(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.sweep", description=__doc__.split("\n")[0]
-    )
+    parser = _cli.parser("benchmarks.sweep", __doc__)
     parser.add_argument("--quick", action="store_true", help="40 cases, 100 no-op tasks")
     parser.add_argument("--cases", type=int, help="number of planning cases")
     parser.add_argument("--scan", action="store_true", help="also 1 case per task")

@@ -53,8 +53,6 @@ rows and their dense check add 0.07-0.13x.
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from functools import partial
 from typing import Any
@@ -63,6 +61,7 @@ import numpy as np
 
 import planners
 import trajdyn as td
+from benchmarks import _cli
 from trajdyn.models import panda, ur5
 
 TOOL_SPEED = 0.5  # m/s, the toppra comparison
@@ -351,9 +350,7 @@ def table(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.tool", description=__doc__.split("\n")[0]
-    )
+    parser = _cli.parser("benchmarks.tool", __doc__)
     parser.add_argument("--segments", type=int, default=10, help="lines (and as many arcs) per arm")
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
@@ -363,9 +360,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     result = run(args.segments, args.repeats, tuple(args.robots))
     print(table(result))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=1)
+    _cli.write_json(result, args.out)
     return 0
 
 
