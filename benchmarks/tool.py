@@ -53,8 +53,6 @@ rows and their dense check add 0.07-0.13x.
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from functools import partial
 from typing import Any
@@ -63,6 +61,7 @@ import numpy as np
 
 import planners
 import trajdyn as td
+from benchmarks import _cli
 from trajdyn.models import panda, ur5
 
 TOOL_SPEED = 0.5  # m/s, the toppra comparison
@@ -70,7 +69,9 @@ PILZ_SPEED = 2.0  # m/s, the Pilz comparison: fast enough for joint limits to bi
 PILZ_ACCELERATION = 15.0  # m/s^2
 
 
-def _start(name: str, robot: Any, rng: np.random.Generator) -> np.ndarray:
+def start_configuration(name: str, robot: Any, rng: np.random.Generator) -> np.ndarray:
+    """A random (n,) configuration of arm ``name`` ("ur5" or another, e.g. "panda")
+    inside the limits, the elbow bent, the wrist away from singular (rad)."""
     if name == "ur5":
         return np.array(
             [
@@ -99,7 +100,7 @@ def segments(name: str, robot: Any, count: int, seed: int = 0) -> list[tuple[str
         if all(len(v) >= count for v in out.values()):
             break
         kind = "line" if len(out["line"]) < count else "arc"
-        q0 = _start(name, robot, rng)
+        q0 = start_configuration(name, robot, rng)
         q1 = q0 + rng.uniform(-0.5, 0.5, robot.n)
         T0, T1 = td.fkine(robot, q0), td.fkine(robot, q1)
         L = np.linalg.norm(T1[:3, 3] - T0[:3, 3])
@@ -349,9 +350,7 @@ def table(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.tool", description=__doc__.split("\n")[0]
-    )
+    parser = _cli.parser("benchmarks.tool", __doc__)
     parser.add_argument("--segments", type=int, default=10, help="lines (and as many arcs) per arm")
     parser.add_argument("--repeats", type=int, default=3, help="timing repeats (best of)")
     parser.add_argument("--out", default=None, help="write the results as JSON to this file")
@@ -361,9 +360,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     result = run(args.segments, args.repeats, tuple(args.robots))
     print(table(result))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=1)
+    _cli.write_json(result, args.out)
     return 0
 
 
