@@ -258,9 +258,9 @@ def test_tune_mistakes(tmp_path):
 
 @pytest.mark.slow
 def test_bench_tiny(tmp_path):
-    res = trajdyn(
+    res = trajdyn(  # compiles the benchmark arms on a cold cache: minutes on a loaded machine
         "bench", "--quick", "--sizes", "1,20", "--periods", "20", "--no-jit", "--gridpoints",
-        "30", "--repeats", "1", "--no-others", "--out", str(tmp_path),
+        "30", "--repeats", "1", "--no-others", "--out", str(tmp_path), timeout=900,
     )  # fmt: skip
     out = ok(res)
     results = json.loads((tmp_path / "results.json").read_text())
