@@ -140,3 +140,102 @@ def arc(T0: np.ndarray, via: np.ndarray, T1: np.ndarray, where: str) -> Segment:
     ang = np.arctan2((p1 - c) @ e2, (p1 - c) @ e1) % (2 * np.pi)
     w = rotvec(T0[:3, :3].T @ T1[:3, :3])
     return Segment("arc", T0, T1, r * float(ang), w, c, r, e1, e2)
+
+
+def _smooth(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The quintic smoothstep h(x) = 10x^3 - 15x^4 + 6x^5 and h', h'' (any x)."""
+    x2 = x * x
+    return x2 * x * (10 - 15 * x + 6 * x2), 30 * x2 * (1 - x) ** 2, 60 * x * (1 - x) * (1 - 2 * x)
+
+
+def _vee(S: np.ndarray) -> np.ndarray:
+    return 0.5 * np.stack([S[..., 2, 1] - S[..., 1, 2], S[..., 0, 2] - S[..., 2, 0],
+                           S[..., 1, 0] - S[..., 0, 1]], axis=-1)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Blend:
+    """The tangent arc rounding the corner between two lines ``a`` and ``b`` (``Segment``).
+
+    Position: the circle tangent to both lines at ``r`` (m) before and after their
+    common corner (radius ``r cot(phi / 2)``, ``phi`` the turn of direction), by arc
+    length. Orientation: the two lines' slerps, each continued over the blend, merged
+    by a smoothstep, ``R(u) = Ra(u) exp(h(u / L) log(Ra(u)^T Rb(u)))``, so the pose,
+    the angular velocity and its derivative per unit arc length are the lines' at both
+    ends (the path runs through both junctions without a rest). ``arc`` holds the
+    circle; the angular twist is differentiated numerically (central differences).
+    """
+
+    kind: str
+    T0: np.ndarray
+    T1: np.ndarray
+    length: float
+    arc: Segment
+    a: Segment
+    b: Segment
+    ua: float  # arc length on a where the blend starts
+    ub: float  # arc length on b where it ends
+
+    turns_only = False
+
+    def _rot(self, u: np.ndarray) -> np.ndarray:
+        Ra = self.a.T0[:3, :3] @ expm_so3(((self.ua + u) / self.a.length)[:, None] * self.a.w)
+        ub = self.ub - self.length + u
+        Rb = self.b.T0[:3, :3] @ expm_so3((ub / self.b.length)[:, None] * self.b.w)
+        h = _smooth(u / self.length)[0]
+        D = np.swapaxes(Ra, 1, 2) @ Rb
+        w = np.array([rotvec(d) for d in D])
+        return Ra @ expm_so3(h[:, None] * w)
+
+    def position(self, u: np.ndarray) -> np.ndarray:
+        return self.arc.position(u)
+
+    def pose(self, u: np.ndarray) -> np.ndarray:
+        u = np.atleast_1d(np.asarray(u, dtype=float))
+        out = np.zeros((u.size, 4, 4))
+        out[:, 3, 3] = 1.0
+        out[:, :3, :3] = self._rot(u)
+        out[:, :3, 3] = self.arc.position(u)
+        return out
+
+    def _omega(self, u: np.ndarray) -> np.ndarray:
+        d = 1e-3 * self.length
+        Rp, Rm, R = self._rot(u + d), self._rot(u - d), self._rot(u)
+        return _vee((Rp - Rm) / (2 * d) @ np.swapaxes(R, 1, 2))
+
+    def twist(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """d/du and d2/du2 of (position, orientation), world frame: two (N, 6) arrays."""
+        u = np.atleast_1d(np.asarray(u, dtype=float))
+        d1, d2 = self.arc.twist(u)
+        d = 1e-3 * self.length
+        d1[:, 3:] = self._omega(u)
+        d2[:, 3:] = (self._omega(u + d) - self._omega(u - d)) / (2 * d)
+        return d1, d2
+
+
+def blend(a: Segment, b: Segment, r: float, where: str) -> tuple[Segment, Blend, Segment]:
+    """Round the corner between lines ``a`` (ending at it) and ``b`` (starting there):
+    (``a`` without its last ``r``, the blend, ``b`` without its first ``r``); the lines'
+    poses are theirs by arc length (a slerp cut short is the same slerp)."""
+    for name, g in (("the segment before", a), ("the segment after", b)):
+        if g.kind != "line" or g.turns_only:
+            raise ValueError(
+                f"{where}: blend: only a corner between two lines that move the tool can be "
+                f"rounded ({name} is {'a pure turn' if g.kind == 'line' else 'an arc'})"
+            )
+    da = (a.T1[:3, 3] - a.T0[:3, 3]) / a.length
+    db = (b.T1[:3, 3] - b.T0[:3, 3]) / b.length
+    phi = float(np.arctan2(np.linalg.norm(np.cross(da, db)), da @ db))
+    if phi > np.pi - 1e-3:
+        raise ValueError(f"{where}: blend: the path reverses here; a reversal cannot be rounded")
+    rho = r / np.tan(0.5 * phi)
+    corner = a.T1[:3, 3]
+    n = db - (db @ da) * da
+    n /= np.linalg.norm(n)
+    start = corner - r * da
+    centre = start + rho * n
+    circle = Segment("arc", a.T1, b.T0, rho * phi, np.zeros(3), centre, rho, -n, da)
+    cut_a = line(a.T0, a.pose(np.array([a.length - r]))[0], where)
+    cut_b = line(b.pose(np.array([r]))[0], b.T1, where)
+    g = Blend("blend", cut_a.T1, cut_b.T0, rho * phi, circle, a, b, a.length - r, r)
+    return cut_a, g, cut_b

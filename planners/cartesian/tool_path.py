@@ -5,16 +5,27 @@ names its moves: ``("line", T)`` (LIN, to pose T), ``("arc", via, T)`` (CIRC,
 through the position ``via`` to pose T) and ``("joint", q)`` (PTP, a straight
 line in joint space). Poses are 4x4 of the tool frame ``fkine(q) @ tool``.
 
+Blends. ``blend=r`` (m) rounds every corner between two lines, and a radius
+as a segment's optional last element (``("line", T, r)`` or
+``("line", T, {"blend": r})``) rounds the corner at that segment's end: as
+Pilz's blend radius, the tangent arc (``geometry.blend``) replaces the last
+``r`` of one line and the first ``r`` of the next (a blend longer than its
+segments, or at a junction that is not a corner between two lines, raises).
+
 Parameter. Segment k occupies ``s`` in ``[s_k, s_k + L_k]`` (its arc length
 ``L_k``: m, rad for a pure turn, the joint-space length for a joint move) and
-its arc length is ``u = L_k sigma((s - s_k) / L_k)`` with the quintic
-smoothstep ``sigma(x) = 10x^3 - 15x^4 + 6x^5``: the geometry is the segment's
-by arc length (position along the line or circle, orientation by slerp on the
-same ``u``), and ``du/ds = d2u/ds2 = 0`` at every segment end, so the joint
-path is C2 and the tool is at rest at each junction, as Pilz's LIN/CIRC without
-blending stop at each goal. A time-optimal plan over ``s`` is the same motion
-as over ``u`` inside a segment (the time scaling absorbs any
-reparameterisation).
+its arc length is ``u = L_k sigma((s - s_k) / L_k)``. Where two segments join
+with the same twist per unit arc length (tangent positions and equal angular
+rates: line-blend-line, a line tangent to an arc) the path runs through:
+``du/ds = 1`` there. Elsewhere (a corner, a joint move, the ends) it rests:
+``du/ds = 0``. ``sigma`` is the quintic with those end rates and
+``d2u/ds2 = 0`` at both ends: the smoothstep ``10x^3 - 15x^4 + 6x^5`` rest to
+rest, ``6x^3 - 8x^4 + 3x^5`` from rest, its mirror to rest, ``x`` through both.
+So the joint path is C1 everywhere (C2 except where a line meets an arc, where
+the curvature jumps) and the tool is at rest at each corner, as Pilz's LIN/CIRC
+without blending stop at each goal; a rounded rectangle can be driven at a
+constant tool speed. A time-optimal plan over ``s`` is the same motion as over
+``u`` inside a segment (the time scaling absorbs any reparameterisation).
 
 Joint path. IK continuation on ``q0``'s branch: each sample's ``trajdyn.ik``
 starts from the previous sample's Taylor step ``q + q' h + q'' h^2 / 2``, one
@@ -81,14 +92,36 @@ def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
+def _rest_flow(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The quintic from rest to unit rate: sigma(0) = 0, sigma(1) = 1, sigma'(0) = 0,
+    sigma'(1) = 1, sigma'' = 0 at both ends: ``6x^3 - 8x^4 + 3x^5`` (sigma' =
+    x^2 (18 - 32x + 15x^2) > 0 inside: increasing)."""
+    x2 = x * x
+    return x2 * x * (6 - 8 * x + 3 * x2), x2 * (18 - 32 * x + 15 * x2), x * (36 - 96 * x + 60 * x2)
+
+
+def _law(x: np.ndarray, rest: tuple[bool, bool]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """u / L as a function of x = (s - s_k) / L and its two derivatives in x, for a
+    segment at rest (``True``) or running through (``False``) at its start and end."""
+    x = np.asarray(x, dtype=float)
+    if rest == (True, True):
+        return _smoothstep(x)
+    if rest == (False, False):
+        return x.copy(), np.ones_like(x), np.zeros_like(x)
+    if rest == (True, False):
+        return _rest_flow(x)
+    a, b, c = _rest_flow(1.0 - x)
+    return 1.0 - a, b, -c
+
+
 class CartesianPath:
     """Joint path ``q = p(s)`` along tool-space segments; see the module docstring.
 
     ``robot``, ``q0`` (n,) the start configuration (inside the limits),
     ``segments`` a sequence of ``("line", T)``, ``("arc", via, T)``,
     ``("joint", q)``; ``tool``: (4, 4) offset after ``robot.tool``;
-    ``blend``: 0 (a rest at each junction; blending is not implemented and any
-    other value raises); ``tolerance``: (m, rad) the tool's largest deviation
+    ``blend``: m, the radius rounding each corner between two lines (0: none;
+    per segment as its last element, see the module docstring); ``tolerance``: (m, rad) the tool's largest deviation
     from the geometric path; ``max_step``: rad, the largest joint move between
     samples; ``max_rate``: the largest joint rate per unit arc length (rad/m,
     or rad/rad on a pure turn) before a point counts as singular; ``checks``:
@@ -97,7 +130,8 @@ class CartesianPath:
     As a path (``planners.time_optimal(robot, path, limits)`` takes it):
     ``path(s, order)`` for order 0-3 ((n,) or (N, n)), ``path_interval``,
     ``duration``, ``dof``, ``cspl`` (the ``PPoly``), ``ss_waypoints`` (the
-    segment ends). Geometry: ``pose(s)`` (4, 4) or (N, 4, 4), ``arc_length(s)``
+    segment ends, blends included). ``rest`` (K, 2): whether the path is at rest at
+    each segment's start and end. Geometry: ``pose(s)`` (4, 4) or (N, 4, 4), ``arc_length(s)``
     (segment index, u); ``max_deviation`` (m, rad) over the check points.
     """
 
@@ -122,8 +156,7 @@ class CartesianPath:
         if np.any((q0 < lo) | (q0 > hi)):
             j = int(np.flatnonzero((q0 < lo) | (q0 > hi))[0])
             raise ValueError(f"q0: joint {j + 1} at {q0[j]:.6g} is outside its limits")
-        if not (np.isscalar(blend) and float(blend) == 0.0):
-            raise ValueError(f"blend: only 0 (a rest at each junction) is supported, got {blend!r}")
+        blend = _radius(blend, "blend")
         tol = np.asarray(tolerance, dtype=float)
         if tol.shape != (2,) or not np.all(np.isfinite(tol)) or np.any(tol <= 0):
             raise ValueError(f"tolerance: expected (m, rad), both positive, got {tolerance!r}")
@@ -145,13 +178,13 @@ class CartesianPath:
             raise ValueError(f"max_rate: expected a positive number, got {max_rate!r}")
         self._max_rate = float(max_rate)
         self._checks = checks
-        self._segments: list[Segment | np.ndarray] = []
-        self._parse(segments)
+        self._segments: list[Segment | geometry.Blend | np.ndarray] = []
+        self._parse(segments, float(blend))
         self._build()
 
     # --- segments ---------------------------------------------------------------
 
-    def _parse(self, segments: Any) -> None:
+    def _parse(self, segments: Any, blend: float) -> None:
         robot = self.robot
         if isinstance(segments, (str, bytes)) or not hasattr(segments, "__len__"):
             raise ValueError("segments: expected a sequence of ('line', T), ('arc', via, T), ...")
@@ -159,6 +192,8 @@ class CartesianPath:
             raise ValueError("segments: expected at least one segment")
         T = td.fkine(robot, self.q0)
         q = self.q0
+        raw: list[Segment | np.ndarray] = []
+        radii: list[float | None] = []  # the blend asked for at each segment's end
         for k, seg in enumerate(segments):
             where = f"segments[{k}]"
             kinds = ("line", "arc", "joint")
@@ -168,8 +203,16 @@ class CartesianPath:
                 )
             kind = seg[0]
             need = {"line": 2, "arc": 3, "joint": 2}[kind]
-            if len(seg) != need:
-                raise ValueError(f"{where}: a {kind!r} segment has {need - 1} argument(s)")
+            if len(seg) == need + 1:  # a blend radius (or {"blend": r}) at its end
+                radii.append(_radius(seg[-1], f"{where}: blend"))
+                seg = seg[:-1]
+            elif len(seg) == need:
+                radii.append(None)
+            else:
+                raise ValueError(
+                    f"{where}: a {kind!r} segment has {need - 1} argument(s) and an optional "
+                    "blend radius"
+                )
             if kind == "joint":
                 qk = np.asarray(seg[1], dtype=float)
                 if qk.shape != (robot.n,) or not np.all(np.isfinite(qk)):
@@ -179,7 +222,7 @@ class CartesianPath:
                     raise ValueError(f"{where}: joint positions outside the limits")
                 if q is not None and float(np.linalg.norm(qk - q)) <= 1e-12:
                     raise ValueError(f"{where}: the joint target equals the start (no motion)")
-                self._segments.append(qk)
+                raw.append(qk)
                 q, T = qk, td.fkine(robot, qk)
             else:
                 T1 = _pose(seg[-1], f"{where}: T")
@@ -190,8 +233,64 @@ class CartesianPath:
                     if via.shape != (3,) or not np.all(np.isfinite(via)):
                         raise ValueError(f"{where}: via: expected a finite position (3,)")
                     g = geometry.arc(T, via, T1, where)
-                self._segments.append(g)
+                raw.append(g)
                 T, q = T1, None
+        self._round(raw, radii, blend)
+
+    def _round(self, raw: list, radii: list, blend: float) -> None:
+        """Insert the blends (``geometry.blend``) and mark the junctions the path runs
+        through: ``self._rest[k]`` (at rest at segment k's start, at its end)."""
+        K = len(raw)
+        r = [0.0] * K  # the radius at the end of segment k
+        for k in range(K - 1):
+            a, b = raw[k], raw[k + 1]
+            corner = _is_line(a) and _is_line(b) and not _tangent(a, b)
+            if radii[k] is not None:
+                if radii[k] > 0 and not corner:
+                    why = (
+                        "the segments join tangentially (nothing to round)"
+                        if isinstance(a, Segment) and isinstance(b, Segment) and _tangent(a, b)
+                        else "only a corner between two lines that move the tool is rounded"
+                    )
+                    raise ValueError(f"segments[{k}]: blend {radii[k]:g}: {why}")
+                r[k] = radii[k]
+            elif corner:
+                r[k] = blend
+        if radii[-1]:
+            raise ValueError(f"segments[{K - 1}]: blend {radii[-1]:g}: the last segment has no next")
+        for k in range(K):
+            if r[k] <= 0 and (k == 0 or r[k - 1] <= 0):
+                continue
+            used = r[k] + (r[k - 1] if k else 0.0)
+            if used >= raw[k].length - 1e-9:
+                raise ValueError(
+                    f"segments[{k}]: blend: the blends take {used:.6g} m of this segment, "
+                    f"longer than the segment ({raw[k].length:.6g} m)"
+                )
+        out: list = []
+        labels: list[str] = []
+        cur = raw[0]
+        for k in range(K - 1):
+            if r[k] > 0:
+                cut_a, g, cut_b = geometry.blend(cur, raw[k + 1], r[k], f"segments[{k}]")
+                out += [cut_a, g]
+                labels += [f"segments[{k}]", f"segments[{k}] (its blend)"]
+                cur = cut_b
+            else:
+                out.append(cur)
+                labels.append(f"segments[{k}]")
+                cur = raw[k + 1]
+        out.append(cur)
+        labels.append(f"segments[{K - 1}]")
+        self._segments = out
+        self._labels = labels
+        flow = [
+            not isinstance(a, np.ndarray) and not isinstance(b, np.ndarray) and _tangent(a, b)
+            for a, b in zip(out[:-1], out[1:], strict=True)
+        ]
+        self._rest = [
+            (k == 0 or not flow[k - 1], k == len(out) - 1 or not flow[k]) for k in range(len(out))
+        ]
 
     # --- geometry ---------------------------------------------------------------
 
@@ -201,8 +300,11 @@ class CartesianPath:
         last = len(self._segments) - 1
         k = np.clip(np.searchsorted(self.ss_waypoints, s, side="right") - 1, 0, last)
         L = np.diff(self.ss_waypoints)[k]
-        sig, _, _ = _smoothstep((s - self.ss_waypoints[k]) / L)
-        return k, L * sig
+        u = np.empty_like(s)
+        for j in np.unique(k):
+            m = k == j
+            u[m] = L[m] * _law((s[m] - self.ss_waypoints[j]) / L[m], self._rest[j])[0]
+        return k, u
 
     def pose(self, s: Any) -> np.ndarray:
         """The geometric tool pose(s) at ``s``: (4, 4) or (N, 4, 4); on a joint
@@ -214,7 +316,7 @@ class CartesianPath:
         for j in np.unique(k):
             m = k == j
             seg = self._segments[j]
-            if isinstance(seg, Segment):
+            if not isinstance(seg, np.ndarray):
                 out[m] = seg.pose(u[m])
             else:
                 qa, qb = self._joint_ends[j]
@@ -231,7 +333,7 @@ class CartesianPath:
         self._joint_ends: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for k, seg in enumerate(self._segments):
             s0 = ss[-1]
-            if isinstance(seg, Segment):
+            if not isinstance(seg, np.ndarray):
                 s1 = s0 + seg.length
                 x, c = self._follow(k, seg, q, s0, s1)
                 q = _eval_end(x, c)
@@ -256,7 +358,7 @@ class CartesianPath:
     ) -> CartesianPathError:
         pose = seg.pose(np.array([u]))[0]
         return CartesianPathError(
-            f"segments[{k}]: {why} at arc length {u:.6g} of {seg.length:.6g} (s = {s:.6g}), "
+            f"{self._labels[k]}: {why} at arc length {u:.6g} of {seg.length:.6g} (s = {s:.6g}), "
             f"pose position {np.round(pose[:3, 3], 6).tolist()}",
             s=float(s),
             segment=k,
@@ -280,7 +382,7 @@ class CartesianPath:
         robot = self.robot
         L = s1 - s0
         x = (s - s0) / L
-        sig, d1s, d2s = _smoothstep(np.array([x]))
+        sig, d1s, d2s = _law(np.array([x]), self._rest[k])
         u = float(L * sig[0])
         target = seg.pose(np.array([u]))[0]
         sol = td.ik(robot, target, q0=q_prev, searches=1, iterations=50)
@@ -398,7 +500,7 @@ class CartesianPath:
         pp = PPoly(c, x)
         q = pp(sc)
         T = td.fkine(self.robot, q)
-        sig, _, _ = _smoothstep((sc - s0) / L)
+        sig, _, _ = _law((sc - s0) / L, self._rest[k])
         G = seg.pose(L * sig)
         dp = np.linalg.norm(T[:, :3, 3] - G[:, :3, 3], axis=1)
         R = np.swapaxes(T[:, :3, :3], 1, 2) @ G[:, :3, :3]
@@ -433,7 +535,7 @@ class CartesianPath:
                     k, u = self.arc_length(s)
                     pose = self.pose(s)
                     raise CartesianPathError(
-                        f"segments[{int(k[0])}]: joint {j + 1} crosses its limit {bound:.6g} at "
+                        f"{self._labels[int(k[0])]}: joint {j + 1} crosses its limit {bound:.6g} at "
                         f"arc length {float(u[0]):.6g} (s = {s:.6g}), pose position "
                         f"{np.round(pose[:3, 3], 6).tolist()}",
                         s=s,
@@ -444,6 +546,10 @@ class CartesianPath:
                     )
 
     # --- the path interface (toppra's interpolators, planners.JointPath) --------------
+
+    @property
+    def rest(self) -> np.ndarray:
+        return np.array(self._rest, dtype=bool)
 
     @property
     def dof(self) -> int:
@@ -470,6 +576,31 @@ class CartesianPath:
 
     def evaldd(self, ss: Any) -> np.ndarray:
         return self(ss, 2)
+
+
+def _radius(value: Any, name: str) -> float:
+    """A blend radius (m, >= 0): a number or ``{"blend": r}``."""
+    if isinstance(value, dict):
+        if set(value) != {"blend"}:
+            raise ValueError(f"{name}: expected a radius or {{'blend': r}}, got {value!r}")
+        value = value["blend"]
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name}: expected a radius in m, got {value!r}")
+    if not (np.isfinite(value) and value >= 0):
+        raise ValueError(f"{name}: expected a finite radius >= 0 m, got {value!r}")
+    return float(value)
+
+
+def _is_line(g: Any) -> bool:
+    return isinstance(g, Segment) and g.kind == "line" and not g.turns_only
+
+
+def _tangent(a: Any, b: Any, tol: float = 1e-6) -> bool:
+    """Whether ``a`` ends with the twist per unit arc length ``b`` starts with (position
+    tangent and angular rate): the path may run through their junction."""
+    ta = a.twist(np.array([a.length]))[0][0]
+    tb = b.twist(np.array([0.0]))[0][0]
+    return bool(np.abs(ta - tb).max() <= tol)
 
 
 def _pose(value: Any, name: str) -> np.ndarray:

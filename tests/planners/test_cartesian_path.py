@@ -249,7 +249,9 @@ def test_bad_input():
         (([("circle", T1)],), {}, r"segments\[0\]: expected"),
         (([("line", T1), ("joint", np.zeros(5))],), {}, r"segments\[1\]: expected 6"),
         (([],), {}, "segments: expected at least one"),
-        (([("line", T1)],), {"blend": 0.01}, "blend"),
+        (([("line", T1), ("line", T1 @ _shift(0, 0.05, 0))],), {"blend": 0.03}, "blend"),
+        (([("line", T1, 0.01)],), {}, r"segments\[0\]: blend .*no next"),
+        (([("line", T1, -1.0), ("line", T0)],), {}, r"segments\[0\]: blend: expected"),
         (([("line", T1)],), {"tool": np.eye(3)}, "tool"),
         (([("line", T1)],), {"tolerance": (0, 1e-5)}, "tolerance"),
     ):
