@@ -142,28 +142,41 @@ def arc(T0: np.ndarray, via: np.ndarray, T1: np.ndarray, where: str) -> Segment:
     return Segment("arc", T0, T1, r * float(ang), w, c, r, e1, e2)
 
 
-def _smooth(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The quintic smoothstep h(x) = 10x^3 - 15x^4 + 6x^5 and h', h'' (any x)."""
+def _smooth(x: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The quintic smoothstep h(x) = 10x^3 - 15x^4 + 6x^5, h', h'' and H = int_0^x h."""
     x2 = x * x
-    return x2 * x * (10 - 15 * x + 6 * x2), 30 * x2 * (1 - x) ** 2, 60 * x * (1 - x) * (1 - 2 * x)
+    return (
+        x2 * x * (10 - 15 * x + 6 * x2),
+        30 * x2 * (1 - x) ** 2,
+        60 * x * (1 - x) * (1 - 2 * x),
+        x2 * x2 * (2.5 - 3 * x + x2),
+    )
 
 
-def _vee(S: np.ndarray) -> np.ndarray:
-    return 0.5 * np.stack([S[..., 2, 1] - S[..., 1, 2], S[..., 0, 2] - S[..., 2, 0],
-                           S[..., 1, 0] - S[..., 0, 1]], axis=-1)  # fmt: skip
+def _rotate(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("kij,...j->ki", R, v) if v.ndim == 1 else np.einsum("kij,kj->ki", R, v)
 
 
 @dataclass(frozen=True)
 class Blend:
-    """The tangent arc rounding the corner between two lines ``a`` and ``b`` (``Segment``).
+    """The tangent arc rounding the corner between two lines (see ``blend``).
 
-    Position: the circle tangent to both lines at ``r`` (m) before and after their
-    common corner (radius ``r cot(phi / 2)``, ``phi`` the turn of direction), by arc
-    length. Orientation: the two lines' slerps, each continued over the blend, merged
-    by a smoothstep, ``R(u) = Ra(u) exp(h(u / L) log(Ra(u)^T Rb(u)))``, so the pose,
-    the angular velocity and its derivative per unit arc length are the lines' at both
-    ends (the path runs through both junctions without a rest). ``arc`` holds the
-    circle; the angular twist is differentiated numerically (central differences).
+    Position: ``arc``, the circle tangent to both lines at ``r`` (m) before and
+    after their common corner (radius ``r cot(phi / 2)``, ``phi`` the turn of
+    direction), by arc length ``u`` in [0, L]. Orientation: from the first line's
+    angular rate ``wa`` (world, rad per m) to the second's ``wb``, both constant
+    along their slerps, with ``h`` the smoothstep of ``x = u / L`` and ``H`` its
+    integral,
+
+        R(u) = exp(alpha wa^) RA exp(h psi^) exp(beta vb^),
+        alpha = u - L H(x),  beta = L H(x),  vb = RB^T wb,
+
+    ``psi`` fixed by ``R(L) = RB``. Its world angular rate is
+    ``(1 - h) wa + (h' / L) G psi + h G E vb`` (``G = exp(alpha wa^) RA``,
+    ``E = exp(h psi^)``): ``wa`` at the start and ``wb`` at the end, with zero
+    derivative at both, as the lines' slerps have; so pose, twist and its
+    derivative per unit arc length are the lines' at both junctions and the path
+    runs through them.
     """
 
     kind: str
@@ -171,45 +184,49 @@ class Blend:
     T1: np.ndarray
     length: float
     arc: Segment
-    a: Segment
-    b: Segment
-    ua: float  # arc length on a where the blend starts
-    ub: float  # arc length on b where it ends
+    wa: np.ndarray
+    vb: np.ndarray
+    psi: np.ndarray
 
     turns_only = False
 
-    def _rot(self, u: np.ndarray) -> np.ndarray:
-        Ra = self.a.T0[:3, :3] @ expm_so3(((self.ua + u) / self.a.length)[:, None] * self.a.w)
-        ub = self.ub - self.length + u
-        Rb = self.b.T0[:3, :3] @ expm_so3((ub / self.b.length)[:, None] * self.b.w)
-        h = _smooth(u / self.length)[0]
-        D = np.swapaxes(Ra, 1, 2) @ Rb
-        w = np.array([rotvec(d) for d in D])
-        return Ra @ expm_so3(h[:, None] * w)
+    def _parts(self, u: np.ndarray):
+        L = self.length
+        h, h1, h2, H = _smooth(u / L)
+        alpha, beta = u - L * H, L * H
+        G = expm_so3(alpha[:, None] * self.wa) @ self.T0[:3, :3]
+        E = expm_so3(h[:, None] * self.psi)
+        return h, h1 / L, h2 / L**2, 1 - h, G, E, beta
 
     def position(self, u: np.ndarray) -> np.ndarray:
         return self.arc.position(u)
 
     def pose(self, u: np.ndarray) -> np.ndarray:
+        """Poses (N, 4, 4) at arc lengths ``u`` (N,)."""
         u = np.atleast_1d(np.asarray(u, dtype=float))
+        h, _, _, _, G, E, beta = self._parts(u)
         out = np.zeros((u.size, 4, 4))
         out[:, 3, 3] = 1.0
-        out[:, :3, :3] = self._rot(u)
+        out[:, :3, :3] = G @ E @ expm_so3(beta[:, None] * self.vb)
         out[:, :3, 3] = self.arc.position(u)
         return out
-
-    def _omega(self, u: np.ndarray) -> np.ndarray:
-        d = 1e-3 * self.length
-        Rp, Rm, R = self._rot(u + d), self._rot(u - d), self._rot(u)
-        return _vee((Rp - Rm) / (2 * d) @ np.swapaxes(R, 1, 2))
 
     def twist(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """d/du and d2/du2 of (position, orientation), world frame: two (N, 6) arrays."""
         u = np.atleast_1d(np.asarray(u, dtype=float))
         d1, d2 = self.arc.twist(u)
-        d = 1e-3 * self.length
-        d1[:, 3:] = self._omega(u)
-        d2[:, 3:] = (self._omega(u + d) - self._omega(u - d)) / (2 * d)
+        h, hu, huu, da, G, E, _ = self._parts(u)  # da = alpha' = 1 - h, beta' = h
+        gpsi = _rotate(G, self.psi)
+        gevb = _rotate(G @ E, self.vb)
+        wa = np.broadcast_to(self.wa, gpsi.shape)
+        d1[:, 3:] = da[:, None] * wa + hu[:, None] * gpsi + h[:, None] * gevb
+        d2[:, 3:] = (
+            -hu[:, None] * wa
+            + huu[:, None] * gpsi
+            + hu[:, None] * da[:, None] * np.cross(wa, gpsi)
+            + hu[:, None] * gevb
+            + h[:, None] * (da[:, None] * np.cross(wa, gevb) + hu[:, None] * np.cross(gpsi, gevb))
+        )
         return d1, d2
 
 
@@ -229,13 +246,19 @@ def blend(a: Segment, b: Segment, r: float, where: str) -> tuple[Segment, Blend,
     if phi > np.pi - 1e-3:
         raise ValueError(f"{where}: blend: the path reverses here; a reversal cannot be rounded")
     rho = r / np.tan(0.5 * phi)
-    corner = a.T1[:3, 3]
     n = db - (db @ da) * da
     n /= np.linalg.norm(n)
-    start = corner - r * da
+    start = a.T1[:3, 3] - r * da
     centre = start + rho * n
-    circle = Segment("arc", a.T1, b.T0, rho * phi, np.zeros(3), centre, rho, -n, da)
     cut_a = line(a.T0, a.pose(np.array([a.length - r]))[0], where)
     cut_b = line(b.pose(np.array([r]))[0], b.T1, where)
-    g = Blend("blend", cut_a.T1, cut_b.T0, rho * phi, circle, a, b, a.length - r, r)
-    return cut_a, g, cut_b
+    L = rho * phi
+    circle = Segment("arc", cut_a.T1, cut_b.T0, L, np.zeros(3), centre, rho, -n, da)
+    wa = a.T0[:3, :3] @ a.w / a.length
+    wb = b.T0[:3, :3] @ b.w / b.length
+    RA, RB = cut_a.T1[:3, :3], cut_b.T0[:3, :3]
+    vb = RB.T @ wb
+    # R(L) = exp((L/2) wa^) RA exp(psi^) exp((L/2) vb^) = RB  (H(1) = 1/2)
+    Ra_end = expm_so3(0.5 * L * wa) @ RA
+    psi = rotvec(Ra_end.T @ RB @ expm_so3(-0.5 * L * vb))
+    return cut_a, Blend("blend", cut_a.T1, cut_b.T0, L, circle, wa, vb, psi), cut_b

@@ -249,7 +249,6 @@ def test_bad_input():
         (([("circle", T1)],), {}, r"segments\[0\]: expected"),
         (([("line", T1), ("joint", np.zeros(5))],), {}, r"segments\[1\]: expected 6"),
         (([],), {}, "segments: expected at least one"),
-        (([("line", T1), ("line", T1 @ _shift(0, 0.05, 0))],), {"blend": 0.03}, "blend"),
         (([("line", T1, 0.01)],), {}, r"segments\[0\]: blend .*no next"),
         (([("line", T1, -1.0), ("line", T0)],), {}, r"segments\[0\]: blend: expected"),
         (([("line", T1)],), {"tool": np.eye(3)}, "tool"),
@@ -262,3 +261,169 @@ def test_bad_input():
     path = CartesianPath(robot, q0, [("line", T1)])
     with pytest.raises(ValueError, match="order"):
         path(0.0, 4)
+
+
+
+
+def moved(T: np.ndarray, d) -> np.ndarray:
+    """``T`` translated by ``d`` in the world frame."""
+    out = T.copy()
+    out[:3, 3] += d
+    return out
+
+
+def blend_circle(corner, d1, d2, r):
+    """The oracle's tangent circle: tangent points A, B at ``r`` from the corner and the
+    centre solving (c - A).d1 = 0, (c - B).d2 = 0, (c - A).(d1 x d2) = 0."""
+    A, B = corner - r * d1, corner + r * d2
+    n = np.cross(d1, d2)
+    c = np.linalg.solve(np.array([d1, d2, n]), np.array([A @ d1, B @ d2, A @ n]))
+    return A, B, c, np.linalg.norm(A - c)
+
+
+@SETTINGS
+@given(
+    name=st.sampled_from(("ur5", "panda")),
+    seed=st.integers(0, 2**31 - 1),
+    frac=st.floats(0.1, 0.45),
+)
+def test_blend_stays_on_the_lines_and_its_tangent_arc(name, seed, frac):
+    robot = arm(name)[0]
+    rng = np.random.default_rng(seed)
+    q0 = start(name, rng)
+    assume(np.linalg.svd(td.jacobian(robot, q0), compute_uv=False)[-1] > 0.05)
+    T0 = td.fkine(robot, q0)
+    d1, d2 = rng.normal(size=3), rng.normal(size=3)
+    d1, d2 = 0.08 * d1 / np.linalg.norm(d1), 0.08 * d2 / np.linalg.norm(d2)
+    turn = np.arccos(np.clip(d1 @ d2 / 0.0064, -1, 1))
+    assume(0.3 < turn < 2.6)
+    T1 = moved(T0, d1)
+    T1[:3, :3] = rot(rng.normal(size=3), rng.uniform(0, 0.2)) @ T1[:3, :3]
+    T2 = moved(T1, d2)
+    T2[:3, :3] = rot(rng.normal(size=3), rng.uniform(0, 0.2)) @ T2[:3, :3]
+    r = frac * 0.08
+    try:
+        path = CartesianPath(robot, q0, [("line", T1, r), ("line", T2)])
+    except CartesianPathError as err:
+        if "singular" in str(err):
+            assert_singular(name, err, 1000.0)
+        else:
+            assert "at its limit" in str(err)
+        return
+    assert [len(path.ss_waypoints), path.rest.tolist()] == [
+        4,
+        [[True, False], [False, False], [False, True]],
+    ]
+    x = path.cspl.x
+    ss = np.unique(np.concatenate([np.linspace(a, b, 10) for a, b in itertools.pairwise(x)]))
+    P = placements(name, path(ss))
+    seg, u = path.arc_length(ss)
+    corner = T1[:3, 3]
+    e1, e2 = d1 / 0.08, d2 / 0.08
+    A, B, c, rho = blend_circle(corner, e1, e2, r)
+    # the first line up to A, the second from B: on the lines, orientation by their slerps
+    for k, Ta, Tb, start_u in ((0, T0, T1, 0.0), (2, T1, T2, r)):
+        on = seg == k
+        ua = start_u + u[on]
+        dirn = (Tb[:3, 3] - Ta[:3, 3]) / 0.08
+        assert np.abs(P[on, :3, 3] - (Ta[:3, 3] + ua[:, None] * dirn)).max() <= DEV_P
+        w = pin.log3(Ta[:3, :3].T @ Tb[:3, :3])
+        R = np.array([Ta[:3, :3] @ pin.exp3(w * v / 0.08) for v in ua])
+        assert angle(P[on, :3, :3], R).max() <= DEV_R
+    on = seg == 0
+    assert np.linalg.norm(P[on, :3, 3] - corner, axis=1).min() >= r - DEV_P  # the corner itself is cut off
+    # the blend: on the oracle's circle, in the corner's plane, from A to B
+    mid = seg == 1
+    pts = P[mid, :3, 3]
+    assert np.abs(np.linalg.norm(pts - c, axis=1) - rho).max() <= DEV_P
+    nrm = np.cross(e1, e2) / np.linalg.norm(np.cross(e1, e2))
+    assert np.abs((pts - c) @ nrm).max() <= DEV_P
+    ends = placements(name, path(path.ss_waypoints[1:3]))[:, :3, 3]
+    assert np.allclose(ends, [A, B], atol=DEV_P)
+    assert np.isclose(path.ss_waypoints[2] - path.ss_waypoints[1], rho * turn, rtol=1e-9)
+    # orientation continuous through the blend: no step between neighbouring dense samples
+    steps = angle(P[:-1, :3, :3], P[1:, :3, :3])
+    assert steps.max() <= 2.0 * (np.diff(ss).max() * 10 + 1e-6)
+    # running through both junctions: q' continuous and not zero there
+    for s_j in path.ss_waypoints[1:3]:
+        left, right = path(s_j - 1e-9, 1), path(s_j + 1e-9, 1)
+        assert np.abs(left - right).max() <= 1e-5 * np.abs(left).max()
+        J = td.jacobian(robot, path(s_j))
+        assert np.isclose(np.linalg.norm(J[:3] @ left), 1.0, rtol=1e-4)  # unit tool speed
+
+
+def test_blend_is_crossed_near_the_tool_speed_limit():
+    name = "ur5"
+    robot = arm(name)[0]
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    T0 = td.fkine(robot, q0)
+    T1 = moved(T0, (0.15, 0, 0))
+    T2 = moved(T1, (0, 0.15, 0))
+    path = CartesianPath(robot, q0, [("line", T1), ("line", T2)], blend=0.05)
+    v = 0.25
+    limits = planners.Limits(
+        velocity=robot.qd_max,
+        acceleration=np.full(6, 6.0),
+        torque=robot.tau_max,
+        tool_velocity=v,
+        tool_acceleration=3.0,
+    )
+    traj = planners.time_optimal(robot, path, limits)
+    assert planners.check(robot, traj, limits, path=path).ok
+    t = np.linspace(0, traj.duration, 20001)
+    P = placements(name, traj.sample(t).q)[:, :3, 3]
+    speed = np.linalg.norm(np.diff(P, axis=0), axis=1) / np.diff(t)
+    mid = 0.5 * (P[1:] + P[:-1])
+    A, B, c, rho = blend_circle(T1[:3, 3], np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), 0.05)
+    for X in (A, B):  # where the tool crosses the junctions
+        k = int(np.argmin(np.linalg.norm(mid - X, axis=1)))
+        assert speed[k] > 0.5 * v
+    assert speed.max() <= v * (1 + 1e-3)
+    # with a constant tool speed asked for, it is held through the blend
+    held = planners.time_optimal(robot, path, limits, tool_speed=0.2)
+    P = placements(name, held.sample(t / traj.duration * held.duration).q)[:, :3, 3]
+    tt = t / traj.duration * held.duration
+    speed = np.linalg.norm(np.diff(P, axis=0), axis=1) / np.diff(tt)
+    mid = 0.5 * (P[1:] + P[:-1])
+    on_arc = np.abs(np.linalg.norm(mid - c, axis=1) - rho) < 1e-4
+    on_arc &= (mid[:, 0] > A[0]) & (mid[:, 1] < B[1])
+    assert on_arc.sum() > 100
+    assert np.abs(speed[on_arc] / 0.2 - 1).max() <= 0.01
+
+
+def test_a_line_tangent_to_an_arc_runs_through():
+    robot = arm("ur5")[0]
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    T0 = td.fkine(robot, q0)
+    T1 = moved(T0, (0.1, 0, 0))
+    # a quarter circle of radius 0.05 leaving T1 along +x, turning towards +y
+    c = T1[:3, 3] + (0, 0.05, 0)
+    via = c + 0.05 * np.array([np.sin(np.pi / 4), -np.cos(np.pi / 4), 0])
+    T2 = moved(T0, c - T0[:3, 3] + (0.05, 0, 0))
+    T3 = moved(T2, (0, 0.1, 0))
+    path = CartesianPath(robot, q0, [("line", T1), ("arc", via, T2), ("line", T3)])
+    assert path.rest.tolist() == [[True, False], [False, False], [False, True]]
+    P = placements("ur5", path(np.linspace(*path.path_interval, 801)))
+    assert np.abs(P[:, 2, 3] - T0[2, 3]).max() <= DEV_P  # a planar path
+
+
+def test_bad_blends_are_named():
+    robot = arm("ur5")[0]
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    T0 = td.fkine(robot, q0)
+    T1, T2 = moved(T0, (0.05, 0, 0)), moved(T0, (0.05, 0.1, 0))
+    arc_via = T2[:3, 3] + (0.02, 0.02, 0)
+    for segs, kw, match in (
+        ([("line", T1, 0.06), ("line", T2)], {}, r"segments\[0\]: blend: .*longer than"),
+        ([("line", T1), ("line", T2)], {"blend": 0.05}, r"segments\[0\]: blend: .*longer than"),
+        ([("line", T1, 0.01), ("joint", q0)], {}, r"segments\[0\]: blend 0.01: only a corner"),
+        (
+            [("line", T1, 0.01), ("arc", arc_via, moved(T2, (0.04, 0, 0)))],
+            {},
+            r"segments\[0\]: blend 0.01: only a corner",
+        ),
+        ([("line", T1), ("line", T0)], {"blend": 0.01}, "reverses"),
+        ([("line", T1, {"radius": 1}), ("line", T2)], {}, r"segments\[0\]: blend: expected"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            CartesianPath(robot, q0, segs, **kw)
