@@ -19,6 +19,8 @@ EXAMPLE = """examples:
   trajdyn plan --method time-optimal --out out
   trajdyn plan --robot ur5 --waypoints examples/ur5_waypoints.yaml --torque-scale 0.8
   trajdyn plan --robot my_arm.urdf --waypoints path.csv --units deg --limits limits.json
+  trajdyn plan --poses rectangle                # the tool on a rounded rectangle at 0.1 m/s
+  trajdyn plan --robot my_arm.urdf --poses seam.yaml --tool tcp_link --tool-speed 0.2
 """
 
 
@@ -51,6 +53,7 @@ def add_parser(sub: Any) -> None:
         help="plan and report without the robot's damping and Coulomb friction (the efforts "
         "and torque limits are then the rigid-body torque and motor inertia only)",
     )
+    add_pose_options(p)
     p.add_argument("--no-plot", action="store_true", help="do not write plan.png")
     p.add_argument("--no-html", action="store_true", help="do not write motion.html (the 3-D page)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
@@ -81,12 +84,13 @@ def add_plan_options(p: Any) -> None:
     p.add_argument(
         "--method",
         choices=METHODS,
-        default="jerk",
-        help="jerk: jerk- and torque-limited (ruckig); time-optimal: fastest along the "
+        default=None,
+        help="jerk (the default; time-optimal with --poses): jerk- and torque-limited "
+        "(ruckig); time-optimal: fastest along the "
         "path (TOPP-RA; with a jerk limit, jerk-limited third-order TOPP); optimal: "
         "minimum time of the dynamics through the waypoints, each segment its own duration, "
         "jerk-limited when a jerk limit is given (CasADi/IPOPT, seconds; if IPOPT gives no "
-        "verdict: exit 2 with its status) (default %(default)s)",
+        "verdict: exit 2 with its status)",
     )
     p.add_argument(
         "--gridpoints",
@@ -124,6 +128,33 @@ def add_plan_options(p: Any) -> None:
     c.add_limit_options(p)
 
 
+def add_pose_options(p: Any) -> None:
+    g = p.add_argument_group("tool poses")
+    g.add_argument(
+        "--poses",
+        metavar="FILE|rectangle",
+        help="plan the tool along poses instead of joint waypoints: a YAML, JSON or CSV file "
+        "of tool poses, one a row (position m, quaternion or roll-pitch-yaw; per row line, "
+        "arc or joint and an optional blend radius; see docs/formats.md), or 'rectangle' "
+        "(built in: a rectangle with rounded corners at a constant tool speed)",
+    )
+    g.add_argument(
+        "--tool",
+        metavar="LINK",
+        help="the tool frame of --poses: a link of the URDF robot (default its last link)",
+    )
+    g.add_argument(
+        "--tool-speed",
+        type=float,
+        metavar="M/S",
+        help="the tool's speed limit, and the constant speed asked for along --poses "
+        "(the output says where it cannot be held)",
+    )
+    g.add_argument(
+        "--tool-acceleration", type=float, metavar="M/S^2", help="the tool's acceleration limit"
+    )
+
+
 def make_plan(args: Any, bar: Any = None) -> dict:
     """Robot, waypoints, limits and the planned trajectory of a ``plan``-style command line.
 
@@ -146,6 +177,23 @@ def make_plan(args: Any, bar: Any = None) -> dict:
                 f"note: {', '.join(free)} look(s) like a gripper's joint(s), planned as arm "
                 f"joints here; {c.fix_joint_flags(free)} plans the arm alone"
             )
+    poses = getattr(args, "poses", None)
+    if args.method is None:
+        args.method = "time-optimal" if poses else "jerk"
+    if poses is None:
+        for flag in ("tool", "tool_speed", "tool_acceleration"):
+            if getattr(args, flag, None) is not None:
+                raise c.UserError(f"--{flag.replace('_', '-')}: tool options go with --poses")
+    else:
+        from trajdyn.cli import poses as pose_cli
+
+        lim, src = c.limits_for(robot, key, args)
+        if bar is not None:
+            bar.set_postfix_str(f"time-optimal along tool poses on {robot.name}")
+        plan = pose_cli.make_pose_plan(args, robot, key, fixed, lim, src)
+        if bar is not None:
+            bar.update(2)
+        return plan
     if args.waypoints:
         wp = c.load_waypoints(args.waypoints, robot, args.units)
     else:
@@ -360,7 +408,9 @@ def table(plan: dict) -> str:
     wp = plan["waypoints"]
     w = max(12, *(len(x) + 2 for x in robot.joint_names))
     lines = [
-        f"robot {robot.name} ({robot.n} joints), {len(wp.q)} waypoints ({wp.source}, {wp.units})",
+        f"robot {robot.name} ({robot.n} joints), {len(wp.q)} "
+        + ("tool poses" if "poses" in plan else "waypoints")
+        + f" ({wp.source}, {wp.units})",
         f"method {traj.method}{_order_note(traj)}, duration {traj.duration:.4f} s",
         *_returned_line(traj),
         *(
@@ -397,6 +447,10 @@ def table(plan: dict) -> str:
             vals = ", ".join(f"{x:g}" for x in plan["limits"][k])
             off = "" if k in plan["enforced"] else f"; not enforced by {traj.method}"
             lines.append(f"  {k:<13}[{vals}] {units[k]}  ({plan['sources'][k]}{off})")
+    if "poses" in plan:
+        from trajdyn.cli import poses as pose_cli
+
+        lines += pose_cli.table_lines(plan)
     if rep.clearance is not None:
         lines.append(str(rep.clearance))
     held = "all limits hold" if not rep.violations else "VIOLATED: "
@@ -433,6 +487,10 @@ def write(plan: dict, out: str, dt: float) -> dict:
         meta["optimal"] = returned_instead(traj)
     trajfile.write_json(traj, paths["json"], dt=dt, robot=robot, meta=meta)
     traj.to_csv(paths["csv"], dt=dt, robot=robot)
+    if "poses" in plan:
+        from trajdyn.cli import poses as pose_cli
+
+        pose_cli.add_json(plan, paths["json"])
     return paths
 
 
@@ -460,6 +518,7 @@ def run(args: Any) -> int:
                 title=f"{plan['robot'].name}: {traj.method}, {traj.duration:.3f} s",
                 waypoint_times=waypoint_times(traj, plan["waypoints"].q),
                 jerk_limited="jerk" in plan["enforced"],
+                tool=_tool_figure(plan),
             )
         if not args.no_html:
             paths["html"] = write_page(plan, os.path.join(out, "motion.html"))
@@ -469,6 +528,14 @@ def run(args: Any) -> int:
     if "html" in paths:
         print(f"motion.html: {os.path.getsize(paths['html']) / 1e6:.2f} MB, open it in a browser")
     return 0 if plan["report"].ok else 1
+
+
+def _tool_figure(plan: dict) -> dict | None:
+    if "poses" not in plan:
+        return None
+    from trajdyn.cli import poses as pose_cli
+
+    return pose_cli.figure_data(plan)
 
 
 def write_page(plan: dict, path: str) -> str:

@@ -97,6 +97,7 @@ def plan_figure(
     waypoint_times: list[float] | None = None,
     jerk_limited: bool = True,
     samples: int = 1500,
+    tool: dict | None = None,
 ) -> None:
     """Position, velocity, acceleration, jerk and torque of every joint against time.
 
@@ -104,7 +105,9 @@ def plan_figure(
     come from ``robot.qlim``. ``waypoint_times``: black dots on the position
     panels. Each polynomial piece is sampled at both its ends,
     so jumps (of a time-optimal acceleration) show as vertical steps.
-    Revolute joints are drawn in degrees.
+    Revolute joints are drawn in degrees. ``tool`` (``trajdyn.cli.poses.figure_data``):
+    a bottom row with the tool speed against time and its limit, and the tool path
+    in 3-D with the rows' poses.
     """
     import trajdyn
 
@@ -123,7 +126,21 @@ def plan_figure(
         ("jerk", smp.jerk * k, "deg/s³", "jerk" if jerk_limited else None),
         ("torque", tau, "N m", "torque"),
     ]
-    fig, axes = plt.subplots(len(rows), n, figsize=(2.3 * n + 0.6, 8.2), sharex=True, squeeze=False)
+    extra = 0 if tool is None else 1
+    fig, axes = plt.subplots(
+        len(rows) + extra,
+        n,
+        figsize=(2.3 * n + 0.6, 8.2 + 2.6 * extra),
+        sharex=False,
+        squeeze=False,
+        gridspec_kw={"height_ratios": [1] * len(rows) + [1.6] * extra},
+    )
+    if tool is not None:
+        _tool_row(fig, axes[-1], tool)
+        axes = axes[:-1]
+    for ax in axes[:-1].ravel():
+        ax.sharex(axes[-1, 0])
+        ax.tick_params(labelbottom=False)
     for r, (label, data, unit, lim) in enumerate(rows):
         for j in range(n):
             ax = axes[r, j]
@@ -156,8 +173,35 @@ def plan_figure(
             ax.tick_params(labelsize=7)
             ax.grid(True, linewidth=0.3)
     fig.suptitle(title + "   (red dashed: limits)", fontsize=10)
-    fig.subplots_adjust(left=0.065, right=0.99, bottom=0.06, top=0.93, wspace=0.38, hspace=0.12)
+    fig.subplots_adjust(left=0.065, right=0.99, bottom=0.06, top=0.93, wspace=0.38, hspace=0.18)
     _save(fig, path)
+
+
+def _tool_row(fig: Any, row: Any, tool: dict) -> None:
+    """The tool's row: its speed against time (left half) and its path in 3-D."""
+    gs = row[0].get_gridspec()
+    for ax in row:
+        ax.remove()
+    n = len(row)
+    half = max(1, n // 2)
+    ax = fig.add_subplot(gs[-1, :half])
+    ax.plot(tool["t"], tool["speed"], color="tab:blue", linewidth=1.1)
+    lim = tool.get("limit")
+    _limits(ax, None, lim, tool["speed"])
+    ax.set_ylabel("tool speed\n[m/s]", fontsize=8)
+    ax.set_xlabel("t [s]", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(True, linewidth=0.3)
+    ax3 = fig.add_subplot(gs[-1, half:], projection="3d")
+    P, W = tool["points"], tool["poses"]
+    ax3.plot(P[:, 0], P[:, 1], P[:, 2], color="tab:blue", linewidth=1.1)
+    ax3.plot(W[:, 0], W[:, 1], W[:, 2], "o", color="black", markersize=3)
+    span = max(float(np.ptp(np.vstack([P, W]), axis=0).max()), 1e-3)
+    mid = 0.5 * (np.vstack([P, W]).max(axis=0) + np.vstack([P, W]).min(axis=0))
+    for setter, m in zip((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim), mid, strict=True):
+        setter(m - 0.55 * span, m + 0.55 * span)
+    ax3.set_title("tool path (black: poses) [m]", fontsize=8)
+    ax3.tick_params(labelsize=6)
 
 
 def tune_figure(robot: Any, res: Any, tau_max: np.ndarray, path: str, *, title: str) -> None:
