@@ -204,7 +204,7 @@ class Blend:
     def pose(self, u: np.ndarray) -> np.ndarray:
         """Poses (N, 4, 4) at arc lengths ``u`` (N,)."""
         u = np.atleast_1d(np.asarray(u, dtype=float))
-        h, _, _, _, G, E, beta = self._parts(u)
+        _, _, _, _, G, E, beta = self._parts(u)
         out = np.zeros((u.size, 4, 4))
         out[:, 3, 3] = 1.0
         out[:, :3, :3] = G @ E @ expm_so3(beta[:, None] * self.vb)

@@ -52,6 +52,7 @@ joint-space jump.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from typing import Any
 
 import numpy as np
@@ -121,11 +122,12 @@ class CartesianPath:
     ``segments`` a sequence of ``("line", T)``, ``("arc", via, T)``,
     ``("joint", q)``; ``tool``: (4, 4) offset after ``robot.tool``;
     ``blend``: m, the radius rounding each corner between two lines (0: none;
-    per segment as its last element, see the module docstring); ``tolerance``: (m, rad) the tool's largest deviation
-    from the geometric path; ``max_step``: rad, the largest joint move between
-    samples; ``max_rate``: the largest joint rate per unit arc length (rad/m,
-    or rad/rad on a pure turn) before a point counts as singular; ``checks``:
-    deviation check points inside each piece.
+    per segment as its last element, see the module docstring); ``tolerance``:
+    (m, rad) the tool's largest deviation from the geometric path; ``max_step``:
+    rad, the largest joint move between samples; ``max_rate``: the largest
+    joint rate per unit arc length (rad/m, or rad/rad on a pure turn) before a
+    point counts as singular; ``checks``: deviation check points inside each
+    piece.
 
     As a path (``planners.time_optimal(robot, path, limits)`` takes it):
     ``path(s, order)`` for order 0-3 ((n,) or (N, n)), ``path_interval``,
@@ -257,7 +259,9 @@ class CartesianPath:
             elif corner:
                 r[k] = blend
         if radii[-1]:
-            raise ValueError(f"segments[{K - 1}]: blend {radii[-1]:g}: the last segment has no next")
+            raise ValueError(
+                f"segments[{K - 1}]: blend {radii[-1]:g}: the last segment has no next"
+            )
         for k in range(K):
             if r[k] <= 0 and (k == 0 or r[k - 1] <= 0):
                 continue
@@ -286,7 +290,7 @@ class CartesianPath:
         self._labels = labels
         flow = [
             not isinstance(a, np.ndarray) and not isinstance(b, np.ndarray) and _tangent(a, b)
-            for a, b in zip(out[:-1], out[1:], strict=True)
+            for a, b in itertools.pairwise(out)
         ]
         self._rest = [
             (k == 0 or not flow[k - 1], k == len(out) - 1 or not flow[k]) for k in range(len(out))
@@ -535,7 +539,8 @@ class CartesianPath:
                     k, u = self.arc_length(s)
                     pose = self.pose(s)
                     raise CartesianPathError(
-                        f"{self._labels[int(k[0])]}: joint {j + 1} crosses its limit {bound:.6g} at "
+                        f"{self._labels[int(k[0])]}: joint {j + 1} crosses its limit "
+                        f"{bound:.6g} at "
                         f"arc length {float(u[0]):.6g} (s = {s:.6g}), pose position "
                         f"{np.round(pose[:3, 3], 6).tolist()}",
                         s=s,

@@ -263,8 +263,6 @@ def test_bad_input():
         path(0.0, 4)
 
 
-
-
 def moved(T: np.ndarray, d) -> np.ndarray:
     """``T`` translated by ``d`` in the world frame."""
     out = T.copy()
@@ -331,7 +329,8 @@ def test_blend_stays_on_the_lines_and_its_tangent_arc(name, seed, frac):
         R = np.array([Ta[:3, :3] @ pin.exp3(w * v / 0.08) for v in ua])
         assert angle(P[on, :3, :3], R).max() <= DEV_R
     on = seg == 0
-    assert np.linalg.norm(P[on, :3, 3] - corner, axis=1).min() >= r - DEV_P  # the corner itself is cut off
+    # the corner itself is cut off
+    assert np.linalg.norm(P[on, :3, 3] - corner, axis=1).min() >= r - DEV_P
     # the blend: on the oracle's circle, in the corner's plane, from A to B
     mid = seg == 1
     pts = P[mid, :3, 3]

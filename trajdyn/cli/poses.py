@@ -63,7 +63,14 @@ class Poses:
 def rpy_matrix(rpy: Any) -> np.ndarray:
     """``Rz(yaw) Ry(pitch) Rx(roll)`` (3, 3) of (roll, pitch, yaw) in rad."""
     r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(r),
+        math.sin(r),
+        math.cos(p),
+        math.sin(p),
+        math.cos(y),
+        math.sin(y),
+    )
     return np.array(
         [
             [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
@@ -79,7 +86,9 @@ def quat_matrix(q: Any, where: str) -> np.ndarray:
     x, y, z, w = (float(v) for v in q)
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     if abs(norm - 1.0) > 1e-6:
-        raise c.UserError(f"{where}: quaternion {list(q)} is not a unit quaternion (norm {norm:.6g})")
+        raise c.UserError(
+            f"{where}: quaternion {list(q)} is not a unit quaternion (norm {norm:.6g})"
+        )
     x, y, z, w = x / norm, y / norm, z / norm, w / norm
     return np.array(
         [
@@ -118,7 +127,9 @@ def _row(entry: dict, k: int, where: str, units: str | None, path: str) -> tuple
         raise c.UserError(f"{where}: a 'position' (x, y, z in m) is needed")
     p = _numbers(entry["position"], 3, where, "position")
     if ("quaternion" in entry) == ("rpy" in entry):
-        raise c.UserError(f"{where}: give the orientation as 'quaternion' or as 'rpy' (one of them)")
+        raise c.UserError(
+            f"{where}: give the orientation as 'quaternion' or as 'rpy' (one of them)"
+        )
     T = np.eye(4)
     T[:3, 3] = p
     rpy = "rpy" in entry
@@ -151,8 +162,10 @@ def _row(entry: dict, k: int, where: str, units: str | None, path: str) -> tuple
         raise c.UserError(f"{where}: 'via' belongs to an arc row, this one is {kind}")
     blend = entry.get("blend")
     if blend is not None:
-        if isinstance(blend, bool) or not isinstance(blend, int | float) or not (
-            math.isfinite(blend) and blend >= 0
+        if (
+            isinstance(blend, bool)
+            or not isinstance(blend, int | float)
+            or not (math.isfinite(blend) and blend >= 0)
         ):
             raise c.UserError(f"{where}: blend: expected a radius >= 0 m, got {blend!r}")
         blend = float(blend)
@@ -233,12 +246,16 @@ def load_poses(path: str, units_flag: str | None) -> Poses:
 
                 doc = yaml.safe_load(text)
         except Exception as exc:  # json.JSONDecodeError, yaml.YAMLError
-            raise c.UserError(f"--poses {path}: malformed file: {str(exc).splitlines()[0]}") from None
+            raise c.UserError(
+                f"--poses {path}: malformed file: {str(exc).splitlines()[0]}"
+            ) from None
         if not isinstance(doc, dict) or not isinstance(doc.get("poses"), list):
             raise c.UserError(f"--poses {path}: expected a 'poses' entry (a list of rows)")
         extra = sorted(set(doc) - {"poses", "units", "start"})
         if extra:
-            raise c.UserError(f"--poses {path}: unknown key(s) {extra}; expected poses, units, start")
+            raise c.UserError(
+                f"--poses {path}: unknown key(s) {extra}; expected poses, units, start"
+            )
         units = c._units(doc["units"], f"--poses {path}") if "units" in doc else None
         entries = doc["poses"]
         wheres = [f"--poses {path} pose {k + 1}" for k in range(len(entries))]
@@ -253,7 +270,9 @@ def load_poses(path: str, units_flag: str | None) -> Poses:
     units = units or units_flag
     if len(entries) < 2:
         raise c.UserError(f"--poses {path}: expected a start pose and at least one more row")
-    rows = [_row(e, k, w, units, path)[0] for k, (e, w) in enumerate(zip(entries, wheres, strict=True))]
+    rows = [
+        _row(e, k, w, units, path)[0] for k, (e, w) in enumerate(zip(entries, wheres, strict=True))
+    ]
     if start is not None:
         if units is None:
             raise c.UserError(f"--poses {path}: say the units of 'start': 'units: deg' or rad")
@@ -274,7 +293,9 @@ def rectangle(T0: np.ndarray, start: np.ndarray | None = None) -> Poses:
 
     corners = [at(w / 2, 0), at(w / 2, h), at(-w / 2, h), at(-w / 2, 0)]
     rows = [PoseRow("start", at(0, 0), None, None, "pose 1")]
-    rows += [PoseRow("line", T, None, RECTANGLE_BLEND, f"pose {k + 2}") for k, T in enumerate(corners)]
+    rows += [
+        PoseRow("line", T, None, RECTANGLE_BLEND, f"pose {k + 2}") for k, T in enumerate(corners)
+    ]
     rows.append(PoseRow("line", at(0, 0), None, None, "pose 6"))
     return Poses(rows, "rad", f"built-in {RECTANGLE}", start, RECTANGLE_SPEED)
 
