@@ -19,6 +19,7 @@ import pytest
 from test_cli import REPO, ok, trajdyn
 
 import planners
+from planners.cartesian import pose_rows
 from trajdyn import models
 from trajdyn.cli import main
 from trajdyn.cli import poses as pose_cli
@@ -99,7 +100,7 @@ def test_a_csv_file_and_a_yaml_file_with_rpy(tmp_path, capsys):
 
     T = td.fkine(robot, np.deg2rad([0, 45, -150, 0, -45, 0]))
     p = T[:3, 3]
-    quat = pose_cli.matrix_quat(T[:3, :3])
+    quat = pose_rows.matrix_quat(T[:3, :3])
     rows = [
         [*p, *quat, "start", ""],
         [*(p + np.array([0.05, 0, 0])), *quat, "line", "0.01"],
@@ -120,7 +121,7 @@ def test_a_csv_file_and_a_yaml_file_with_rpy(tmp_path, capsys):
     rpy = np.rad2deg(
         [np.arctan2(R[2, 1], R[2, 2]), -np.arcsin(R[2, 0]), np.arctan2(R[1, 0], R[0, 0])]
     )
-    assert np.allclose(pose_cli.rpy_matrix(np.deg2rad(rpy)), R, atol=1e-12)
+    assert np.allclose(pose_rows.rpy_matrix(np.deg2rad(rpy)), R, atol=1e-12)
     yaml_text = (
         f"units: deg\nstart: {PUMA_START_DEG}\nposes:\n"
         f"  - {{position: {p.tolist()}, rpy: {rpy.tolist()}}}\n"
@@ -176,7 +177,7 @@ def test_tool_link_offset_from_the_urdf(tmp_path, capsys):
             "poses:\n  - {position: [0.7, -0.15, 0.8], rpy: [0, 90, 0]}\n"
             "  - {position: [0.7, -0.1, 0.8], rpy: [0, 90, 0]}\n",
             [],
-            "say the units of roll-pitch-yaw",
+            "pose 1: rpy: say the units",
         ),
         (
             "poses:\n  - {position: [0.7, -0.15, 0.8], quaternion: [0, 0, 0, 1]}\n"
@@ -208,7 +209,7 @@ def test_pose_out_of_reach_along_the_path_and_a_too_large_blend(tmp_path, capsys
     import trajdyn as td
 
     T = td.fkine(models.puma560(), np.deg2rad([0, 45, -150, 0, -45, 0]))
-    p, quat = T[:3, 3], pose_cli.matrix_quat(T[:3, :3])
+    p, quat = T[:3, 3], pose_rows.matrix_quat(T[:3, :3])
     head = "x,y,z,qx,qy,qz,qw,kind,blend\n# units: deg\n"
     far = [*(p + np.array([3.0, 0, 0])), *quat, "line", ""]
     text = head + ",".join(map(str, [*p, *quat, "start", ""])) + "\n" + ",".join(map(str, far))

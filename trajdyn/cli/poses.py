@@ -23,9 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from planners.cartesian import pose_rows as pr
+from planners.cartesian.pose_rows import PoseRow, matrix_quat
 from trajdyn.cli import _common as c
 
-KINDS = ("start", "line", "arc", "joint")
 RECTANGLE = "rectangle"
 RECTANGLE_SIZE = (0.2, 0.12)  # m, along world x and y
 RECTANGLE_BLEND = 0.03  # m
@@ -33,18 +34,6 @@ RECTANGLE_SPEED = 0.1  # m/s
 # where the Puma 560 starts its rectangle (deg): the elbow bent well away from
 # straight, so the whole rectangle is within reach and clear of singular poses
 PUMA_RECTANGLE_START_DEG = (0.0, 45.0, -150.0, 0.0, -45.0, 0.0)
-
-
-@dataclass(frozen=True)
-class PoseRow:
-    """One row: ``kind`` (one of ``KINDS``), ``T`` (4, 4) the tool pose, ``via`` (3,) for
-    an arc, ``blend`` (m) or None, ``where`` ("line N" or "pose k") for messages."""
-
-    kind: str
-    T: np.ndarray
-    via: np.ndarray | None
-    blend: float | None
-    where: str
 
 
 @dataclass(frozen=True)
@@ -58,118 +47,6 @@ class Poses:
     source: str
     start: np.ndarray | None = None
     speed: float | None = None
-
-
-def rpy_matrix(rpy: Any) -> np.ndarray:
-    """``Rz(yaw) Ry(pitch) Rx(roll)`` (3, 3) of (roll, pitch, yaw) in rad."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(r),
-        math.sin(r),
-        math.cos(p),
-        math.sin(p),
-        math.cos(y),
-        math.sin(y),
-    )
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
-def quat_matrix(q: Any, where: str) -> np.ndarray:
-    """The rotation of a unit quaternion (x, y, z, w); a norm off 1 by more than 1e-6
-    is refused (a typo, not a rotation)."""
-    x, y, z, w = (float(v) for v in q)
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
-    if abs(norm - 1.0) > 1e-6:
-        raise c.UserError(
-            f"{where}: quaternion {list(q)} is not a unit quaternion (norm {norm:.6g})"
-        )
-    x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def matrix_quat(R: np.ndarray) -> list[float]:
-    """(x, y, z, w) of a rotation (3, 3), w >= 0."""
-    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    return [x, y, z, w]
-
-
-def _numbers(value: Any, count: int, where: str, what: str) -> list[float]:
-    if not isinstance(value, list | tuple) or len(value) != count:
-        raise c.UserError(f"{where}: {what}: expected {count} numbers, got {value!r}")
-    for v in value:
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise c.UserError(f"{where}: {what}: {v!r} is not a finite number")
-    return [float(v) for v in value]
-
-
-def _row(entry: dict, k: int, where: str, units: str | None, path: str) -> tuple[PoseRow, bool]:
-    """A row from its fields; returns (row, whether it used roll-pitch-yaw)."""
-    known = {"position", "quaternion", "rpy", "kind", "blend", "via"}
-    extra = sorted(set(entry) - known)
-    if extra:
-        raise c.UserError(f"{where}: unknown field(s) {extra}; expected {sorted(known)}")
-    if "position" not in entry:
-        raise c.UserError(f"{where}: a 'position' (x, y, z in m) is needed")
-    p = _numbers(entry["position"], 3, where, "position")
-    if ("quaternion" in entry) == ("rpy" in entry):
-        raise c.UserError(
-            f"{where}: give the orientation as 'quaternion' or as 'rpy' (one of them)"
-        )
-    T = np.eye(4)
-    T[:3, 3] = p
-    rpy = "rpy" in entry
-    if rpy:
-        a = _numbers(entry["rpy"], 3, where, "rpy")
-        if units is None:
-            raise c.UserError(
-                f"--poses {path}: say the units of roll-pitch-yaw: 'units: deg' (or rad) in "
-                "the file, '# units: deg' in a CSV, or --units deg|rad"
-            )
-        T[:3, :3] = rpy_matrix(np.deg2rad(a) if units == "deg" else a)
-    else:
-        T[:3, :3] = quat_matrix(_numbers(entry["quaternion"], 4, where, "quaternion"), where)
-    kind = entry.get("kind") or ("start" if k == 0 else "line")
-    if kind == "arc-via":
-        kind = "arc"
-    if kind not in KINDS:
-        raise c.UserError(f"{where}: kind {kind!r}: expected line, arc or joint")
-    if (k == 0) != (kind == "start"):
-        raise c.UserError(
-            f"{where}: " + ("the first row is the start pose (kind start or none)" if k == 0
-                            else "only the first row is the start")
-        )  # fmt: skip
-    via = None
-    if kind == "arc":
-        if entry.get("via") is None:
-            raise c.UserError(f"{where}: an arc needs its 'via' point (x, y, z in m)")
-        via = np.array(_numbers(entry["via"], 3, where, "via"))
-    elif entry.get("via") is not None:
-        raise c.UserError(f"{where}: 'via' belongs to an arc row, this one is {kind}")
-    blend = entry.get("blend")
-    if blend is not None:
-        if (
-            isinstance(blend, bool)
-            or not isinstance(blend, int | float)
-            or not (math.isfinite(blend) and blend >= 0)
-        ):
-            raise c.UserError(f"{where}: blend: expected a radius >= 0 m, got {blend!r}")
-        blend = float(blend)
-    return PoseRow(kind, T, via, blend, where), rpy
 
 
 CSV_POSITION = ("x", "y", "z")
@@ -259,9 +136,6 @@ def load_poses(path: str, units_flag: str | None) -> Poses:
         units = c._units(doc["units"], f"--poses {path}") if "units" in doc else None
         entries = doc["poses"]
         wheres = [f"--poses {path} pose {k + 1}" for k in range(len(entries))]
-        for e, w in zip(entries, wheres, strict=True):
-            if not isinstance(e, dict):
-                raise c.UserError(f"{w}: expected a mapping (position, quaternion|rpy, ...)")
         start = doc.get("start")
     else:
         raise c.UserError(f"--poses {path}: unknown format {ext!r}; expected .yaml, .json or .csv")
@@ -270,14 +144,19 @@ def load_poses(path: str, units_flag: str | None) -> Poses:
     units = units or units_flag
     if len(entries) < 2:
         raise c.UserError(f"--poses {path}: expected a start pose and at least one more row")
-    rows = [
-        _row(e, k, w, units, path)[0] for k, (e, w) in enumerate(zip(entries, wheres, strict=True))
-    ]
+    try:
+        rows = pr.parse_rows(entries, units, lambda k: wheres[k])
+    except ValueError as exc:
+        raise c.UserError(f"{exc} (units: 'units: deg' in the file or --units)"
+                          if "say the units" in str(exc) else str(exc)) from None  # fmt: skip
     if start is not None:
         if units is None:
             raise c.UserError(f"--poses {path}: say the units of 'start': 'units: deg' or rad")
-        start = np.array(_numbers(start, len(start) if isinstance(start, list) else -1,
-                                  f"--poses {path}", "start"))  # fmt: skip
+        try:
+            count = len(start) if isinstance(start, list) else -1
+            start = np.array(pr.numbers(start, count, f"--poses {path}: start"))
+        except ValueError as exc:
+            raise c.UserError(str(exc)) from None
     return Poses(rows, units or "rad", path, start)
 
 
@@ -325,8 +204,6 @@ def tool_offset(args: Any, robot: Any, fixed: Any) -> np.ndarray | None:
 def _start(robot: Any, key: str, poses: Poses, tool: np.ndarray | None) -> np.ndarray:
     """The start configuration: IK of the first pose from ``start`` (or the robot's first
     built-in waypoint), on that configuration's branch."""
-    import trajdyn as td
-
     seed = poses.start
     if seed is None:
         seed = c.default_waypoints(robot, key).q[0]
@@ -336,39 +213,10 @@ def _start(robot: Any, key: str, poses: Poses, tool: np.ndarray | None) -> np.nd
         if poses.units == "deg":
             rev = np.array([link.revolute for link in robot.links])
             seed = np.where(rev, np.deg2rad(seed), seed)
-    first = poses.rows[0]
-    sol = td.ik(robot, first.T, q0=seed, tool=tool)
-    if not np.all(sol.ok):
-        raise c.UserError(
-            f"{first.where}: the start pose is out of reach (IK residual "
-            f"{float(sol.position_error):.3g} m, {float(sol.orientation_error):.3g} rad)"
-        )
-    return np.asarray(sol.q, dtype=float)
-
-
-def segments(robot: Any, poses: Poses, q0: np.ndarray, tool: np.ndarray | None) -> list:
-    """The ``CartesianPath`` segments of the rows after the start. A joint row's target
-    configuration is the IK of its pose from the previous joint row's (or the start)."""
-    import trajdyn as td
-
-    out: list = []
-    q_prev = q0
-    for row in poses.rows[1:]:
-        if row.kind == "joint":
-            sol = td.ik(robot, row.T, q0=q_prev, tool=tool)
-            if not np.all(sol.ok):
-                raise c.UserError(
-                    f"{row.where}: the pose is out of reach (IK residual "
-                    f"{float(sol.position_error):.3g} m, {float(sol.orientation_error):.3g} rad)"
-                )
-            q_prev = np.asarray(sol.q, dtype=float)
-            seg: tuple = ("joint", q_prev)
-        elif row.kind == "arc":
-            seg = ("arc", row.via, row.T)
-        else:
-            seg = ("line", row.T)
-        out.append(seg if row.blend is None else (*seg, row.blend))
-    return out
+    try:
+        return pr.start_configuration(robot, poses.rows[0], seed, tool)
+    except ValueError as exc:
+        raise c.UserError(str(exc)) from None
 
 
 def tool_limits(args: Any, poses: Poses) -> tuple[dict, float | None]:
@@ -424,11 +272,15 @@ def make_pose_plan(args: Any, robot: Any, key: str, fixed: Any, lim: dict, src: 
 
     kw, speed = tool_limits(args, poses)
     q0 = _start(robot, key, poses, tool)
-    segs = segments(robot, poses, q0, tool)
     try:
+        segs = pr.segments(robot, poses.rows, q0, tool)
         path = planners.CartesianPath(robot, q0, segs, tool=tool)
     except ValueError as exc:  # CartesianPathError: the segment, the arc length, the pose
-        raise c.UserError(f"--poses {poses.source}: {_row_names(exc, poses)}") from None
+        prefix = f"--poses {poses.source} "
+        msg = pr.rename_segments(str(exc), poses.rows, prefix)
+        raise c.UserError(
+            msg if msg.startswith("--poses") else prefix.rstrip() + ": " + msg
+        ) from None
     enforced = tuple(k for k in ("velocity", "acceleration", "torque") if k in lim)
     limits = planners.Limits(**{k: lim[k] for k in enforced}, **kw)
     try:
@@ -459,16 +311,6 @@ def make_pose_plan(args: Any, robot: Any, key: str, fixed: Any, lim: dict, src: 
         "tool_limits": kw,
         "tool_speed": traj.info.get("tool_speed"),
     }
-
-
-def _row_names(exc: Exception, poses: Poses) -> str:
-    """The planner's message with ``segments[k]`` said as the row that ends it."""
-    import re
-
-    def name(m: re.Match) -> str:
-        return poses.rows[int(m.group(1)) + 1].where.removeprefix(f"--poses {poses.source} ")
-
-    return re.sub(r"segments\[(\d+)\]", name, str(exc))
 
 
 def _row_s(path: Any, poses: Poses) -> list[float]:
