@@ -14,6 +14,7 @@ import functools
 import hashlib
 import inspect
 import json
+import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -29,7 +30,18 @@ CONTROLLERS = ("computed_torque", "joint_qp", "pd_gravity")
 DEFAULT_CONTROLLER = "joint_qp"  # as `trajdyn tune`: the QP keeps every plant inside its limits
 OUTPUTS = ("summary", "pp", "points")
 
-_PLAN_KEYS = {"id", "robot", "waypoints", "limits", "method", "options", "output", "output_dt"}
+_PLAN_KEYS = {
+    "id",
+    "robot",
+    "waypoints",
+    "poses",
+    "limits",
+    "method",
+    "options",
+    "output",
+    "output_dt",
+}
+_POSE_KEYS = {"rows", "units", "start", "tool", "tool_speed", "tool_acceleration"}
 _TUNE_KEYS = {
     "id",
     "robot",
@@ -272,6 +284,51 @@ def _check_plan_part(d: dict, robot: Any, what: str) -> None:
         )
 
 
+def pose_start(d: dict, robot: Any) -> np.ndarray:
+    """The start configuration of a ``poses`` part (rad or m; ``units`` deg converts the
+    revolute joints)."""
+    from planners.cartesian.pose_rows import numbers
+
+    start = np.array(numbers(d["start"], robot.n, "poses.start"))
+    if d.get("units") == "deg":
+        rev = np.array([link.revolute for link in robot.links])
+        start = np.where(rev, np.deg2rad(start), start)
+    return start
+
+
+def _check_pose_part(d: dict, robot: Any) -> None:
+    """A plan case along tool poses: ``poses`` = {rows, units, start, tool, tool_speed,
+    tool_acceleration} (``planners.cartesian.pose_rows``), time-optimal only."""
+    from planners.cartesian import pose_rows
+
+    if "waypoints" in d:
+        raise ValueError("poses: give waypoints or poses, not both")
+    if d.get("method", "time_optimal") != "time_optimal":
+        raise ValueError(f"method: poses are planned by time_optimal, got {d['method']!r}")
+    poses = d["poses"]
+    if not isinstance(poses, dict):
+        raise ValueError("poses: expected a mapping {rows, start, units, tool, tool_speed, ...}")
+    _check_keys(poses, _POSE_KEYS, "poses")
+    for key in ("rows", "start"):
+        if key not in poses:
+            raise ValueError(f"poses.{key}: missing")
+    if poses.get("units", "rad") not in ("deg", "rad"):
+        raise ValueError(f"poses.units: expected 'deg' or 'rad', got {poses['units']!r}")
+    pose_rows.parse_rows(poses["rows"], poses.get("units"), lambda k: f"poses.rows[{k}]")
+    check_joint_limits(robot, pose_start(poses, robot), "poses.start")
+    if "tool" in poses and np.asarray(poses["tool"], dtype=float).shape != (4, 4):
+        raise ValueError("poses.tool: expected a 4x4 offset after the robot's tool")
+    for key in ("tool_speed", "tool_acceleration"):
+        v = poses.get(key)
+        if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise ValueError(f"poses.{key}: expected a positive number, got {v!r}")
+    _check_plan_part({**d, "waypoints": [poses["start"]] * 2}, robot, "")
+    from planners.limit_specs import limits_from_spec
+
+    if limits_from_spec(d.get("limits"), robot).jerk is not None:
+        raise ValueError("limits: a jerk limit is not enforced along tool poses; leave it out")
+
+
 def check_joint_limits(robot: Any, q: Any, what: str) -> None:
     """Raise ``ValueError`` if a row of ``q`` (K, n), rad or m, is outside the
     robot's joint limits: the case is wrong (an ``error``), not a motion the
@@ -291,7 +348,10 @@ def check_case(kind: str, d: dict, robot: Any) -> None:
     """Raise ``ValueError`` if case ``d`` cannot run (cheap structural checks)."""
     if kind == "plan":
         _check_keys(d, _PLAN_KEYS, "case")
-        _check_plan_part(d, robot, "")
+        if "poses" in d:
+            _check_pose_part(d, robot)
+        else:
+            _check_plan_part(d, robot, "")
         out = d.get("output", "summary")
         if out not in OUTPUTS:
             raise ValueError(f"output: expected one of {OUTPUTS}, got {out!r}")

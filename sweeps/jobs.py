@@ -55,6 +55,8 @@ def plan_trajectory(robot: Any, spec: dict) -> Any:
     import planners
     from planners.limit_specs import limits_from_spec
 
+    if "poses" in spec:
+        return pose_trajectory(robot, spec)
     W = np.asarray(spec["waypoints"], dtype=float)
     lim = limits_from_spec(spec.get("limits"), robot)
     opts = dict(spec.get("options") or {})
@@ -70,6 +72,37 @@ def plan_trajectory(robot: Any, spec: dict) -> Any:
     raise ValueError(f"method: unknown {method!r}")
 
 
+def pose_trajectory(robot: Any, spec: dict) -> Any:
+    """A ``poses`` case: the rows' ``planners.CartesianPath`` from ``start``, planned by
+    ``time_optimal`` with the tool limits (``tool_speed``: the tool's speed limit and the
+    constant speed asked for, as ``trajdyn plan --tool-speed``)."""
+    import dataclasses
+
+    import planners
+    from planners.cartesian import pose_rows
+    from planners.limit_specs import limits_from_spec
+    from sweeps.cases import pose_start
+
+    poses = spec["poses"]
+    rows = pose_rows.parse_rows(poses["rows"], poses.get("units"), lambda k: f"poses.rows[{k}]")
+    tool = None if poses.get("tool") is None else np.asarray(poses["tool"], dtype=float)
+    q0 = pose_rows.start_configuration(robot, rows[0], pose_start(poses, robot), tool)
+    try:
+        path = planners.CartesianPath(
+            robot, q0, pose_rows.segments(robot, rows, q0, tool), tool=tool
+        )
+    except ValueError as exc:
+        raise ValueError(pose_rows.rename_segments(str(exc), rows)) from None
+    lim = limits_from_spec(spec.get("limits"), robot)
+    speed = poses.get("tool_speed")
+    tool_kw = {"tool_velocity": speed, "tool_acceleration": poses.get("tool_acceleration")}
+    lim = dataclasses.replace(lim, **{k: v for k, v in tool_kw.items() if v})
+    opts = dict(spec.get("options") or {})
+    opts.setdefault("tool_speed", speed)
+    opts.pop("order", None)
+    return planners.time_optimal(robot, path, lim, **opts)
+
+
 def plan_result(robot: Any, spec: dict) -> dict:
     """Plan one case; the result mapping (duration, report, trajectory if asked)."""
     traj = plan_trajectory(robot, spec)
@@ -79,6 +112,8 @@ def plan_result(robot: Any, spec: dict) -> dict:
         "pieces": len(traj.pp.x) - 1,
         "info": _summary_info(traj.info),
     }
+    if "poses" in spec and traj.info.get("tool_speed") is not None:
+        res["tool_speed"] = jsonable(traj.info["tool_speed"])
     out = spec.get("output", "summary")
     if out == "pp":
         res["trajectory"] = {
