@@ -23,7 +23,10 @@ a JSON list or a YAML list. Each case may give ``id`` (default
   (``time_optimal`` default, ``jerk_limited``, ``optimal``); ``options``
   (keyword options of that planner, e.g. ``{"gridpoints": 30}``); ``output``:
   ``summary`` (default), ``pp`` (the exact piecewise polynomial) or
-  ``points`` (ROS JointTrajectory points every ``output_dt`` s);
+  ``points`` (ROS JointTrajectory points every ``output_dt`` s); instead of
+  ``waypoints``, ``poses``: ``{"rows": [...], "start": [...], "units", "tool",
+  "tool_speed", "tool_acceleration"}`` (``planners.cartesian.pose_rows`` rows from
+  ``start``, time-optimal with those tool limits, as ``trajdyn plan --poses``);
 - tuning: ``trajectory`` (a planning part as above, or ``{"quintic": {"q0",
   "q1", "T", "hold"}}``), ``controller`` (``joint_qp``, the default as for
   ``trajdyn tune``, ``computed_torque``, ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any
