@@ -426,3 +426,43 @@ def test_bad_blends_are_named():
     ):
         with pytest.raises(ValueError, match=match):
             CartesianPath(robot, q0, segs, **kw)
+
+
+@SETTINGS
+@given(
+    name=st.sampled_from(("ur5", "panda")),
+    seed=st.integers(0, 2**31 - 1),
+    v=st.floats(0.05, 0.2),
+)
+def test_a_wide_blend_is_crossed_at_speed(name, seed, v):
+    """time_optimal under a tool speed limit keeps more than half of it at both ends of a
+    wide blend (a rest there would force zero), on random corners of 0.3-1.6 rad."""
+    robot = arm(name)[0]
+    rng = np.random.default_rng(seed)
+    q0 = start(name, rng)
+    assume(np.linalg.svd(td.jacobian(robot, q0), compute_uv=False)[-1] > 0.1)
+    T0 = td.fkine(robot, q0)
+    d1, d2 = rng.normal(size=3), rng.normal(size=3)
+    d1, d2 = 0.1 * d1 / np.linalg.norm(d1), 0.1 * d2 / np.linalg.norm(d2)
+    assume(0.3 < np.arccos(np.clip(d1 @ d2 / 0.01, -1, 1)) < 1.6)
+    T1 = moved(T0, d1)
+    T2 = moved(T1, d2)
+    try:
+        path = CartesianPath(robot, q0, [("line", T1), ("line", T2)], blend=0.04)
+    except CartesianPathError:
+        assume(False)
+    limits = planners.Limits(
+        velocity=robot.qd_max,
+        acceleration=np.full(robot.n, 10.0),
+        torque=robot.tau_max,
+        tool_velocity=v,
+    )
+    traj = planners.time_optimal(robot, path, limits)
+    t = np.linspace(0, traj.duration, 6001)
+    P = placements(name, traj.sample(t).q)[:, :3, 3]
+    speed = np.linalg.norm(np.diff(P, axis=0), axis=1) / np.diff(t)
+    mid = 0.5 * (P[1:] + P[:-1])
+    for X in placements(name, path(path.ss_waypoints[1:3]))[:, :3, 3]:  # blend ends
+        k = int(np.argmin(np.linalg.norm(mid - X, axis=1)))
+        assert speed[k] > 0.5 * v
+    assert speed.max() <= v * (1 + 1e-3)
