@@ -310,6 +310,25 @@ class CartesianPath:
             u[m] = L[m] * _law((s[m] - self.ss_waypoints[j]) / L[m], self._rest[j])[0]
         return k, u
 
+    def path_position(self, segment: int, u: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The inverse of ``arc_length`` on one segment: at arc lengths ``u`` (N,) of
+        segment ``segment``, the path position ``s`` and ``du/ds``, ``d2u/ds2`` there
+        (three (N,) arrays; the law is increasing, inverted by bisection to the last bit).
+        A time law in ``u`` (``controllers.ToolReference``'s) maps to ``s`` through it."""
+        k = int(segment)
+        if not 0 <= k < len(self._segments):
+            raise ValueError(f"segment: expected 0..{len(self._segments) - 1}, got {segment!r}")
+        L = float(self.ss_waypoints[k + 1] - self.ss_waypoints[k])
+        y = np.clip(np.atleast_1d(np.asarray(u, dtype=float)) / L, 0.0, 1.0)
+        lo, hi = np.zeros_like(y), np.ones_like(y)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = _law(mid, self._rest[k])[0] < y
+            lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+        x = 0.5 * (lo + hi)
+        _, d1, d2 = _law(x, self._rest[k])
+        return self.ss_waypoints[k] + L * x, d1, d2 / L
+
     def pose(self, s: Any) -> np.ndarray:
         """The geometric tool pose(s) at ``s``: (4, 4) or (N, 4, 4); on a joint
         segment, ``fkine`` of the joint line."""

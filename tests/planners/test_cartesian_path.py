@@ -402,6 +402,16 @@ def test_a_line_tangent_to_an_arc_runs_through():
     T3 = moved(T2, (0, 0.1, 0))
     path = CartesianPath(robot, q0, [("line", T1), ("arc", via, T2), ("line", T3)])
     assert path.rest.tolist() == [[True, False], [False, False], [False, True]]
+    # path_position inverts arc_length; du/ds by central differences of arc_length
+    ss = np.linspace(*path.path_interval, 41)[1:-1]
+    k, u = path.arc_length(ss)
+    for j in range(3):
+        m = k == j
+        s_back, du, _ = path.path_position(j, u[m])
+        assert np.allclose(s_back, ss[m], atol=1e-12)
+        h = 1e-6
+        fd = (path.arc_length(ss[m] + h)[1] - path.arc_length(ss[m] - h)[1]) / (2 * h)
+        assert np.allclose(du, fd, atol=1e-6)
     P = placements("ur5", path(np.linspace(*path.path_interval, 801)))
     assert np.abs(P[:, 2, 3] - T0[2, 3]).max() <= DEV_P  # a planar path
 

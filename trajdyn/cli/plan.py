@@ -30,7 +30,8 @@ plan a limited trajectory through waypoints; table, JSON/CSV, plot
 Plan a trajectory through waypoints under the robot's velocity, acceleration, jerk
 and torque limits. Prints the duration and the peak utilisation of each limit per
 joint, and writes trajectory.json, trajectory.csv, plan.png and motion.html (the
-motion in 3-D, for a browser) into --out.
+motion in 3-D, for a browser) into --out. With --poses, the tool follows lines, arcs
+and blended corners through tool poses (time-optimal, under the tool limits too).
 """
 
 
