@@ -80,7 +80,8 @@ def add_plan_options(p: Any) -> None:
         "--units",
         choices=("deg", "rad"),
         default=None,
-        help="units of the waypoint file (unless the file says so itself)",
+        help="units of the waypoint file, or of a pose file's roll-pitch-yaw and start "
+        "(unless the file says so itself)",
     )
     p.add_argument(
         "--method",
