@@ -63,17 +63,6 @@ def _smoothstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-def _inverse_smoothstep(y: np.ndarray) -> np.ndarray:
-    """x in [0, 1] with sigma(x) = y (sigma increasing): bisection to the last bit."""
-    lo, hi = np.zeros_like(y), np.ones_like(y)
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        below = _smoothstep(mid)[0] < y
-        lo = np.where(below, mid, lo)
-        hi = np.where(below, hi, mid)
-    return 0.5 * (lo + hi)
-
-
 class ToolReference:
     """``path`` (a ``planners.CartesianPath``) timed at tool ``speed`` and ``acceleration``.
 
@@ -148,32 +137,32 @@ class ToolReference:
                     robot, q[m], qd[m]
                 ).reshape(-1, 6)
                 continue
-            x = _inverse_smoothstep(u[m] / L)
             pose[m] = seg.pose(u[m])
             g1, g2 = seg.twist(u[m])
             tw[m] = g1 * ud[m, None]
             acc[m] = g2 * ud[m, None] ** 2 + g1 * udd[m, None]
-            q[m], qd[m], qdd[m] = self._joint(j, x, ud[m], udd[m], g1)
+            q[m], qd[m], qdd[m] = self._joint(j, u[m], ud[m], udd[m], g1)
         js, ts = JointSample(q, qd, qdd), ToolSample(pose, tw, acc)
         if scalar:
             js = JointSample(*(x[0] for x in js))
             ts = ToolSample(*(x[0] for x in ts))
         return js, ts
 
-    def _joint(self, j: int, x: np.ndarray, ud: np.ndarray, udd: np.ndarray, g1: np.ndarray):
-        """q, qd, qdd (N, n) on line or arc segment ``j`` at ``x = (s - s_j) / L`` (N,).
+    def _joint(self, j: int, u: np.ndarray, ud: np.ndarray, udd: np.ndarray, g1: np.ndarray):
+        """q, qd, qdd (N, n) on line or arc segment ``j`` at its arc lengths ``u`` (N,).
 
-        With ``u = L sigma(x)``: ``sd = u' / sigma'``, ``qd = q_u u'`` where
+        The path's own law ``u = L sigma(x)``, ``x = (s - s_j) / L`` (a smoothstep between
+        rests, straight through a tangent junction: ``CartesianPath.path_position``):
+        ``sd = u' / sigma'``, ``qd = q_u u'`` where
         ``q_u = p'(s) / sigma'(x)``, and ``qdd = p''(s) sd^2 + q_u (u'' - sigma''(x) sd^2 / L)``
         (the bracket is ``sigma' sdd``, of the order of ``u''``: no cancellation).
         Where ``sigma'`` vanishes (within 1e-9 of a junction, at rest to ~1e-10) ``q_u``
         is its limit, ``J^+ G'(u)``, the path's own derivative at its junction samples.
         """
         path, L = self.path, self._L[j]
-        s = path.ss_waypoints[j] + L * x
+        s, sg1, sg2 = path.path_position(j, u)
+        sg2 = sg2 * L
         q = path(s)
-        sg1 = 30 * x * x * (1 - x) ** 2
-        sg2 = 60 * x * (1 - x) * (1 - 2 * x)
         ok = sg1 > 1e-9
         sd = np.where(ok, ud / np.where(ok, sg1, 1.0), 0.0)
         q_u = path(s, 1) / np.where(ok, sg1, 1.0)[:, None]

@@ -363,3 +363,23 @@ def test_tool_errors_of_a_diverged_run():
     assert all(np.isfinite(v) for v in s.values())
     assert s["position_max"] == pytest.approx(np.nanmax(res.tool_position_error))
     assert s["position_end"] == res.tool_position_error[finite][-1]
+
+
+def test_joint_reference_on_a_blended_path():
+    """Through a blend the path runs at du/ds = 1 (no rest): the reference's joint path
+    still puts Pinocchio's tool at the reference pose, on every piece."""
+    robot = arm("panda")[0]
+    T0 = td.fkine(robot, Q0)
+    T1, T2 = T0.copy(), T0.copy()
+    T1[:3, 3] += [0.0, 0.15, 0.0]
+    T2[:3, 3] += [0.0, 0.15, -0.12]
+    path = planners.CartesianPath(robot, Q0, [("line", T1), ("line", T2)], blend=0.04)
+    ref = ToolReference(path, 0.3, 2.0)
+    t = np.linspace(0.0, ref.duration, 601)
+    js, ts = ref.sample(t), ref.tool_sample(t)
+    P = placements("panda", js.q)
+    np.testing.assert_allclose(P[:, :3, 3], ts.pose[:, :3, 3], atol=2e-6)
+    assert angles(P[:, :3, :3], ts.pose[:, :3, :3]).max() < 2e-5
+    h = 1e-6
+    a, b = ref.sample(t[1:-1] - h), ref.sample(t[1:-1] + h)
+    np.testing.assert_allclose((b.q - a.q) / (2 * h), js.qd[1:-1], atol=1e-6)

@@ -251,7 +251,7 @@ def blend_circle(corner, d1, d2, r):
 def test_blend_stays_on_the_lines_and_its_tangent_arc(name, seed, frac):
     robot = arm(name)[0]
     rng = np.random.default_rng(seed)
-    q0 = start(name, rng)
+    q0 = start_configuration(name, robot, rng)
     assume(np.linalg.svd(td.jacobian(robot, q0), compute_uv=False)[-1] > 0.05)
     T0 = td.fkine(robot, q0)
     d1, d2 = rng.normal(size=3), rng.normal(size=3)
@@ -412,7 +412,7 @@ def test_a_wide_blend_is_crossed_at_speed(name, seed, v):
     wide blend (a rest there would force zero), on random corners of 0.3-1.6 rad."""
     robot = arm(name)[0]
     rng = np.random.default_rng(seed)
-    q0 = start(name, rng)
+    q0 = start_configuration(name, robot, rng)
     assume(np.linalg.svd(td.jacobian(robot, q0), compute_uv=False)[-1] > 0.1)
     T0 = td.fkine(robot, q0)
     d1, d2 = rng.normal(size=3), rng.normal(size=3)
