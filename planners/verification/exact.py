@@ -36,6 +36,7 @@ down only where needed).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -50,6 +51,7 @@ from planners.verification.polynomials import (
     _h_powers,
     _pieces_eval,
     _theta_coefficients,
+    compiled_sampling,
     piece_range,
     velocity_roots,
 )
@@ -85,6 +87,7 @@ def torque_check(
     target: float = 1.0,
     peak_tol: float | None = None,
     coefficients: dict | None = None,
+    compiled: bool = True,
 ) -> TorqueCheck:
     """Torque utilisation of ``traj`` on ``robot`` against ``bounds`` (lower, upper) (n,).
 
@@ -94,7 +97,9 @@ def torque_check(
     samples do not. With ``peak_tol``, also where the bound exceeds the joint's
     largest sample by more than that (utilisation), so the reported peak is
     within ``peak_tol`` of the true one. ``coefficients``: ``theta_coefficients`` of
-    orders 0 and 1 by order, where the caller has them.
+    orders 0 and 1 by order, where the caller has them. ``compiled``: the sample
+    states, utilisations and bounds in C where it builds (``compiled_sampling``; the
+    same to round-off), else NumPy.
     """
     import trajdyn
 
@@ -114,15 +119,18 @@ def torque_check(
     else:
         rp, rth = velocity_roots(pp, g=g1)
     # parts: (piece, theta0, theta1) between consecutive cuts of each piece
-    cut_p = np.concatenate([np.arange(P), np.arange(P), rp])
-    cut_t = np.concatenate([np.zeros(P), np.ones(P), rth])
-    order = np.lexsort((cut_t, cut_p))
-    cut_p, cut_t = cut_p[order], cut_t[order]
-    same = cut_p[1:] == cut_p[:-1]
-    part_p = cut_p[:-1][same]
-    th0, th1 = cut_t[:-1][same], cut_t[1:][same]
-    wide = th1 - th0 > 1e-14
-    part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
+    if rp.size:
+        cut_p = np.concatenate([np.arange(P), np.arange(P), rp])
+        cut_t = np.concatenate([np.zeros(P), np.ones(P), rth])
+        order = np.lexsort((cut_t, cut_p))
+        cut_p, cut_t = cut_p[order], cut_t[order]
+        same = cut_p[1:] == cut_p[:-1]
+        part_p = cut_p[:-1][same]
+        th0, th1 = cut_t[:-1][same], cut_t[1:][same]
+        wide = th1 - th0 > 1e-14
+        part_p, th0, th1 = part_p[wide], th0[wide], th1[wide]
+    else:  # one part per piece
+        part_p, th0, th1 = np.arange(P), np.zeros(P), np.ones(P)
     # joint velocity scale for "at rest"
     if not frictionless:
         vscale = np.abs(np.moveaxis(g1, -1, 0)).max(axis=(0, 1))
@@ -141,25 +149,45 @@ def torque_check(
     inv_abs = np.maximum(inv_hi, -inv_lo)
     todo = np.arange(nparts)
     kk = k
+    lib = compiled_sampling() if compiled else None
+    if lib is not None:
+        g0c = np.ascontiguousarray(g0t)
+        vs = vscale if not frictionless else np.zeros(0)
     for _ in range(refinements + 1):
         if todo.size == 0:
             break
-        pidx, a0, a1 = part_p[todo], th0[todo], th1[todo]
-        theta = a0[:, None] + (a1 - a0)[:, None] * np.linspace(0.0, 1.0, kk)[None, :]
-        whole = (a0 == 0.0) & (a1 == 1.0)
-        q, qd, qdd = _pieces_eval(g0t, pidx, hh[pidx], theta, whole)  # (S, kk, n) each
+        sel = slice(None) if todo.size == nparts else todo  # all parts: views, no copies
+        pidx, a0, a1 = part_p[sel], th0[sel], th1[sel]
         S = pidx.size
-        if frictionless:
-            qd_f = qd
+        if lib is not None:
+            theta = np.empty((S, kk))
+            q, qd, qdd = (np.empty((S, kk, n)) for _ in range(3))
+            qd_f, s = (qd, None) if frictionless else (np.empty((S, kk, n)), np.empty((S, 1, n)))
+            lib.sample(
+                S, kk, g0c.shape[0], P, n, g0c, hh[pidx], np.asarray(pidx, dtype=np.int64), a0, a1,
+                _unit_grid(kk), vs, theta, q, qd, qdd,
+                qd_f if s is not None else np.zeros(0), s if s is not None else np.zeros(0),
+            )  # fmt: skip
         else:
-            # the sign of the motion inside the part (its middle sample); rest where ~0
-            mid = qd[:, kk // 2]  # (S, n)
-            s = np.where(np.abs(mid) > 1e-12 * vscale, np.sign(mid), 0.0)[:, None, :]
-            qd_f = np.where(np.sign(qd) == s, qd, s * 1e-300)
+            theta = a0[:, None] + (a1 - a0)[:, None] * _unit_grid(kk)[None, :]
+            whole = (a0 == 0.0) & (a1 == 1.0)
+            q, qd, qdd = _pieces_eval(g0t, pidx, hh[pidx], theta, whole)  # (S, kk, n) each
+            if frictionless:
+                qd_f = qd
+            else:
+                # the sign of the motion inside the part (its middle sample); rest where ~0
+                mid = qd[:, kk // 2]  # (S, n)
+                s = np.where(np.abs(mid) > 1e-12 * vscale, np.sign(mid), 0.0)[:, None, :]
+                qd_f = np.where(np.sign(qd) == s, qd, s * 1e-300)
         tau = trajdyn.rne(robot, q.reshape(-1, n), qd_f.reshape(-1, n), qdd.reshape(-1, n))
-        tau = tau.reshape(S, kk, n)
+        tau = np.ascontiguousarray(tau.reshape(S, kk, n), dtype=float)
         samples += S * kk
-        r = np.maximum(tau * inv_hi, tau * inv_lo)  # (S, kk, n)
+        if lib is not None:
+            r, ru, rb = np.empty((S, kk, n)), np.empty((S, n)), np.empty((S, n))
+            best, i = np.empty(n), np.empty(n, dtype=np.int64)
+            lib.reduce(S, kk, n, tau, inv_hi, inv_lo, inv_abs, r, ru, rb, best, i, 0)
+        else:
+            r = np.maximum(tau * inv_hi, tau * inv_lo)  # (S, kk, n)
         if not frictionless:
             # a joint exactly at rest at a sample (a rest start, where the motion leaves
             # it with some acceleration): the drive's torque at that instant has no
@@ -174,30 +202,35 @@ def torque_check(
                 plain = trajdyn.rne(robot, q[si, ki], vel, qdd[si, ki])
                 r[si, ki] = np.maximum(r[si, ki], np.maximum(plain * inv_hi, plain * inv_lo))
                 samples += si.size
-        ru = r.max(axis=1)
-        # between two samples the torque exceeds the larger by at most
-        # delta^2 max|tau''| / 8 ~ |second difference| / 8: per part, the largest
-        # sample plus the largest such excess bounds the whole part
-        d2 = np.abs(tau[:, 2:] - 2 * tau[:, 1:-1] + tau[:, :-2]).max(axis=1)  # (S, n)
-        rb = ru + d2 * inv_abs / 8.0
-        util_store[todo] = np.maximum(util_store[todo], ru)
-        bound_store[todo] = np.maximum(np.minimum(bound_store[todo], rb), util_store[todo])
-        flat = r.reshape(-1, n)
-        i = np.argmax(flat, axis=0)
-        best = flat[i, np.arange(n)]
+        if lib is not None:
+            lib.reduce(S, kk, n, tau, inv_hi, inv_lo, inv_abs, r, ru, rb, best, i, 1)
+        else:
+            ru = r.max(axis=1)
+            # between two samples the torque exceeds the larger by at most
+            # delta^2 max|tau''| / 8 ~ |second difference| / 8: per part, the largest
+            # sample plus the largest such excess bounds the whole part
+            d2 = np.abs(tau[:, 2:] - 2 * tau[:, 1:-1] + tau[:, :-2]).max(axis=1)  # (S, n)
+            rb = ru + d2 * inv_abs / 8.0
+            flat = r.reshape(-1, n)
+            i = np.argmax(flat, axis=0)
+            best = flat[i, np.arange(n)]
+        util_store[sel] = np.maximum(util_store[sel], ru)
+        bound_store[sel] = np.maximum(np.minimum(bound_store[sel], rb), util_store[sel])
         better = best > peak_u
         if better.any():
             si, ki = np.divmod(i, kk)
-            tt = x[pidx[si]] + theta[si, ki] * np.diff(x)[pidx[si]]
+            tt = x[pidx[si]] + theta[si, ki] * hh[pidx[si]]
             peak_u = np.where(better, best, peak_u)
             peak = np.where(better, tau.reshape(-1, n)[i, np.arange(n)], peak)
             peak_t = np.where(better, tt, peak_t)
-        again = (bound_store[todo] > lim) & (util_store[todo] <= lim)
+        again = (bound_store[sel] > lim) & (util_store[sel] <= lim)
         if peak_tol is not None:
-            again |= bound_store[todo] > peak_u + peak_tol
+            again |= bound_store[sel] > peak_u + peak_tol
         again = np.any(again, axis=1)
         todo = todo[again]
         kk = 2 * kk - 1
+    if not rp.size:  # one part per piece
+        return TorqueCheck(util_store, bound_store, peak, peak_t, peak_u, samples)
     util = np.zeros((P, n))
     bound = np.zeros((P, n))
     if nparts:  # part_p is sorted: each piece's parts are contiguous
@@ -205,6 +238,14 @@ def torque_check(
         util[part_p[first]] = np.maximum.reduceat(util_store, first, axis=0)
         bound[part_p[first]] = np.maximum.reduceat(bound_store, first, axis=0)
     return TorqueCheck(util, bound, peak, peak_t, peak_u, samples)
+
+
+@functools.lru_cache(maxsize=16)
+def _unit_grid(k: int) -> np.ndarray:
+    """linspace(0, 1, k), read-only: the samples' places within a part."""
+    u = np.linspace(0.0, 1.0, k)
+    u.flags.writeable = False
+    return u
 
 
 # ---------------------------------------------------------------- the verifier
@@ -278,6 +319,7 @@ def verify(
     target: float = 1.0,
     kinds: tuple | None = None,
     exact_peak: bool = True,
+    compiled: bool = True,
 ) -> Verification:
     """Verify ``traj`` against ``limits`` and (with ``robot``, where finite) the robot's
     joint position limits. See the module docstring.
@@ -290,6 +332,8 @@ def verify(
     bound stays within ``target`` (1 + tolerance) is cleared without roots and
     reports its larger end value. ``kinds``: restrict to these limit kinds.
     Jerk: an acceleration jump at a breakpoint is an infinite jerk.
+    ``compiled``: the torque samples in C where it builds (``torque_check``; the
+    same to round-off), else NumPy.
     """
     n = traj.n
     pp = traj.pp
@@ -361,6 +405,7 @@ def verify(
             target=target,
             peak_tol=1e-4 if exact_peak else None,
             coefficients={r: theta_coef(r) for r in (0, 1)},
+            compiled=compiled,
         )
         piece_util["torque"] = tc.bound
         # the sampled peak (refined to within 1e-4 with exact_peak); the bound where it

@@ -6,6 +6,11 @@ bound its range (the convex-hull property), so most pieces are cleared by one
 batched matrix product; on the others the extremes are the values at the ends and
 at the real roots of g' in (0, 1), found as the eigenvalues of the companion
 matrices (batched by degree). The peaks are exact to round-off, not sampled.
+
+The torque samples' states, utilisations and error bounds run in C where a
+compiler works (``compiled_sampling``: ``planners/verification/_sampling.c``,
+built into trajdyn's cache at first use), else in NumPy; the two agree to
+round-off (``tests/test_verification_native.py``).
 """
 
 from __future__ import annotations
@@ -13,11 +18,29 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
 from planners.trajectory import _derivative_matrix
+from trajdyn import native
+
+_SOURCE = Path(__file__).with_name("_sampling.c")
+_LOADED: list[ModuleType | None] = []
+
+
+def compiled_sampling() -> ModuleType | None:
+    """The C loops of ``planners/verification/_sampling.c`` (torque sample states,
+    utilisations and error bounds), compiled into trajdyn's cache at first use
+    (``trajdyn.native.load_source``); ``None`` where no C compiler works or
+    ``TRAJDYN_NO_COMPILE`` is set: the NumPy code runs instead."""
+    if native.disabled():
+        return None
+    if not _LOADED:
+        _LOADED.append(native.load_source("_sampling", _SOURCE.read_text()))
+    return _LOADED[0]
 
 
 def theta_coefficients(pp: Any, order: int) -> np.ndarray:

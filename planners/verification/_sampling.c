@@ -1,0 +1,235 @@
+/* The verifier's inner loops in C: planners.verification's compiled path.
+ *
+ * Compiled at first use into trajdyn's cache (trajdyn.native.load_source);
+ * without a C compiler (or with TRAJDYN_NO_COMPILE) the NumPy code in
+ * planners/verification/exact.py (torque_check) runs. Same quantities: ``reduce``
+ * bit for bit (the same IEEE operations in the same order), ``sample`` to
+ * round-off (Horner where NumPy uses a BLAS product);
+ * tests/test_verification_native.py compares the two.
+ *
+ * sample(S, k, d1, P, n, g0t, h, piece, a0, a1, lin, vscale, theta, q, qd, qdd, qdf, sgn)
+ *   Positions, velocities and accelerations at theta = a0 + (a1 - a0) lin[j] of
+ *   S parts of pieces ``piece`` (int64, S): g0t (d1, P, n) ascending theta
+ *   coefficients of the position, h (S) the parts' piece durations; out: theta
+ *   (S, k), q, qd, qdd (S, k, n). With vscale (n) (friction; else length 0): sgn
+ *   (S, n) the sign of the motion (the middle sample's velocity, 0 where within
+ *   1e-12 vscale of rest) and qdf the velocity for one-sided friction (qd where
+ *   its sign is the motion's, else sgn 1e-300).
+ * reduce(S, k, n, tau, inv_hi, inv_lo, inv_abs, r, ru, rb, best, arg, stage)
+ *   stage 0: r = max(tau inv_hi, tau inv_lo) (S, k, n) only. Stage 1, from r
+ *   (as the caller left it): ru (S, n) the largest r of each part, rb = ru +
+ *   |second difference of tau|max inv_abs / 8, and per joint the largest r over
+ *   all samples, best (n), at flat sample arg (int64 n; the first on ties).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+
+static int get(PyObject *o, Py_buffer *b, Py_ssize_t n, char kind, int writable,
+               const char *name) {
+    if (PyObject_GetBuffer(o, b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0)) < 0)
+        return -1;
+    const char *f = b->format;
+    if (f != NULL && (f[0] == '=' || f[0] == '@' || f[0] == '<') && f[1] != 0) f++;
+    int ok = f != NULL && f[1] == 0 && b->itemsize == 8
+             && (kind == 'd' ? f[0] == 'd' : (f[0] == 'q' || f[0] == 'l'));
+    if (!ok || b->len != n * 8) {
+        PyBuffer_Release(b);
+        PyErr_Format(PyExc_ValueError, "_sampling: %s must be %zd contiguous %s", name, n,
+                     kind == 'd' ? "float64" : "int64");
+        return -1;
+    }
+    return 0;
+}
+
+static void release(Py_buffer **all, int m) {
+    for (int i = 0; i < m; i++) PyBuffer_Release(all[i]);
+}
+
+#if defined(__GNUC__) && !defined(__clang__)
+#define VECTORIZE __attribute__((optimize("O3")))
+#else
+#define VECTORIZE
+#endif
+
+/* out[j n + c] = sum_m e[m n + c] t[j]^m (m = 0..D; 0 where D < 0), Horner, all k
+ * samples and n joints side by side (independent chains) */
+VECTORIZE static void horner(const double *restrict e, Py_ssize_t D, Py_ssize_t k, Py_ssize_t n,
+                             const double *restrict t, double *restrict out) {
+    if (D < 0) {
+        for (Py_ssize_t i = 0; i < k * n; i++) out[i] = 0.0;
+        return;
+    }
+    for (Py_ssize_t j = 0; j < k; j++)
+        for (Py_ssize_t c = 0; c < n; c++) out[j * n + c] = e[D * n + c];
+    for (Py_ssize_t m = D - 1; m >= 0; m--)
+        for (Py_ssize_t j = 0; j < k; j++) {
+            const double tj = t[j];
+            for (Py_ssize_t c = 0; c < n; c++) out[j * n + c] = out[j * n + c] * tj + e[m * n + c];
+        }
+}
+
+/* theta derivatives to time derivatives: qd / h, qdd / h^2 */
+VECTORIZE static void scale(double *restrict v, double *restrict a, Py_ssize_t m, double h,
+                            double h2) {
+    for (Py_ssize_t i = 0; i < m; i++) {
+        v[i] /= h;
+        a[i] /= h2;
+    }
+}
+
+static double sgn(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }
+
+static PyObject *sample(PyObject *self, PyObject *args) {
+    Py_ssize_t S, k, d1, P, n;
+    PyObject *o[13];
+    if (!PyArg_ParseTuple(args, "nnnnnOOOOOOOOOOOOO", &S, &k, &d1, &P, &n, &o[0], &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &o[11], &o[12]))
+        return NULL;
+    Py_buffer b[13];
+    Py_buffer *all[13];
+    Py_ssize_t nv = PyObject_Length(o[6]);
+    if (nv < 0) return NULL;
+    int fric = nv > 0;
+    Py_ssize_t sizes[13] = {d1 * P * n, S, S, S, S, k, fric ? n : 0, S * k, S * k * n, S * k * n,
+                            S * k * n, fric ? S * k * n : 0, fric ? S * n : 0};
+    const char *names[13] = {"g0t", "h", "piece", "a0", "a1", "lin", "vscale", "theta", "q", "qd",
+                             "qdd", "qdf", "sgn"};
+    if (d1 < 1 || k < 1) {
+        PyErr_SetString(PyExc_ValueError, "_sampling.sample: d1 and k must be >= 1");
+        return NULL;
+    }
+    for (int i = 0; i < 13; i++) {
+        if (get(o[i], &b[i], sizes[i], i == 2 ? 'q' : 'd', i >= 7, names[i]) < 0) {
+            release(all, i);
+            return NULL;
+        }
+        all[i] = &b[i];
+    }
+    const double *g = b[0].buf, *h = b[1].buf, *a0 = b[3].buf, *a1 = b[4].buf, *lin = b[5].buf,
+                 *vs = b[6].buf;
+    const int64_t *piece = b[2].buf;
+    double *th = b[7].buf, *q = b[8].buf, *qd = b[9].buf, *qdd = b[10].buf, *qdf = b[11].buf,
+           *sg = b[12].buf;
+    for (Py_ssize_t s = 0; s < S; s++) {
+        if (piece[s] < 0 || piece[s] >= P) {
+            release(all, 13);
+            PyErr_SetString(PyExc_ValueError, "_sampling.sample: piece index out of range");
+            return NULL;
+        }
+    }
+    double *c0 = malloc(sizeof(double) * 3 * (size_t)(d1 * n));
+    if (c0 == NULL) {
+        release(all, 13);
+        return PyErr_NoMemory();
+    }
+    Py_BEGIN_ALLOW_THREADS
+    const Py_ssize_t D = d1 - 1, stride = P * n;
+    double *c1 = c0 + d1 * n, *c2 = c1 + d1 * n;
+    for (Py_ssize_t s = 0; s < S; s++) {
+        const double *gp = g + piece[s] * n;
+        const double hs = h[s], h2 = hs * hs, w = a1[s] - a0[s];
+        /* the piece's coefficients [m][joint], and those of its first two derivatives */
+        for (Py_ssize_t m = 0; m <= D; m++)
+            for (Py_ssize_t c = 0; c < n; c++) {
+                const double gm = gp[m * stride + c];
+                c0[m * n + c] = gm;
+                if (m >= 1) c1[(m - 1) * n + c] = (double)m * gm;
+                if (m >= 2) c2[(m - 2) * n + c] = (double)(m * (m - 1)) * gm;
+            }
+        double *qs = q + s * k * n, *vs_ = qd + s * k * n, *as = qdd + s * k * n, *ts = th + s * k;
+        for (Py_ssize_t j = 0; j < k; j++) ts[j] = a0[s] + w * lin[j];
+        horner(c0, D, k, n, ts, qs);
+        horner(c1, D - 1, k, n, ts, vs_);
+        horner(c2, D - 2, k, n, ts, as);
+        scale(vs_, as, k * n, hs, h2);
+        if (fric) {
+            const double *mid = qd + (s * k + k / 2) * n;
+            for (Py_ssize_t c = 0; c < n; c++)
+                sg[s * n + c] = fabs(mid[c]) > 1e-12 * vs[c] ? sgn(mid[c]) : 0.0;
+            for (Py_ssize_t j = 0; j < k; j++)
+                for (Py_ssize_t c = 0; c < n; c++) {
+                    const Py_ssize_t i = (s * k + j) * n + c;
+                    const double m = sg[s * n + c];
+                    qdf[i] = sgn(qd[i]) == m ? qd[i] : m * 1e-300;
+                }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    free(c0);
+    release(all, 13);
+    Py_RETURN_NONE;
+}
+
+static PyObject *reduce(PyObject *self, PyObject *args) {
+    Py_ssize_t S, k, n;
+    int stage;
+    PyObject *o[9];
+    if (!PyArg_ParseTuple(args, "nnnOOOOOOOOOi", &S, &k, &n, &o[0], &o[1], &o[2], &o[3], &o[4],
+                          &o[5], &o[6], &o[7], &o[8], &stage))
+        return NULL;
+    Py_buffer b[9];
+    Py_buffer *all[9];
+    Py_ssize_t sizes[9] = {S * k * n, n, n, n, S * k * n, S * n, S * n, n, n};
+    const char *names[9] = {"tau", "inv_hi", "inv_lo", "inv_abs", "r", "ru", "rb", "best", "arg"};
+    if (k < 3 || S < 1) {
+        PyErr_SetString(PyExc_ValueError, "_sampling.reduce: needs k >= 3 and S >= 1");
+        return NULL;
+    }
+    for (int i = 0; i < 9; i++) {
+        if (get(o[i], &b[i], sizes[i], i == 8 ? 'q' : 'd', i >= 4, names[i]) < 0) {
+            release(all, i);
+            return NULL;
+        }
+        all[i] = &b[i];
+    }
+    const double *tau = b[0].buf, *ih = b[1].buf, *il = b[2].buf, *ia = b[3].buf;
+    double *r = b[4].buf, *ru = b[5].buf, *rb = b[6].buf, *best = b[7].buf;
+    int64_t *arg = b[8].buf;
+    Py_BEGIN_ALLOW_THREADS
+    if (stage == 0) {
+        for (Py_ssize_t i = 0; i < S * k; i++)
+            for (Py_ssize_t c = 0; c < n; c++) {
+                const double x = tau[i * n + c], u = x * ih[c], l = x * il[c];
+                r[i * n + c] = (u >= l || isnan(u)) ? u : l;
+            }
+    } else {
+        for (Py_ssize_t c = 0; c < n; c++) {
+            best[c] = r[c];
+            arg[c] = 0;
+        }
+        for (Py_ssize_t s = 0; s < S; s++) {
+            const double *ts = tau + s * k * n, *rs = r + s * k * n;
+            for (Py_ssize_t c = 0; c < n; c++) {
+                double mu = rs[c], md = 0.0;
+                for (Py_ssize_t j = 1; j < k; j++) mu = rs[j * n + c] > mu ? rs[j * n + c] : mu;
+                for (Py_ssize_t j = 0; j + 2 < k; j++) {
+                    const double d = fabs(ts[(j + 2) * n + c] - 2.0 * ts[(j + 1) * n + c] + ts[j * n + c]);
+                    md = j == 0 || d > md ? d : md;
+                }
+                ru[s * n + c] = mu;
+                rb[s * n + c] = mu + md * ia[c] / 8.0;
+                for (Py_ssize_t j = 0; j < k; j++)
+                    if (rs[j * n + c] > best[c]) {
+                        best[c] = rs[j * n + c];
+                        arg[c] = s * k + j;
+                    }
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release(all, 9);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"sample", sample, METH_VARARGS, "States at the torque samples (see the source)."},
+    {"reduce", reduce, METH_VARARGS, "Utilisations and error bounds of the samples (see the source)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_sampling", NULL, -1, methods};
+
+PyMODINIT_FUNC PyInit__sampling(void) { return PyModule_Create(&module); }
