@@ -13,6 +13,7 @@ velocity curve: tests/planners/test_planners_cruise.py).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -221,12 +222,23 @@ def _taylor(pp: PPoly, s: np.ndarray) -> np.ndarray:
     deg = c.shape[0] - 1
     a = c[::-1, i, :].transpose(1, 0, 2)  # (len(s), deg+1, n), a_m in row m
     dpow = d[:, None] ** np.arange(deg + 1)  # (len(s), deg+1)
+    binom, shift = _taylor_weights(deg)
+    W = binom * dpow[:, shift]  # (len(s), deg+1, deg+1)
+    return np.matmul(W, a)
+
+
+@functools.lru_cache(maxsize=16)
+def _taylor_weights(deg: int) -> tuple[np.ndarray, np.ndarray]:
+    """C(m, k) where m >= k (else 0) and the power m - k (clipped at 0), both
+    (deg+1, deg+1) indexed [k, m]: ``_taylor``'s constant factors, read-only."""
     k, m = np.meshgrid(np.arange(deg + 1), np.arange(deg + 1), indexing="ij")
     binom = np.where(
         m >= k, [[math.comb(mm, kk) for mm in range(deg + 1)] for kk in range(deg + 1)], 0
     )
-    W = binom * dpow[:, np.clip(m - k, 0, deg)]  # (len(s), deg+1, deg+1)
-    return np.matmul(W, a)
+    shift = np.clip(m - k, 0, deg)
+    binom.flags.writeable = False
+    shift.flags.writeable = False
+    return binom, shift
 
 
 def _polymul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
