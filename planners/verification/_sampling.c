@@ -48,7 +48,12 @@ static void release(Py_buffer **all, int m) {
     for (int i = 0; i < m; i++) PyBuffer_Release(all[i]);
 }
 
-#if defined(__GNUC__) && !defined(__clang__)
+/* the loops vectorised (O3), with an AVX2 clone picked at load time where the CPU has
+ * it: the same IEEE operations in the same order either way (no FMA contraction:
+ * -ffp-contract=off), only wider */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define VECTORIZE __attribute__((optimize("O3"), target_clones("avx2", "default")))
+#elif defined(__GNUC__) && !defined(__clang__)
 #define VECTORIZE __attribute__((optimize("O3")))
 #else
 #define VECTORIZE
