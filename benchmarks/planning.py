@@ -28,12 +28,14 @@ at ~400 gridpoints torque coefficients 0.46 / 0.45 / 0.63 (one ``path_torque``
 kernel call over 402 states); the two passes 1.9 / 1.9 / 2.1 (about 100 array
 operations over the (N, 24-28) stage rows: u-lines, the stage polygons' x
 intervals by Newton steps, exact pruning to the 1-3 lines that can bind; then
-the per-stage Python loops); the exact output 0.7; the exact verification and
-repair 1.7 / 1.5 / 1.7, of which the kinematic extremes 0.3 (Bernstein bounds
-of every piece from one 2-D matrix product; roots only where a bound reaches
-a limit) and the torque 0.8-0.9 (5 samples per piece, ~2000 states, in one
-``rne`` call on the compiled path, friction one-sided at every velocity
-reversal, a second-difference error bound; ``planners.verification.exact.torque_check``).
+the per-stage Python loops); the exact output 0.6-0.7; the exact verification and
+repair 1.2-1.3 on the Puma (of its 2.7-2.9 ms in all), of which the kinematic
+extremes 0.3 (Bernstein bounds of every piece from one 2-D matrix product; roots
+only where a bound reaches a limit) and the torque the rest (5 samples per piece,
+~2000 states, in one ``rne`` call on the compiled path, friction one-sided at
+every velocity reversal, a second-difference error bound; the samples' states,
+utilisations and bounds in C, ``planners/verification/_sampling.c``;
+``planners.verification.exact.torque_check``).
 At ~1000 gridpoints (the cruise pieces' quintic time law makes every piece
 degree 15): coefficients 0.7 / 0.7 / 1.0, passes 3.8 / 3.6 / 4.1, output 2.3,
 verification 4.1 / 3.7 / 4.3 (kinematic 0.9-1.0, torque 2.0-2.7, 5000 states).
