@@ -120,6 +120,28 @@ def test_reduce_bit_equal_numpy(seed, S, k):
     np.testing.assert_array_equal(best, flat.max(axis=0))
 
 
+def test_reduce_propagates_nan_as_numpy():
+    """A NaN torque gives NaN where NumPy's max and argmax give it (the first NaN)."""
+    rng = np.random.default_rng(3)
+    S, k = 4, 7
+    tau = rng.normal(0.0, 50.0, (S, k, 6))
+    tau[1, 3, 2] = tau[2, 0, 2] = tau[0, 5, 4] = np.nan
+    inv_hi, inv_lo = 1.0 / TORQUE, -1.0 / TORQUE
+    inv_abs = np.maximum(inv_hi, -inv_lo)
+    r, ru, rb = np.empty((S, k, 6)), np.empty((S, 6)), np.empty((S, 6))
+    best, arg = np.empty(6), np.empty(6, dtype=np.int64)
+    lib = compiled_sampling()
+    for stage in (0, 1):
+        lib.reduce(S, k, 6, tau, inv_hi, inv_lo, inv_abs, r, ru, rb, best, arg, stage)
+    want_r = np.maximum(tau * inv_hi, tau * inv_lo)
+    np.testing.assert_array_equal(r, want_r)
+    np.testing.assert_array_equal(ru, want_r.max(axis=1))
+    d2 = np.abs(tau[:, 2:] - 2 * tau[:, 1:-1] + tau[:, :-2]).max(axis=1)
+    np.testing.assert_array_equal(rb, want_r.max(axis=1) + d2 * inv_abs / 8.0)
+    np.testing.assert_array_equal(arg, np.argmax(want_r.reshape(-1, 6), axis=0))
+    np.testing.assert_array_equal(best, want_r.reshape(-1, 6).max(axis=0))
+
+
 @SETTINGS
 @given(
     seed=st.integers(0, 2**32 - 1),

@@ -208,19 +208,25 @@ static PyObject *reduce(PyObject *self, PyObject *args) {
         for (Py_ssize_t s = 0; s < S; s++) {
             const double *ts = tau + s * k * n, *rs = r + s * k * n;
             for (Py_ssize_t c = 0; c < n; c++) {
+                /* NaN propagates as in NumPy's max and argmax (the first NaN wins) */
                 double mu = rs[c], md = 0.0;
-                for (Py_ssize_t j = 1; j < k; j++) mu = rs[j * n + c] > mu ? rs[j * n + c] : mu;
+                for (Py_ssize_t j = 1; j < k; j++) {
+                    const double v = rs[j * n + c];
+                    if (v > mu || (isnan(v) && !isnan(mu))) mu = v;
+                }
                 for (Py_ssize_t j = 0; j + 2 < k; j++) {
                     const double d = fabs(ts[(j + 2) * n + c] - 2.0 * ts[(j + 1) * n + c] + ts[j * n + c]);
-                    md = j == 0 || d > md ? d : md;
+                    if (j == 0 || d > md || (isnan(d) && !isnan(md))) md = d;
                 }
                 ru[s * n + c] = mu;
                 rb[s * n + c] = mu + md * ia[c] / 8.0;
-                for (Py_ssize_t j = 0; j < k; j++)
-                    if (rs[j * n + c] > best[c]) {
-                        best[c] = rs[j * n + c];
+                for (Py_ssize_t j = 0; j < k; j++) {
+                    const double v = rs[j * n + c];
+                    if (!isnan(best[c]) && (v > best[c] || isnan(v))) {
+                        best[c] = v;
                         arg[c] = s * k + j;
                     }
+                }
             }
         }
     }
