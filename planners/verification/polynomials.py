@@ -68,7 +68,9 @@ def _theta_coefficients(c: np.ndarray, hp: np.ndarray, order: int) -> np.ndarray
     if order > deg:
         return np.zeros((*c.shape[1:], 1))
     f = _perm(deg, order)[:, None] * hp[: deg + 1 - order]
-    return (c[deg - order :: -1] * f[:, :, None]).transpose(1, 2, 0)
+    # ascending order copied first: a product over a reversed view runs ~2x slower
+    asc = np.ascontiguousarray(c[deg - order :: -1])
+    return (asc * f[:, :, None]).transpose(1, 2, 0)
 
 
 @functools.lru_cache(maxsize=64)
