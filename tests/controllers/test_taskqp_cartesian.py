@@ -115,20 +115,28 @@ def test_tool_errors_against_pinocchio():
     assert s["orientation_end"] == pytest.approx(dr[-1], rel=1e-5, abs=1e-12)
 
 
-def test_joint_reference_tracks_the_line():
-    """The reference's joint path puts Pinocchio's tool on the line (to the path's
-    tolerance), and its velocity and acceleration are the time derivatives of its samples."""
-    path = line_path()
-    ref = ToolReference(path, SPEED, ACCEL)
-    t = np.linspace(0.0, ref.duration, 401)
+def _joint_reference_on_the_tool(ref: ToolReference, t: np.ndarray) -> tuple:
+    """Pinocchio's tool on the reference's joint path is at its tool pose (the path's
+    tolerance), and its velocity is the central difference of its samples."""
     js, ts = ref.sample(t), ref.tool_sample(t)
     P = placements("panda", js.q)
     np.testing.assert_allclose(P[:, :3, 3], ts.pose[:, :3, 3], atol=2e-6)
     assert angles(P[:, :3, :3], ts.pose[:, :3, :3]).max() < 2e-5
-    # central differences: O(h) where the path's third derivative jumps (its pieces' ends)
     h = 1e-6
     a, b = ref.sample(t[1:-1] - h), ref.sample(t[1:-1] + h)
     np.testing.assert_allclose((b.q - a.q) / (2 * h), js.qd[1:-1], atol=1e-6)
+    return js, ts
+
+
+def test_joint_reference_tracks_the_line():
+    """The reference's joint path puts Pinocchio's tool on the line (to the path's
+    tolerance), and its velocity and acceleration are the time derivatives of its samples."""
+    ref = ToolReference(line_path(), SPEED, ACCEL)
+    t = np.linspace(0.0, ref.duration, 401)
+    js, ts = _joint_reference_on_the_tool(ref, t)
+    # central differences of the velocity: O(h) where the path's third derivative jumps
+    h = 1e-6
+    a, b = ref.sample(t[1:-1] - h), ref.sample(t[1:-1] + h)
     np.testing.assert_allclose((b.qd - a.qd) / (2 * h), js.qdd[1:-1], atol=1e-4)
     # the twist is the line's direction times the speed; the speed law peaks at SPEED
     d = LINE / np.linalg.norm(LINE)
@@ -375,11 +383,4 @@ def test_joint_reference_on_a_blended_path():
     T2[:3, 3] += [0.0, 0.15, -0.12]
     path = planners.CartesianPath(robot, Q0, [("line", T1), ("line", T2)], blend=0.04)
     ref = ToolReference(path, 0.3, 2.0)
-    t = np.linspace(0.0, ref.duration, 601)
-    js, ts = ref.sample(t), ref.tool_sample(t)
-    P = placements("panda", js.q)
-    np.testing.assert_allclose(P[:, :3, 3], ts.pose[:, :3, 3], atol=2e-6)
-    assert angles(P[:, :3, :3], ts.pose[:, :3, :3]).max() < 2e-5
-    h = 1e-6
-    a, b = ref.sample(t[1:-1] - h), ref.sample(t[1:-1] + h)
-    np.testing.assert_allclose((b.q - a.q) / (2 * h), js.qd[1:-1], atol=1e-6)
+    _joint_reference_on_the_tool(ref, np.linspace(0.0, ref.duration, 601))
