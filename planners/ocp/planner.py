@@ -36,6 +36,7 @@ or unverified is returned.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from typing import Any
@@ -44,9 +45,10 @@ import numpy as np
 from scipy.interpolate import PPoly
 
 import trajdyn
+from planners.clearance import _obstacles, clearance_check, default_geometry
 from planners.errors import ConvergenceError, InfeasibleError
 from planners.limits import Limits, joint_label
-from planners.ocp import phases, transcription, verification, warmstart
+from planners.ocp import obstacles, phases, transcription, verification, warmstart
 from planners.trajectory import Trajectory, exact_rest
 from trajdyn.chain import chain
 
@@ -161,6 +163,11 @@ def optimal(
     hessian: str = "auto",
     expand: bool = False,
     ipopt_options: dict | None = None,
+    scene: Any = None,
+    clearance: float = 0.005,
+    geometry: Any = None,
+    seed: int | None = 0,
+    clearance_rounds: int = 3,
 ) -> Trajectory:
     """The minimum-time (or minimum-effort) motion of ``robot`` through ``waypoints``.
 
@@ -188,6 +195,16 @@ def optimal(
     ``"exact"`` or ``"limited-memory"``; ``expand``: expand the NLP into SX
     (faster iterations, a set-up of seconds per new layout).
     ``ipopt_options``: extra IPOPT options (override the defaults).
+    ``scene`` (a ``planners.Scene``): the motion keeps ``clearance`` (m) from
+    its obstacles, proven between samples (``planners.clearance_check`` on the
+    robot's ``geometry``, default capsules along its links). The warm start is
+    ``collision_free_path`` (with ``seed``) timed by ``time_optimal`` (or
+    ``jerk_limited``); the NLP holds a lower bound on every near ball-obstacle
+    distance (``planners.ocp.obstacles``) at the nodes and midpoints, above the
+    clearance plus a margin; where the proof fails, the margin grows and the
+    pairs the solution came near are added, at most ``clearance_rounds``
+    re-solves, after which the warm start is returned (``info["optimal"]``
+    says why). Minimum time, at rest at both ends.
 
     Returns a ``Trajectory`` (method ``"optimal"``); ``info``: node and
     waypoint times, the objective, IPOPT's status and iterations per solve
@@ -243,11 +260,15 @@ def optimal(
     if N < 2 * P:
         raise ValueError(f"intervals: expected at least {2 * P} for {P} segments, got {N}")
     rest = not np.any(v0) and not np.any(v1)
+    around = _around(robot, scene, clearance, geometry, seed, objective, rest, warm_start)
+    if around is not None and (not isinstance(clearance_rounds, int) or clearance_rounds < 0):
+        raise ValueError(f"clearance_rounds: expected an integer >= 0, got {clearance_rounds!r}")
 
     t_guess = time.perf_counter()
     guess = warmstart.initial_guess(
-        robot, points, v0, v1, limits, order, N, objective, duration, eps, warm=warm_start
-    )
+        robot, points, v0, v1, limits, order, N, objective, duration, eps, warm=warm_start,
+        around=around,
+    )  # fmt: skip
     t_guess = time.perf_counter() - t_guess
 
     # order 2 with Coulomb friction: the torque at the rest ends' instants is an NLP row
@@ -259,42 +280,61 @@ def optimal(
     p, sc = phases.scales(layout, limits, guess.state, tref)
     ipopt = _IpoptOptions(verbose, expand, tol, ipopt_options)
     strategies = _strategies(hessian, int(max_iter))
+    base = guess.base
+    bounds = functools.partial(
+        phases.bounds, layout, robot, limits, points, v0, v1, sc, tref, duration, margin
+    )
     t_setup = time.perf_counter()
+    rounds = None
+    if around is not None:
+        rounds = _ClearanceRounds(robot, around, guess, layout, bounds)
+        layout, bounds = rounds.layout, rounds.bounds
     transcription.solver(robot, layout, ipopt(*strategies[0]))
     t_setup = time.perf_counter() - t_setup
 
     t_solve = time.perf_counter()
-    bounds = functools.partial(
-        phases.bounds, layout, robot, limits, points, v0, v1, sc, tref, duration, margin
-    )
-    x, traj, runs = _solve(
-        robot, layout, guess, p, sc, bounds, ipopt, strategies, objective, limits, margin,
-        repairs=int(repairs), verify=verify,
-    )  # fmt: skip
-    t_solve = time.perf_counter() - t_solve
-
-    traj = _result(robot, layout, traj, x, tref, runs, guess, objective, eps, margin)
-    if rest:  # a planned rest is exact: no round-off velocity to switch Coulomb friction on
-        traj = Trajectory(exact_rest(traj.pp), traj.joint_names, traj.method, traj.info)
-    base = guess.base
-    if verify:
-        t0 = time.perf_counter()
-        if rest:
-            traj, report = verification.slow_down(robot, traj, limits)
-        else:
-            report = verification.verify(robot, traj, limits)
-        traj.info["verify_s"] = time.perf_counter() - t0
-        if not report.ok:
-            failed = (
-                f"optimal: the solution still exceeds a limit after {repairs} repairs and the "
-                f"slow-down: {report.worst()}"
-            )
-            if not (fallback and objective == "time" and base is not None):
-                raise ConvergenceError(
-                    failed + "; try more intervals", status="verification", solves=runs
+    x, runs = None, []
+    while True:
+        x, traj, more = _solve(
+            robot, layout, guess, p, sc, bounds, ipopt, strategies, objective, limits, margin,
+            repairs=int(repairs), verify=verify, x0=x,
+        )  # fmt: skip
+        runs += more
+        traj = _result(robot, layout, traj, x, tref, runs, guess, objective, eps, margin)
+        if rest:  # a planned rest is exact: no round-off velocity to switch Coulomb friction on
+            traj = Trajectory(exact_rest(traj.pp), traj.joint_names, traj.method, traj.info)
+        if verify:
+            t0 = time.perf_counter()
+            if rest:
+                traj, report = verification.slow_down(robot, traj, limits)
+            else:
+                report = verification.verify(robot, traj, limits)
+            traj.info["verify_s"] = time.perf_counter() - t0
+            if not report.ok:
+                failed = (
+                    f"optimal: the solution still exceeds a limit after {repairs} repairs and "
+                    f"the slow-down: {report.worst()}"
                 )
-            return _warm_start_result(base, failed + ": the warm start is returned", runs, None)
-        traj.info["check"] = report.summary()["utilisation"]
+                if not (fallback and objective == "time" and base is not None):
+                    raise ConvergenceError(
+                        failed + "; try more intervals", status="verification", solves=runs
+                    )
+                return _warm_start_result(base, failed + ": the warm start is returned", runs, None)
+            traj.info["check"] = report.summary()["utilisation"]
+        if rounds is None:
+            break
+        proof = rounds.prove(traj)
+        if proof.ok:
+            traj.info["clearance"] = rounds.info(proof)
+            break
+        if rounds.done >= clearance_rounds:
+            reason = (
+                f"the optimised motion does not keep its clearance after {rounds.done} "
+                f"re-solves ({proof}): the warm start is returned"
+            )
+            return _warm_start_result(base, reason, runs, None)
+        layout, bounds = rounds.tighten(traj, proof)
+    t_solve = time.perf_counter() - t_solve
     traj.info["timings"] = {
         "warm_start_s": t_guess,
         "setup_s": t_setup,
@@ -309,6 +349,113 @@ def optimal(
         )
         return _warm_start_result(base, reason, runs, traj)
     return traj
+
+
+def _around(
+    robot: Any,
+    scene: Any,
+    clearance: float,
+    geometry: Any,
+    seed: Any,
+    objective: str,
+    rest: bool,
+    warm: bool,
+) -> warmstart.Around | None:
+    """The scene to plan around, checked (None without one)."""
+    if scene is None:
+        return None
+    if not isinstance(clearance, int | float) or not np.isfinite(clearance) or clearance < 0:
+        raise ValueError(f"clearance: must be a non-negative distance (m), got {clearance!r}")
+    if objective != "time" or not rest or not warm:
+        raise ValueError(
+            "scene: optimal plans around obstacles for minimum time, at rest at both ends, "
+            "warm-started (objective='time', no end velocities, warm_start=True)"
+        )
+    geom = default_geometry(robot) if geometry is None else geometry
+    return warmstart.Around(_obstacles(scene), float(clearance), geom, seed)
+
+
+class _ClearanceRounds:
+    """The obstacle rows of the NLP and the rounds that tighten them.
+
+    The rows hold each near ball-obstacle lower bound (``planners.ocp.obstacles``)
+    at least ``clearance + margin`` (``MARGIN``, doubled each round) at the nodes
+    and midpoints, or where the warm start itself is closer (the ball cover is
+    conservative by up to ``obstacles.EXCESS``), at least the warm start's value
+    there. A round adds the pairs the last solution came within ``REACH`` of.
+    """
+
+    REACH = 0.1  # m: pairs this near along a motion are constrained
+    MARGIN = 0.003  # m: above the clearance, for the motion between samples
+
+    def __init__(
+        self,
+        robot: Any,
+        around: warmstart.Around,
+        guess: warmstart.Guess,
+        layout: transcription.Layout,
+        bounds: Any,
+    ) -> None:
+        self.robot, self.around, self.guess = robot, around, guess
+        self.balls = obstacles.cover(around.geometry)
+        self.margin = self.MARGIN
+        self.done = 0
+        self._plain_layout, self._plain_bounds = layout, bounds
+        self.rows = obstacles.select(
+            robot, self.balls, around.obstacles, self._dense(guess.base), self.REACH
+        )
+        self.layout = dataclasses.replace(layout, clearance=self.rows)
+
+    @staticmethod
+    def _dense(traj: Trajectory, count: int = 400) -> np.ndarray:
+        return traj.sample(np.linspace(0.0, traj.duration, count)).q
+
+    def _samples(self) -> np.ndarray:
+        """The warm start at the rows' sample times: nodes, then midpoints."""
+        t = np.asarray(self.guess.state["t"], dtype=float)
+        ts = np.concatenate([t, 0.5 * (t[:-1] + t[1:])])
+        return self.guess.base.sample(ts).q
+
+    def bounds(self, tight: Any) -> dict:
+        b = self._plain_bounds(tight)
+        if not len(self.rows):
+            return b
+        q = self._samples()
+        warm = np.asarray(self.rows.function.map(len(q))(q.T)).T  # (M, m)
+        need = self.around.clearance + self.margin
+        lo = np.minimum(need, warm - 1e-6).reshape(-1)
+        b["lbg"] = np.concatenate([b["lbg"], lo])
+        b["ubg"] = np.concatenate([b["ubg"], np.full(lo.size, np.inf)])
+        return b
+
+    def prove(self, traj: Trajectory) -> Any:
+        a = self.around
+        return clearance_check(self.robot, traj, a.obstacles, a.clearance, geometry=a.geometry)
+
+    def tighten(self, traj: Trajectory, proof: Any) -> tuple[transcription.Layout, Any]:
+        """The next round's layout and bounds: a doubled margin, the new near pairs."""
+        self.done += 1
+        self.margin *= 2.0
+        self.rows = obstacles.select(
+            self.robot, self.balls, self.around.obstacles, self._dense(traj), self.REACH,
+            keep=self.rows,
+        )  # fmt: skip
+        self.layout = dataclasses.replace(self._plain_layout, clearance=self.rows)
+        return self.layout, self.bounds
+
+    def info(self, proof: Any) -> dict:
+        return {
+            "ok": bool(proof.ok),
+            "clearance": self.around.clearance,
+            "min_distance": proof.min_distance,
+            "lower_bound": proof.lower_bound,
+            "time": proof.time,
+            "link": proof.link,
+            "obstacle": proof.obstacle,
+            "rows": len(self.rows),
+            "margin": self.margin,
+            "rounds": self.done,
+        }
 
 
 class _IpoptOptions:
@@ -368,18 +515,21 @@ def _solve(
     *,
     repairs: int,
     verify: bool,
+    x0: np.ndarray | None = None,
 ) -> tuple[np.ndarray, Trajectory, list[dict]]:
     """The NLP solved from the warm start, then re-solved (warm) where the dense check
     finds a limit exceeded between samples (``verification.repair`` tightens there),
     at most ``repairs`` times. Each solve tries the strategies in turn until one
-    converges (a repair first warm-started). Returns the solution vector, its
-    trajectory and one record per IPOPT run."""
+    converges (a repair first warm-started). ``x0``: the start (default the warm
+    start's nodes). Returns the solution vector, its trajectory and one record per
+    IPOPT run."""
     order, P = layout.order, layout.P
-    g = guess.state
-    Z0 = [g["q"].T, (g["qd"] / sc["vsc"]).T]
-    if order == 3:
-        Z0.append((g["qdd"] / sc["asc"]).T)
-    x0 = transcription.pack(np.vstack(Z0), (g["u"] / sc["csc"]).T, np.ones(P))
+    if x0 is None:
+        g = guess.state
+        Z0 = [g["q"].T, (g["qd"] / sc["vsc"]).T]
+        if order == 3:
+            Z0.append((g["qdd"] / sc["asc"]).T)
+        x0 = transcription.pack(np.vstack(Z0), (g["u"] / sc["csc"]).T, np.ones(P))
     tight = phases.Tightening(layout)
     runs: list[dict] = []
     lam: dict = {}

@@ -84,6 +84,9 @@ class Layout:
     # the torque at the first and last node with the joints at rest and no friction
     # (order 2 with Coulomb friction: see ``rest_torque``), two more rows of n
     rest_rows: bool = False
+    # obstacle rows (``planners.ocp.obstacles.Rows``) at every node and interval
+    # midpoint, the last rows of g: (K + 1 + K) * len(clearance)
+    clearance: Any = None
 
     @property
     def K(self) -> int:
@@ -279,6 +282,9 @@ def build(robot: Any, layout: Layout, ipopt: dict) -> Problem:
         tsc, csc = sc[3 * n :], sc[2 * n : 3 * n]
         rt = rest_torque(robot)
         extra += [rt(Z[:n, 0], U[:, 0] * csc, tsc), rt(Z[:n, -1], U[:, -1] * csc, tsc)]
+    if layout.clearance is not None and len(layout.clearance):
+        Q = clearance_samples(layout, Z, U, H, sc)
+        extra.append(ca.vec(layout.clearance.function.map(Q.shape[1], "serial")(Q)))
     g = ca.vertcat(ca.vec(defect), tau_all, ca.vec(kin), *extra)
     nlp = {"x": x, "p": p, "f": f, "g": g}
     opts = dict(ipopt)
@@ -297,6 +303,22 @@ def build(robot: Any, layout: Layout, ipopt: dict) -> Problem:
         n_extra=int(sum(e.numel() for e in extra)),
         outputs=outputs,
     )
+
+
+def clearance_samples(layout: Layout, Z: Any, U: Any, H: Any, sc: Any) -> Any:
+    """The positions (n, 2K + 1) where the obstacle rows are held: the K + 1 nodes,
+    then the K interval midpoints (the Taylor polynomial at h / 2)."""
+    n, order = layout.n, layout.order
+    vsc, asc, csc = sc[:n], sc[n : 2 * n], sc[2 * n : 3 * n]
+    t = ca.repmat(H / 2, n, 1)
+    q, v = Z[:n, :-1], Z[n : 2 * n, :-1] * ca.repmat(vsc, 1, layout.K)
+    u = U * ca.repmat(csc, 1, layout.K)
+    if order == 2:
+        mid = q + t * v + t**2 / 2 * u
+    else:
+        a = Z[2 * n :, :-1] * ca.repmat(asc, 1, layout.K)
+        mid = q + t * v + t**2 / 2 * a + t**3 / 6 * u
+    return ca.horzcat(Z[:n, :], mid)
 
 
 @functools.lru_cache(maxsize=32)

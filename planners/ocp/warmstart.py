@@ -15,6 +15,13 @@ it: (qd_{k+1} - qd_k) / h or (qdd_{k+1} - qdd_k) / h, which the mean value
 theorem keeps within the limits of the sampled motion). The result is never
 returned longer than this plan (``planners.optimal``).
 
+With a scene (``Around``), the path is ``collision_free_path``'s (OMPL's
+RRT-Connect, simplified and proven clear) through the waypoints, timed by
+``time_optimal`` (or, with jerk, ``jerk_limited`` through its vertices), the
+clearance proven by those planners; the waypoint times are those of the given
+waypoints among the path's vertices (the vertices between them are the NLP's
+to move).
+
 Where the ends are not at rest (or no plan exists), the guess is the straight
 line at constant velocity over ``duration`` (1 s for minimum time), which
 IPOPT has to make feasible itself.
@@ -22,6 +29,7 @@ IPOPT has to make feasible itself.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -31,28 +39,82 @@ from planners.interpolation import jerk_limited
 from planners.limits import Limits
 from planners.ocp import phases, transcription
 from planners.path import JointPath
+from planners.pathfinding import collision_free_path
 from planners.topp.planner import time_optimal
 from planners.trajectory import Trajectory
 
 
+@dataclass(frozen=True)
+class Around:
+    """A scene to plan around: its ``obstacles``, the ``clearance`` (m), the robot's
+    ``geometry`` and OMPL's ``seed``."""
+
+    obstacles: tuple
+    clearance: float
+    geometry: Any
+    seed: int | None
+
+
+def _given(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """The indices of ``points`` (P + 1, n) among ``vertices`` (V, n), in order."""
+    idx, start = [], 0
+    for p in points:
+        k = start + int(np.argmin(np.linalg.norm(vertices[start:] - p, axis=1)))
+        idx.append(k)
+        start = k
+    return np.array(idx)
+
+
 def plan(
-    robot: Any, points: np.ndarray, limits: Limits, jerk: bool
+    robot: Any, points: np.ndarray, limits: Limits, jerk: bool, around: Around | None = None
 ) -> tuple[Trajectory, np.ndarray]:
     """The warm-start trajectory through ``points`` (P + 1, n) and its waypoint times (P + 1,).
 
     Raises ``InfeasibleError`` when neither planner finds a motion.
     """
+    idx = None
+    if around is not None:
+        found = collision_free_path(
+            robot,
+            points,
+            around.obstacles,
+            geometry=around.geometry,
+            clearance=around.clearance,
+            seed=around.seed,
+        )
+        idx = _given(points, found.waypoints)
     if jerk:
-        tr = jerk_limited(robot, points, limits)
+        if around is None:
+            tr = jerk_limited(robot, points, limits)
+        else:
+            tr = jerk_limited(
+                robot,
+                found.waypoints,
+                limits,
+                scene=around.obstacles,
+                clearance=around.clearance,
+                geometry=around.geometry,
+            )
         seg = np.asarray(tr.info["segment_durations"], dtype=float)
         times = np.concatenate([[0.0], np.cumsum(seg)])
         times[-1] = tr.duration
-        return tr, times
+        return tr, times if idx is None else times[idx]
 
     kin = Limits(velocity=limits.velocity, acceleration=limits.acceleration, torque=limits.torque)
     ql = np.asarray(robot.qlim, dtype=float)
     qlim = ql if np.all(np.isfinite(ql)) else None
-    kinds = ("cubic", "pchip")
+    if around is not None:
+        path = found.path
+        tr = time_optimal(
+            robot,
+            path,
+            kin,
+            gridpoints=100,
+            scene=around.obstacles,
+            clearance=around.clearance,
+            geometry=around.geometry,
+        )
+    kinds = ("cubic", "pchip") if around is None else ()
     for kind in kinds:
         try:
             path = JointPath(points, kind=kind, qlim=qlim)
@@ -65,8 +127,10 @@ def plan(
     # trajectory has one piece per grid interval
     gp = np.asarray(tr.info["gridpoints"], dtype=float)
     s = np.asarray(path.ss_waypoints, dtype=float)
-    idx = np.clip(np.searchsorted(gp, s - 1e-12), 0, gp.size - 1)
-    times = np.asarray(tr.pp.x, dtype=float)[idx]
+    if idx is not None:
+        s = s[idx]
+    at = np.clip(np.searchsorted(gp, s - 1e-12), 0, gp.size - 1)
+    times = np.asarray(tr.pp.x, dtype=float)[at]
     times[0], times[-1] = 0.0, tr.duration
     return tr, times
 
@@ -151,6 +215,7 @@ def initial_guess(
     eps: float | None,
     *,
     warm: bool = True,
+    around: Around | None = None,
 ) -> Guess:
     """The starting point through ``points`` (P + 1, n): the warm-start plan (``plan``)
     sampled at the nodes where one exists (rest to rest, ``warm``), else the straight
@@ -161,8 +226,10 @@ def initial_guess(
     base, error = None, None
     if warm and rest:
         try:
-            base, tw = plan(robot, points, limits, order == 3)
+            base, tw = plan(robot, points, limits, order == 3, around)
         except InfeasibleError as exc:
+            if around is not None:  # no motion around the scene to start from
+                raise
             error = str(exc)
     if base is not None:
         ivs = phases.allocate(np.diff(tw), intervals, minimum=max(2, min(4, intervals // P)))

@@ -1,0 +1,223 @@
+"""The optimal-control planner's obstacle rows: a smooth lower bound on the robot's
+distance to each obstacle, as NLP constraints.
+
+The robot's collision shapes (``trajdyn.geometry``) are covered by balls
+(``cover``): a sphere is itself; a capsule of length L and radius R is
+covered by the balls of radius ``sqrt(R^2 + (s / 2)^2)`` centred every
+``s <= L`` along its segment, ends included (every point within R of the
+segment is within that radius of the nearest centre), with s chosen so the
+cover exceeds R by at most ``excess``; a cylinder is covered as the capsule
+around it; a box or mesh as the capsule along its longest axis whose radius
+is the half-diagonal of its cross-section (of the vertices' bounding box).
+The cover contains each shape, so a ball's distance is a lower bound on the
+shape's.
+
+Each ball's distance to an obstacle, in closed form as a CasADi expression of
+the ball centre c (the link frame from ``trajdyn.symbolic.frames``), the
+obstacle in its own frame (p = R^T (c - o)):
+
+- sphere (radius a): ``|p| - a``;
+- box (half sides h): ``|max(|p| - h, 0)| + min(max_i(|p_i| - h_i), 0)``;
+- cylinder (height H, radius a): the same in (radial, axial) coordinates,
+  ``(sqrt(p_x^2 + p_y^2) - a, |p_z| - H / 2)``;
+- capsule (H, a): ``|p - clamp(p_z, -H / 2, H / 2) e_z| - a``;
+- mesh: its vertices' bounding box in its frame (which contains it).
+
+Every one is the exact signed distance of the primitive (the mesh's a lower
+bound), continuously differentiable outside it (where the constraint holds:
+the required distance is positive), less the ball's radius. Norms carry a
+1e-12 under the root (1e-6 m, taken off) so their derivatives stay finite.
+
+``Rows`` selects the (ball, obstacle) pairs the NLP constrains: those within
+``reach`` (m) of each other somewhere along a motion; a re-solve adds the
+pairs a solution brings close (``planners.optimal``). The rows are
+evaluated at every node and at each interval's midpoint.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+import trajdyn.symbolic as tsym
+from trajdyn import geometry as _geometry
+
+EXCESS = 1e-3  # m: how far a capsule's ball cover may reach beyond the capsule
+_ROOT_EPS = 1e-12  # under every square root; its effect, 1e-6 m, is taken off
+
+
+@dataclass(frozen=True, eq=False)
+class Balls:
+    """Balls covering a robot's moving links: ``link`` (B,) link indices (1..n),
+    ``centre`` (B, 3) in link frame ``link`` (m), ``radius`` (B,) (m), ``shape`` (B,)
+    the shape names."""
+
+    link: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    shape: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.radius)
+
+
+def _capsule_balls(T: np.ndarray, length: float, radius: float, excess: float) -> list:
+    """(centre in the link frame, radius) of balls covering the capsule along T's z axis."""
+    # balls every s: radius sqrt(R^2 + s^2 / 4) <= R + excess
+    s_max = 2.0 * math.sqrt((radius + excess) ** 2 - radius**2)
+    k = max(1, math.ceil(length / s_max))
+    rho = math.sqrt(radius**2 + (length / k / 2) ** 2)
+    z = np.linspace(-length / 2, length / 2, k + 1)
+    return [((T @ [0.0, 0.0, zi, 1.0])[:3], rho) for zi in z]
+
+
+def _shape_balls(s: _geometry.Shape, excess: float) -> list:
+    T = np.asarray(s.pose)
+    if s.kind == "sphere":
+        return [(T[:3, 3].copy(), s.dimensions[0])]
+    if s.kind in ("capsule", "cylinder"):
+        h, r = s.dimensions
+        # the cylinder lies inside the capsule of its height and radius
+        return _capsule_balls(T, h, r, excess)
+    if s.kind == "box":
+        lo, hi = -np.array(s.dimensions) / 2, np.array(s.dimensions) / 2
+    else:
+        v = np.asarray(s.vertices)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+    half, mid = (hi - lo) / 2, (hi + lo) / 2
+    axis = int(np.argmax(half))
+    others = [j for j in range(3) if j != axis]
+    r = float(np.linalg.norm(half[others]))
+    # the capsule along the long axis through the box's centre, its ends pulled in by r
+    length = max(2.0 * (half[axis] - r), 0.0)
+    R = np.eye(4)
+    R[:3, :3] = _z_to(axis)
+    R[:3, 3] = mid
+    if length < 1e-9:
+        return [((T @ np.append(mid, 1.0))[:3], float(np.linalg.norm(half)))]
+    return _capsule_balls(T @ R, length, r, excess)
+
+
+def _z_to(axis: int) -> np.ndarray:
+    """A rotation taking z onto the coordinate axis ``axis``."""
+    if axis == 2:
+        return np.eye(3)
+    if axis == 0:
+        return np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def cover(geometry: _geometry.RobotGeometry, excess: float = EXCESS) -> Balls:
+    """Balls covering every shape on the moving links (module docstring)."""
+    if not (math.isfinite(excess) and excess > 0):
+        raise ValueError(f"excess: must be a positive distance (m), got {excess!r}")
+    link, centre, radius, names = [], [], [], []
+    for i in range(1, len(geometry.links)):
+        for s in geometry.links[i]:
+            for c, r in _shape_balls(s, excess):
+                link.append(i)
+                centre.append(c)
+                radius.append(r)
+                names.append(s.name)
+    return Balls(
+        np.array(link, dtype=int),
+        np.array(centre, dtype=float).reshape(-1, 3),
+        np.array(radius, dtype=float),
+        tuple(names),
+    )
+
+
+def _norm(x: Any) -> Any:
+    return ca.sqrt(ca.sumsqr(x) + _ROOT_EPS) - math.sqrt(_ROOT_EPS)
+
+
+def primitive_distance(o: _geometry.Shape, c: Any, base: np.ndarray) -> Any:
+    """The signed distance (m) of point ``c`` (3, world frame; CasADi or numbers) to
+    obstacle ``o`` posed at ``base @ o.pose`` (module docstring)."""
+    T = np.asarray(base) @ np.asarray(o.pose)
+    p = ca.mtimes(ca.DM(T[:3, :3].T), c - ca.DM(T[:3, 3]))
+    if o.kind == "sphere":
+        return _norm(p) - o.dimensions[0]
+    if o.kind in ("box", "mesh"):
+        if o.kind == "box":
+            h, mid = np.array(o.dimensions) / 2, np.zeros(3)
+        else:
+            v = np.asarray(o.vertices)
+            h, mid = (v.max(axis=0) - v.min(axis=0)) / 2, (v.max(axis=0) + v.min(axis=0)) / 2
+        q = ca.fabs(p - ca.DM(mid)) - ca.DM(h)
+        return _norm(ca.fmax(q, 0)) + ca.fmin(ca.mmax(q), 0)
+    H, a = o.dimensions
+    if o.kind == "cylinder":
+        q = ca.vertcat(_norm(p[:2]) - a, ca.fabs(p[2]) - H / 2)
+        return _norm(ca.fmax(q, 0)) + ca.fmin(ca.mmax(q), 0)
+    z = ca.fmin(ca.fmax(p[2], -H / 2), H / 2)
+    return _norm(ca.vertcat(p[0], p[1], p[2] - z)) - a
+
+
+@functools.lru_cache(maxsize=16)
+def _all_rows(robot: Any, balls: Balls, obstacles: tuple) -> tuple[ca.SX, ca.SX]:
+    """q (n,) and the (B * O,) ball-obstacle distances (ball-major) as SX."""
+    q = ca.SX.sym("q", robot.n)
+    F = tsym.frames(robot)(q)
+    base = np.asarray(robot.base, dtype=float)
+    out = []
+    for b in range(len(balls)):
+        i = int(balls.link[b])
+        Fi = F[:, 4 * (i - 1) : 4 * i]
+        c = ca.mtimes(Fi[:3, :3], ca.DM(balls.centre[b])) + Fi[:3, 3]
+        for o in obstacles:
+            out.append(primitive_distance(o, c, base) - balls.radius[b])
+    return q, ca.vertcat(*out) if out else ca.SX(0, 1)
+
+
+@dataclass(frozen=True, eq=False)
+class Rows:
+    """The constrained pairs: ``ball`` (m,) and ``obstacle`` (m,) indices into ``balls``
+    and ``obstacles``; ``function``: q (n,) -> the m distances (m). Hashed by identity
+    (a part of the NLP's cached layout)."""
+
+    balls: Balls
+    obstacles: tuple
+    ball: np.ndarray
+    obstacle: np.ndarray
+    function: ca.Function
+
+    def __len__(self) -> int:
+        return len(self.ball)
+
+
+def distances(robot: Any, balls: Balls, obstacles: tuple, q: np.ndarray) -> np.ndarray:
+    """Every ball's distance to every obstacle at ``q`` (M, n): (M, B, O) (m)."""
+    obstacles = tuple(obstacles)
+    f = _all_function(robot, balls, obstacles)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    d = np.asarray(f.map(len(q))(q.T)).T
+    return d.reshape(len(q), len(balls), len(obstacles))
+
+
+@functools.lru_cache(maxsize=16)
+def _all_function(robot: Any, balls: Balls, obstacles: tuple) -> ca.Function:
+    q, expr = _all_rows(robot, balls, obstacles)
+    return ca.Function("ball_distances", [q], [expr])
+
+
+def select(
+    robot: Any, balls: Balls, obstacles: tuple, q: np.ndarray, reach: float, keep: Any = None
+) -> Rows:
+    """The rows of the pairs within ``reach`` (m) at some of the configurations ``q``
+    (M, n), together with the pairs of ``keep`` (a ``Rows`` of the same balls)."""
+    obstacles = tuple(obstacles)
+    d = distances(robot, balls, obstacles, q).min(axis=0)  # (B, O)
+    near = d < reach
+    if keep is not None:
+        near[keep.ball, keep.obstacle] = True
+    b, o = np.nonzero(near)
+    sym, expr = _all_rows(robot, balls, obstacles)
+    idx = (b * len(obstacles) + o).tolist()
+    rows = expr[idx] if idx else ca.SX(0, 1)
+    return Rows(balls, obstacles, b, o, ca.Function("clearance_rows", [sym], [rows]))
