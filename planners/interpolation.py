@@ -48,6 +48,15 @@ torque limit somewhere on ruckig's path, the waypoints become rest states and th
 segments the straight lines between them (each timed by a one-joint ruckig
 problem on its line under all joints' limits, its torques scaled again), verified
 again, else ``InfeasibleError``. The ends are exactly at rest.
+
+With a scene, the waypoints are first joined by ``collision_free_path``
+(straight where proven clear, else OMPL's RRT-Connect, simplified): its
+polyline vertices, every straight segment between them proven clear, become
+the waypoints. The joined motion is then proven by ``clearance_check``; where
+ruckig's curved segments leave the proven corridor, the motion stops at
+every vertex and follows the straight segments (the rest-to-rest pass
+above), proven again; a motion that still is not proven raises
+``InfeasibleError`` with the proof's finding, so nothing returned collides.
 """
 
 from __future__ import annotations
@@ -62,9 +71,11 @@ import ruckig
 from scipy.interpolate import PPoly
 
 import trajdyn
+from planners.clearance import clearance_check
 from planners.errors import InfeasibleError
 from planners.limits import Limits, joint_label
 from planners.path import JointPath, waypoint_array
+from planners.pathfinding import collision_free_path
 from planners.topp.planner import time_optimal
 from planners.trajectory import Trajectory, exact_rest
 from planners.verification.exact import infeasible, verify
@@ -226,6 +237,10 @@ def jerk_limited(
     samples_per_segment: int = 400,
     refine: int = 5,
     redescend: bool = False,
+    scene: Any = None,
+    clearance: float = 0.005,
+    geometry: Any = None,
+    seed: int | None = 0,
 ) -> Trajectory:
     """A jerk-limited trajectory through ``waypoints`` (K, n), at rest at both ends.
 
@@ -237,6 +252,11 @@ def jerk_limited(
     time-optimal ones (first and last rows are ignored: rest). ``gridpoints``,
     ``path_kind``: of the time-optimal profile that seeds the waypoint
     velocities. ``margin``: relative torque margin of the scaling.
+    ``scene`` (a ``planners.Scene``): the motion keeps ``clearance`` (m) from
+    its obstacles, proven between samples (``planners.clearance_check`` on the
+    robot's ``geometry``, default capsules along its links), through the
+    vertices of ``collision_free_path`` (with ``seed``; module docstring);
+    ``velocities`` and ``accelerations`` are then for those vertices.
 
     Returns a ``Trajectory`` (method ``"jerk_limited"``), piecewise cubic with
     continuous acceleration, through every waypoint; ``info`` has the segment
@@ -246,6 +266,19 @@ def jerk_limited(
     """
     t_start = time.perf_counter()
     W = waypoint_array(waypoints)
+    found = None
+    if scene is not None:
+        if robot is None:
+            raise ValueError("robot: needed to plan around a scene")
+        found = collision_free_path(
+            robot, W, scene, geometry=geometry, clearance=clearance, seed=seed
+        )
+        if len(found.waypoints) != len(W) and (velocities is not None or accelerations is not None):
+            raise ValueError(
+                "velocities, accelerations: given for the waypoints, but the collision-free "
+                f"path has {len(found.waypoints)} vertices; leave them out with a scene"
+            )
+        W = np.array(found.waypoints, dtype=float)
     K, n = W.shape
     if not isinstance(limits, Limits):
         raise ValueError(
@@ -301,11 +334,20 @@ def jerk_limited(
 
     check_lim = limits if torque else replace(limits, torque=None)
     static: _StaticLoad | None = None
+
+    def prove(pp: PPoly) -> Any:
+        return clearance_check(robot, Trajectory(pp, names), scene, clearance, geometry=geometry)
+
+    proof = None
     try:
         pieces, iterations = _scaled_pieces(pl, sc, robot, limits, opts, descent=True)
         pp = exact_rest(_join(pieces))
         ver = verify(robot, Trajectory(pp, names), check_lim)
         again = not ver.ok and K > 2
+        if found is not None and ver.ok:
+            # ruckig's segments curve off the vertices' straight lines: prove them
+            proof = prove(pp)
+            again = not proof.ok
     except _StaticLoad as exc:
         static, again, iterations = exc, True, 0
     if again:
@@ -327,8 +369,17 @@ def jerk_limited(
         iterations += more
         pp = exact_rest(_join(pieces))
         ver = verify(robot, Trajectory(pp, names), check_lim)
+        if found is not None and ver.ok:
+            proof = prove(pp)
     if not ver.ok:
         raise infeasible(ver, "jerk_limited")
+    if proof is not None and not proof.ok:
+        raise InfeasibleError(
+            f"jerk_limited: the motion through the collision-free vertices does not keep its "
+            f"clearance, stopping at every vertex included: {proof}",
+            limit="clearance",
+            where=float(proof.time),
+        )
     info: dict = {
         "grid": int(sum(len(p.x) - 1 for p in pieces)),
         "segment_durations": [float(p.x[-1]) for p in pieces],
@@ -343,6 +394,19 @@ def jerk_limited(
     if topt is not None:
         info["time_optimal_duration"] = topt.duration
         info["vs_time_optimal"] = float(pp.x[-1]) / topt.duration
+    if proof is not None:
+        info["clearance"] = {
+            "ok": True,
+            "clearance": clearance,
+            "min_distance": proof.min_distance,
+            "lower_bound": proof.lower_bound,
+            "time": proof.time,
+            "link": proof.link,
+            "obstacle": proof.obstacle,
+            "legs": list(found.legs),
+            "stops_at_vertices": bool(pl.straight),
+            "planning_time_s": found.planning_time,
+        }
     info["timings"] = {"seed_s": t_seed, "total_s": time.perf_counter() - t_start}
     return Trajectory(pp, names, "jerk_limited", info)
 

@@ -28,7 +28,11 @@ bound), continuously differentiable outside it (where the constraint holds:
 the required distance is positive), less the ball's radius. Norms carry a
 1e-12 under the root (1e-6 m, taken off) so their derivatives stay finite.
 
-``Rows`` selects the (ball, obstacle) pairs the NLP constrains: those within
+Self-collision rows are the ball pairs of the geometry's self pairs
+(``RobotGeometry.pairs``, the base's shapes included): ``|c_1 - c_2| - r_1 -
+r_2``, a lower bound on the two shapes' distance likewise.
+
+``Rows`` selects the (ball, obstacle) and ball pairs the NLP constrains: those within
 ``reach`` (m) of each other somewhere along a motion; a re-solve adds the
 pairs a solution brings close (``planners.optimal``). The rows are
 evaluated at every node and at each interval's midpoint.
@@ -53,17 +57,25 @@ _ROOT_EPS = 1e-12  # under every square root; its effect, 1e-6 m, is taken off
 
 @dataclass(frozen=True, eq=False)
 class Balls:
-    """Balls covering a robot's moving links: ``link`` (B,) link indices (1..n),
-    ``centre`` (B, 3) in link frame ``link`` (m), ``radius`` (B,) (m), ``shape`` (B,)
-    the shape names."""
+    """Balls covering a robot's shapes: ``link`` (B,) link indices (0: the base, in the
+    base frame), ``centre`` (B, 3) in link frame ``link`` (m), ``radius`` (B,) (m),
+    ``shape`` (B,) the shape's index on its link, ``name`` (B,) its name; ``pairs``
+    (S, 2): the ball pairs of the geometry's self-collision pairs."""
 
     link: np.ndarray
     centre: np.ndarray
     radius: np.ndarray
-    shape: tuple[str, ...]
+    shape: np.ndarray
+    name: tuple[str, ...]
+    pairs: np.ndarray
 
     def __len__(self) -> int:
         return len(self.radius)
+
+    @property
+    def moving(self) -> np.ndarray:
+        """The indices of the balls on moving links."""
+        return np.flatnonzero(self.link > 0)
 
 
 def _capsule_balls(T: np.ndarray, length: float, radius: float, excess: float) -> list:
@@ -112,23 +124,34 @@ def _z_to(axis: int) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
+@functools.lru_cache(maxsize=16)
 def cover(geometry: _geometry.RobotGeometry, excess: float = EXCESS) -> Balls:
-    """Balls covering every shape on the moving links (module docstring)."""
+    """Balls covering every shape of the robot, the base's included (module docstring);
+    cached per geometry."""
     if not (math.isfinite(excess) and excess > 0):
         raise ValueError(f"excess: must be a positive distance (m), got {excess!r}")
-    link, centre, radius, names = [], [], [], []
-    for i in range(1, len(geometry.links)):
-        for s in geometry.links[i]:
+    link, centre, radius, shape, names = [], [], [], [], []
+    for i in range(len(geometry.links)):
+        for a, s in enumerate(geometry.links[i]):
             for c, r in _shape_balls(s, excess):
                 link.append(i)
                 centre.append(c)
                 radius.append(r)
+                shape.append(a)
                 names.append(s.name)
+    link_a, shape_a = np.array(link, dtype=int), np.array(shape, dtype=int)
+    pairs = []
+    for i, a, j, b in geometry.pairs:
+        first = np.flatnonzero((link_a == i) & (shape_a == a))
+        second = np.flatnonzero((link_a == j) & (shape_a == b))
+        pairs += [(x, y) for x in first for y in second]
     return Balls(
-        np.array(link, dtype=int),
+        link_a,
         np.array(centre, dtype=float).reshape(-1, 3),
         np.array(radius, dtype=float),
+        shape_a,
         tuple(names),
+        np.array(pairs, dtype=int).reshape(-1, 2),
     )
 
 
@@ -161,43 +184,26 @@ def primitive_distance(o: _geometry.Shape, c: Any, base: np.ndarray) -> Any:
 
 @functools.lru_cache(maxsize=16)
 def _all_rows(robot: Any, balls: Balls, obstacles: tuple) -> tuple[ca.SX, ca.SX]:
-    """q (n,) and the (B * O,) ball-obstacle distances (ball-major) as SX."""
+    """q (n,) and every row as SX: the moving balls' distances to each obstacle
+    (ball-major, ``len(balls.moving) * O``), then the self pairs' (``balls.pairs``)."""
     q = ca.SX.sym("q", robot.n)
     F = tsym.frames(robot)(q)
     base = np.asarray(robot.base, dtype=float)
-    out = []
+    centres = []
     for b in range(len(balls)):
         i = int(balls.link[b])
+        if i == 0:
+            centres.append(ca.DM((base @ np.append(balls.centre[b], 1.0))[:3]))
+            continue
         Fi = F[:, 4 * (i - 1) : 4 * i]
-        c = ca.mtimes(Fi[:3, :3], ca.DM(balls.centre[b])) + Fi[:3, 3]
+        centres.append(ca.mtimes(Fi[:3, :3], ca.DM(balls.centre[b])) + Fi[:3, 3])
+    out = []
+    for b in balls.moving:
         for o in obstacles:
-            out.append(primitive_distance(o, c, base) - balls.radius[b])
+            out.append(primitive_distance(o, centres[b], base) - balls.radius[b])
+    for x, y in balls.pairs:
+        out.append(_norm(centres[x] - centres[y]) - balls.radius[x] - balls.radius[y])
     return q, ca.vertcat(*out) if out else ca.SX(0, 1)
-
-
-@dataclass(frozen=True, eq=False)
-class Rows:
-    """The constrained pairs: ``ball`` (m,) and ``obstacle`` (m,) indices into ``balls``
-    and ``obstacles``; ``function``: q (n,) -> the m distances (m). Hashed by identity
-    (a part of the NLP's cached layout)."""
-
-    balls: Balls
-    obstacles: tuple
-    ball: np.ndarray
-    obstacle: np.ndarray
-    function: ca.Function
-
-    def __len__(self) -> int:
-        return len(self.ball)
-
-
-def distances(robot: Any, balls: Balls, obstacles: tuple, q: np.ndarray) -> np.ndarray:
-    """Every ball's distance to every obstacle at ``q`` (M, n): (M, B, O) (m)."""
-    obstacles = tuple(obstacles)
-    f = _all_function(robot, balls, obstacles)
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    d = np.asarray(f.map(len(q))(q.T)).T
-    return d.reshape(len(q), len(balls), len(obstacles))
 
 
 @functools.lru_cache(maxsize=16)
@@ -206,18 +212,40 @@ def _all_function(robot: Any, balls: Balls, obstacles: tuple) -> ca.Function:
     return ca.Function("ball_distances", [q], [expr])
 
 
+def distances(robot: Any, balls: Balls, obstacles: tuple, q: np.ndarray) -> np.ndarray:
+    """Every row's distance (m) at ``q`` (M, n): (M, R), the rows as ``_all_rows``
+    orders them (the moving balls against each obstacle, ball-major, then the
+    self pairs)."""
+    f = _all_function(robot, balls, tuple(obstacles))
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    return np.asarray(f.map(len(q))(q.T)).T
+
+
+@dataclass(frozen=True, eq=False)
+class Rows:
+    """The constrained rows: ``index`` (m,) into ``_all_rows``' order, ``is_self``
+    (m,) whether each is a self pair; ``function``: q (n,) -> the m distances (m).
+    Hashed by identity (a part of the NLP's cached layout)."""
+
+    index: np.ndarray
+    is_self: np.ndarray
+    function: ca.Function
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+
 def select(
     robot: Any, balls: Balls, obstacles: tuple, q: np.ndarray, reach: float, keep: Any = None
 ) -> Rows:
-    """The rows of the pairs within ``reach`` (m) at some of the configurations ``q``
-    (M, n), together with the pairs of ``keep`` (a ``Rows`` of the same balls)."""
+    """The rows within ``reach`` (m) at some of the configurations ``q`` (M, n),
+    together with those of ``keep`` (a ``Rows`` of the same balls and obstacles)."""
     obstacles = tuple(obstacles)
-    d = distances(robot, balls, obstacles, q).min(axis=0)  # (B, O)
-    near = d < reach
+    near = distances(robot, balls, obstacles, q).min(axis=0) < reach
     if keep is not None:
-        near[keep.ball, keep.obstacle] = True
-    b, o = np.nonzero(near)
+        near[keep.index] = True
+    idx = np.flatnonzero(near)
     sym, expr = _all_rows(robot, balls, obstacles)
-    idx = (b * len(obstacles) + o).tolist()
-    rows = expr[idx] if idx else ca.SX(0, 1)
-    return Rows(balls, obstacles, b, o, ca.Function("clearance_rows", [sym], [rows]))
+    rows = expr[idx.tolist()] if len(idx) else ca.SX(0, 1)
+    is_self = idx >= len(balls.moving) * len(obstacles)
+    return Rows(idx, is_self, ca.Function("clearance_rows", [sym], [rows]))

@@ -379,10 +379,11 @@ class _ClearanceRounds:
     """The obstacle rows of the NLP and the rounds that tighten them.
 
     The rows hold each near ball-obstacle lower bound (``planners.ocp.obstacles``)
-    at least ``clearance + margin`` (``MARGIN``, doubled each round) at the nodes
-    and midpoints, or where the warm start itself is closer (the ball cover is
-    conservative by up to ``obstacles.EXCESS``), at least the warm start's value
-    there. A round adds the pairs the last solution came within ``REACH`` of.
+    at least ``clearance + margin`` (``MARGIN``, doubled each round; a self pair's
+    at least ``margin``) at the nodes and midpoints, or where the warm start itself
+    is closer (the ball cover is conservative by up to ``obstacles.EXCESS``), at
+    least the warm start's value there. A round adds the pairs the last solution
+    came within ``REACH`` of.
     """
 
     REACH = 0.1  # m: pairs this near along a motion are constrained
@@ -422,7 +423,7 @@ class _ClearanceRounds:
             return b
         q = self._samples()
         warm = np.asarray(self.rows.function.map(len(q))(q.T)).T  # (M, m)
-        need = self.around.clearance + self.margin
+        need = np.where(self.rows.is_self, 0.0, self.around.clearance) + self.margin
         lo = np.minimum(need, warm - 1e-6).reshape(-1)
         b["lbg"] = np.concatenate([b["lbg"], lo])
         b["ubg"] = np.concatenate([b["ubg"], np.full(lo.size, np.inf)])
