@@ -105,8 +105,9 @@ def _shape_balls(s: _geometry.Shape, excess: float) -> list:
     axis = int(np.argmax(half))
     others = [j for j in range(3) if j != axis]
     r = float(np.linalg.norm(half[others]))
-    # the capsule along the long axis through the box's centre, its ends pulled in by r
-    length = max(2.0 * (half[axis] - r), 0.0)
+    # the capsule along the long axis through the box's centre, between its end faces:
+    # every point of the box is within r of the axis at its own height
+    length = 2.0 * half[axis]
     R = np.eye(4)
     R[:3, :3] = _z_to(axis)
     R[:3, 3] = mid
