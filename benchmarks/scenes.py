@@ -1,11 +1,16 @@
-"""Planning around obstacles: the Panda in MotionBenchMaker's scenes.
+"""Planning around obstacles: the Panda and the UR5 in MotionBenchMaker's scenes.
 
 The scenes are MotionBenchMaker's (``bookshelf small`` in ``tests/data``, the
 others in ``benchmarks/data``: bookshelf tall and thin, box, cage, table),
-placed as its Panda problems place them (``base_offset``: the scene frame's
-pose in the robot's base frame, e.g. 0.2 m ahead and 0.7 m below it for the
-small bookshelf). The robot is the Panda DH model with
-capsules of 6 cm radius along its links (``trajdyn.geometry.capsules``).
+placed as its problems for each robot place them (``base_offset`` of
+``configs/problems/<scene>_<robot>.yaml``: the scene frame's pose in the
+robot's base frame, e.g. 0.2 m ahead and 0.7 m below it for the Panda's
+small bookshelf; the table is its ``table_pick`` problem). The robots are
+trajdyn's Panda and UR5 DH models with capsules of 6 cm radius along their
+links (``trajdyn.geometry.capsules``); the UR5's DH base frame stands for
+the URDF's ``base_link`` (both at the foot of the base, z up). The UR5's
+self pairs are left out (``setup`` says why): its queries check the
+obstacles only.
 Queries: start and goal drawn uniformly in the joint limits, each at least
 1 cm clear of the shelf and of the arm itself, with the straight joint-space
 line between them within the 5 mm clearance of an obstacle somewhere (200
@@ -20,12 +25,18 @@ samples).
   motion validator (states checked 5 mm clear at OMPL's default resolution),
   ``simplifySolution``, then toppra (``TOPPRA`` with the same limits and a
   per-gridpoint ``trajdyn.rne`` torque constraint) along its cubic spline
-  through the vertices; success judged by the same proven check.
+  through the vertices; success judged by the same proven check;
+- optimal: ``planners.optimal`` with the scene (its own collision-free path
+  and warm start, the obstacle rows in the NLP, proven), the same limits.
 
-Reported: success rates, median planning time (path + timing, wall, s) and
-median motion duration over the queries both solve.
+A query succeeds when the motion comes back proven clear within
+``time_limit`` (5 s) of wall time; every failure is listed with its cause.
+Reported: success rates, median planning time (path + timing, wall, s),
+median motion duration, and the median of the per-query duration ratios
+against the peer over the queries both solve.
 
-    python -m benchmarks.scenes [--scene NAME|all] [--queries N] [--quick] [--out FILE]
+    python -m benchmarks.scenes [--robot panda|ur5|all] [--scene NAME|all] [--queries N]
+                                [--no-optimal] [--quick] [--out FILE]
 """
 
 from __future__ import annotations
@@ -50,26 +61,47 @@ from trajdyn import geometry, models
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "benchmarks" / "data"
-# name -> (file, the Panda problem's base_offset position: MotionBenchMaker's
-# configs/problems/<scene>_panda.yaml; every orientation there is the identity)
+# name -> (file, per robot the problem's base_offset position: MotionBenchMaker's
+# configs/problems/<scene>_<robot>.yaml; every orientation there is the identity)
 SCENES = {
-    "bookshelf_small": (ROOT / "tests" / "data" / "bookshelf_small.yaml", (0.2, 0.0, -0.7)),
-    "bookshelf_tall": (DATA / "bookshelf_tall.yaml", (0.3, 0.0, -0.7)),
-    "bookshelf_thin": (DATA / "bookshelf_thin.yaml", (-0.1, 0.0, -0.7)),
-    "box": (DATA / "box.yaml", (-0.15, 0.0, -1.02)),
-    "cage": (DATA / "cage.yaml", (0.0, 0.0, -0.18)),
-    "table": (DATA / "table.yaml", (0.1, 0.1, -0.5)),
+    "bookshelf_small": (
+        ROOT / "tests" / "data" / "bookshelf_small.yaml",
+        {"panda": (0.2, 0.0, -0.7), "ur5": (0.0, 0.0, -0.75)},
+    ),
+    "bookshelf_tall": (
+        DATA / "bookshelf_tall.yaml",
+        {"panda": (0.3, 0.0, -0.7), "ur5": (0.1, 0.1, -0.9144)},
+    ),
+    "bookshelf_thin": (
+        DATA / "bookshelf_thin.yaml",
+        {"panda": (-0.1, 0.0, -0.7), "ur5": (0.0, 0.0, -0.9144)},
+    ),
+    "box": (DATA / "box.yaml", {"panda": (-0.15, 0.0, -1.02), "ur5": (0.0, 0.0, -1.1)}),
+    "cage": (DATA / "cage.yaml", {"panda": (0.0, 0.0, -0.18), "ur5": (0.0, 0.0, -0.8)}),
+    "table": (DATA / "table.yaml", {"panda": (0.1, 0.1, -0.5), "ur5": (0.0, 0.0, -0.75)}),
 }
+ROBOTS = {"panda": models.panda, "ur5": models.ur5}
 CLEARANCE = 0.005
 RADIUS = 0.06
 
 
-def setup(name: str = "bookshelf_small") -> tuple[Any, Any, Scene, planners.Limits]:
+def setup(
+    name: str = "bookshelf_small", robot_name: str = "panda"
+) -> tuple[Any, Any, Scene, planners.Limits]:
     if name not in SCENES:
         raise ValueError(f"scene: expected one of {sorted(SCENES)}, got {name!r}")
-    path, offset = SCENES[name]
-    robot = models.panda()
+    if robot_name not in ROBOTS:
+        raise ValueError(f"robot: expected one of {sorted(ROBOTS)}, got {robot_name!r}")
+    path, offsets = SCENES[name]
+    offset = offsets[robot_name]
+    robot = ROBOTS[robot_name]()
     g = geometry.capsules(robot, radius=RADIUS)
+    if robot_name == "ur5":
+        # the DH model puts the UR5's forearm and wrists in the upper arm's plane (the
+        # real arm's shoulder and elbow offsets, 0.14 and 0.12 m, are collapsed): with
+        # its capsules' self pairs, RRT-Connect (ours and the peer's) finds no path
+        # for any query in 5 s, so the UR5's queries check the obstacles only
+        g = g.with_pairs(())
     scene = Scene.from_yaml(path, frames={"base_link": pose(offset)})
     limits = planners.Limits.from_robot(robot, acceleration=np.full(robot.n, 10.0))
     return robot, g, scene, limits
@@ -110,14 +142,49 @@ def ours(
     s = time.perf_counter() - t0
     rep = clearance_check(robot, traj, scene, CLEARANCE, geometry=g)
     return {
-        "ok": bool(rep.ok),
-        "cause": "" if rep.ok else str(rep)[:160],
+        "ok": bool(rep.ok) and s <= time_limit,
+        "cause": _cause(rep, s, time_limit),
         "s": s,
         "path_s": t_path,
         "duration": traj.duration,
         "min_distance": rep.min_distance,
         "legs": list(found.legs),
         "vertices": len(found.waypoints),
+    }
+
+
+def _cause(rep: Any, s: float, time_limit: float) -> str:
+    if not rep.ok:
+        return str(rep)[:160]
+    return "" if s <= time_limit else f"over the {time_limit:g} s budget ({s:.3g} s)"
+
+
+def optimal(
+    robot: Any, g: Any, scene: Scene, limits: Any, pair: np.ndarray, seed: int, time_limit: float
+) -> dict:
+    """``planners.optimal`` with the scene: its own path, warm start and obstacle rows."""
+    t0 = time.perf_counter()
+    try:
+        traj = planners.optimal(
+            robot, pair, limits, scene=scene, geometry=g, clearance=CLEARANCE, seed=seed
+        )
+    except (planners.InfeasibleError, planners.ConvergenceError, ValueError) as exc:
+        return {
+            "ok": False,
+            "cause": f"{type(exc).__name__}: {str(exc)[:160]}",
+            "s": time.perf_counter() - t0,
+        }
+    s = time.perf_counter() - t0
+    rep = clearance_check(robot, traj, scene, CLEARANCE, geometry=g)
+    limits_ok = planners.check(robot, traj, limits).ok
+    return {
+        "ok": bool(rep.ok) and limits_ok and s <= time_limit,
+        "cause": _cause(rep, s, time_limit) if limits_ok else "a limit exceeded",
+        "s": s,
+        "duration": traj.duration,
+        "min_distance": rep.min_distance,
+        "method": traj.method,
+        "fallback": traj.info.get("optimal", {}).get("reason", "")[:160],
     }
 
 
@@ -174,8 +241,8 @@ def peer(
     traj = planners.Trajectory(PPoly(cs.c, cs.x - cs.x[0]), robot.joint_names, "toppra")
     rep = clearance_check(robot, traj, scene, CLEARANCE, geometry=g)
     return {
-        "ok": bool(rep.ok),
-        "cause": "" if rep.ok else str(rep)[:160],
+        "ok": bool(rep.ok) and s <= time_limit,
+        "cause": _cause(rep, s, time_limit),
         "s": s,
         "duration": traj.duration,
         "min_distance": rep.min_distance,
@@ -191,66 +258,96 @@ def _summary(rows: list[dict]) -> dict:
     }
 
 
+def _ratio(rows: list[dict], who: str) -> float:
+    both = [r for r in rows if r.get(who, {}).get("ok") and r["peer"]["ok"]]
+    ratio = [r[who]["duration"] / r["peer"]["duration"] for r in both]
+    return float(np.median(ratio)) if ratio else math.nan
+
+
 def run(
     queries_count: int = 20,
     quick: bool = False,
     time_limit: float = 5.0,
     scene_name: str = "bookshelf_small",
+    robot_name: str = "panda",
+    with_optimal: bool = True,
 ) -> dict:
     if quick:
-        queries_count, time_limit = 2, 2.0
-    robot, g, scene, limits = setup(scene_name)
+        queries_count = 2
+    robot, g, scene, limits = setup(scene_name, robot_name)
     rows = []
     for k, pair in enumerate(queries(robot, g, scene, queries_count)):
-        rows.append(
-            {
-                "query": k,
-                "ours": ours(robot, g, scene, limits, pair, k, time_limit),
-                "peer": peer(robot, g, scene, limits, pair, k, time_limit),
-            }
-        )
-    both = [r for r in rows if r["ours"]["ok"] and r["peer"]["ok"]]
-    ratio = [r["ours"]["duration"] / r["peer"]["duration"] for r in both]
+        row = {
+            "query": k,
+            "ours": ours(robot, g, scene, limits, pair, k, time_limit),
+            "peer": peer(robot, g, scene, limits, pair, k, time_limit),
+        }
+        if with_optimal:
+            row["optimal"] = optimal(robot, g, scene, limits, pair, k, time_limit)
+        rows.append(row)
+    who = ("ours", "peer", "optimal") if with_optimal else ("ours", "peer")
     return {
         "benchmark": "scenes",
         "python": platform.python_version(),
-        "scene": f"{scene_name} (MotionBenchMaker), Panda capsules r = {RADIUS * 100:g} cm",
+        "robot": robot_name,
+        "scene": f"{scene_name} (MotionBenchMaker), {robot_name} capsules r = {RADIUS * 100:g} cm",
         "clearance": CLEARANCE,
         "time_limit": time_limit,
         "queries": len(rows),
-        "ours": _summary([r["ours"] for r in rows]),
-        "peer": _summary([r["peer"] for r in rows]),
-        "median_duration_ratio": float(np.median(ratio)) if ratio else math.nan,
+        **{w: _summary([r[w] for r in rows]) for w in who},
+        "median_duration_ratio": _ratio(rows, "ours"),
+        **({"optimal_duration_ratio": _ratio(rows, "optimal")} if with_optimal else {}),
         "rows": rows,
     }
 
 
+LABELS = {
+    "ours": "collision_free_path + time_optimal",
+    "peer": "OMPL + toppra",
+    "optimal": "optimal (scene rows in the NLP)",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.scenes", description=__doc__)
+    ap.add_argument("--robot", default="panda", help=f"{sorted(ROBOTS)} or all")
     ap.add_argument("--scene", default="bookshelf_small", help=f"{sorted(SCENES)} or all")
     ap.add_argument("--queries", type=int, default=20, help="start/goal pairs (default 20)")
-    ap.add_argument("--time-limit", type=float, default=5.0, help="OMPL's time per query (s)")
+    ap.add_argument("--time-limit", type=float, default=5.0, help="wall time per query (s)")
+    ap.add_argument("--no-optimal", action="store_true", help="leave planners.optimal out")
     ap.add_argument("--quick", action="store_true", help="tiny sizes (for the tests)")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
     names = sorted(SCENES) if args.scene == "all" else [args.scene]
-    results = [run(args.queries, args.quick, args.time_limit, name) for name in names]
+    robots = sorted(ROBOTS) if args.robot == "all" else [args.robot]
+    results = [
+        run(args.queries, args.quick, args.time_limit, name, rb, not args.no_optimal)
+        for rb in robots
+        for name in names
+    ]
     for res in results:
         print(f"{res['scene']}, {res['queries']} queries, clearance {CLEARANCE * 1e3:g} mm:")
-        for who, label in (
-            ("ours", "collision_free_path + time_optimal"),
-            ("peer", "OMPL + toppra"),
-        ):
+        for who, label in LABELS.items():
+            if who not in res:
+                continue
             s = res[who]
             print(
                 f"  {label:38s} success {s['success']:6.1%}  median {s['median_s']:.3f} s  "
                 f"median duration {s['median_duration']:.3f} s"
             )
-        print(f"  duration ours / peer (median, both solved): {res['median_duration_ratio']:.3f}")
+        ratio = res["median_duration_ratio"]
+        print(f"  duration time_optimal / peer (median, both solved): {ratio:.3f}")
+        if "optimal_duration_ratio" in res:
+            ratio = res["optimal_duration_ratio"]
+            print(f"  duration optimal / peer (median, both solved): {ratio:.3f}")
         for r in res["rows"]:
-            for who in ("ours", "peer"):
-                if not r[who]["ok"]:
+            for who in LABELS:
+                if who in r and not r[who]["ok"]:
                     print(f"  query {r['query']} {who}: {r[who]['cause']}")
+                elif r.get(who, {}).get("fallback"):
+                    print(
+                        f"  query {r['query']} {who} returned its warm start: {r[who]['fallback']}"
+                    )
     if args.out:
         out = results[0] if len(results) == 1 else {"benchmark": "scenes", "scenes": results}
         Path(args.out).write_text(json.dumps(out, indent=1, default=float))
