@@ -23,6 +23,13 @@ a JSON list or a YAML list. Each case may give ``id`` (default
   (keyword options of that planner, e.g. ``{"gridpoints": 30}``); ``output``:
   ``summary`` (default), ``pp`` (the exact piecewise polynomial) or
   ``points`` (ROS JointTrajectory points every ``output_dt`` s);
+  ``scene``: plan around obstacles (every method), a MoveIt planning-scene
+  YAML path (relative to the cases file), ``{"file": path, "frames": {name:
+  {"position", "orientation"}}, "base_frame": name}`` or a list of
+  obstacles ``{"name", "type" (box, sphere, cylinder, capsule),
+  "dimensions", "position", "orientation"}``; ``clearance`` (m, default
+  0.005): proven between samples (the result's ``clearance``); a URDF
+  robot's ``<collision>`` shapes, a model's capsules;
 - tuning: ``trajectory`` (a planning part as above, or ``{"quintic": {"q0",
   "q1", "T", "hold"}}``), ``controller`` (``computed_torque``, ``joint_qp``,
   ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any

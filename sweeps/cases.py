@@ -27,7 +27,18 @@ CONTROLLERS = ("computed_torque", "joint_qp", "pd_gravity")
 OUTPUTS = ("summary", "pp", "points")
 LIMIT_KINDS = ("velocity", "acceleration", "jerk", "torque")
 
-_PLAN_KEYS = {"id", "robot", "waypoints", "limits", "method", "options", "output", "output_dt"}
+_PLAN_KEYS = {
+    "id",
+    "robot",
+    "waypoints",
+    "limits",
+    "method",
+    "options",
+    "output",
+    "output_dt",
+    "scene",
+    "clearance",
+}
 _TUNE_KEYS = {
     "id",
     "robot",
@@ -302,6 +313,73 @@ def make_limits(spec: Any, robot: Any) -> Any:
     return lim.check_n(robot.n)
 
 
+# ---------------------------------------------------------------- scenes
+
+
+def scene_key(spec: Any, base_dir: str = ".") -> str:
+    """A canonical string for a case's ``scene`` (file paths made absolute).
+
+    ``spec``: a MoveIt planning-scene YAML path (relative to the cases file),
+    ``{"file": path, "frames": {name: {"position", "orientation"}}, "base_frame":
+    name}`` (``planners.Scene.from_yaml``'s options), or a list of inline
+    obstacles ``{"name", "type": box|sphere|cylinder|capsule, "dimensions",
+    "position", "orientation"}`` (MoveIt's ``SolidPrimitive`` order; position and
+    orientation default to the origin and the identity).
+    """
+    if isinstance(spec, str):
+        spec = {"file": spec}
+    if isinstance(spec, dict):
+        unknown = set(spec) - {"file", "frames", "base_frame"}
+        if unknown or "file" not in spec:
+            raise ValueError(
+                f"scene: a mapping needs 'file' (and optionally 'frames', 'base_frame'), "
+                f"got keys {sorted(spec)}"
+            )
+        d = dict(spec)
+        d["file"] = os.path.abspath(os.path.join(base_dir, str(d["file"])))
+        return json.dumps(d, sort_keys=True)
+    if isinstance(spec, list):
+        return json.dumps({"obstacles": spec}, sort_keys=True)
+    raise ValueError(
+        f"scene: expected a scene YAML path, {{'file': ...}} or a list of obstacles, got {spec!r}"
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def build_scene(key: str) -> Any:
+    """The ``planners.Scene`` of a canonical scene key (``scene_key``); cached."""
+    from planners.scene import Obstacle, Scene, pose
+
+    d = json.loads(key)
+    if "file" in d:
+        frames = {}
+        for name, f in (d.get("frames") or {}).items():
+            if not isinstance(f, dict):
+                raise ValueError(f"scene.frames[{name!r}]: expected {{position, orientation}}")
+            frames[name] = pose(f.get("position", (0, 0, 0)), f.get("orientation", (0, 0, 0, 1)))
+        return Scene.from_yaml(d["file"], frames=frames, base_frame=d.get("base_frame"))
+    out = []
+    for k, o in enumerate(d["obstacles"]):
+        if not isinstance(o, dict):
+            raise ValueError(f"scene[{k}]: expected a mapping with name, type, dimensions")
+        unknown = set(o) - {"name", "type", "dimensions", "position", "orientation"}
+        if unknown or not {"type", "dimensions"} <= set(o):
+            raise ValueError(
+                f"scene[{k}]: expected name, type, dimensions, position, orientation; "
+                f"got keys {sorted(o)}"
+            )
+        T = pose(o.get("position", (0, 0, 0)), o.get("orientation", (0, 0, 0, 1)))
+        if o["type"] not in ("box", "sphere", "cylinder", "capsule"):
+            raise ValueError(
+                f"scene[{k}]: type must be box, sphere, cylinder or capsule, got {o['type']!r}"
+            )
+        dims = o["dimensions"]
+        out.append(
+            Obstacle(str(o.get("name", f"obstacle{k}")), o["type"], tuple(np.atleast_1d(dims)), T)
+        )
+    return Scene(tuple(out))
+
+
 # ---------------------------------------------------------------- checking
 
 
@@ -379,6 +457,16 @@ def check_case(kind: str, d: dict, robot: Any) -> None:
     if kind == "plan":
         _check_keys(d, _PLAN_KEYS, "case")
         _check_plan_part(d, robot, "")
+        if "clearance" in d:
+            c = d["clearance"]
+            if "scene" not in d:
+                raise ValueError("clearance: given without a scene")
+            if isinstance(c, bool) or not isinstance(c, int | float) or not c >= 0:
+                raise ValueError(f"clearance: expected a non-negative distance (m), got {c!r}")
+        if "scene" in d:
+            bad = {"scene", "clearance", "geometry"} & set(d.get("options") or {})
+            if bad:
+                raise ValueError(f"options: {sorted(bad)} go in the case's scene and clearance")
         out = d.get("output", "summary")
         if out not in OUTPUTS:
             raise ValueError(f"output: expected one of {OUTPUTS}, got {out!r}")
@@ -466,6 +554,12 @@ def load_cases(source: Any, kind: str, base_dir: str | None = None) -> list[Case
                 rk = robot_key(raw["robot"], base_dir)
                 case.robot = build_robot(rk)
                 check_case(kind, raw, case.robot)
+                if kind == "plan" and "scene" in raw:  # parsed once here, by its key
+                    sk = scene_key(raw["scene"], base_dir)
+                    build_scene(sk)
+                    case.spec = {**raw, "scene": json.loads(sk)}
+                    if "urdf" in json.loads(rk):
+                        case.spec["robot_urdf"] = json.loads(rk)
                 case.group = rk
                 if kind == "tune":  # one planned reference per task
                     case.group = json.dumps([rk, json.dumps(raw["trajectory"], sort_keys=True)])

@@ -57,6 +57,8 @@ def plan_trajectory(robot: Any, spec: dict) -> Any:
     W = np.asarray(spec["waypoints"], dtype=float)
     lim = make_limits(spec.get("limits"), robot)
     opts = dict(spec.get("options") or {})
+    if spec.get("scene") is not None:
+        opts.update(_scene_options(robot, spec))
     method = spec.get("method", "time_optimal")
     if method == "time_optimal":
         # a jerk limit in a case asks for it to hold: third order unless the options say
@@ -69,6 +71,26 @@ def plan_trajectory(robot: Any, spec: dict) -> Any:
     raise ValueError(f"method: unknown {method!r}")
 
 
+def _scene_options(robot: Any, spec: dict) -> dict:
+    """The planner's ``scene``, ``clearance`` and ``geometry`` (a URDF robot's
+    ``<collision>`` shapes; a model's capsules by default) of a case."""
+    from sweeps.cases import build_scene, scene_key
+
+    sc = spec["scene"]
+    key = scene_key(sc) if not isinstance(sc, dict) or "obstacles" not in sc else None
+    if key is None:
+        key = json.dumps(sc, sort_keys=True)
+    out = {"scene": build_scene(key), "clearance": float(spec.get("clearance", 0.005))}
+    urdf = spec.get("robot_urdf")
+    if urdf is not None:
+        from trajdyn import geometry
+
+        out["geometry"] = geometry.from_urdf(
+            urdf["urdf"], robot, fixed_joints=urdf.get("fixed_joints")
+        )
+    return out
+
+
 def plan_result(robot: Any, spec: dict) -> dict:
     """Plan one case; the result mapping (duration, report, trajectory if asked)."""
     traj = plan_trajectory(robot, spec)
@@ -78,6 +100,13 @@ def plan_result(robot: Any, spec: dict) -> dict:
         "pieces": len(traj.pp.x) - 1,
         "info": _summary_info(traj.info),
     }
+    proof = traj.info.get("clearance")
+    if proof is not None:  # what the planner proved about the scene
+        res["clearance"] = {
+            k: jsonable(proof[k])
+            for k in ("clearance", "min_distance", "lower_bound", "time", "link", "obstacle")
+            if k in proof
+        }
     out = spec.get("output", "summary")
     if out == "pp":
         res["trajectory"] = {
