@@ -27,7 +27,9 @@ samples).
   per-gridpoint ``trajdyn.rne`` torque constraint) along its cubic spline
   through the vertices; success judged by the same proven check;
 - optimal: ``planners.optimal`` with the scene (its own collision-free path
-  and warm start, the obstacle rows in the NLP, proven), the same limits.
+  and warm start, the obstacle rows in the NLP, proven), the same limits,
+  ``time_limit`` 85 % of the query's (past it, it returns its proven warm
+  start: ``method`` says which came back).
 
 A query succeeds when the motion comes back proven clear within
 ``time_limit`` (5 s) of wall time; every failure is listed with its cause.
@@ -83,6 +85,8 @@ SCENES = {
 ROBOTS = {"panda": models.panda, "ur5": models.ur5}
 CLEARANCE = 0.005
 RADIUS = 0.06
+# optimal's own time limit, of the query's: the rest for its verification and proof
+OPTIMAL_SHARE = 0.85
 
 
 def setup(
@@ -166,8 +170,9 @@ def optimal(
     t0 = time.perf_counter()
     try:
         traj = planners.optimal(
-            robot, pair, limits, scene=scene, geometry=g, clearance=CLEARANCE, seed=seed
-        )
+            robot, pair, limits, scene=scene, geometry=g, clearance=CLEARANCE, seed=seed,
+            time_limit=OPTIMAL_SHARE * time_limit,
+        )  # fmt: skip
     except (planners.InfeasibleError, planners.ConvergenceError, ValueError) as exc:
         return {
             "ok": False,
@@ -255,6 +260,11 @@ def _summary(rows: list[dict]) -> dict:
         "success": len(ok) / len(rows) if rows else math.nan,
         "median_s": float(np.median([r["s"] for r in ok])) if ok else math.nan,
         "median_duration": float(np.median([r["duration"] for r in ok])) if ok else math.nan,
+        **(
+            {"optimised": sum(r["method"] == "optimal" for r in ok) / len(ok) if ok else math.nan}
+            if any("method" in r for r in rows)
+            else {}
+        ),
     }
 
 
@@ -334,6 +344,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"  {label:38s} success {s['success']:6.1%}  median {s['median_s']:.3f} s  "
                 f"median duration {s['median_duration']:.3f} s"
+                + (f"  optimised {s['optimised']:.0%}" if "optimised" in s else "")
             )
         ratio = res["median_duration_ratio"]
         print(f"  duration time_optimal / peer (median, both solved): {ratio:.3f}")

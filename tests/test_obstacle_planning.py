@@ -175,6 +175,22 @@ def test_optimal_plans_around_a_ball_shorter_than_its_warm_start():
     assert planners.check(robot, traj, lim, scene=scene, clearance=CLEAR, geometry=g).ok
 
 
+def test_optimal_past_its_time_limit_returns_the_proven_warm_start():
+    robot, g = _arm()
+    scene = Scene((Obstacle.sphere("ball", BALL[1], pose(BALL[0])),))
+    w = np.array([[0.0, 0.0], [1.2, 0.0]])
+    kw = dict(scene=scene, clearance=CLEAR, geometry=g, seed=3)
+    traj = planners.optimal(robot, w, _limits(), time_limit=1e-3, **kw)
+    assert traj.method == "time_optimal" and "time limit" in traj.info["optimal"]["reason"]
+    assert traj.info["clearance"]["ok"]
+    t = np.linspace(0, traj.duration, 100_000)
+    assert _ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR
+    with pytest.raises(planners.ConvergenceError, match="time limit"):  # no scene: no fallback
+        planners.optimal(robot, w, _limits(), time_limit=1e-3)
+    with pytest.raises(ValueError, match="time_limit: expected a positive time"):
+        planners.optimal(robot, w, _limits(), time_limit=0.0)
+
+
 def test_jerk_limited_plans_around_a_ball():
     robot, g = _arm()
     scene = Scene((Obstacle.sphere("ball", BALL[1], pose(BALL[0])),))

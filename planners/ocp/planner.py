@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
 from typing import Any
 
@@ -168,6 +169,7 @@ def optimal(
     geometry: Any = None,
     seed: int | None = 0,
     clearance_rounds: int = 3,
+    time_limit: float | None = None,
 ) -> Trajectory:
     """The minimum-time (or minimum-effort) motion of ``robot`` through ``waypoints``.
 
@@ -205,6 +207,10 @@ def optimal(
     pairs the solution came near are added, at most ``clearance_rounds``
     re-solves, after which the warm start is returned (``info["optimal"]``
     says why). Minimum time, at rest at both ends.
+    ``time_limit`` (s, counted from the call): each IPOPT solve is capped at
+    the time left (in steps of 0.25 s: one solver build per step), and none
+    starts past it; with a scene the warm start is then returned
+    (``info["optimal"]`` says so), without one ``ConvergenceError``.
 
     Returns a ``Trajectory`` (method ``"optimal"``); ``info``: node and
     waypoint times, the objective, IPOPT's status and iterations per solve
@@ -278,7 +284,12 @@ def optimal(
     layout = transcription.Layout(n, order, guess.intervals, objective, eps, order == 2 and coulomb)
     tref = np.diff(guess.waypoint_times)
     p, sc = phases.scales(layout, limits, guess.state, tref)
-    ipopt = _IpoptOptions(verbose, expand, tol, ipopt_options)
+    if time_limit is not None and not (
+        isinstance(time_limit, int | float) and np.isfinite(time_limit) and time_limit > 0
+    ):
+        raise ValueError(f"time_limit: expected a positive time (s), got {time_limit!r}")
+    deadline = None if time_limit is None else t_start + float(time_limit)
+    ipopt = _IpoptOptions(verbose, expand, tol, ipopt_options, deadline)
     strategies = _strategies(hessian, int(max_iter))
     base = guess.base
     bounds = functools.partial(
@@ -295,10 +306,17 @@ def optimal(
     t_solve = time.perf_counter()
     x, runs = None, []
     while True:
-        x, traj, more = _solve(
-            robot, layout, guess, p, sc, bounds, ipopt, strategies, objective, limits, margin,
-            repairs=int(repairs), verify=verify, x0=x,
-        )  # fmt: skip
+        try:
+            x, traj, more = _solve(
+                robot, layout, guess, p, sc, bounds, ipopt, strategies, objective, limits,
+                margin, repairs=int(repairs), verify=verify, x0=x, deadline=deadline,
+            )  # fmt: skip
+        except ConvergenceError as exc:
+            if rounds is None or not fallback or base is None:
+                raise
+            runs += exc.solves or []
+            reason = f"{exc}: the warm start (proven clear) is returned"
+            return _warm_start_result(base, reason, runs, None)
         runs += more
         traj = _result(robot, layout, traj, x, tref, runs, guess, objective, eps, margin)
         if rest:  # a planned rest is exact: no round-off velocity to switch Coulomb friction on
@@ -464,7 +482,14 @@ class _IpoptOptions:
     repair warm-started from the last solution and its multipliers; the user's
     options override."""
 
-    def __init__(self, verbose: bool, expand: bool, tol: float, user: dict | None) -> None:
+    def __init__(
+        self,
+        verbose: bool,
+        expand: bool,
+        tol: float,
+        user: dict | None,
+        deadline: float | None = None,
+    ) -> None:
         self.base = {
             "print_time": bool(verbose),
             "ipopt.print_level": 5 if verbose else 0,
@@ -477,6 +502,7 @@ class _IpoptOptions:
             "ipopt.acceptable_constr_viol_tol": 1e-7,
             "ipopt.bound_relax_factor": 0.0,
         }
+        self.deadline = deadline
         self.user = {
             f"ipopt.{k}" if not k.startswith("ipopt.") else k: v for k, v in (user or {}).items()
         }
@@ -488,6 +514,9 @@ class _IpoptOptions:
             "ipopt.mu_strategy": mu,
             "ipopt.max_iter": int(iters),
         }
+        if self.deadline is not None:  # what is left, in steps of 0.25 s (few solver builds)
+            left = max(self.deadline - time.perf_counter(), 0.05)
+            o["ipopt.max_wall_time"] = math.ceil(left * 4.0) / 4.0
         if warm:
             o.update(
                 {
@@ -517,6 +546,7 @@ def _solve(
     repairs: int,
     verify: bool,
     x0: np.ndarray | None = None,
+    deadline: float | None = None,
 ) -> tuple[np.ndarray, Trajectory, list[dict]]:
     """The NLP solved from the warm start, then re-solved (warm) where the dense check
     finds a limit exceeded between samples (``verification.repair`` tightens there),
@@ -539,6 +569,12 @@ def _solve(
         x0 = np.clip(x0, bnd["lbx"], bnd["ubx"])
         tries = ([(*strategies[0], True)] if attempt else []) + [(*c, False) for c in strategies]
         for hess, mu, iters, warm in tries:
+            if deadline is not None and time.perf_counter() > deadline:
+                raise ConvergenceError(
+                    f"optimal: the time limit ran out after {len(runs)} IPOPT runs",
+                    status="time_limit",
+                    solves=runs,
+                )
             solver = transcription.solver(robot, layout, ipopt(hess, mu, iters, warm)).solver
             sol = solver(x0=x0, p=p, **bnd, **(lam if warm else {}))
             st = solver.stats()
