@@ -3,7 +3,7 @@
 ``optimal(robot, start, goal, limits, ...)`` plans through optional waypoints,
 at rest at both ends (or from and to given velocities), under the velocity,
 acceleration, jerk and torque limits and the robot's position limits, with
-friction and motor inertia. It reads as four modules:
+friction and motor inertia. It reads as five modules:
 
 - ``planners.ocp_transcription``: the NLP. The motion is piecewise polynomial
   (accelerations as controls, or jerks when ``limits.jerk`` is given, with the
@@ -18,7 +18,11 @@ friction and motor inertia. It reads as four modules:
   (or ``jerk_limited`` when jerk is limited), feasible already;
 - ``planners.ocp_verify``: the dense check on the exact model, the repair of a
   limit crossed between samples (tighten there, re-solve), and the smallest
-  uniform slow-down for what is left.
+  uniform slow-down for what is left;
+- ``planners.ocp.obstacles``: with a scene, the obstacle and self distances
+  as rows of the NLP (balls covering the robot's shapes against the
+  obstacles' primitives, a smooth lower bound), proven afterwards by
+  ``planners.clearance_check`` on the exact geometry.
 
 The returned trajectory is exactly the NLP's polynomial (``Trajectory`` of
 ``info["grid"]`` pieces), verified; it is never longer than its warm start:
@@ -208,9 +212,9 @@ def optimal(
     re-solves, after which the warm start is returned (``info["optimal"]``
     says why). Minimum time, at rest at both ends.
     ``time_limit`` (s, counted from the call): each IPOPT solve is capped at
-    the time left (in steps of 0.25 s: one solver build per step), and none
-    starts past it; with a scene the warm start is then returned
-    (``info["optimal"]`` says so), without one ``ConvergenceError``.
+    the time left when the NLP is set up, and none starts past it; with a
+    scene the warm start is then returned (``info["optimal"]`` says so),
+    without one ``ConvergenceError``.
 
     Returns a ``Trajectory`` (method ``"optimal"``); ``info``: node and
     waypoint times, the objective, IPOPT's status and iterations per solve
@@ -503,6 +507,7 @@ class _IpoptOptions:
             "ipopt.bound_relax_factor": 0.0,
         }
         self.deadline = deadline
+        self.cap: float | None = None
         self.user = {
             f"ipopt.{k}" if not k.startswith("ipopt.") else k: v for k, v in (user or {}).items()
         }
@@ -514,9 +519,13 @@ class _IpoptOptions:
             "ipopt.mu_strategy": mu,
             "ipopt.max_iter": int(iters),
         }
-        if self.deadline is not None:  # what is left, in steps of 0.25 s (few solver builds)
-            left = max(self.deadline - time.perf_counter(), 0.05)
-            o["ipopt.max_wall_time"] = math.ceil(left * 4.0) / 4.0
+        if self.deadline is not None:
+            # what is left at the first solver's set-up, in steps of 0.25 s: one value
+            # per call, so every solve shares that solver (a build costs ~1 s with a scene)
+            if self.cap is None:
+                left = max(self.deadline - time.perf_counter(), 0.05)
+                self.cap = math.ceil(left * 4.0) / 4.0
+            o["ipopt.max_wall_time"] = self.cap
         if warm:
             o.update(
                 {
