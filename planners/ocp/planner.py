@@ -356,6 +356,7 @@ def optimal(
             )
             return _warm_start_result(base, reason, runs, None)
         layout, bounds = rounds.tighten(traj, proof)
+        ipopt.cap = None  # a new NLP and solver: capped at what is left now
     t_solve = time.perf_counter() - t_solve
     traj.info["timings"] = {
         "warm_start_s": t_guess,
