@@ -10,13 +10,13 @@ set-up every period, as a generic QP wrapper (qpsolvers' ``solve_qp``) does.
     python -m benchmarks.control [--quick] [--periods N] [--no-jit] [--accuracy]
                                  [--payload-case] [--out FILE]
 
-Goals (issue 5): ``JointQP`` median <= 100 us per period on the 7-joint arm,
-``ComputedTorque`` <= 30 us; (issue 12) the same with integral action, the
+Targets: ``JointQP`` median <= 100 us per period on the 7-joint arm,
+``ComputedTorque`` <= 30 us; the same with integral action, the
 ``+I`` rows (the PID gains of ``tune.gains(..., integral=True)``, anti-windup
 included). The ``[jit]`` rows run the same laws compiled to machine code
 (``jit=True``; needs a C compiler).
 
-``--payload-case``: issue 12's closed-loop case (``payload_case``): the Panda,
+``--payload-case``: the held-reference, unknown-payload case (``payload_case``): the Panda,
 a time-optimal reference at 70 % of its torque limits and 40 rad/s^2, held
 1 s after its end; each law with PD (Kp = 400, Kd = 40) and with PID, on the
 exact model and with an unknown 2 kg payload at the tool point.
@@ -36,7 +36,10 @@ import osqp
 import scipy.sparse as sp
 
 import trajdyn
-from controllers import ComputedTorque, JointQP, PDGravity, TaskQP, _model, qp, testing, tune
+from benchmarks import _cli
+from controllers import ComputedTorque, JointQP, PDGravity, TaskQP, testing, tune
+from controllers.laws import compiled as _model
+from controllers.laws import qp
 from trajdyn import models
 
 GOALS_US = {
@@ -226,8 +229,30 @@ def run(quick: bool = False, periods: int | None = None, seed: int = 0, jit: boo
     return results
 
 
+def mass_mismatch(puma: Any, q0: np.ndarray, q1: np.ndarray) -> dict[str, Any]:
+    """PDGravity, ComputedTorque and JointQP (wn = 30 rad/s, their model ``puma``)
+    on a plant whose links are all 20 % heavier, along a 0.6 s quintic from ``q0``
+    to ``q1`` (rad) held 0.1 s, at dt = 1 ms: the ``SimResult`` of each, by name."""
+    import dataclasses
+
+    from controllers import simulate
+
+    heavy = puma.with_links([dataclasses.replace(x, m=1.2 * x.m) for x in puma.links])
+    traj = testing.quintic(puma, q0, q1, 0.6, hold=0.1)
+    m = np.diag(trajdyn.inertia(puma, q0))
+    wn = 30.0
+    return {
+        name: simulate(heavy, c, traj, 1e-3)
+        for name, c in (
+            ("PDGravity", PDGravity(puma, m * wn**2, m * 2 * wn)),
+            ("ComputedTorque", ComputedTorque(puma, wn**2, 2 * wn)),
+            ("JointQP", JointQP(puma, wn**2, 2 * wn, 1e-3)),
+        )
+    }
+
+
 def accuracy() -> dict:
-    """The closed-loop figures of issue 5 on the Puma 560 (dt = 1 ms unless stated).
+    """Closed-loop accuracy on the Puma 560 (dt = 1 ms unless stated).
 
     ``ct_perfect_model``: computed torque, controller model = plant, the max
     tracking error at dt = 2, 1, 0.5, 0.25 ms and the observed orders;
@@ -235,7 +260,6 @@ def accuracy() -> dict:
     controller and the PD / CT RMS ratio; ``torque_limited``: a motion too fast
     for joint 1's limit, unconstrained CT's peak |tau| / tau_max, and JointQP's.
     """
-    import dataclasses
 
     from controllers import simulate
 
@@ -253,18 +277,9 @@ def accuracy() -> dict:
         "max_error_rad": errs,
         "order": np.log2(np.array(errs[:-1]) / errs[1:]).tolist(),
     }
-    heavy = puma.with_links([dataclasses.replace(x, m=1.2 * x.m) for x in puma.links])
-    traj = testing.quintic(puma, q0, q1, 0.6, hold=0.1)
-    m = np.diag(trajdyn.inertia(puma, q0))
-    wn = 30.0
     mm = {}
-    for name, c in (
-        ("PDGravity", PDGravity(puma, m * wn**2, m * 2 * wn)),
-        ("ComputedTorque", ComputedTorque(puma, wn**2, 2 * wn)),
-        ("JointQP", JointQP(puma, wn**2, 2 * wn, 1e-3)),
-    ):
-        s = simulate(heavy, c, traj, 1e-3).stats
-        mm[name] = {k: s[k] for k in ("rms_error_all", "max_error_all", "diverged")}
+    for name, res in mass_mismatch(puma, q0, q1).items():
+        mm[name] = {k: res.stats[k] for k in ("rms_error_all", "max_error_all", "diverged")}
     mm["pd_over_ct_rms"] = mm["PDGravity"]["rms_error_all"] / mm["ComputedTorque"]["rms_error_all"]
     out["mass_mismatch"] = mm
     fast = testing.quintic(puma, q0, q1, 0.35, hold=0.45)
@@ -292,11 +307,11 @@ def _tour(robot: Any) -> np.ndarray:
 
 
 def payload_case(
-    laws: tuple[str, ...] = ("PDGravity", "ComputedTorque", "JointQP", "TaskQP"),
+    laws: tuple[str, ...] = ("PDGravity", "PDGravity diag", "ComputedTorque", "JointQP", "TaskQP"),
     hold: float = 1.0,
     payload: float = 2.0,
 ) -> dict:
-    """Issue 12's case: error after the held end with an unknown payload, PD and PID.
+    """Error after the held end with an unknown payload, PD and PID.
 
     The Panda (``trajdyn.models.panda``), ``trajdyn plan``'s built-in
     tour (``_tour``), ``planners.time_optimal`` at 70 % of the arm's torque limits and
@@ -304,7 +319,9 @@ def payload_case(
     margin), 1 kHz, the reference held ``hold`` s after its end. PD: Kp = 400,
     Kd = 40 (wn = 20, zeta = 1); PID: ``tune.gains(7, wn=20, zeta=1,
     integral=True)`` (third pole at 10 rad/s: Kp = 800, Kd = 50, Ki = 4000).
-    PDGravity's gains are those times diag M at the start. Per law, gains and
+    ``PDGravity`` takes them times the model's inertia at the reference
+    (``inertia="reference"``); ``PDGravity diag``, the same law with constant
+    torque gains, those times diag M at the start. Per law, gains and
     plant (``exact``; ``payload``: ``payload`` kg at the tool point, unknown
     to the controller): ``end_error`` (max |e| over the joints at the last
     period, rad), ``max_error_motion`` (up to the reference's end),
@@ -326,6 +343,10 @@ def payload_case(
 
     def make(law: str, kp: Any, kd: Any, ki: Any) -> Any:
         if law == "PDGravity":
+            return PDGravity(
+                robot, kp, kd, Ki=ki, dt=dt, tau_max=tau, saturate=True, inertia="reference"
+            )
+        if law == "PDGravity diag":
             kit = None if ki is None else Md * ki
             return PDGravity(robot, Md * kp, Md * kd, Ki=kit, dt=dt, tau_max=tau, saturate=True)
         if law == "ComputedTorque":
@@ -433,7 +454,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--payload-case",
         action="store_true",
-        help="also issue 12's held-reference / unknown-payload case, PD vs PID (~1 min)",
+        help="also the held-reference / unknown-payload case, PD vs PID (~1 min)",
     )
     p.add_argument("--out", default=None, help="write the results as JSON to this file")
     args = p.parse_args(argv)
@@ -447,9 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.payload_case:
         res["payload_case"] = payload_case()
         print(payload_table(res["payload_case"]))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(res, f, indent=2)
+    _cli.write_json(res, args.out, indent=2)
     return 0
 
 

@@ -11,35 +11,39 @@ Cases file: JSON lines (one object per line; blank and ``#`` lines skipped),
 a JSON list or a YAML list. Each case may give ``id`` (default
 ``line-<n>``, n its line), and:
 
-- ``robot``: a model name (``puma560``, ``puma`` = Puma 560 with its drives'
+- ``robot``: a model name as ``trajdyn --robot`` takes it
+  (``trajdyn.robot_specs``: ``puma560``, ``puma`` = Puma 560 with its drives'
   torque limits, ``ur5``, ``panda``, ``planar2r``, ``planar3r``, ``arm7``), a
   ``.urdf`` path (relative to the cases file) or ``{"model": name, "args":
   {...}, "fixed_joints": [...]}`` / ``{"urdf": path, "fixed_joints": [...], ...}``;
 - planning: ``waypoints`` (K, n) rad; ``limits`` ``{"velocity": [...],
   "acceleration": ..., "jerk": ..., "torque": ..., "from_robot": bool,
-  "scale": {...}}`` (each a number, an (n,) list, a [lower, upper] pair or
-  {"lower", "upper"}; absent: the robot's own limits); ``method``
+  "scale": {...}}`` (``planners.limit_specs``: each a number, an (n,) list, a
+  [lower, upper] pair or {"lower", "upper"}; absent: the robot's own limits); ``method``
   (``time_optimal`` default, ``jerk_limited``, ``optimal``); ``options``
   (keyword options of that planner, e.g. ``{"gridpoints": 30}``); ``output``:
   ``summary`` (default), ``pp`` (the exact piecewise polynomial) or
-  ``points`` (ROS JointTrajectory points every ``output_dt`` s);
-  ``scene``: plan around obstacles (every method), a MoveIt planning-scene
-  YAML path (relative to the cases file), ``{"file": path, "frames": {name:
-  {"position", "orientation"}}, "base_frame": name}`` or a list of
-  obstacles ``{"name", "type" (box, sphere, cylinder, capsule),
+  ``points`` (ROS JointTrajectory points every ``output_dt`` s); instead of
+  ``waypoints``, ``poses``: ``{"rows": [...], "start": [...], "units", "tool",
+  "tool_speed", "tool_acceleration"}`` (``planners.cartesian.pose_rows`` rows from
+  ``start``, time-optimal with those tool limits, as ``trajdyn plan --poses``);
+  ``scene`` (waypoint cases, every method): plan around obstacles, a MoveIt
+  planning-scene YAML path (relative to the cases file), ``{"file": path,
+  "frames": {name: {"position", "orientation"}}, "base_frame": name}`` or a
+  list of obstacles ``{"name", "type" (box, sphere, cylinder, capsule),
   "dimensions", "position", "orientation"}``; ``clearance`` (m, default
   0.005): proven between samples (the result's ``clearance``); a URDF
   robot's ``<collision>`` shapes, a model's capsules;
 - tuning: ``trajectory`` (a planning part as above, or ``{"quintic": {"q0",
-  "q1", "T", "hold"}}``), ``controller`` (``computed_torque``, ``joint_qp``,
-  ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any
+  "q1", "T", "hold"}}``), ``controller`` (``joint_qp``, the default as for
+  ``trajdyn tune``, ``computed_torque``, ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any
   ``controllers.tune.gains`` spec, ``integral`` included, or ``{"Kp", "Kd"}``
   with an optional ``"Ki"``; a list of them is a candidate set), ``integral``
-  (``false``: the candidates as given; ``true``: each PD candidate's PID twin
-  with its third pole at ``integral_ratio`` x wn, default 0.5; ``"auto"``:
-  both), ``variant`` (``"nominal"``, ``"all"`` =
-  ``plant_variations``, its payload 20 % of the robot's moving mass,
-  ``{"payload": kg, "mass": x, "friction": x}`` or a list), ``dt``,
+  (``"auto"``, the default as for ``trajdyn tune``: each PD candidate and its
+  PID twin with its third pole at ``integral_ratio`` x wn, default 0.5;
+  ``false``: the candidates as given; ``true``: the PID twins only),
+  ``variant`` (``"nominal"``, ``"all"`` = ``plant_variations``, its payload
+  20 % of the robot's moving mass, ``{"payload": kg, "mass": x, "friction": x}`` or a list), ``dt``,
   ``t_final``, ``tau_max``, ``noise``, ``seed``, ``max_error`` (the tracking
   bound of a feasible candidate, rad; default none). Each case is one
   ``controllers.tune.robust`` run (its result: the pick's ``gains`` with

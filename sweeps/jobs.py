@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from sweeps.cases import make_limits
+from sweeps.cases import DEFAULT_CONTROLLER
 
 
 def jsonable(x: Any) -> Any:
@@ -53,9 +53,12 @@ def _summary_info(info: dict) -> dict:
 def plan_trajectory(robot: Any, spec: dict) -> Any:
     """The ``planners.Trajectory`` of a planning spec (waypoints, limits, method, options)."""
     import planners
+    from planners.limit_specs import limits_from_spec
 
+    if "poses" in spec:
+        return pose_trajectory(robot, spec)
     W = np.asarray(spec["waypoints"], dtype=float)
-    lim = make_limits(spec.get("limits"), robot)
+    lim = limits_from_spec(spec.get("limits"), robot)
     opts = dict(spec.get("options") or {})
     if spec.get("scene") is not None:
         opts.update(_scene_options(robot, spec))
@@ -69,6 +72,37 @@ def plan_trajectory(robot: Any, spec: dict) -> Any:
     if method == "optimal":
         return planners.optimal(robot, W, lim, **opts)
     raise ValueError(f"method: unknown {method!r}")
+
+
+def pose_trajectory(robot: Any, spec: dict) -> Any:
+    """A ``poses`` case: the rows' ``planners.CartesianPath`` from ``start``, planned by
+    ``time_optimal`` with the tool limits (``tool_speed``: the tool's speed limit and the
+    constant speed asked for, as ``trajdyn plan --tool-speed``)."""
+    import dataclasses
+
+    import planners
+    from planners.cartesian import pose_rows
+    from planners.limit_specs import limits_from_spec
+    from sweeps.cases import pose_start
+
+    poses = spec["poses"]
+    rows = pose_rows.parse_rows(poses["rows"], poses.get("units"), lambda k: f"poses.rows[{k}]")
+    tool = None if poses.get("tool") is None else np.asarray(poses["tool"], dtype=float)
+    q0 = pose_rows.start_configuration(robot, rows[0], pose_start(poses, robot), tool)
+    try:
+        path = planners.CartesianPath(
+            robot, q0, pose_rows.segments(robot, rows, q0, tool), tool=tool
+        )
+    except ValueError as exc:
+        raise ValueError(pose_rows.rename_segments(str(exc), rows)) from None
+    lim = limits_from_spec(spec.get("limits"), robot)
+    speed = poses.get("tool_speed")
+    tool_kw = {"tool_velocity": speed, "tool_acceleration": poses.get("tool_acceleration")}
+    lim = dataclasses.replace(lim, **{k: v for k, v in tool_kw.items() if v})
+    opts = dict(spec.get("options") or {})
+    opts.setdefault("tool_speed", speed)
+    opts.pop("order", None)
+    return planners.time_optimal(robot, path, lim, **opts)
 
 
 def _scene_options(robot: Any, spec: dict) -> dict:
@@ -107,6 +141,8 @@ def plan_result(robot: Any, spec: dict) -> dict:
             for k in ("clearance", "min_distance", "lower_bound", "time", "link", "obstacle")
             if k in proof
         }
+    if "poses" in spec and traj.info.get("tool_speed") is not None:
+        res["tool_speed"] = jsonable(traj.info["tool_speed"])
     out = spec.get("output", "summary")
     if out == "pp":
         res["trajectory"] = {
@@ -196,14 +232,14 @@ def tune_result(robot: Any, spec: dict, refs: dict) -> dict:
         ref,
         _candidates(robot, spec["gains"]),
         variants=_variants(robot, spec.get("variant")),
-        controller=spec.get("controller", "computed_torque"),
+        controller=spec.get("controller", DEFAULT_CONTROLLER),
         dt=float(spec.get("dt", 1e-3)),
         tau_max=spec.get("tau_max"),
         t_final=spec.get("t_final"),
         noise=spec.get("noise"),
         seed=spec.get("seed", 0),
         max_error=spec.get("max_error"),
-        integral=spec.get("integral", False),
+        integral=spec.get("integral", "auto"),
         integral_ratio=float(spec.get("integral_ratio", 0.5)),
     )
     g = rr.gains

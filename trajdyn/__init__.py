@@ -5,6 +5,8 @@ them, named as in the Robotics Toolbox the textbook uses. Every numeric
 function takes one state ``(n,)`` or a batch ``(N, n)``.
 """
 
+# urdf registers Robot.from_urdf, Robot.from_pinocchio and Robot.to_pinocchio
+from trajdyn import urdf  # noqa: F401
 from trajdyn.dynamics import (
     accel,
     coriolis,
@@ -15,11 +17,11 @@ from trajdyn.dynamics import (
     inertia,
     itorque,
     path_torque,
+    rne,
 )
 from trajdyn.ik_closed_forms import IKBranches, ik_branches, ik_closed_form
 from trajdyn.inverse_kinematics import IKError, IKResult, ik
 from trajdyn.kinematics import Resolution, fkine, jacobian, jacobian_dot, resolution
-from trajdyn.rne import rne
 from trajdyn.robot import Link, Robot
 
 __all__ = [

@@ -27,8 +27,8 @@ The extension checks its arguments itself and *accepts or declines*: exact
 ``(n,)`` or one common ``(N, n)``, every value finite, gravity ``None`` or such
 a ``(3,)`` array. Anything else (lists, other dtypes, wrong shapes, NaN,
 infinities, an empty batch) returns ``None`` and the caller takes the ordinary
-NumPy/CasADi path, which converts or raises exactly as before: the error
-messages do not depend on whether a module is loaded.
+NumPy/CasADi path, which converts or raises exactly as it does without a
+module: the error messages do not depend on whether one is loaded.
 
 When a module is loaded (``FAST``, looked up by ``id(robot)``; the robot is
 kept alive with it, so the id cannot be reused):
@@ -68,11 +68,12 @@ import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from types import ModuleType
+from types import ModuleType, SimpleNamespace
 
 import casadi as ca
 import numpy as np
 
+from trajdyn import _kernel, symbolic
 from trajdyn.robot import Robot
 
 # (name, per-state inputs, takes gravity): outputs are vectors unless in _MATRIX;
@@ -115,14 +116,28 @@ def cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "trajdyn"
 
 
-def miss(robot: Robot) -> None:
-    """Note a call that found no module for ``robot``: load or build one in time.
+def _decline(*args: object) -> None:
+    return None
 
-    Cheap on every call: a robot already decided on costs one set lookup.
+
+# what a robot without a module calls: every function declines (see ``miss``)
+_NONE = SimpleNamespace(**{name: _decline for name, _, _ in FUNCTIONS})
+
+
+def miss(robot: Robot) -> SimpleNamespace:
+    """Note a call that found no module for ``robot`` (load or build one in time) and
+    return a stand-in whose functions all decline (``None``).
+
+    So every numeric function enters the compiled path with one expression,
+    ``(FAST.get(id(robot)) or miss(robot)).rne(q, qd, qdd, g)``: the module's
+    result, or ``None`` for the ordinary path to take the call. A hit costs the
+    dictionary lookup and no Python call (a helper function around it would add
+    ~40 ns to a single state's 0.3-0.5 us). A miss is cheap too: a robot
+    already decided on costs one set lookup.
     """
     key = id(robot)
     if key in _DONE or _OFF:
-        return
+        return _NONE
     seen = _SEEN.get(key, 0)
     if not seen and len(_SEEN) >= 4096:  # ids of robots long gone: start over
         _SEEN.clear()
@@ -133,6 +148,7 @@ def miss(robot: Robot) -> None:
         except Exception as exc:  # an optional accelerator must never break a call
             _DONE.add(key)
             warnings.warn(f"trajdyn.native: not used ({exc!r})", RuntimeWarning, stacklevel=3)
+    return _NONE
 
 
 def _decide(robot: Robot, background: bool) -> None:
@@ -203,7 +219,7 @@ def load_source(module: str, source: str) -> ModuleType | None:
     the cache (``trajdyn_<module>_<hash>``, the hash of the source, the Python version
     and the compiler) and loaded; ``None`` when compiling is disabled
     (``TRAJDYN_NO_COMPILE``), no C compiler works or the module does not load. Decided
-    once per process and source (``planners.reachability`` compiles its passes so)."""
+    once per process and source (``planners.topp.passes`` compiles its passes so)."""
     if disabled():
         return None
     ident = (module, source)
@@ -287,7 +303,7 @@ def _load_into(robot: Robot, path: Path) -> ModuleType | None:
     return module
 
 
-_SOURCES = ("rne.py", "chain.py", "symbolic.py", "native.py", "robot.py", "_kernel.py")
+_SOURCES = ("newton_euler.py", "chain.py", "symbolic.py", "native.py", "robot.py", "_kernel.py")
 _SOURCE_HASH: list[str] = []
 
 
@@ -367,8 +383,6 @@ def _sweep(cache: Path, age: float = 3600.0) -> None:
 
 def generate(robot: Robot, module: str) -> str:
     """The C source of ``robot``'s extension module named ``module``."""
-    from trajdyn import _kernel, symbolic
-
     n = robot.n
     cg = ca.CodeGenerator(module, {"with_header": False, "casadi_real": "double"})
     fns = []
@@ -437,8 +451,6 @@ def _batch_source(fn: ca.Function, name: str, n_state: int) -> str | None:
     half angles of the whole batch first. ``None`` if an operation has no exact
     C twin here (the batch then stays on the NumPy kernel).
     """
-    from trajdyn import _kernel
-
     try:
         values, outputs, constants = _kernel._values(fn)
     except NotImplementedError:  # the NumPy kernel cannot take it either

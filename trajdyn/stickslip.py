@@ -1,4 +1,4 @@
-"""Dry friction that sticks: stick-slip forward dynamics (issue 17).
+"""Dry friction that sticks: stick-slip forward dynamics.
 
 The toolbox's Coulomb model, ``F = G^2 B qd + |G| Tc(sign qd)`` with nothing at
 ``qd = 0``, has no sticking phase: a joint that friction should hold chatters
@@ -23,11 +23,17 @@ as M is positive definite, so the consistent set is unique); it is solved by an
 active-set iteration from the previous set, with an exhaustive search as the
 fallback.
 
-Integration is *event-driven* (``integrate``, used by ``trajdyn.fdyn``): within
+Integration is *event-driven* (``trajdyn.event_driven.integrate``, used by ``trajdyn.fdyn``): within
 a phase the set is fixed and the dynamics are smooth, so an adaptive
-integrator takes its normal steps; a phase ends at an event, located by the
-integrator's root finder: a slipping joint's velocity reaching zero, or a stuck
-joint's holding torque reaching a bound. There the set is solved again.
+integrator takes its normal steps; a phase ends at an event: a slipping joint's
+velocity reaching zero, or a stuck joint's holding torque reaching a bound.
+There the set is solved again. The event functions are compared at points of
+each step no more than ``EVENT_GAP`` of it apart (the integrator's own stages,
+filled in from its dense output) and a sign change is located by Brent's
+method, so that a holding torque that passes its bound and comes back within
+one long step still ends the phase; a joint released from rest is watched
+through its mean acceleration since the release, which is positive at the
+release (where its velocity is zero) and has the velocity's zeros after it.
 Chosen over Karnopp's velocity band because nothing depends on a band width
 (no drift of "stuck" joints inside the band, no chatter when a step crosses
 the band), stuck joints are held exactly, and the result converges to the
@@ -44,12 +50,10 @@ from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from trajdyn import symbolic
 from trajdyn.chain import chain
@@ -249,16 +253,29 @@ def constrained(
 def _violation(
     M: np.ndarray, b: np.ndarray, mode: np.ndarray, at_rest: np.ndarray, fr: Bounds, tol: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``qdd``, ``f`` and the per-joint inconsistency (N m; <= 0 when consistent)."""
+    """``qdd``, ``f`` and the per-joint inconsistency (N m; <= 0 when consistent).
+
+    A stuck joint is consistent with its holding torque up to ``tol`` past a
+    bound; a joint released from rest only if it accelerates strictly the way
+    it was released (``push > 0``): with zero acceleration its holding torque is
+    at the bound and it sticks, so that the released phase's event function
+    (``_Events``, ``s qdd`` at the release) starts positive.
+    """
     qdd, f = constrained(M, b, mode, fr)
     stuck = mode == STUCK
     v = np.full(b.shape, -np.inf)
     over = np.maximum(f - fr.hi, fr.lo - f)
-    v = np.where(stuck, over, v)
-    # a joint released from rest must accelerate the way it was released
+    v = np.where(stuck, over - tol, v)
     released = at_rest & ~stuck
-    v = np.where(released, -mode * qdd * np.diag(M), v)
-    return qdd, f, v - tol
+    push = mode * qdd * np.diag(M)
+    v = np.where(released, np.where(push > 0, -push, tol - push), v)
+    return qdd, f, v
+
+
+def _tolerance(b: np.ndarray, fr: Bounds) -> float:
+    """How far past its bound a holding torque still holds at a state with terms
+    ``b`` (N m): ``Bounds.tol``, or 1e-10 of ``|b|`` where that is larger."""
+    return max(fr.tol, 1e-10 * (1.0 + float(np.abs(b).max())))
 
 
 def modes(
@@ -278,7 +295,8 @@ def modes(
     other joints' accelerations) is within ``[lo, hi]``, else it slips the way
     the excess pushes it. A holding torque beyond its bound by less than
     ``Bounds.tol`` (1e-9 of the largest bound, or 1e-10 of ``|b|``) still holds,
-    and such near-ties keep the guess.
+    and such near-ties keep the guess; a joint released from rest must
+    accelerate strictly in its direction (at zero acceleration it sticks).
     """
     n = b.shape[0]
     at_rest = fr.dry & (qd == 0)
@@ -287,7 +305,7 @@ def modes(
         mode = np.where(at_rest, guess, mode)
     else:
         mode = np.where(at_rest, 0.0, mode)
-    tol = max(fr.tol, 1e-10 * (1.0 + np.abs(b).max()))
+    tol = _tolerance(b, fr)
     idx = np.flatnonzero(at_rest)
     for _ in range(4 * len(idx) + 2):
         qdd, f, v = _violation(M, b, mode, at_rest, fr, tol)
@@ -318,130 +336,7 @@ def modes(
     return best, qdd, f
 
 
-# -- event-driven integration (fdyn) -------------------------------------------------
-
-
-def integrate(
-    robot: Robot,
-    T: float,
-    q0: np.ndarray,
-    qd0: np.ndarray,
-    torque_fn: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
-    gravity: np.ndarray,
-    *,
-    t_eval: np.ndarray | None,
-    rtol: float,
-    atol: float,
-    method: str,
-    max_evaluations: int,
-    on_limit: Callable[[float], Exception],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Event-driven stick-slip integration over [0, T] with ``solve_ivp``.
-
-    ``torque_fn(t, q, qd) -> (n,)`` checked by the caller; ``on_limit(t)`` the
-    exception to raise once ``max_evaluations`` right-hand sides (all phases
-    together) are spent. Returns times (K,), q (K, n), qd (K, n) as ``fdyn``.
-    """
-    n = robot.n
-    fr = Bounds.of(robot)
-    terms = _Terms(robot, gravity)
-    count = 0
-
-    def evaluate(t: float, x: np.ndarray, mode: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        nonlocal count
-        count += 1
-        if count > max_evaluations:
-            raise on_limit(t)
-        q, qd = x[:n], x[n:]
-        terms(q, qd, torque_fn(t, q, qd))
-        return constrained(terms.M, terms.b, mode, fr)
-
-    t0, x = 0.0, np.concatenate([q0, qd0])
-    terms(x[:n], x[n:], torque_fn(0.0, x[:n], x[n:]))
-    mode, _, _ = modes(terms.M, terms.b, x[n:], fr)
-    ts, ys = [np.array([0.0])], [x[:, None]]
-    pending = None if t_eval is None else np.asarray(t_eval, dtype=float)
-    if pending is not None:
-        ts, ys = [], []
-    while True:
-        stuck = np.flatnonzero(mode == STUCK)
-        slipping = np.flatnonzero((mode != STUCK) & fr.dry)
-        cache: dict = {}
-
-        def forces(t: float, x: np.ndarray, mode: np.ndarray = mode, cache: dict = cache):
-            key = (t, x.tobytes())
-            if key not in cache:
-                cache.clear()
-                cache[key] = evaluate(t, x, mode)
-            return cache[key]
-
-        def rhs(t: float, x: np.ndarray, mode: np.ndarray = mode) -> np.ndarray:
-            qdd, _ = forces(t, x)
-            qd = np.where(mode == STUCK, 0.0, x[n:])
-            return np.concatenate([qd, qdd])
-
-        events = []
-        for i in slipping:
-            events.append(_event(lambda t, x, i=i, s=mode[i]: s * x[n + i]))
-        for i in stuck:
-            events.append(_event(lambda t, x, i=i: fr.hi[i] + fr.tol - forces(t, x)[1][i]))
-            events.append(_event(lambda t, x, i=i: forces(t, x)[1][i] - fr.lo[i] + fr.tol))
-        seg_eval = None
-        if pending is not None:
-            pending = pending[pending >= t0]
-            seg_eval = pending
-        sol = solve_ivp(
-            rhs,
-            (t0, T),
-            x,
-            method=method,
-            t_eval=seg_eval,
-            events=events or None,
-            rtol=rtol,
-            atol=atol,
-        )
-        if sol.status == -1:
-            raise RuntimeError(f"fdyn: integration failed: {sol.message}")
-        st = np.asarray(sol.t, dtype=float)  # a list when t_eval has no point in the phase
-        sy = np.asarray(sol.y, dtype=float).reshape(2 * n, st.size)
-        keep = st > t0 if pending is None else np.ones(st.shape, bool)
-        if pending is None and sol.status == 1:
-            keep[-1] = False  # the event point, appended below with its velocity set
-        ts.append(st[keep])
-        ys.append(sy[:, keep])
-        if pending is not None:
-            pending = pending[pending > (st[-1] if st.size else t0)]
-        if sol.status == 0:
-            break
-        # the earliest event ends the phase
-        hits = [(te[0], k) for k, te in enumerate(sol.t_events) if te.size]
-        te, k = min(hits)
-        x = sol.y_events[k][0].copy()
-        guess = mode.copy()
-        if k < len(slipping):
-            i = slipping[k]
-            x[n + i] = 0.0  # the velocity reached zero: the joint may stick here
-            guess[i] = STUCK
-        else:
-            j, side = divmod(k - len(slipping), 2)
-            guess[stuck[j]] = 1.0 if side == 0 else -1.0
-        if pending is None:
-            ts.append(np.array([te]))
-            ys.append(x[:, None])
-        t0 = te
-        terms(x[:n], x[n:], torque_fn(te, x[:n], x[n:]))
-        mode, _, _ = modes(terms.M, terms.b, x[n:], fr, guess)
-        if t0 >= T:
-            break
-    t = np.concatenate(ts)
-    y = np.concatenate(ys, axis=1)
-    return t, y[:n].T, y[n:].T
-
-
-def _event(fn: Callable) -> Callable:
-    fn.terminal = True
-    fn.direction = -1.0
-    return fn
+_EPS = float(np.finfo(float).eps)
 
 
 # -- fixed-step integration (the control loop's plant) --------------------------------

@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from trajdyn.chain import chain
-from trajdyn.robot import Link, Robot
+from trajdyn.robot import Link, Robot, register_conversions
 
 _REVOLUTE = {
     "JointModelRX",
@@ -88,6 +88,22 @@ def _pin() -> Any:
     return pinocchio
 
 
+def urdf_model(path: str | os.PathLike) -> tuple[str, Any]:
+    """The URDF file's path (str) and the Pinocchio model built from it.
+
+    Raises ``ValueError`` for a missing or unparsable file.
+    """
+    pin = _pin()
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"path: no URDF file at {path!r}")
+    try:
+        model = pin.buildModelFromUrdf(path)
+    except (RuntimeError, ValueError) as exc:
+        raise ValueError(f"path: Pinocchio could not parse {path!r}: {exc}") from None
+    return path, model
+
+
 def from_urdf(
     path: str | os.PathLike,
     *,
@@ -110,13 +126,7 @@ def from_urdf(
     base, an unlocked ``<mimic>`` joint or a joint type trajdyn does not model.
     """
     pin = _pin()
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise ValueError(f"path: no URDF file at {path!r}")
-    try:
-        model = pin.buildModelFromUrdf(path)
-    except (RuntimeError, ValueError) as exc:
-        raise ValueError(f"path: Pinocchio could not parse {path!r}: {exc}") from None
+    path, model = urdf_model(path)
     _check_mimic(pin, path, fixed_joints)
     return from_pinocchio(model, fixed_joints=fixed_joints, tool=tool, name=name, gravity=gravity)
 
@@ -499,3 +509,6 @@ def to_pinocchio(robot: Robot) -> Any:
 def _se3(pin: Any, T: np.ndarray) -> Any:
     T = np.asarray(T, dtype=float)
     return pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+
+
+register_conversions(from_urdf=from_urdf, from_pinocchio=from_pinocchio, to_pinocchio=to_pinocchio)

@@ -1,11 +1,11 @@
 """TOPP-RA's two passes (Pham & Pham 2018): in C where a compiler works, else NumPy.
 
-``solve`` runs the compiled passes of ``planners/_reach.c`` (``compiled_passes``:
+``solve`` runs the compiled passes of ``planners/topp/_reach.c`` (``compiled_passes``:
 built into trajdyn's cache at first use; per stage Newton steps on the active
 pair of bounds, the next controllable set's two lines among them) and falls
 back to the NumPy implementation below, vectorised over all gridpoints, where
 no C compiler works or ``TRAJDYN_NO_COMPILE`` is set. The two agree to 1e-9
-(``tests/test_planners_reach.py``, with an LP per stage for both).
+(``tests/planners/test_planners_reach.py``, with an LP per stage for both).
 
 The problem in the path variables x = sd^2 (squared path velocity) and u = sdd
 (path acceleration, constant over each grid interval): at each gridpoint i
@@ -26,7 +26,7 @@ turns it into an interval of x. Two kinds of pairs arise:
 The backward pass gives the controllable sets K_i (from the end state), the
 forward pass takes the largest u at each stage that stays in K_{i+1}: the
 time-optimal profile for this discretization, as toppra's ``TOPPRA``
-computes it with an LP per stage and pass (``tests/test_planners_reach.py``
+computes it with an LP per stage and pass (``tests/planners/test_planners_reach.py``
 compares the two). With ``interpolation`` the rows at gridpoint i+1 join
 stage i, evaluated at x_{i+1} = x + 2 ds u (toppra's interpolation
 discretization); otherwise only gridpoint i's rows (collocation).
@@ -46,7 +46,7 @@ _SOURCE = Path(__file__).with_name("_reach.c")
 
 
 def compiled_passes() -> ModuleType | None:
-    """The C passes of ``planners/_reach.c``, compiled into trajdyn's cache at first use
+    """The C passes of ``planners/topp/_reach.c``, compiled into trajdyn's cache at first use
     (``trajdyn.native.load_source``, ~0.3 s once per machine); ``None`` where no C compiler
     works or ``TRAJDYN_NO_COMPILE`` is set: this module's NumPy passes run instead."""
     if native.disabled():
@@ -72,6 +72,8 @@ def solve(
     *,
     interpolation: bool = True,
     compiled: bool = True,
+    lo_in: np.ndarray | None = None,
+    hi_in: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The greedy (time-optimal) x = sd^2 at every gridpoint, (N + 1,), and the
     controllable sets K (N + 1, 2).
@@ -83,24 +85,32 @@ def solve(
     ``InfeasibleError`` naming the gridpoint where no path velocity works.
     ``compiled``: run the C passes (``compiled_passes``) where they build (the
     default; the same profile to round-off), else this module's NumPy.
+    ``lo_in``, ``hi_in`` (N + 1, m): the bounds of each gridpoint's rows where it
+    ends the interval before it (interpolation; default ``lo``, ``hi``): a row
+    whose constant term is one-sided (Coulomb friction at a velocity reversal)
+    holds the motion's arriving limit there and its leaving limit as the start of
+    the next interval.
     """
     gp = np.asarray(gridpoints, dtype=float)
     N = gp.size - 1
     for name, v in (("a", a), ("b", b)):
         if not np.all(np.isfinite(v)):
             raise ValueError(f"{name}: the constraint rows' coefficients must be finite")
-    for name, v in (("lo", lo), ("hi", hi), ("xmax", xmax)):
+    lo_in = lo if lo_in is None else lo_in
+    hi_in = hi if hi_in is None else hi_in
+    for name, v in (("lo", lo), ("hi", hi), ("xmax", xmax), ("lo_in", lo_in), ("hi_in", hi_in)):
         if np.any(np.isnan(v)):
             raise ValueError(f"{name}: contains NaN")
     if a.shape[1] == 0:  # velocity limits only: one row that never binds keeps shapes simple
         a, b = np.ones((N + 1, 1)), np.zeros((N + 1, 1))
         lo, hi = np.full((N + 1, 1), -np.inf), np.full((N + 1, 1), np.inf)
+        lo_in, hi_in = lo, hi
     d = 2.0 * np.diff(gp)[:, None]  # (N, 1): x_{i+1} = x_i + d u_i
     if interpolation:
         A = np.concatenate([a[:-1], a[1:] + d * b[1:]], axis=1)
         B = np.concatenate([b[:-1], b[1:]], axis=1)
-        LO = np.concatenate([lo[:-1], lo[1:]], axis=1)
-        HI = np.concatenate([hi[:-1], hi[1:]], axis=1)
+        LO = np.concatenate([lo[:-1], lo_in[1:]], axis=1)
+        HI = np.concatenate([hi[:-1], hi_in[1:]], axis=1)
     else:
         A, B, LO, HI = a[:-1], b[:-1], lo[:-1], hi[:-1]
     reach = compiled_passes() if compiled else None
@@ -236,7 +246,7 @@ def _compiled(
     x_end: float,
     d: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``solve``'s passes in C (``planners/_reach.c``), with its errors."""
+    """``solve``'s passes in C (``planners/topp/_reach.c``), with its errors."""
     N, M = A.shape
     f = np.ascontiguousarray
     x, K = np.empty(N + 1), np.empty((N + 1, 2))

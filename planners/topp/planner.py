@@ -11,7 +11,9 @@ plan, its viscous tangent passes and its verification), ``planners.topp.slowdown
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -23,6 +25,8 @@ from planners.path import JointPath
 from planners.pathfinding import collision_free_path
 from planners.topp import second_order, third_order
 from planners.topp.grid import THIRD_ORDER_GRIDPOINTS, make_gridpoints
+from planners.topp.tool import plan as tool_plan
+from planners.topp.tool import speed_report, tool_limits
 from planners.trajectory import Trajectory
 
 ORDERS = (2, 3)
@@ -40,8 +44,10 @@ def time_optimal(
     sd_end: float = 0.0,
     path_kind: str = "cubic",
     discretization: str = "interpolation",
-    viscous_passes: int = 1,
+    viscous_passes: int = 8,
     solver: str = "trajdyn",
+    tool: Any = None,
+    tool_speed: float | None = None,
     scene: Any = None,
     clearance: float = 0.005,
     geometry: Any = None,
@@ -71,13 +77,32 @@ def time_optimal(
     ``"collocation"``. ``solver``: ``"trajdyn"`` (default:
     ``planners.topp.passes``) or one of toppra's solver wrappers (``"seidel"``,
     ``"hotqpoases"``, ...) to run toppra's own ``TOPPRA`` on the same
-    constraints. ``viscous_passes``: tangent passes for viscous friction.
+    constraints. ``viscous_passes``: the most tangent passes for viscous
+    friction (each at the last profile: only faster; they stop once the
+    tangents over-estimate the viscous torque there by under
+    ``second_order.VISCOUS_GAP`` of a limit).
     ``scene`` (a ``planners.Scene``): the motion keeps ``clearance`` (m) from its
     obstacles, proven between samples (``planners.clearance_check`` with the
     robot's ``geometry``, default capsules along its links). Waypoints whose
     straight or spline path collides are joined by a collision-free path first
     (``planners.collision_free_path``: OMPL's RRT-Connect, simplified, with
     ``seed``); a path object is timed as given and must keep the clearance.
+
+    Tool limits (``limits.tool_velocity``, ``tool_acceleration`` and the angular
+    ones; ``planners.topp.tool``) bound the norms of the tool's velocity and
+    acceleration, of the tool frame of a ``planners.CartesianPath`` (its
+    ``tool``) or else of ``robot.tool`` followed by ``tool`` (a (4, 4) offset);
+    at both orders (at the third as rows of its LPs, the final time scale also
+    covering them), the acceleration ones with ``solver="trajdyn"``. The
+    returned plan holds them on dense samples with an error bound
+    (``planners.verification.tool``); ``info["tool"]`` is the tool frame
+    (``robot.tool`` with the offset), which ``planners.check`` reads.
+    ``tool_speed``: a commanded tool speed (m/s) to hold over the whole path: it
+    caps the tool speed as ``tool_velocity`` does (the smaller of the two), and
+    ``info["tool_speed"]`` says where the plan falls below it and why
+    (``planners.topp.tool.speed_report``: the stretches in s and in the tool's
+    arc length, the lowest speed, the limiting joint, torque or tool limit;
+    the rests at a path's ends and junctions included).
 
     Returns a ``Trajectory`` (method ``"time_optimal"``); its ``info`` has the
     gridpoints, the path velocities, the duration before verification
@@ -122,8 +147,23 @@ def time_optimal(
         raise ValueError(f"path has {path.dof} joints, robot {n}")
     if isinstance(gridpoints, str) and gridpoints != "auto":
         raise ValueError(f"gridpoints: expected a count, an array or 'auto', got {gridpoints!r}")
-    if not [k for k in limits.given() if k != "jerk"]:
-        raise ValueError("limits: give at least one of velocity, acceleration, torque")
+    if tool_speed is not None:
+        if isinstance(tool_speed, bool) or not np.isfinite(tool_speed) or tool_speed <= 0:
+            raise ValueError(f"tool_speed: expected a positive speed in m/s, got {tool_speed!r}")
+        cap = min(float(tool_speed), limits.tool_velocity or np.inf)
+        commanded, limits = limits, dataclasses.replace(limits, tool_velocity=cap)
+    if not [k for k in limits.given() if k != "jerk"] + limits.tool_given():
+        raise ValueError(
+            "limits: give at least one of velocity, acceleration, torque or a tool limit"
+        )
+    spec = tool_limits(robot, path, limits, tool)
+    accel = [k for k in limits.tool_given() if k.endswith("acceleration")]
+    if accel and solver != "trajdyn":
+        # toppra's seidel LP loses the disk rows where the tool barely moves in s (the
+        # rests at segment ends of a CartesianPath) and reports a feasible path infeasible
+        raise ValueError(f"solver: the tool limits {accel} need solver='trajdyn', got {solver!r}")
+    if spec is None and tool is not None:
+        raise ValueError("tool: given without tool limits (tool_velocity=..., ...)")
     names = tuple(getattr(robot, "joint_names", [f"joint{k + 1}" for k in range(n)]))
     if order == 3:
         if limits.jerk is None:
@@ -132,14 +172,16 @@ def time_optimal(
             raise ValueError("sd_start, sd_end: at third order the motion is rest to rest (0, 0)")
         auto = isinstance(gridpoints, str)
         gp = make_gridpoints(path, THIRD_ORDER_GRIDPOINTS if auto else gridpoints)
-        traj = third_order.plan(robot, path, gp, limits, names=names, verify=verify)
+        traj = third_order.plan(robot, path, gp, limits, names=names, verify=verify, tool=spec)
+        if tool_speed is not None:
+            traj.info["tool_speed"] = speed_report(robot, path, traj, commanded, spec, tool_speed)
         return _clear(robot, traj, scene, clearance, geometry, planned)
     if limits.jerk is not None:
         raise ValueError(
             "limits: a jerk limit is given but order=2 does not enforce it; "
             "pass order=3 (or planners.jerk_limited), or leave the jerk out"
         )
-    traj = second_order.plan(
+    traj = (second_order.plan if spec is None else partial(tool_plan, spec=spec))(
         robot,
         path,
         limits,
@@ -153,6 +195,8 @@ def time_optimal(
         solver=solver,
         t_start=t_start,
     )
+    if tool_speed is not None:
+        traj.info["tool_speed"] = speed_report(robot, path, traj, commanded, spec, tool_speed)
     return _clear(robot, traj, scene, clearance, geometry, planned)
 
 

@@ -1,10 +1,10 @@
 """Time-optimal path parametrization (TOPP-RA) under joint velocity, acceleration and
 torque limits, with the torque coefficients from batched trajdyn.
 
-The two TOPP-RA passes run in ``planners.reachability`` (vectorised over the
+The two TOPP-RA passes run in ``planners.topp.passes`` (vectorised over the
 gridpoints; the default ``solver="trajdyn"``) or in toppra's own ``TOPPRA``
 (``solver="seidel"`` or another toppra solver wrapper) on the same constraints:
-the profiles agree to round-off (tests/test_planners_reach.py), ours in a
+the profiles agree to round-off (tests/planners/test_planners_reach.py), ours in a
 quarter of the time.
 
 Along a path q = p(s) with path velocity sd and x = sd^2, u = sdd:
@@ -26,11 +26,17 @@ x0 > 0, ``sd <= (sqrt(x0) + x / sqrt(x0)) / 2``, is a global upper bound, and
 its chord on [0, x_max] (x_max from the velocity limit) a lower bound,
 ``sd >= x / sqrt(x_max)``. The torque's upper row takes whichever bound
 over-estimates beta sd, the lower row whichever under-estimates it, so every
-pass is conservative. A first pass without viscous friction gives x0; the
-second pass re-solves with tangents at that x0, tight where the profile stays
-near it (``viscous_passes`` sets the number of tangent passes).
+pass is conservative. A first pass without viscous friction gives x0 (with
+the auto grid: its estimating solve's, interpolated); each tangent pass
+re-solves with tangents at the previous profile, which stays feasible for it
+(the tangent is exact there), so every pass is at least as fast as the one
+before. The passes stop once the tangents over-estimate the viscous torque at
+their own profile by under ``VISCOUS_GAP`` of a limit (the time that still
+costs is about half of that) or after ``viscous_passes``: a first x0 that is
+far off (heavy viscous friction, or an estimate from a coarser grid, low
+where the fine grid is faster) needs a few.
 
-Output parametrizer (``planners.parametrize``): constant acceleration over each
+Output parametrizer (``planners.topp.timelaw``): constant acceleration over each
 grid interval, as toppra's ``ParametrizeConstAccel`` (its spline parametrizer
 is known to violate the constraints, toppra issues 41, 56, 150), composed
 exactly with the path, and a quintic time law on the intervals that cruise at
@@ -43,19 +49,25 @@ default) the passes hold every limit 1e-4 inside and the velocity bound of
 each gridpoint is lowered so that the joint velocities also hold at each
 interval's quarter points (``_between``), which removes most of those
 overshoots; then
-``planners.verify`` checks the output exactly (kinematic extremes from the
+``planners.verification`` checks the output exactly (kinematic extremes from the
 roots of each piece's derivative; torque with one-sided friction at every
 velocity zero crossing and an error bound between samples), and an interval
 that still exceeds a limit is repaired locally: the limit is tightened at its
 two gridpoints by what it was exceeded by and a window of gridpoints around
-it is re-solved with the profile outside kept (``_repair``; issue 16 D: a
-uniform slow-down cost 1.7 % for a 0.56 % overshoot at one place). Where a
-joint velocity changes sign inside the path (p'_j(s) = 0), that path position
-becomes a gridpoint and its torque rows take the worse Coulomb sign of the
-two sides (issue 16 C). The returned trajectory passes the verifier or the
-planner raises ``InfeasibleError``; a rest at either end is exact (zero
-velocity, ``trajectory.exact_rest``), so the torque there is gravity and
-inertia only, without a round-off sign switching on Coulomb friction.
+it is re-solved with the profile outside kept (``_repair``: local, because a
+uniform slow-down costs the whole motion for an overshoot at one place, 1.7 %
+of the duration for a 0.56 % overshoot on a UR5 case, where the local repair
+stays within 0.5 % of toppra: tests/planners/test_planners_verify.py). The torque
+margin is a share of what each row can use beyond its static load
+(``_torque_margin``). Where a joint velocity changes sign inside the path
+(p'_j(s) = 0), that path position becomes a gridpoint; its rows leaving it
+have the Coulomb friction of the motion after it and its rows arriving that
+of the motion before (``planners.topp.coefficients``; TOPP-RA's stage k holds
+gridpoint k's leaving rows and gridpoint k + 1's arriving rows). The
+returned trajectory passes the verifier or the planner raises
+``InfeasibleError``; a rest at either end is exact (zero velocity,
+``trajectory.exact_rest``), so the torque there is gravity and inertia only,
+without a round-off sign switching on Coulomb friction.
 """
 from __future__ import annotations
 
@@ -101,13 +113,15 @@ def plan(
     sd_start: float = 0.0,
     sd_end: float = 0.0,
     discretization: str = "interpolation",
-    viscous_passes: int = 1,
+    viscous_passes: int = 8,
     solver: str = "trajdyn",
     t_start: float | None = None,
+    tool: Any = None,
 ) -> Trajectory:
     """The second-order plan along ``path`` (a toppra-style path with ``dof``), inputs
     checked by ``planners.time_optimal`` (whose docstring says what each option means).
-    ``names``: the joint names; ``t_start``: the ``perf_counter`` the timings count from.
+    ``names``: the joint names; ``t_start``: the ``perf_counter`` the timings count from;
+    ``tool``: a ``planners.topp.tool.ToolLimits`` (its rows join the passes) or None.
 
     Three steps: the gridpoints and their torque coefficients (``_grid``), the
     profile on them (``Plan.solve``: TOPP-RA's passes, the viscous tangent passes),
@@ -115,6 +129,7 @@ def plan(
     (``planners.topp.slowdowns.repair``)."""
     t_start = time.perf_counter() if t_start is None else t_start
     pl = Plan(robot, path, names, sd_start, sd_end, discretization, viscous_passes, solver, verify)
+    pl.tool = tool
     pl.grid(limits, gridpoints)
     traj, profile = pl.solve(limits)
     if verify:
@@ -157,6 +172,7 @@ class Plan:
     grid_info: dict = field(default_factory=dict)
     x_first: np.ndarray | None = None
     timings: dict = field(default_factory=dict)
+    tool: Any = None  # planners.topp.tool.ToolLimits or None
 
     @property
     def n(self) -> int:
@@ -195,7 +211,7 @@ class Plan:
             # time is what the estimate needs
             return _solve(
                 self.path, gp, limits, coef, False, self.sd_start, self.sd_end,
-                self.discretization, 0, self.solver, inner=self.verify,
+                self.discretization, 0, self.solver, inner=self.verify, tool=self.tool,
             ).sd  # fmt: skip
 
         t0 = time.perf_counter()
@@ -240,6 +256,7 @@ class Plan:
             self.solver,
             inner=self.verify,
             x_first=self.x_first,
+            tool=self.tool,
         )
         self.timings["solve_s"] = self.timings.get("solve_s", 0.0) + time.perf_counter() - t0
         return self.build(profile.sd, profile.passes, limits), profile
@@ -286,13 +303,14 @@ def _solve(
     solver: str,
     inner: bool = False,
     x_first: np.ndarray | None = None,
+    tool: Any = None,
 ) -> Profile:
     """The profile (``Profile``) of TOPP-RA's passes with ``solver``.
 
     The first pass leaves viscous friction out; each further pass bounds it by
     tangents at the previous pass's x (module docstring). Tangents at a profile
     that is too fast can exclude every speed somewhere (their offset
-    beta sqrt(x0) / 2 at small x; issue 16 A): the tangent points are then
+    beta sqrt(x0) / 2 at small x): the tangent points are then
     lowered tenfold until the pass succeeds (as x0 -> 0 the rows tend to the
     static load, which ``_static_check`` has admitted), and the passes that
     follow take their tangents at that feasible profile, which stays feasible
@@ -306,7 +324,8 @@ def _solve(
     vb = limits.bounds("velocity", n)
     torque = coef is not None and tb is not None
     xmax = _xmax(coef["ps"] if coef is not None else path(gp, 1), vb)
-    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner)
+    rows = None if tool is None else tool.at(path, gp, inner)
+    problem = _Problem(path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner, rows)
     solve = _own_pass(problem) if solver == "trajdyn" else _toppra_pass(problem, solver)
     passes = []
     if viscous and torque and x_first is not None:
@@ -315,9 +334,10 @@ def _solve(
         sd = solve(None)
     x0 = None
     if viscous and torque:
+        x_next = _tangent_point(sd)
         for _ in range(max(1, int(viscous_passes))):
             passes.append(_duration(gp, sd))
-            x0 = np.maximum(sd**2, 1e-6 * max(float(np.max(sd**2)), 1e-12))
+            x0 = x_next
             for attempt in range(9):
                 try:
                     sd = solve(x0)
@@ -326,11 +346,37 @@ def _solve(
                     if attempt == 8:
                         raise
                     x0 = x0 * 0.1
+            x_next = _tangent_point(sd)
+            if _tangent_gap(coef["beta"], x0, x_next, tb) <= VISCOUS_GAP:
+                break
     passes.append(_duration(gp, sd))
     # the local repairs re-solve windows with our passes on the same rows, whichever
     # solver produced the profile: they join it where it is kept
     resolve = solve if solver == "trajdyn" else _own_pass(problem)
     return Profile(sd, passes, x0, resolve)
+
+
+VISCOUS_GAP = 1e-4  # tangent passes stop once they over-estimate by this much of a limit
+
+
+def _tangent_point(sd: np.ndarray) -> np.ndarray:
+    """The tangent points x0 (N + 1,) at a profile: x = sd^2, kept off zero (a tangent
+    at x0 -> 0 has an infinite slope) by 1e-6 of its largest x."""
+    x = sd**2
+    return np.maximum(x, 1e-6 * max(float(np.max(x)), 1e-12))
+
+
+def _tangent_gap(beta: np.ndarray, x0: np.ndarray, x: np.ndarray, tb: tuple) -> float:
+    """How far the tangents at ``x0`` over-estimate |beta sd| on the profile ``x`` they
+    gave (N + 1,), as a fraction of the torque limit on the tangent's side (the
+    upper for beta >= 0, the lower for beta < 0): |beta| (sqrt x0 - sqrt x)^2 /
+    (2 sqrt x0). The duration lost to the tangent bound is about half of it
+    (a torque limit scaled by 1 - e scales x by about 1 - e); another pass with
+    its tangents at ``x`` admits ``x`` and can only be faster."""
+    r0, r = np.sqrt(x0)[:, None], np.sqrt(np.maximum(x, 0.0))[:, None]
+    over = np.abs(beta) * (r0 - r) ** 2 / (2 * r0)
+    lim = np.where(beta >= 0, tb[1], -tb[0])
+    return float(np.max(over / lim))
 
 
 class _Problem(NamedTuple):
@@ -345,11 +391,12 @@ class _Problem(NamedTuple):
     sd_end: float
     discretization: str
     inner: bool = False  # plan 1e-4 inside the limits, velocity also inside intervals
+    tool: Any = None  # planners.topp.tool.GridRows on gp, or None
 
 
 def _toppra_pass(problem: _Problem, solver: str) -> Callable:
     """One pass through toppra's ``TOPPRA`` (``solver`` names its solver wrapper)."""
-    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, _ = problem
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, _, tool = problem
     n = path.dof
     constraints: list = []
     vb = limits.bounds("velocity", n)
@@ -370,6 +417,8 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable:
         cons = list(constraints)
         if coef is not None and tb is not None:
             cons.append(_split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization))
+        if tool is not None:  # the tool rows (planners.topp.tool) as one constraint
+            cons.append(_tool_constraint(gp, tool, discretization))
         inst = talgo.TOPPRA(cons, path, gridpoints=gp, solver_wrapper=solver)
         inst.compute_parameterization(sd_start, sd_end)
         data = inst.problem_data
@@ -381,7 +430,7 @@ def _toppra_pass(problem: _Problem, solver: str) -> Callable:
 
 
 def _own_pass(problem: _Problem) -> Callable:
-    """One pass through ``planners.reachability`` on the same constraints.
+    """One pass through ``planners.topp.passes`` on the same constraints.
 
     The returned ``solve(x0, tight=None, window=None, ends=None)``: ``x0`` the
     viscous tangent point (``None``: first pass); ``tight`` per kind (N + 1, n)
@@ -389,7 +438,7 @@ def _own_pass(problem: _Problem) -> Callable:
     only gridpoints i0..i1 from x = ``ends[0]`` to ``ends[1]`` (and returns x
     there); without it the whole path, returning sd.
     """
-    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner = problem
+    path, gp, limits, coef, xmax, sd_start, sd_end, discretization, inner, tool = problem
     n = path.dof
     ps = coef["ps"] if coef is not None else path(gp, 1)
     pss = coef["pss"] if coef is not None else path(gp, 2)
@@ -398,7 +447,7 @@ def _own_pass(problem: _Problem) -> Callable:
     # the limits as TOPP-RA holds them at the gridpoints (velocity also at midpoints,
     # below), 1e-4 inside: between those points p' turns and the joint velocity, the
     # acceleration and the torque overshoot by ~1e-5, which verification would then
-    # have to repair all along a stretch at a limit (issue 16 D); the margin costs at
+    # have to repair all along a stretch at a limit; the margin costs at
     # most 1e-4 of the duration
     vmargin = 1.0 - _MARGIN if inner else 1.0
     x_max = np.full(gp.size, np.inf) if xmax is None else xmax * vmargin**2
@@ -417,13 +466,17 @@ def _own_pass(problem: _Problem) -> Callable:
         ends: tuple | None = None,
     ) -> np.ndarray:
         tight = tight or {}
-        a, b, lo, hi = [], [], [], []
+        # lo_in, hi_in: the rows' bounds arriving at each gridpoint (Coulomb friction
+        # at a reversal has the sign of the motion before it); None: as lo, hi
+        a, b, lo, hi, lo_in, hi_in = [], [], [], [], [], []
         if ab is not None:  # qdd = p' u + p'' x
             f = tight.get("acceleration", 1.0)
             a.append(ps)
             b.append(pss)
             lo.append(np.broadcast_to(ab[0] * f * vmargin, ps.shape))
             hi.append(np.broadcast_to(ab[1] * f * vmargin, ps.shape))
+            lo_in.append(lo[-1])
+            hi_in.append(hi[-1])
         xm = x_max
         fv = tight.get("velocity")
         if fv is not None and vb is not None:
@@ -437,12 +490,14 @@ def _own_pass(problem: _Problem) -> Callable:
                 xm = _between(xm, ps_in, vb, fv, vmargin)
         if coef is not None and tb is not None:
             f = tight.get("torque", 1.0)
-            tlo, thi = tb[0] * f * vmargin, tb[1] * f * vmargin
+            tlo, thi = _torque_margin(tb[0] * f, tb[1] * f, coef, 1.0 - vmargin)
             if x0 is None:  # one two-sided row per joint
                 a.append(coef["a"])
                 b.append(coef["b"])
                 lo.append(tlo - coef["c_lo"])
                 hi.append(thi - coef["c_hi"])
+                lo_in.append(tlo - coef["c_lo_in"])
+                hi_in.append(thi - coef["c_hi_in"])
             else:  # viscous: upper and lower rows differ
                 tq = _split_torque(gp, coef, tb[0], tb[1], x0, xmax, discretization)
                 inf = np.full((gp.size, n), np.inf)
@@ -450,8 +505,18 @@ def _own_pass(problem: _Problem) -> Callable:
                 b += [tq.b[:, :n], tq.b[:, n:]]
                 lo += [-inf, tlo - tq.c[:, n:]]
                 hi += [thi - tq.c[:, :n], inf]
+                lo_in += [-inf, tlo - tq.c_in[:, n:]]
+                hi_in += [thi - tq.c_in[:, :n], inf]
+        if tool is not None:  # the tool's speed and acceleration (planners.topp.tool)
+            xm = np.minimum(xm, tool.xcap)
+            tool_lo = tool.lo()
+            a, b, lo, hi = [*a, tool.a], [*b, tool.b], [*lo, tool_lo], [*hi, tool.hi]
+            lo_in, hi_in = [*lo_in, tool_lo], [*hi_in, tool.hi]  # no friction in them
         empty = [np.zeros((gp.size, 0))]
-        rows = [np.concatenate(r or empty, axis=1) for r in (a, b, lo, hi)]
+        # one-sided rows only with friction (else lo_in, hi_in are lo, hi: not built)
+        sided = coef is not None and tb is not None and coef["c_hi_in"] is not coef["c_hi"]
+        sets = (a, b, lo, hi, lo_in, hi_in) if sided else (a, b, lo, hi)
+        rows = [np.concatenate(r or empty, axis=1) for r in sets]
         interpolation = discretization == "interpolation"
         if window is None:
             sl, xs, xe = slice(None), sd_start**2, sd_end**2
@@ -459,11 +524,13 @@ def _own_pass(problem: _Problem) -> Callable:
             sl, (xs, xe) = slice(window[0], window[1] + 1), ends
         x, _ = passes.solve(
             gp[sl],
-            *(r[sl] for r in rows),
+            *(r[sl] for r in rows[:4]),
             xm[sl],
             float(xs),
             float(xe),
             interpolation=interpolation,
+            lo_in=rows[4][sl] if sided else None,
+            hi_in=rows[5][sl] if sided else None,
         )
         if window is not None:
             return x
@@ -472,18 +539,51 @@ def _own_pass(problem: _Problem) -> Callable:
     return solve
 
 
+_HEADROOM_FULL = 0.2  # a row with this share of its limit free at rest keeps the whole margin
+_HEADROOM_FLOOR = 5e-3  # and the margin is kept for at least this share of free limit
+
+
+def _torque_margin(lo: Any, hi: Any, coef: dict, margin: float) -> tuple[Any, Any]:
+    """The torque bounds ``lo``, ``hi`` ((n,) or (N + 1, n)) moved inside by ``margin``
+    of the limit, or less where the row has little headroom over its static load
+    (gravity and Coulomb friction, ``c``) at a gridpoint; (N + 1, n) each.
+
+    Between gridpoints the torque exceeds the rows by ~1e-5 of its range, which
+    the margin keeps below the limit. A joint whose static load nearly reaches a
+    limit has almost none of it left for motion, and a margin of the whole limit
+    takes a large share of that (a drive at 99.8 % of its limit at rest lost
+    0.7 % of the duration to a 1e-4 margin). The margin is therefore at most
+    ``margin / _HEADROOM_FULL`` of the headroom (a row with under that share of
+    its limit free loses at most ~margin / (2 _HEADROOM_FULL) of its time), and
+    never less than that share of ``_HEADROOM_FLOOR`` of the limit; what still
+    overshoots the verifier repairs locally."""
+    if margin == 0.0:
+        return lo, hi
+    up = np.maximum(coef["c_hi"], coef["c_hi_in"])
+    dn = np.minimum(coef["c_lo"], coef["c_lo_in"])
+    share = margin / _HEADROOM_FULL  # of the headroom, where it is under _HEADROOM_FULL
+    m_hi = np.minimum(margin * hi, share * np.maximum(hi - up, _HEADROOM_FLOOR * hi))
+    m_lo = np.minimum(-margin * lo, share * np.maximum(dn - lo, -_HEADROOM_FLOOR * lo))
+    return lo + m_lo, hi - m_hi
+
+
 _INSIDE = (0.25, 0.5, 0.75)  # where the velocity limit is also looked at in an interval
 
 
 def _between(
-    xm: np.ndarray, ps_in: np.ndarray, vb: tuple, fv: np.ndarray | None, vmargin: float
+    xm: np.ndarray,
+    ps_in: np.ndarray,
+    vb: tuple,
+    fv: np.ndarray | None,
+    vmargin: float,
+    compiled: bool = True,
 ) -> np.ndarray:
     """``xm`` (N + 1,) lowered so the joint velocities hold inside the intervals too.
 
     TOPP-RA bounds x = sd^2 at the gridpoints; between them x is linear in s
     and p' turns, so with both ends at their bound a joint velocity
     p'_j(s) sqrt(x(s)) can exceed its limit (~1e-5 on a curved path at the
-    velocity limit; issue 16 D). At quarter points s_q of each interval, two
+    velocity limit). At quarter points s_q of each interval, two
     pairs of end bounds each keep x(s_q) (a convex combination of the ends' x)
     within B_q = min_j v_j^2 / p'_j(s_q)^2: (a) both ends' bounds divided by
     phi = max_q x_bound(s_q) / B_q, tight where both ends sit at a smooth limit
@@ -491,12 +591,26 @@ def _between(
     bound is far above the other's (near a reversal, where (a) alone made a
     coarse grid 2.5 % slow and (b) alone a cruise 0.5 % slow). Each interval
     takes the pair that keeps more of the bounds at the ends that can bind, each
-    gridpoint the smaller of its two intervals' bounds.
+    gridpoint the smaller of its two intervals' bounds. In C where
+    ``planners/topp/_reach.c`` builds (``compiled``), else NumPy; the same
+    operations, equal to round-off.
     """
     lo, hi = vb
     if fv is not None:
         f = np.minimum(fv[:-1], fv[1:])[:, None, :]
         lo, hi = lo * f, hi * f
+    reach = passes.compiled_passes() if compiled else None
+    if reach is not None:
+        N, _, n = ps_in.shape
+        shape = (N, n)
+        out = np.empty(N + 1)
+        lo_c = np.ascontiguousarray(np.broadcast_to(np.reshape(lo, (-1, n)), shape), dtype=float)
+        hi_c = np.ascontiguousarray(np.broadcast_to(np.reshape(hi, (-1, n)), shape), dtype=float)
+        reach.between(
+            N, n, np.ascontiguousarray(xm, dtype=float),
+            np.ascontiguousarray(ps_in, dtype=float), lo_c, hi_c, float(vmargin), out,
+        )  # fmt: skip
+        return out
     lam = np.asarray(_INSIDE)[None, :, None]
     vlim = np.where(ps_in > 0, hi, -lo) * vmargin
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -555,8 +669,9 @@ def _split_torque(
     """
     a, b, beta = coef["a"], coef["b"], coef["beta"]
     n = a.shape[1]
-    b_up, c_up = b.copy(), coef.get("c_hi", coef["c"]).copy()
-    b_lo, c_lo = b.copy(), coef.get("c_lo", coef["c"]).copy()
+    b_up, c_up = b.copy(), coef["c_hi"].copy()
+    b_lo, c_lo = b.copy(), coef["c_lo"].copy()
+    c_up_in, c_lo_in = coef["c_hi_in"].copy(), coef["c_lo_in"].copy()
     if x0 is not None:
         r0 = np.sqrt(x0)[:, None]
         tan_b, tan_c = beta / (2 * r0), beta * r0 / 2  # beta * tangent
@@ -568,17 +683,32 @@ def _split_torque(
         # over-estimate of beta sd: tangent where beta >= 0, chord where beta < 0
         b_up += np.where(pos, tan_b, chord_b)
         c_up += np.where(pos, tan_c, 0.0)
+        c_up_in += np.where(pos, tan_c, 0.0)
         # under-estimate: chord where beta >= 0, tangent where beta < 0
         b_lo += np.where(pos, chord_b, tan_b)
         c_lo += np.where(pos, 0.0, tan_c)
+        c_lo_in += np.where(pos, 0.0, tan_c)
     A = np.concatenate([a, a], axis=1)
     B = np.concatenate([b_up, b_lo], axis=1)
     C = np.concatenate([c_up, c_lo], axis=1)
+    C_in = np.concatenate([c_up_in, c_lo_in], axis=1)
     eye = np.eye(n)
     F = np.block([[eye, np.zeros((n, n))], [np.zeros((n, n)), -eye]])
     g = np.concatenate([hi, -lo])
-    return TorqueCoefficients(gp, A, B, C, F, g, discretization)
+    return TorqueCoefficients(gp, A, B, C, F, g, discretization, c_in=C_in)
 
+
+
+def _tool_constraint(gp: np.ndarray, tool: Any, discretization: str) -> TorqueCoefficients:
+    """The tool rows a u + b x <= hi and the speed cap x <= xcap as one toppra
+    constraint F (a u + b x + c) <= 0 (``TorqueCoefficients``)."""
+    finite = np.isfinite(tool.xcap)[:, None]  # no cap (the tool at rest in s): 0 <= 0
+    cap = np.where(finite, tool.xcap[:, None], 0.0)
+    A = np.concatenate([tool.a, np.zeros_like(cap)], axis=1)
+    B = np.concatenate([tool.b, finite.astype(float)], axis=1)
+    C = np.concatenate([-tool.hi, -cap], axis=1)
+    m = A.shape[1]
+    return TorqueCoefficients(gp, A, B, C, np.eye(m), np.zeros(m), discretization)
 
 
 def _diagnose(data: Any, gp: np.ndarray, sd_start: float, sd_end: float) -> None:

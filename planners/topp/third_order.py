@@ -49,18 +49,18 @@ x coefficients in place and restart from the previous basis (0-25 simplex
 iterations). A coarse pre-solve on every 4th gridpoint gives the fine LP's
 first linearisation point, which saves one fine LP.
 
-Measured on the benchmark arms at 400 gridpoints (CPU time, this machine;
-``python -m benchmarks.planning --third-order`` for the wall ratios): scipy's
-``linprog`` per LP, cold, all rows: 1 200-1 500 dual simplex iterations, 100-400
-ms, 3 per plan (24-44x the second order). Kept model + warm starts: later LPs
-0-25 iterations. Crash basis: the first LP 1 500-1 900 -> 140-550 iterations.
-Seeding with near-binding rows only: 20-36 row-generation rounds (a missing
-jerk row lets u jump, which violates the next gridpoint's, one per round); the
-gripping rows bring it to 1-5. Devex pricing instead of dual steepest edge (its
-weights are re-initialised after each change). Tried and dropped: HiGHS's
-interior point (slower), presolve (undoes warm starts), the crash from the
-coarse solution interpolated (480-920 iterations: its rows tie), shrinking the
-crash's velocity-limited stretches by a_max / j_max (worse, 440-1 070).
+Why this set-up (CPU time on the benchmark arms at 400 gridpoints,
+``python -m benchmarks.planning --third-order`` for the wall ratios): a cold LP
+on all rows (scipy's ``linprog``) takes 1 200-1 500 dual simplex iterations,
+100-400 ms, 3 per plan; a warm-started one on the kept model 0-25. The crash
+basis brings the first LP from 1 500-1 900 to 140-550 iterations. Seeding with
+near-binding rows only needs 20-36 row-generation rounds (a missing jerk row
+lets u jump, which violates the next gridpoint's, one per round); the gripping
+rows bring it to 1-5. Devex pricing, because dual steepest edge re-initialises
+its weights after each change. HiGHS's interior point is slower, presolve would
+undo the warm starts, a crash from the interpolated coarse solution ties its
+rows (480-920 iterations), and shrinking the crash's velocity-limited stretches
+by a_max / j_max costs more (440-1 070).
 
 Output: the time law s(t) is the C2 quintic Hermite interpolant of (s, sd, sdd)
 at the gridpoint times (which makes the constant-jerk rest intervals exact
@@ -108,6 +108,7 @@ def plan(
     iterations: int = 12,
     rtol: float = 1e-3,
     verify: bool = True,
+    tool: Any = None,
 ) -> Trajectory:
     """The jerk-limited time-optimal motion along ``path`` (module docstring).
 
@@ -115,8 +116,10 @@ def plan(
     gridpoints over its interval; ``limits``: with ``jerk`` (and any of velocity,
     acceleration, torque); ``names``: the joint names. ``iterations``: at most
     this many LPs; stops when the duration changes by less than ``rtol``
-    (relative). Returns a ``Trajectory`` (method ``"time_optimal"``, ``info["order"]
-    = 3``); raises ``InfeasibleError`` naming the limit when no motion exists.
+    (relative). ``tool``: a ``planners.topp.tool.ToolLimits``, whose rows join the
+    gridpoint rows (and its speed caps the velocity bound). Returns a
+    ``Trajectory`` (method ``"time_optimal"``, ``info["order"] = 3``); raises
+    ``InfeasibleError`` naming the limit when no motion exists.
     """
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
@@ -125,11 +128,13 @@ def plan(
         velocity=limits.velocity, acceleration=limits.acceleration, torque=limits.torque
     )
     t0 = time.perf_counter()
-    pp, gp, prob = _setup(robot, path, gp, limits, n)
+    pp, gp, prob = _setup(robot, path, gp, limits, n, tool)
     rest = prob.rest
     timings["setup_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    second = second_order.plan(robot, path, second_limits, names=names, gridpoints=gp, verify=False)
+    second = second_order.plan(
+        robot, path, second_limits, names=names, gridpoints=gp, verify=False, tool=tool
+    )
     timings["second_order_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -166,6 +171,8 @@ def plan(
         "coarse_lp_stats": None if coarse is None else coarse[0].stats,
         "time_scale": 1.0,
     }
+    if tool is not None:
+        info["tool"] = np.asarray(tool.robot.tool).tolist()
     traj = Trajectory(ppt, names, "time_optimal", info)
     timings["parametrize_s"] = time.perf_counter() - t0
     if verify:
@@ -189,7 +196,9 @@ def build_problem(robot: Any, path: Any, limits: Limits, gridpoints: Any) -> tup
     return prob, gp
 
 
-def _setup(robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int) -> tuple:
+def _setup(
+    robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int, tool: Any = None
+) -> tuple:
     pp = as_ppoly(path)
     if pp is None:
         # a path that exposes no polynomial pieces: the quintic Hermite interpolant of
@@ -216,7 +225,11 @@ def _setup(robot: Any, path: Any, gp: np.ndarray, limits: Limits, n: int) -> tup
     xmax = second_order._xmax(ps, limits.bounds("velocity", n))
     jb = limits.bounds("jerk", n)
     ab = limits.bounds("acceleration", n)
-    return pp, gp, _Problem(gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax)
+    rows = None
+    if tool is not None:  # the tool rows (planners.topp.tool), 1e-4 inside
+        rows = tool.at(path, gp, inner=True)
+        xmax = rows.xcap if xmax is None else np.minimum(xmax, rows.xcap)
+    return pp, gp, _Problem(gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax, rows)
 
 
 def _ramp_gridpoints(
@@ -306,8 +319,8 @@ def _check_segments(gp: np.ndarray, rest: np.ndarray) -> None:
 class _Problem:
     """The LP data that do not change between iterations, and the SLP loop."""
 
-    def __init__(self, gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax):
-        self._args = (gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax)
+    def __init__(self, gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax, tool=None):
+        self._args = (gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax, tool)
         self.gp, self.rest = gp, rest
         M = gp.size
         N = M - 1
@@ -379,6 +392,11 @@ class _Problem:
             lin_b.append(pss[mv])
             lo.append(np.broadcast_to(ab[0], (mv.size, n)))
             hi.append(np.broadcast_to(ab[1], (mv.size, n)))
+        if tool is not None and tool.a.shape[1]:  # a u + b x <= hi (planners.topp.tool)
+            lin_a.append(tool.a[mv])
+            lin_b.append(tool.b[mv])
+            lo.append(np.full(tool.a[mv].shape, -np.inf))
+            hi.append(tool.hi[mv])
         self.g_a = np.concatenate(lin_a, axis=1) if lin_a else np.zeros((mv.size, 0))
         self.g_b = np.concatenate(lin_b, axis=1) if lin_b else np.zeros((mv.size, 0))
         self.g_lo = np.concatenate(lo, axis=1) if lo else np.zeros((mv.size, 0))
@@ -389,7 +407,7 @@ class _Problem:
         """The same problem on every ``step``-th gridpoint (the rest points and their
         neighbours kept), and the indices kept; None where that leaves fewer than
         3 intervals between rest points or not fewer gridpoints."""
-        gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax = self._args
+        gp, rest, ps, pss, psss, ab, tb, jb, coef, xmax, tool = self._args
         keep = np.zeros(self.M, dtype=bool)
         keep[::step] = True
         r = np.flatnonzero(rest)
@@ -400,8 +418,9 @@ class _Problem:
             return None
         sub = None if coef is None else {k: v[idx] for k, v in coef.items()}
         xm = None if xmax is None else xmax[idx]
+        tl = None if tool is None else type(tool)(*(v[idx] for v in tool))
         return (
-            _Problem(gp[idx], rest[idx], ps[idx], pss[idx], psss[idx], ab, tb, jb, sub, xm),
+            _Problem(gp[idx], rest[idx], ps[idx], pss[idx], psss[idx], ab, tb, jb, sub, xm, tl),
             idx,
         )
 
@@ -592,7 +611,7 @@ class _Model:
         self.h.setOptionValue("output_flag", False)
         self.h.setOptionValue("presolve", "off")  # warm starts; presolve would undo them
         # Devex pricing: dual steepest edge re-initialises its weights after each change
-        # (rows added, coefficients changed), which cost more than it saved here
+        # (rows added, coefficients changed), which costs more than it saves on these LPs
         self.h.setOptionValue("simplex_dual_edge_weight_strategy", 1)
         self.h.setOptionValue("simplex_strategy", 1)  # serial dual: it keeps a given basis
         self.sel = None  # indices (into all rows) of the model's rows after the equalities
@@ -804,7 +823,12 @@ def _scale_needed(
             "jerk-limited TOPP: the output has an acceleration jump", limit="jerk"
         )
     k = 1.0
-    for kd, power in (("velocity", 1.0), ("acceleration", 2.0), ("jerk", 3.0)):
+    for kd, b in rep.extra.get("tool_bound", {}).items():  # a norm's bound between samples
+        peaks[kd] = max(peaks[kd], b)
+    powers = {"velocity": 1.0, "acceleration": 2.0, "jerk": 3.0, "tool_velocity": 1.0,
+              "tool_acceleration": 2.0, "tool_angular_velocity": 1.0,
+              "tool_angular_acceleration": 2.0}  # fmt: skip
+    for kd, power in powers.items():
         if kd in peaks:
             k = max(k, (peaks[kd] / target) ** (1.0 / power))
     if peaks.get("torque", 0.0) > target or peaks.get("position", 0.0) > 1.0 + 1e-9:

@@ -19,20 +19,24 @@ EXAMPLE = """examples:
   trajdyn plan --method time-optimal --out out
   trajdyn plan --robot ur5 --waypoints examples/ur5_waypoints.yaml --torque-scale 0.8
   trajdyn plan --robot my_arm.urdf --waypoints path.csv --units deg --limits limits.json
+  trajdyn plan --poses rectangle                # the tool on a rounded rectangle at 0.1 m/s
+  trajdyn plan --robot my_arm.urdf --poses seam.yaml --tool tcp_link --tool-speed 0.2
+"""
+
+
+PLAN_TEXT = """\
+plan a limited trajectory through waypoints; table, JSON/CSV, plot
+
+Plan a trajectory through waypoints under the robot's velocity, acceleration, jerk
+and torque limits. Prints the duration and the peak utilisation of each limit per
+joint, and writes trajectory.json, trajectory.csv, plan.png and motion.html (the
+motion in 3-D, for a browser) into --out. With --poses, the tool follows lines, arcs
+and blended corners through tool poses (time-optimal, under the tool limits too).
 """
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "plan",
-        help="plan a limited trajectory through waypoints; table, JSON/CSV, plot",
-        description="Plan a trajectory through waypoints under the robot's velocity, "
-        "acceleration, jerk and torque limits. Prints the duration and the peak "
-        "utilisation of each limit per joint, and writes trajectory.json, trajectory.csv, "
-        "plan.png and motion.html (the motion in 3-D, for a browser) into --out.",
-        epilog=EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = c.add_command(sub, "plan", PLAN_TEXT, EXAMPLE)
     add_plan_options(p)
     p.add_argument(
         "--out", default="trajdyn-out", metavar="DIR", help="output folder (default %(default)s)"
@@ -50,6 +54,7 @@ def add_parser(sub: Any) -> None:
         help="plan and report without the robot's damping and Coulomb friction (the efforts "
         "and torque limits are then the rigid-body torque and motor inertia only)",
     )
+    add_pose_options(p)
     p.add_argument("--no-plot", action="store_true", help="do not write plan.png")
     p.add_argument("--no-html", action="store_true", help="do not write motion.html (the 3-D page)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
@@ -75,17 +80,19 @@ def add_plan_options(p: Any) -> None:
         "--units",
         choices=("deg", "rad"),
         default=None,
-        help="units of the waypoint file (unless the file says so itself)",
+        help="units of the waypoint file, or of a pose file's roll-pitch-yaw and start "
+        "(unless the file says so itself)",
     )
     p.add_argument(
         "--method",
         choices=METHODS,
-        default="jerk",
-        help="jerk: jerk- and torque-limited (ruckig); time-optimal: fastest along the "
+        default=None,
+        help="jerk (the default; time-optimal with --poses): jerk- and torque-limited "
+        "(ruckig); time-optimal: fastest along the "
         "path (TOPP-RA; with a jerk limit, jerk-limited third-order TOPP); optimal: "
         "minimum time of the dynamics through the waypoints, each segment its own duration, "
         "jerk-limited when a jerk limit is given (CasADi/IPOPT, seconds; if IPOPT gives no "
-        "verdict: exit 2 with its status) (default %(default)s)",
+        "verdict: exit 2 with its status)",
     )
     p.add_argument(
         "--gridpoints",
@@ -102,7 +109,52 @@ def add_plan_options(p: Any) -> None:
         metavar="N",
         help="intervals of --method optimal, spread over the segments (default %(default)s)",
     )
+    p.add_argument(
+        "--scene",
+        metavar="FILE.yaml",
+        help="obstacles (a MoveIt planning-scene YAML): plan around them with the clearance "
+        "proven between samples (--method time-optimal)",
+    )
+    p.add_argument(
+        "--clearance",
+        type=float,
+        default=0.005,
+        metavar="M",
+        help="distance the robot keeps from the scene's obstacles, m (default %(default)s)",
+    )
+    p.add_argument(
+        "--base-frame",
+        metavar="NAME",
+        help="the frame the scene file calls the robot's base (e.g. base_link)",
+    )
     c.add_limit_options(p)
+
+
+def add_pose_options(p: Any) -> None:
+    g = p.add_argument_group("tool poses")
+    g.add_argument(
+        "--poses",
+        metavar="FILE|rectangle",
+        help="plan the tool along poses instead of joint waypoints: a YAML, JSON or CSV file "
+        "of tool poses, one a row (position m, quaternion or roll-pitch-yaw; per row line, "
+        "arc or joint and an optional blend radius; see docs/formats.md), or 'rectangle' "
+        "(built in: a rectangle with rounded corners at a constant tool speed)",
+    )
+    g.add_argument(
+        "--tool",
+        metavar="LINK",
+        help="the tool frame of --poses: a link of the URDF robot (default its last link)",
+    )
+    g.add_argument(
+        "--tool-speed",
+        type=float,
+        metavar="M/S",
+        help="the tool's speed limit, and the constant speed asked for along --poses "
+        "(the output says where it cannot be held)",
+    )
+    g.add_argument(
+        "--tool-acceleration", type=float, metavar="M/S^2", help="the tool's acceleration limit"
+    )
 
 
 def make_plan(args: Any, bar: Any = None) -> dict:
@@ -127,6 +179,23 @@ def make_plan(args: Any, bar: Any = None) -> dict:
                 f"note: {', '.join(free)} look(s) like a gripper's joint(s), planned as arm "
                 f"joints here; {c.fix_joint_flags(free)} plans the arm alone"
             )
+    poses = getattr(args, "poses", None)
+    if args.method is None:
+        args.method = "time-optimal" if poses else "jerk"
+    if poses is None:
+        for flag in ("tool", "tool_speed", "tool_acceleration"):
+            if getattr(args, flag, None) is not None:
+                raise c.UserError(f"--{flag.replace('_', '-')}: tool options go with --poses")
+    else:
+        from trajdyn.cli import poses as pose_cli
+
+        lim, src = c.limits_for(robot, key, args)
+        if bar is not None:
+            bar.set_postfix_str(f"time-optimal along tool poses on {robot.name}")
+        plan = pose_cli.make_pose_plan(args, robot, key, fixed, lim, src)
+        if bar is not None:
+            bar.update(2)
+        return plan
     if args.waypoints:
         wp = c.load_waypoints(args.waypoints, robot, args.units)
     else:
@@ -153,13 +222,17 @@ def make_plan(args: Any, bar: Any = None) -> dict:
         raise c.UserError("--method optimal needs torque limits; give them with --limits")
     import planners  # after the inputs are checked: mistakes are reported fast
 
+    scene = _scene(args, robot, fixed)
+
     limits = planners.Limits(**{k: lim[k] for k in enforced})
     if bar is not None:
         bar.set_postfix_str(f"{method} on {robot.name}")
     try:
-        traj = _plan(method, robot, wp, limits, args)
+        traj = _plan(method, robot, wp, limits, args, scene)
     except planners.InfeasibleError as exc:  # its message counts joints from 1 and names them
         raise c.UserError(f"infeasible ({method}): {exc}") from None
+    except ValueError as exc:  # input the planner refuses (a waypoint in collision, say)
+        raise c.UserError(f"{method}: {exc}") from None
     except RuntimeError as exc:
         from planners import ConvergenceError
 
@@ -170,10 +243,11 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     if bar is not None:
         bar.update()
         bar.set_postfix_str("checking")
-    report = planners.check(robot, traj, limits)
+    report = planners.check(robot, traj, limits, **(scene or {}))
     if bar is not None:
         bar.update()
     return {
+        "scene": scene,
         "robot": robot,
         "fixed": fixed,
         "key": key,
@@ -186,7 +260,34 @@ def make_plan(args: Any, bar: Any = None) -> dict:
     }
 
 
-def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any) -> Any:
+def _scene(args: Any, robot: Any, fixed: Any) -> dict | None:
+    """``--scene``: the planners' keywords (scene, clearance, the robot's geometry: a URDF
+    robot's collision elements, capsules along a built-in model's links)."""
+    path = getattr(args, "scene", None)
+    if not path:
+        return None
+    import planners
+    from trajdyn import geometry
+
+    clearance = float(args.clearance)
+    if not (math.isfinite(clearance) and clearance >= 0):
+        raise c.UserError(f"--clearance: expected a distance >= 0 m, got {args.clearance}")
+    if args.method != "time-optimal":
+        raise c.UserError("--scene: --method time-optimal plans around obstacles")
+    try:
+        scene = planners.Scene.from_yaml(path, base_frame=getattr(args, "base_frame", None))
+        urdf = str(args.robot)
+        geo = (
+            geometry.from_urdf(urdf, robot, fixed_joints=fixed or None)
+            if urdf.lower().endswith(".urdf")
+            else None
+        )
+    except (OSError, ValueError) as exc:
+        raise c.UserError(f"--scene: {exc}") from None
+    return {"scene": scene, "clearance": clearance, "geometry": geo}
+
+
+def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any, scene: Any = None) -> Any:
     import planners
 
     if method == "jerk":
@@ -195,7 +296,7 @@ def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any) -> Any:
         # the jerk limits given are meant to hold: third order along the path
         order = 3 if limits.jerk is not None else 2
         return planners.time_optimal(
-            robot, wp.q, limits, order=order, gridpoints=args.gridpoints
+            robot, wp.q, limits, order=order, gridpoints=args.gridpoints, **(scene or {})
         )
     if args.intervals < 2:
         raise c.UserError(f"--intervals: expected at least 2, got {args.intervals}")
@@ -270,14 +371,50 @@ def _order_note(traj: Any) -> str:
     return f" (jerk-limited, third order; without the jerk limit {second:.4f} s)"
 
 
+def returned_instead(traj: Any) -> dict | None:
+    """Why ``--method optimal`` returned another method's plan (its warm start), or None.
+
+    ``{"returned": method, "reason": ..., "optimised_duration": s or None,
+    "warm_start_duration": s}`` from ``traj.info["optimal"]``, which the planner
+    fills when it hands back its warm start (the optimised motion was not
+    shorter after verification, or could not be verified).
+    """
+    why = traj.info.get("optimal")
+    if traj.method == "optimal" or not isinstance(why, dict):
+        return None
+    d = why.get("duration")
+    return {
+        "returned": traj.method,
+        "reason": str(why.get("reason", "")),
+        "optimised_duration": None if d is None else float(d),
+        "warm_start_duration": float(traj.duration),
+    }
+
+
+def _returned_line(traj: Any) -> list[str]:
+    r = returned_instead(traj)
+    if r is None:
+        return []
+    opt = r["optimised_duration"]
+    shown = "no optimised motion" if opt is None else f"the optimised motion {opt:.4f} s"
+    warm = r["warm_start_duration"]
+    return [
+        f"  (--method optimal returned its warm start, {r['returned']} {warm:.4f} s, over "
+        f"{shown}: {r['reason']})"
+    ]
+
+
 def table(plan: dict) -> str:
     """The printed table: method, duration, peak utilisation per joint and limit."""
     robot, traj, rep = plan["robot"], plan["traj"], plan["report"]
     wp = plan["waypoints"]
     w = max(12, *(len(x) + 2 for x in robot.joint_names))
     lines = [
-        f"robot {robot.name} ({robot.n} joints), {len(wp.q)} waypoints ({wp.source}, {wp.units})",
+        f"robot {robot.name} ({robot.n} joints), {len(wp.q)} "
+        + ("tool poses" if "poses" in plan else "waypoints")
+        + f" ({wp.source}, {wp.units})",
         f"method {traj.method}{_order_note(traj)}, duration {traj.duration:.4f} s",
+        *_returned_line(traj),
         *(
             [
                 "  (time-optimal without a jerk limit along a spline through the same waypoints: "
@@ -312,10 +449,14 @@ def table(plan: dict) -> str:
             vals = ", ".join(f"{x:g}" for x in plan["limits"][k])
             off = "" if k in plan["enforced"] else f"; not enforced by {traj.method}"
             lines.append(f"  {k:<13}[{vals}] {units[k]}  ({plan['sources'][k]}{off})")
-    lines.append(
-        "check: "
-        + ("all limits hold" if rep.ok else "VIOLATED: " + "; ".join(map(str, rep.violations)))
-    )
+    if "poses" in plan:
+        from trajdyn.cli import poses as pose_cli
+
+        lines += pose_cli.table_lines(plan)
+    if rep.clearance is not None:
+        lines.append(str(rep.clearance))
+    held = "all limits hold" if not rep.violations else "VIOLATED: "
+    lines.append("check: " + held + "; ".join(map(str, rep.violations)))
     return "\n".join(line.rstrip() for line in lines)
 
 
@@ -344,8 +485,14 @@ def write(plan: dict, out: str, dt: float) -> dict:
     }
     if "time_optimal_duration" in traj.info:
         meta["time_optimal_duration"] = float(traj.info["time_optimal_duration"])
+    if returned_instead(traj) is not None:
+        meta["optimal"] = returned_instead(traj)
     trajfile.write_json(traj, paths["json"], dt=dt, robot=robot, meta=meta)
     traj.to_csv(paths["csv"], dt=dt, robot=robot)
+    if "poses" in plan:
+        from trajdyn.cli import poses as pose_cli
+
+        pose_cli.add_json(plan, paths["json"])
     return paths
 
 
@@ -373,6 +520,7 @@ def run(args: Any) -> int:
                 title=f"{plan['robot'].name}: {traj.method}, {traj.duration:.3f} s",
                 waypoint_times=waypoint_times(traj, plan["waypoints"].q),
                 jerk_limited="jerk" in plan["enforced"],
+                tool=_tool_figure(plan),
             )
         if not args.no_html:
             paths["html"] = write_page(plan, os.path.join(out, "motion.html"))
@@ -382,6 +530,14 @@ def run(args: Any) -> int:
     if "html" in paths:
         print(f"motion.html: {os.path.getsize(paths['html']) / 1e6:.2f} MB, open it in a browser")
     return 0 if plan["report"].ok else 1
+
+
+def _tool_figure(plan: dict) -> dict | None:
+    if "poses" not in plan:
+        return None
+    from trajdyn.cli import poses as pose_cli
+
+    return pose_cli.figure_data(plan)
 
 
 def write_page(plan: dict, path: str) -> str:
@@ -400,6 +556,7 @@ def write_page(plan: dict, path: str) -> str:
             plan["robot"],
             limits=planners.Limits(**kinds),
             waypoints=plan["waypoints"].q,
+            scene=(plan.get("scene") or {}).get("scene"),
             urdf=arg if arg.lower().endswith(".urdf") and os.path.isfile(arg) else None,
         )
     )

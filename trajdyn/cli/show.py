@@ -3,7 +3,6 @@ trajectory.json or any ROS JointTrajectory JSON), optionally opened in a browser
 
 from __future__ import annotations
 
-import argparse
 import os
 from typing import Any
 
@@ -18,18 +17,19 @@ EXAMPLE = """examples:
 """
 
 
+SHOW_TEXT = """\
+write (and --open) the 3-D page of a trajectory file
+
+Write one self-contained HTML page of TRAJECTORY.json: the robot moving (play,
+pause, speed, a time slider), the tool path through the waypoints, the scene's
+obstacles and the joints' velocity and torque utilisation against time. The robot,
+its locked joints, the limits and the waypoints are those trajectory.json records
+(trajdyn plan writes them); --robot overrides.
+"""
+
+
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "show",
-        help="write (and --open) the 3-D page of a trajectory file",
-        description="Write one self-contained HTML page of TRAJECTORY.json: the robot moving "
-        "(play, pause, speed, a time slider), the tool path through the waypoints, the "
-        "scene's obstacles and the joints' velocity and torque utilisation against time. "
-        "The robot, its locked joints, the limits and the waypoints are those trajectory.json "
-        "records (trajdyn plan writes them); --robot overrides.",
-        epilog=EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = c.add_command(sub, "show", SHOW_TEXT, EXAMPLE)
     p.add_argument("trajectory", metavar="TRAJECTORY.json", help="the trajectory file")
     p.add_argument(
         "--robot",
@@ -39,6 +39,11 @@ def add_parser(sub: Any) -> None:
     c.add_fix_joint_option(p)
     p.add_argument(
         "--scene", metavar="FILE.yaml", help="obstacles to draw: a MoveIt planning-scene YAML"
+    )
+    p.add_argument(
+        "--base-frame",
+        metavar="NAME",
+        help="the frame the scene file calls the robot's base (e.g. base_link)",
     )
     p.add_argument(
         "--out",
@@ -65,17 +70,14 @@ def _robot(args: Any, extra: dict) -> Any:
     return robot
 
 
-def _scene(path: str | None) -> Any:
-    if path is None:
+def _scene(path: str | None, base_frame: str | None = None) -> Any:
+    if not path:
         return None
     import planners
 
-    scene_type = getattr(planners, "Scene", None)
-    if scene_type is None:
-        raise c.UserError("--scene: this installation of planners has no Scene reader")
     try:
-        return scene_type.from_yaml(path)
-    except ValueError as exc:
+        return planners.Scene.from_yaml(path, base_frame=base_frame)
+    except (OSError, ValueError) as exc:
         raise c.UserError(f"--scene: {exc}") from None
 
 
@@ -106,7 +108,7 @@ def run(args: Any) -> int:
             out,
             traj,
             robot,
-            scene=_scene(args.scene),
+            scene=_scene(args.scene, args.base_frame),
             limits=limits,
             waypoints=waypoints,
             urdf=urdf,

@@ -21,24 +21,24 @@ EXAMPLE = """examples:
 """
 
 
+TUNE_TEXT = """\
+tune gains from a spec, simulate them over plant variations; table, plot, gains
+
+Gains from a specification (natural frequency and damping, or settling time and
+overshoot, or bandwidth; python-control's pole placement), then candidates around
+them (--scales) simulated in closed loop on the plant variations (payload, link
+masses, friction). Picks the candidate with the smallest worst-case tracking error
+among the feasible (no run diverged, the torque inside the limits, the error within
+--max-error); writes gains.json and tune.png (the worst-case run of the pick). Exit
+code 1 when no candidate is feasible (a diverged run is never ranked; if every
+candidate diverged, nothing is written).
+"""
+
+
 def add_parser(sub: Any) -> None:
     from trajdyn.cli.plan import add_plan_options
 
-    p = sub.add_parser(
-        "tune",
-        help="tune gains from a spec, simulate them over plant variations; table, plot, gains",
-        description="Gains from a specification (natural frequency and damping, or settling "
-        "time and overshoot, or bandwidth; python-control's pole placement), then "
-        "candidates around them (--scales) simulated in closed loop on the plant "
-        "variations (payload, link masses, friction). Picks the candidate with the "
-        "smallest worst-case tracking error among the feasible (no run diverged, the "
-        "torque inside the limits, the error within --max-error); writes gains.json and "
-        "tune.png (the worst-case run of the pick). Exit code 1 when no candidate is "
-        "feasible (a diverged run is never ranked; if every candidate diverged, nothing "
-        "is written).",
-        epilog=EXAMPLE,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = c.add_command(sub, "tune", TUNE_TEXT, EXAMPLE)
     p.add_argument(
         "--trajectory",
         metavar="FILE",
@@ -115,15 +115,16 @@ def add_parser(sub: Any) -> None:
         "--integral",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="integral action with anti-windup (PID: a third pole at --integral-pole x wn); "
+        help="integral action with anti-windup (PID: a third pole at --integral-ratio x wn); "
         "default: each candidate with and without it, keep the winner",
     )
     t.add_argument(
-        "--integral-pole",
+        "--integral-ratio",
         type=float,
         default=0.5,
         metavar="R",
-        help="the integral's pole as a fraction of wn (default %(default)s)",
+        help="the integral's pole over wn, p = R wn, as the sweeps' integral_ratio "
+        "(tune.gains(integral_pole=) takes p in rad/s) (default %(default)s)",
     )
     t.add_argument(
         "--damping-aware",
@@ -216,9 +217,8 @@ def _reference(args: Any, bar: Any) -> tuple[Any, Any, np.ndarray, str]:
     return robot, traj, tau_max, source
 
 
-def run(args: Any) -> int:
-    import trajdyn
-
+def _check(args: Any) -> tuple[dict, list[float], bool | str]:
+    """The command line's spec, scales and integral choice, its numbers checked."""
     spec = _spec(args)
     scales = _scales(args.scales)
     for name in ("dt", "hold"):
@@ -235,15 +235,23 @@ def run(args: Any) -> int:
         raise c.UserError(f"--max-error: expected a positive bound, got {args.max_error}")
     if args.plant == "mujoco" and not args.trajectory:
         _urdf_spec(args.robot)  # before planning
-    if not (math.isfinite(args.integral_pole) and args.integral_pole > 0):
-        raise c.UserError(f"--integral-pole: expected a positive ratio, got {args.integral_pole}")
-    integral = "auto" if args.integral is None else bool(args.integral)
+    if not (math.isfinite(args.integral_ratio) and args.integral_ratio > 0):
+        raise c.UserError(
+            f"--integral-ratio: expected a positive ratio, got {args.integral_ratio}"
+        )
+    return spec, scales, "auto" if args.integral is None else bool(args.integral)
+
+
+def run(args: Any) -> int:
+    import trajdyn
+
+    spec, scales, integral = _check(args)
     out = c.out_dir(args.out)
     variants_n = 18 if args.combine else None
     with c.progress(2, "trajdyn tune", args.quiet) as bar:
         bar.set_postfix_str("reference")
         robot, traj, tau_max, source = _reference(args, bar)
-        from controllers import ComputedTorque, JointQP, PDGravity, simulate, tune
+        from controllers import simulate, tune
 
         n = robot.n
         try:
@@ -273,23 +281,7 @@ def run(args: Any) -> int:
         bar.update()
         Mdiag = np.diag(trajdyn.inertia(robot, traj.sample(0.0).q))
         fin = np.where(np.isfinite(tau_max), tau_max, np.inf)
-
-        def factory(model: Any, kp: np.ndarray, kd: np.ndarray, ki: Any = None) -> Any:
-            bar.update()
-            if args.controller == "joint-qp":
-                return JointQP(model, kp, kd, args.dt, Ki=ki, tau_max=fin)
-            if args.controller == "computed-torque":
-                return ComputedTorque(model, kp, kd, Ki=ki, dt=args.dt, tau_max=fin)
-            ki_t = None if ki is None else Mdiag * ki
-            return PDGravity(
-                model,
-                Mdiag * kp,
-                Mdiag * kd,
-                Ki=ki_t,
-                dt=args.dt,
-                friction="reference",
-                tau_max=fin,
-            )
+        factory = _factory(args, Mdiag, fin, bar)
 
         bar.set_postfix_str(f"{n_runs} candidates x {variants_n} plants")
         t_final = traj.duration + args.hold
@@ -305,7 +297,7 @@ def run(args: Any) -> int:
                 t_final=t_final,
                 max_error=args.max_error,
                 integral=integral,
-                integral_ratio=args.integral_pole,
+                integral_ratio=args.integral_ratio,
             )
         except tune.TuningError as exc:
             result = None
@@ -315,6 +307,7 @@ def run(args: Any) -> int:
             _head(robot, source, args, spec, payload, payload_why)
             print(failed.result.table())
             print(f"\nNOTHING PICKED: {failed}; gains.json not written")
+            print(*_headroom(robot, traj, tau_max, payload), sep="\n")
             return 1
         best = result.best
         rows = [r for r in result.rows if r["candidate"] == best]
@@ -349,40 +342,19 @@ def run(args: Any) -> int:
     )
     if not result.feasible:
         print(f"NOT FEASIBLE: {result.reason}; the pick is the least bad (exit code 1)")
+        print(*_headroom(robot, traj, tau_max, payload), sep="\n")
     paths = {"json": os.path.join(out, "gains.json")}
-    doc = {
-        "robot": robot.name,
-        "reference": source,
-        "controller": args.controller,
-        "dt": args.dt,
+    ctx = {
+        "source": source,
         "spec": spec,
         "scales": scales,
-        "tau_max": [x if math.isfinite(x) else None for x in tau_max.tolist()],
-        "picked": best,
-        "feasible": result.feasible,
-        "infeasible_reason": result.reason or None,
-        "max_error_bound": args.max_error,
-        "payload": {"kg": payload, "source": payload_why},
-        "Kp": chosen.Kp.tolist(),
-        "Kd": chosen.Kd.tolist(),
-        "Ki": chosen.Ki.tolist() if chosen.integral else None,
-        "integral": chosen.integral,
-        "integral_choice": integral,
-        "wn": chosen.wn.tolist(),
-        "damping_rates": None if chosen.damping is None else chosen.damping.tolist(),
-        "zeta": chosen.zeta.tolist(),
-        "pd_gravity_gains": {
-            "Kp": (Mdiag * chosen.Kp).tolist(),
-            "Kd": (Mdiag * chosen.Kd).tolist(),
-            "Ki": (Mdiag * chosen.Ki).tolist() if chosen.integral else None,
-        }
-        if args.controller == "pd-gravity"
-        else None,
-        "worst_case": worst,
-        "summary": result.summary,
-        "runs": result.rows,
-        "step": chosen.report,
+        "tau_max": tau_max,
+        "payload": payload,
+        "payload_why": payload_why,
+        "integral": integral,
+        "Mdiag": Mdiag,
     }
+    doc = _gains_doc(args, robot, ctx, result, chosen, worst)
     c.write_json(paths["json"], _finite(doc))
     if not args.no_plot:
         from trajdyn.cli import plots
@@ -398,6 +370,107 @@ def run(args: Any) -> int:
         )
     print("wrote " + ", ".join(paths.values()))
     return 0 if result.feasible else 1
+
+
+def _headroom(robot: Any, traj: Any, tau_max: np.ndarray, payload: float) -> list[str]:
+    """Why no gains may fit, in the robot's terms: the joint whose torque the payload
+    takes nearest its limit along the plan (the model's ``trajdyn.rne`` at 2001
+    samples), the headroom the plan leaves it, and what to change. [] without
+    torque limits."""
+    import trajdyn
+    from controllers import tune
+
+    fin = np.isfinite(tau_max)
+    if not fin.any():
+        return []
+    t = np.linspace(0.0, traj.duration, 2001)
+    q, qd, qdd = traj.sample(t)[:3]
+    need = np.abs(trajdyn.rne(robot, q, qd, qdd)).max(axis=0)
+    heavy = np.abs(trajdyn.rne(tune.with_payload(robot, payload), q, qd, qdd)).max(axis=0)
+    lim = np.where(fin, tau_max, np.inf)
+    j = int(np.argmax(heavy / lim))
+    name, L = robot.joint_names[j], float(lim[j])
+    extra = max(float(heavy[j] - need[j]), 0.0)
+    lines = [
+        f"headroom: joint {j + 1} ({name}) needs {need[j]:.4g} N m of its {L:.4g} N m along "
+        f"the plan ({need[j] / L:.1%}); with the {payload:.3g} kg payload variant "
+        f"{heavy[j]:.4g} N m ({heavy[j] / L:.1%})"
+        + (": past the limit before any feedback, no gains track it there" if heavy[j] > L else "")
+    ]
+    # a plan at --torque-scale s uses about s L; leave the payload's share and 10 % for feedback
+    scale = math.floor(20 * max(0.1, min(0.9, 0.9 - extra / L))) / 20
+    fix = f"plan with less torque (trajdyn plan --torque-scale {scale:g})"
+    if extra > 0 and need[j] < 0.9 * L:
+        fits = payload * (0.9 * L - need[j]) / extra  # the payload's torque is linear in its mass
+        fix += f" or tune with a smaller --payload (about {fits:.2g} kg fits)"
+    lines.append(f"to leave the feedback room: {fix}")
+    return lines
+
+
+def _gains_doc(args: Any, robot: Any, ctx: dict, result: Any, chosen: Any, worst: dict) -> dict:
+    """gains.json: the pick's gains, how it was picked and every run; ``ctx``: the run's
+    ``source``, ``spec``, ``scales``, ``tau_max``, ``payload``, ``payload_why``,
+    ``integral`` (the choice) and ``Mdiag`` (the PD + gravity gains' inertia)."""
+    Mdiag, tau_max = ctx["Mdiag"], ctx["tau_max"]
+    return {
+        "robot": robot.name,
+        "reference": ctx["source"],
+        "controller": args.controller,
+        "dt": args.dt,
+        "spec": ctx["spec"],
+        "scales": ctx["scales"],
+        "tau_max": [x if math.isfinite(x) else None for x in tau_max.tolist()],
+        "picked": result.best,
+        "feasible": result.feasible,
+        "infeasible_reason": result.reason or None,
+        "max_error_bound": args.max_error,
+        "payload": {"kg": ctx["payload"], "source": ctx["payload_why"]},
+        "Kp": chosen.Kp.tolist(),
+        "Kd": chosen.Kd.tolist(),
+        "Ki": chosen.Ki.tolist() if chosen.integral else None,
+        "integral": chosen.integral,
+        "integral_choice": ctx["integral"],
+        "wn": chosen.wn.tolist(),
+        "damping_rates": None if chosen.damping is None else chosen.damping.tolist(),
+        "zeta": chosen.zeta.tolist(),
+        "pd_gravity_gains": {
+            "Kp": (Mdiag * chosen.Kp).tolist(),
+            "Kd": (Mdiag * chosen.Kd).tolist(),
+            "Ki": (Mdiag * chosen.Ki).tolist() if chosen.integral else None,
+        }
+        if args.controller == "pd-gravity"
+        else None,
+        "worst_case": worst,
+        "summary": result.summary,
+        "runs": result.rows,
+        "step": chosen.report,
+    }
+
+
+def _factory(args: Any, Mdiag: np.ndarray, fin: np.ndarray, bar: Any) -> Any:
+    """``f(model, Kp, Kd, Ki=None) -> Controller`` for ``--controller`` (PD + gravity:
+    the gains times ``Mdiag``, the model's diagonal inertia at the start); each call
+    advances the progress bar."""
+    from controllers import ComputedTorque, JointQP, PDGravity
+
+    def factory(model: Any, kp: np.ndarray, kd: np.ndarray, ki: Any = None) -> Any:
+        bar.update()
+        if args.controller == "joint-qp":
+            return JointQP(model, kp, kd, args.dt, Ki=ki, tau_max=fin)
+        if args.controller == "computed-torque":
+            return ComputedTorque(model, kp, kd, Ki=ki, dt=args.dt, tau_max=fin)
+        ki_t = None if ki is None else Mdiag * ki
+        return PDGravity(
+            model,
+            Mdiag * kp,
+            Mdiag * kd,
+            Ki=ki_t,
+            dt=args.dt,
+            friction="reference",
+            tau_max=fin,
+        )
+
+    return factory
 
 
 # Rated payloads (kg) of the built-in robots, from their makers' datasheets.
@@ -436,12 +509,10 @@ def _urdf_spec(spec: str | None) -> str:
 
 
 def _mujoco_variants(args: Any, robot: Any, payload: float) -> dict:
-    """MuJoCo plants of the --robot URDF: nominal, payload (at the last body's origin),
-    masses and friction, as the trajdyn variants (no --combine)."""
+    """MuJoCo plants of the --robot URDF: nominal, payload (at the tool point), masses
+    and friction, as the trajdyn variants (every combination with --combine)."""
     spec = _urdf_spec(args.robot)
-    if args.combine:
-        raise c.UserError("--plant mujoco: --combine is for trajdyn's plants only")
-    from controllers import mujoco
+    from controllers.plants import mujoco
 
     try:
         fixed = getattr(args, "fixed_resolved", None)
@@ -458,7 +529,9 @@ def _mujoco_variants(args: Any, robot: Any, payload: float) -> dict:
             f"--plant mujoco: MuJoCo's joints {plant.robot.joint_names} are not the plan's "
             f"{robot.joint_names}"
         )
-    return mujoco.variations(plant, payload=payload, mass=args.mass, friction=args.friction)
+    return mujoco.variations(
+        plant, payload=payload, mass=args.mass, friction=args.friction, combine=args.combine
+    )
 
 
 def _integral_line(choice: Any, on: bool) -> str:
