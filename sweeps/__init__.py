@@ -27,6 +27,13 @@ a JSON list or a YAML list. Each case may give ``id`` (default
   ``waypoints``, ``poses``: ``{"rows": [...], "start": [...], "units", "tool",
   "tool_speed", "tool_acceleration"}`` (``planners.cartesian.pose_rows`` rows from
   ``start``, time-optimal with those tool limits, as ``trajdyn plan --poses``);
+  ``scene`` (waypoint cases, every method): plan around obstacles, a MoveIt
+  planning-scene YAML path (relative to the cases file), ``{"file": path,
+  "frames": {name: {"position", "orientation"}}, "base_frame": name}`` or a
+  list of obstacles ``{"name", "type" (box, sphere, cylinder, capsule),
+  "dimensions", "position", "orientation"}``; ``clearance`` (m, default
+  0.005): proven between samples (the result's ``clearance``); a URDF
+  robot's ``<collision>`` shapes, a model's capsules;
 - tuning: ``trajectory`` (a planning part as above, or ``{"quintic": {"q0",
   "q1", "T", "hold"}}``), ``controller`` (``joint_qp``, the default as for
   ``trajdyn tune``, ``computed_torque``, ``pd_gravity``), ``gains`` (``{"wn", "zeta"}`` or any

@@ -3,7 +3,7 @@
 ``optimal(robot, start, goal, limits, ...)`` plans through optional waypoints,
 at rest at both ends (or from and to given velocities), under the velocity,
 acceleration, jerk and torque limits and the robot's position limits, with
-friction and motor inertia. It reads as four modules:
+friction and motor inertia. It reads as five modules:
 
 - ``planners.ocp_transcription``: the NLP. The motion is piecewise polynomial
   (accelerations as controls, or jerks when ``limits.jerk`` is given, with the
@@ -18,7 +18,11 @@ friction and motor inertia. It reads as four modules:
   (or ``jerk_limited`` when jerk is limited), feasible already;
 - ``planners.ocp_verify``: the dense check on the exact model, the repair of a
   limit crossed between samples (tighten there, re-solve), and the smallest
-  uniform slow-down for what is left.
+  uniform slow-down for what is left;
+- ``planners.ocp.obstacles``: with a scene, the obstacle and self distances
+  as rows of the NLP (balls covering the robot's shapes against the
+  obstacles' primitives, a smooth lower bound), proven afterwards by
+  ``planners.clearance_check`` on the exact geometry.
 
 The returned trajectory is exactly the NLP's polynomial (``Trajectory`` of
 ``info["grid"]`` pieces), verified; it is never longer than its warm start:
@@ -36,7 +40,9 @@ or unverified is returned.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import math
 import time
 from typing import Any
 
@@ -44,9 +50,10 @@ import numpy as np
 from scipy.interpolate import PPoly
 
 import trajdyn
+from planners.clearance import _obstacles, clearance_check, default_geometry
 from planners.errors import ConvergenceError, InfeasibleError
 from planners.limits import Limits, joint_label
-from planners.ocp import phases, transcription, verification, warmstart
+from planners.ocp import obstacles, phases, transcription, verification, warmstart
 from planners.trajectory import Trajectory, exact_rest
 from trajdyn.chain import chain
 
@@ -161,6 +168,12 @@ def optimal(
     hessian: str = "auto",
     expand: bool = False,
     ipopt_options: dict | None = None,
+    scene: Any = None,
+    clearance: float = 0.005,
+    geometry: Any = None,
+    seed: int | None = 0,
+    clearance_rounds: int = 3,
+    time_limit: float | None = None,
 ) -> Trajectory:
     """The minimum-time (or minimum-effort) motion of ``robot`` through ``waypoints``.
 
@@ -188,6 +201,20 @@ def optimal(
     ``"exact"`` or ``"limited-memory"``; ``expand``: expand the NLP into SX
     (faster iterations, a set-up of seconds per new layout).
     ``ipopt_options``: extra IPOPT options (override the defaults).
+    ``scene`` (a ``planners.Scene``): the motion keeps ``clearance`` (m) from
+    its obstacles, proven between samples (``planners.clearance_check`` on the
+    robot's ``geometry``, default capsules along its links). The warm start is
+    ``collision_free_path`` (with ``seed``) timed by ``time_optimal`` (or
+    ``jerk_limited``); the NLP holds a lower bound on every near ball-obstacle
+    distance (``planners.ocp.obstacles``) at the nodes and midpoints, above the
+    clearance plus a margin; where the proof fails, the margin grows and the
+    pairs the solution came near are added, at most ``clearance_rounds``
+    re-solves, after which the warm start is returned (``info["optimal"]``
+    says why). Minimum time, at rest at both ends.
+    ``time_limit`` (s, counted from the call): each IPOPT solve is capped at
+    the time left when the NLP is set up, and none starts past it; with a
+    scene the warm start is then returned (``info["optimal"]`` says so),
+    without one ``ConvergenceError``.
 
     Returns a ``Trajectory`` (method ``"optimal"``); ``info``: node and
     waypoint times, the objective, IPOPT's status and iterations per solve
@@ -248,11 +275,15 @@ def optimal(
     if N < 2 * P:
         raise ValueError(f"intervals: expected at least {2 * P} for {P} segments, got {N}")
     rest = not np.any(v0) and not np.any(v1)
+    around = _around(robot, scene, clearance, geometry, seed, objective, rest, warm_start)
+    if around is not None and (not isinstance(clearance_rounds, int) or clearance_rounds < 0):
+        raise ValueError(f"clearance_rounds: expected an integer >= 0, got {clearance_rounds!r}")
 
     t_guess = time.perf_counter()
     guess = warmstart.initial_guess(
-        robot, points, v0, v1, limits, order, N, objective, duration, eps, warm=warm_start
-    )
+        robot, points, v0, v1, limits, order, N, objective, duration, eps, warm=warm_start,
+        around=around,
+    )  # fmt: skip
     t_guess = time.perf_counter() - t_guess
 
     # order 2 with Coulomb friction: the torque at the rest ends' instants is an NLP row
@@ -262,44 +293,76 @@ def optimal(
     layout = transcription.Layout(n, order, guess.intervals, objective, eps, order == 2 and coulomb)
     tref = np.diff(guess.waypoint_times)
     p, sc = phases.scales(layout, limits, guess.state, tref)
-    ipopt = _IpoptOptions(verbose, expand, tol, ipopt_options)
+    if time_limit is not None and not (
+        isinstance(time_limit, int | float) and np.isfinite(time_limit) and time_limit > 0
+    ):
+        raise ValueError(f"time_limit: expected a positive time (s), got {time_limit!r}")
+    deadline = None if time_limit is None else t_start + float(time_limit)
+    ipopt = _IpoptOptions(verbose, expand, tol, ipopt_options, deadline)
     strategies = _strategies(hessian, int(max_iter))
+    base = guess.base
+    bounds = functools.partial(
+        phases.bounds, layout, robot, limits, points, v0, v1, sc, tref, duration, margin
+    )
     t_setup = time.perf_counter()
+    rounds = None
+    if around is not None:
+        rounds = _ClearanceRounds(robot, around, guess, layout, bounds)
+        layout, bounds = rounds.layout, rounds.bounds
     transcription.solver(robot, layout, ipopt(*strategies[0]))
     t_setup = time.perf_counter() - t_setup
 
     t_solve = time.perf_counter()
-    bounds = functools.partial(
-        phases.bounds, layout, robot, limits, points, v0, v1, sc, tref, duration, margin
-    )
-    x, traj, runs = _solve(
-        robot, layout, guess, p, sc, bounds, ipopt, strategies, objective, limits, margin,
-        repairs=int(repairs), verify=verify,
-    )  # fmt: skip
-    t_solve = time.perf_counter() - t_solve
-
-    traj = _result(robot, layout, traj, x, tref, runs, guess, objective, eps, margin)
-    if rest:  # a planned rest is exact: no round-off velocity to switch Coulomb friction on
-        traj = Trajectory(exact_rest(traj.pp), traj.joint_names, traj.method, traj.info)
-    base = guess.base
-    if verify:
-        t0 = time.perf_counter()
-        if rest:
-            traj, report = verification.slow_down(robot, traj, limits)
-        else:
-            report = verification.verify(robot, traj, limits)
-        traj.info["verify_s"] = time.perf_counter() - t0
-        if not report.ok:
-            failed = (
-                f"optimal: the solution still exceeds a limit after {repairs} repairs and the "
-                f"slow-down: {report.worst()}"
-            )
-            if not (fallback and objective == "time" and base is not None):
-                raise ConvergenceError(
-                    failed + "; try more intervals", status="verification", solves=runs
+    x, runs = None, []
+    while True:
+        try:
+            x, traj, more = _solve(
+                robot, layout, guess, p, sc, bounds, ipopt, strategies, objective, limits,
+                margin, repairs=int(repairs), verify=verify, x0=x, deadline=deadline,
+            )  # fmt: skip
+        except ConvergenceError as exc:
+            if rounds is None or not fallback or base is None:
+                raise
+            runs += exc.solves or []
+            reason = f"{exc}: the warm start (proven clear) is returned"
+            return _warm_start_result(base, reason, runs, None)
+        runs += more
+        traj = _result(robot, layout, traj, x, tref, runs, guess, objective, eps, margin)
+        if rest:  # a planned rest is exact: no round-off velocity to switch Coulomb friction on
+            traj = Trajectory(exact_rest(traj.pp), traj.joint_names, traj.method, traj.info)
+        if verify:
+            t0 = time.perf_counter()
+            if rest:
+                traj, report = verification.slow_down(robot, traj, limits)
+            else:
+                report = verification.verify(robot, traj, limits)
+            traj.info["verify_s"] = time.perf_counter() - t0
+            if not report.ok:
+                failed = (
+                    f"optimal: the solution still exceeds a limit after {repairs} repairs and "
+                    f"the slow-down: {report.worst()}"
                 )
-            return _warm_start_result(base, failed + ": the warm start is returned", runs, None)
-        traj.info["check"] = report.summary()["utilisation"]
+                if not (fallback and objective == "time" and base is not None):
+                    raise ConvergenceError(
+                        failed + "; try more intervals", status="verification", solves=runs
+                    )
+                return _warm_start_result(base, failed + ": the warm start is returned", runs, None)
+            traj.info["check"] = report.summary()["utilisation"]
+        if rounds is None:
+            break
+        proof = rounds.prove(traj)
+        if proof.ok:
+            traj.info["clearance"] = rounds.info(proof)
+            break
+        if rounds.done >= clearance_rounds:
+            reason = (
+                f"the optimised motion does not keep its clearance after {rounds.done} "
+                f"re-solves ({proof}): the warm start is returned"
+            )
+            return _warm_start_result(base, reason, runs, None)
+        layout, bounds = rounds.tighten(traj, proof)
+        ipopt.cap = None  # a new NLP and solver: capped at what is left now
+    t_solve = time.perf_counter() - t_solve
     traj.info["timings"] = {
         "warm_start_s": t_guess,
         "setup_s": t_setup,
@@ -316,12 +379,127 @@ def optimal(
     return traj
 
 
+def _around(
+    robot: Any,
+    scene: Any,
+    clearance: float,
+    geometry: Any,
+    seed: Any,
+    objective: str,
+    rest: bool,
+    warm: bool,
+) -> warmstart.Around | None:
+    """The scene to plan around, checked (None without one)."""
+    if scene is None:
+        return None
+    if not isinstance(clearance, int | float) or not np.isfinite(clearance) or clearance < 0:
+        raise ValueError(f"clearance: must be a non-negative distance (m), got {clearance!r}")
+    if objective != "time" or not rest or not warm:
+        raise ValueError(
+            "scene: optimal plans around obstacles for minimum time, at rest at both ends, "
+            "warm-started (objective='time', no end velocities, warm_start=True)"
+        )
+    geom = default_geometry(robot) if geometry is None else geometry
+    return warmstart.Around(_obstacles(scene), float(clearance), geom, seed)
+
+
+class _ClearanceRounds:
+    """The obstacle rows of the NLP and the rounds that tighten them.
+
+    The rows hold each near ball-obstacle lower bound (``planners.ocp.obstacles``)
+    at least ``clearance + margin`` (``MARGIN``, doubled each round; a self pair's
+    at least ``margin``) at the nodes and midpoints, or where the warm start itself
+    is closer (the ball cover is conservative by up to ``obstacles.EXCESS``), at
+    least the warm start's value there. A round adds the pairs the last solution
+    came within ``REACH`` of.
+    """
+
+    REACH = 0.1  # m: pairs this near along a motion are constrained
+    MARGIN = 0.003  # m: above the clearance, for the motion between samples
+
+    def __init__(
+        self,
+        robot: Any,
+        around: warmstart.Around,
+        guess: warmstart.Guess,
+        layout: transcription.Layout,
+        bounds: Any,
+    ) -> None:
+        self.robot, self.around, self.guess = robot, around, guess
+        self.balls = obstacles.cover(around.geometry)
+        self.margin = self.MARGIN
+        self.done = 0
+        self._plain_layout, self._plain_bounds = layout, bounds
+        self.rows = obstacles.select(
+            robot, self.balls, around.obstacles, self._dense(guess.base), self.REACH
+        )
+        self.layout = dataclasses.replace(layout, clearance=self.rows)
+
+    @staticmethod
+    def _dense(traj: Trajectory, count: int = 400) -> np.ndarray:
+        return traj.sample(np.linspace(0.0, traj.duration, count)).q
+
+    def _samples(self) -> np.ndarray:
+        """The warm start at the rows' sample times: nodes, then midpoints."""
+        t = np.asarray(self.guess.state["t"], dtype=float)
+        ts = np.concatenate([t, 0.5 * (t[:-1] + t[1:])])
+        return self.guess.base.sample(ts).q
+
+    def bounds(self, tight: Any) -> dict:
+        b = self._plain_bounds(tight)
+        if not len(self.rows):
+            return b
+        q = self._samples()
+        warm = np.asarray(self.rows.function.map(len(q))(q.T)).T  # (M, m)
+        need = np.where(self.rows.is_self, 0.0, self.around.clearance) + self.margin
+        lo = np.minimum(need, warm - 1e-6).reshape(-1)
+        b["lbg"] = np.concatenate([b["lbg"], lo])
+        b["ubg"] = np.concatenate([b["ubg"], np.full(lo.size, np.inf)])
+        return b
+
+    def prove(self, traj: Trajectory) -> Any:
+        a = self.around
+        return clearance_check(self.robot, traj, a.obstacles, a.clearance, geometry=a.geometry)
+
+    def tighten(self, traj: Trajectory, proof: Any) -> tuple[transcription.Layout, Any]:
+        """The next round's layout and bounds: a doubled margin, the new near pairs."""
+        self.done += 1
+        self.margin *= 2.0
+        self.rows = obstacles.select(
+            self.robot, self.balls, self.around.obstacles, self._dense(traj), self.REACH,
+            keep=self.rows,
+        )  # fmt: skip
+        self.layout = dataclasses.replace(self._plain_layout, clearance=self.rows)
+        return self.layout, self.bounds
+
+    def info(self, proof: Any) -> dict:
+        return {
+            "ok": bool(proof.ok),
+            "clearance": self.around.clearance,
+            "min_distance": proof.min_distance,
+            "lower_bound": proof.lower_bound,
+            "time": proof.time,
+            "link": proof.link,
+            "obstacle": proof.obstacle,
+            "rows": len(self.rows),
+            "margin": self.margin,
+            "rounds": self.done,
+        }
+
+
 class _IpoptOptions:
     """IPOPT's options for one strategy (Hessian, barrier strategy, iteration cap), a
     repair warm-started from the last solution and its multipliers; the user's
     options override."""
 
-    def __init__(self, verbose: bool, expand: bool, tol: float, user: dict | None) -> None:
+    def __init__(
+        self,
+        verbose: bool,
+        expand: bool,
+        tol: float,
+        user: dict | None,
+        deadline: float | None = None,
+    ) -> None:
         self.base = {
             "print_time": bool(verbose),
             "ipopt.print_level": 5 if verbose else 0,
@@ -334,6 +512,8 @@ class _IpoptOptions:
             "ipopt.acceptable_constr_viol_tol": 1e-7,
             "ipopt.bound_relax_factor": 0.0,
         }
+        self.deadline = deadline
+        self.cap: float | None = None
         self.user = {
             f"ipopt.{k}" if not k.startswith("ipopt.") else k: v for k, v in (user or {}).items()
         }
@@ -345,6 +525,13 @@ class _IpoptOptions:
             "ipopt.mu_strategy": mu,
             "ipopt.max_iter": int(iters),
         }
+        if self.deadline is not None:
+            # what is left at the first solver's set-up, in steps of 0.25 s: one value
+            # per call, so every solve shares that solver (a build costs ~1 s with a scene)
+            if self.cap is None:
+                left = max(self.deadline - time.perf_counter(), 0.05)
+                self.cap = math.ceil(left * 4.0) / 4.0
+            o["ipopt.max_wall_time"] = self.cap
         if warm:
             o.update(
                 {
@@ -373,18 +560,22 @@ def _solve(
     *,
     repairs: int,
     verify: bool,
+    x0: np.ndarray | None = None,
+    deadline: float | None = None,
 ) -> tuple[np.ndarray, Trajectory, list[dict]]:
     """The NLP solved from the warm start, then re-solved (warm) where the dense check
     finds a limit exceeded between samples (``verification.repair`` tightens there),
     at most ``repairs`` times. Each solve tries the strategies in turn until one
-    converges (a repair first warm-started). Returns the solution vector, its
-    trajectory and one record per IPOPT run."""
+    converges (a repair first warm-started). ``x0``: the start (default the warm
+    start's nodes). Returns the solution vector, its trajectory and one record per
+    IPOPT run."""
     order, P = layout.order, layout.P
-    g = guess.state
-    Z0 = [g["q"].T, (g["qd"] / sc["vsc"]).T]
-    if order == 3:
-        Z0.append((g["qdd"] / sc["asc"]).T)
-    x0 = transcription.pack(np.vstack(Z0), (g["u"] / sc["csc"]).T, np.ones(P))
+    if x0 is None:
+        g = guess.state
+        Z0 = [g["q"].T, (g["qd"] / sc["vsc"]).T]
+        if order == 3:
+            Z0.append((g["qdd"] / sc["asc"]).T)
+        x0 = transcription.pack(np.vstack(Z0), (g["u"] / sc["csc"]).T, np.ones(P))
     tight = phases.Tightening(layout)
     runs: list[dict] = []
     lam: dict = {}
@@ -393,6 +584,12 @@ def _solve(
         x0 = np.clip(x0, bnd["lbx"], bnd["ubx"])
         tries = ([(*strategies[0], True)] if attempt else []) + [(*c, False) for c in strategies]
         for hess, mu, iters, warm in tries:
+            if deadline is not None and time.perf_counter() > deadline:
+                raise ConvergenceError(
+                    f"optimal: the time limit ran out after {len(runs)} IPOPT runs",
+                    status="time_limit",
+                    solves=runs,
+                )
             solver = transcription.solver(robot, layout, ipopt(hess, mu, iters, warm)).solver
             sol = solver(x0=x0, p=p, **bnd, **(lam if warm else {}))
             st = solver.stats()
