@@ -469,5 +469,6 @@ def test_plan_around_a_scene(tmp_path):
     )  # fmt: skip
     assert res.returncode == 2 and "in collision" in res.stderr and "ball" in res.stderr
     assert "Traceback" not in res.stderr
-    bad = trajdyn("plan", "--scene", str(far), "--out", str(tmp_path), "-q")
-    assert bad.returncode == 2 and "--method time-optimal" in bad.stderr
+    jerk = trajdyn("plan", "--scene", str(far), "--out", str(tmp_path), "--no-plot", "-q")
+    assert jerk.returncode == 0, jerk.stderr  # the default method takes the scene too
+    assert "method jerk_limited" in jerk.stdout and "clearance proven" in jerk.stdout

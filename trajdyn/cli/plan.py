@@ -113,7 +113,7 @@ def add_plan_options(p: Any) -> None:
         "--scene",
         metavar="FILE.yaml",
         help="obstacles (a MoveIt planning-scene YAML): plan around them with the clearance "
-        "proven between samples (--method time-optimal)",
+        "proven between samples (every --method)",
     )
     p.add_argument(
         "--clearance",
@@ -272,8 +272,6 @@ def _scene(args: Any, robot: Any, fixed: Any) -> dict | None:
     clearance = float(args.clearance)
     if not (math.isfinite(clearance) and clearance >= 0):
         raise c.UserError(f"--clearance: expected a distance >= 0 m, got {args.clearance}")
-    if args.method != "time-optimal":
-        raise c.UserError("--scene: --method time-optimal plans around obstacles")
     try:
         scene = planners.Scene.from_yaml(path, base_frame=getattr(args, "base_frame", None))
         urdf = str(args.robot)
@@ -291,7 +289,9 @@ def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any, scene: Any =
     import planners
 
     if method == "jerk":
-        return planners.jerk_limited(robot, wp.q, limits, gridpoints=args.gridpoints)
+        return planners.jerk_limited(
+            robot, wp.q, limits, gridpoints=args.gridpoints, **(scene or {})
+        )
     if method == "time-optimal":
         # the jerk limits given are meant to hold: third order along the path
         order = 3 if limits.jerk is not None else 2
@@ -300,7 +300,7 @@ def _plan(method: str, robot: Any, wp: Any, limits: Any, args: Any, scene: Any =
         )
     if args.intervals < 2:
         raise c.UserError(f"--intervals: expected at least 2, got {args.intervals}")
-    return planners.optimal(robot, wp.q, limits, intervals=args.intervals)
+    return planners.optimal(robot, wp.q, limits, intervals=args.intervals, **(scene or {}))
 
 
 def waypoint_times(traj: Any, waypoints: np.ndarray | None = None) -> list[float] | None:
