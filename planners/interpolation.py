@@ -14,11 +14,10 @@ velocities and accelerations at the interior waypoints are chosen here:
    per waypoint); a candidate whose segment ruckig rejects, or whose exact
    position extremes (ruckig's ``position_extrema``) leave the joint limits, is
    skipped (the free ruckig accepts ``min/max_position`` but does not enforce
-   them, issue 16 G). Each state is made jointly stoppable first: with jerk j
-   a joint's velocity still changes by a^2 / (2 j) before its acceleration
-   reaches zero, so a^2 <= 2 j min(vmax - v, v - vmin) (issue 16 H: a state
-   with v = 0.95 vmax and a = 0.8 amax pushing up made ruckig overshoot to
-   1.27 vmax).
+   them). Each state is made jointly stoppable first: with jerk j a joint's
+   velocity still changes by a^2 / (2 j) before its acceleration reaches zero,
+   so a^2 <= 2 j min(vmax - v, v - vmin) (otherwise ruckig overshoots: from
+   v = 0.95 vmax with a = 0.8 amax pushing up it reaches 1.27 vmax).
 3. Segments are planned state to state by ruckig (time-synchronised) and
    joined into one piecewise cubic; each segment is built from ruckig's own
    jerk phases and corrected by a quintic of the size of ruckig's end tolerance
@@ -38,11 +37,11 @@ the static part (gravity, friction) s and the dynamic part d of the torque,
 (limit - s) / d. Segments that hold their limits keep lambda = 1. This repeats
 until every segment holds; the result is as fast as the per-segment scaling
 allows, not the time-optimal profile (``info["vs_time_optimal"]`` gives the
-ratio of durations). Whether a segment holds is ``planners.verify``'s torque
+ratio of durations). Whether a segment holds is ``planners.verification``'s torque
 check (one-sided friction at velocity crossings, an error bound between
 samples, refined where needed); the static part is gravity and Coulomb
 friction only (viscous friction falls with the speed). Before returning the
-joined trajectory is verified exactly (``planners.verify``) against every
+joined trajectory is verified exactly (``planners.verification``) against every
 limit and the position limits; if it fails, or where gravity alone exceeds a
 torque limit somewhere on ruckig's path, the waypoints become rest states and the
 segments the straight lines between them (each timed by a one-joint ruckig
@@ -192,8 +191,8 @@ class _Planner:
         if res not in _OK:
             return None
         if self.qlim is not None:
-            # ruckig's free version accepts min/max_position but does not enforce them
-            # (issue 16 G): its exact per-joint extremes decide
+            # ruckig's free version accepts min/max_position but does not enforce them:
+            # its exact per-joint extremes decide
             ext = traj.position_extrema
             lo = np.array([e.min for e in ext])
             hi = np.array([e.max for e in ext])
@@ -206,8 +205,8 @@ class _Planner:
 
     def clip_state(self, v: np.ndarray, a: np.ndarray, lam: float) -> tuple:
         """(v, a) scaled (as one vector, keeping its direction) to fit limits scaled by lam,
-        then each joint's acceleration reduced until the state is jointly stoppable
-        (issue 16 H): with jerk j the velocity still changes by a^2 / (2 j) before the
+        then each joint's acceleration reduced until the state is jointly stoppable:
+        with jerk j the velocity still changes by a^2 / (2 j) before the
         acceleration reaches zero, on leaving the waypoint (v + a^2 / 2j <= vmax when
         a pushes up) and, looking back, on arriving there (v - a^2 / 2j >= vmin when
         it pushed up before), so a^2 <= 2 j min(vmax - v, v - vmin)."""
@@ -359,10 +358,10 @@ def jerk_limited(
         # a waypoint state that ruckig planned through a limit, or a path where gravity
         # alone exceeds a torque limit: stop at every waypoint and move on the straight
         # lines between them (inside the joint limits when the waypoints are: the box is
-        # convex), and scale their torques again: stopping changes them (a Panda case
-        # of the property suite was 7 % over the torque limit with the scales kept, and
-        # a UR5 case's curved path needed 1.0007 of a wrist's limit against gravity
-        # where the straight lines need 0.91)
+        # convex), and scale their torques again: stopping changes them (keeping the
+        # moving scales leaves a Panda case of the property suite 7 % over the torque
+        # limit; a UR5 case's curved path needs 1.0007 of a wrist's limit against
+        # gravity where the straight lines need 0.91)
         sc.alpha[:] = 0.0
         pl.straight = True
         try:
@@ -737,11 +736,11 @@ def _join(pieces: list[PPoly]) -> PPoly:
 def _torque_factor(robot: Any, pp: PPoly, limits: Limits, margin: float, samples: int) -> float:
     """The factor for a segment's lambda that brings its torques within limits (>= 1: holds).
 
-    Whether it holds is ``planners.verify.torque_check``'s: velocity crossings
-    with one-sided friction and an error bound between samples, refined where
-    needed (issue 16 F: a fixed count per piece missed peaks on long cruises).
-    The factor: with the static part s (gravity and Coulomb friction; viscous
-    friction falls with the speed, so it counts as dynamic, issue 16 E) and the
+    Whether it holds is ``planners.verification.exact.torque_check``'s: velocity
+    crossings with one-sided friction and an error bound between samples, refined
+    where needed (a fixed count per piece misses peaks on long cruises). The
+    factor: with the static part s (gravity and Coulomb friction; viscous friction
+    falls with the speed, so it counts as dynamic) and the
     dynamic part d of the worst samples, (limit - s) / d.
     """
     from planners.limits import joint_label

@@ -207,7 +207,7 @@ def _end_torque(robot: Any, eps: float | None) -> ca.Function:
 def rest_torque(robot: Any) -> ca.Function:
     """(q, a, tsc) -> the torque over tsc with zero velocity and no friction: at an end of
     the motion at rest, the instant itself (order 2: with the acceleration of the
-    interval next to it), which the exact verifier (``planners.verify``) counts
+    interval next to it), which the exact verifier (``planners.verification``) counts
     beside the one-sided limit with the motion's friction; the stage samples hold
     only the latter (their friction sign is read inside the interval)."""
     n = robot.n
