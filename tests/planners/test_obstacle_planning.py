@@ -15,6 +15,7 @@ import os
 
 import numpy as np
 import pytest
+from capsule_oracle import ball_min
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -42,26 +43,6 @@ def _limits(jerk: bool = False) -> planners.Limits:
     )
 
 
-def _ball_min(robot, g, q, balls):
-    """min over configurations (M, n) and (capsule, ball) of the closed-form distance;
-    balls as (centre in the base frame, radius)."""
-    import trajdyn
-
-    F = trajdyn.fkine(robot, q, frames=True)
-    base = np.array(robot.base)
-    best = np.inf
-    for i in range(1, robot.n + 1):
-        for s in g.links[i]:
-            T = F[:, i - 1] @ s.pose
-            h = s.dimensions[0] / 2
-            a, b = (T @ [0, 0, -h, 1])[:, :3], (T @ [0, 0, h, 1])[:, :3]
-            ab = b - a
-            for c, r in balls:
-                c = (base @ np.append(c, 1.0))[:3]
-                u = np.clip(np.einsum("ij,ij->i", c - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
-                d = np.linalg.norm(a + u[:, None] * ab - c, axis=1) - s.dimensions[1] - r
-                best = min(best, float(d.min()))
-    return best
 
 
 def _inside(s: Shape, rng, count: int) -> np.ndarray:
@@ -171,7 +152,7 @@ def test_optimal_plans_around_a_ball_shorter_than_its_warm_start():
     assert traj.method == "optimal" and traj.info["clearance"]["ok"]
     assert traj.duration < warm.duration
     t = np.linspace(0, traj.duration, 100_000)
-    assert _ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR  # the independent oracle
+    assert ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR  # the independent oracle
     assert planners.check(robot, traj, lim, scene=scene, clearance=CLEAR, geometry=g).ok
 
 
@@ -184,7 +165,7 @@ def test_optimal_past_its_time_limit_returns_the_proven_warm_start():
     assert traj.method == "time_optimal" and "time limit" in traj.info["optimal"]["reason"]
     assert traj.info["clearance"]["ok"]
     t = np.linspace(0, traj.duration, 100_000)
-    assert _ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR
+    assert ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR
     with pytest.raises(planners.ConvergenceError, match="time limit"):  # no scene: no fallback
         planners.optimal(robot, w, _limits(), time_limit=1e-3)
     with pytest.raises(ValueError, match="time_limit: expected a positive time"):
@@ -200,7 +181,7 @@ def test_jerk_limited_plans_around_a_ball():
     info = traj.info["clearance"]
     assert info["ok"] and info["legs"] == ["RRTConnect"]
     t = np.linspace(0, traj.duration, 100_000)
-    assert _ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR
+    assert ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR
     assert planners.check(robot, traj, lim, scene=scene, clearance=CLEAR, geometry=g).ok
     np.testing.assert_allclose(traj.sample([0.0, traj.duration]).q, w, atol=1e-9)
 
@@ -248,7 +229,7 @@ def test_property_planners_never_return_a_colliding_motion(seed):
         balls.append(((rad * np.cos(ang), rad * np.sin(ang), 0.0), rng.uniform(0.05, 0.2)))
     scene = Scene(tuple(Obstacle.sphere(f"b{k}", r, pose(c)) for k, (c, r) in enumerate(balls)))
     w = rng.uniform(-np.pi, np.pi, (2, 2))
-    if _ball_min(robot, g, w, balls) < 2 * CLEAR:
+    if ball_min(robot, g, w, balls) < 2 * CLEAR:
         event("start or goal in collision")
         return
     for planner, jerk in (("optimal", False), ("jerk_limited", True)):
@@ -260,5 +241,5 @@ def test_property_planners_never_return_a_colliding_motion(seed):
             continue
         event(f"{planner}: {traj.method}")
         t = np.linspace(0, traj.duration, 100_000)
-        assert _ball_min(robot, g, traj.sample(t).q, balls) >= CLEAR - 1e-9
+        assert ball_min(robot, g, traj.sample(t).q, balls) >= CLEAR - 1e-9
         np.testing.assert_allclose(traj.sample([0.0, traj.duration]).q, w, atol=1e-9)

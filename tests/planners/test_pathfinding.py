@@ -12,11 +12,11 @@ import os
 
 import numpy as np
 import pytest
+from capsule_oracle import ball_min
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import planners
-import trajdyn
 from planners.clearance import clearance_check
 from planners.pathfinding import collision_free_path
 from planners.scene import Obstacle, Scene, pose
@@ -30,24 +30,6 @@ def _arm():
     return robot, geometry.capsules(robot, radius=RC)
 
 
-def _ball_min(robot, g, q, balls):
-    """min over configurations (M, n) and (capsule, ball) of the closed-form distance;
-    balls as (centre in the base frame, radius)."""
-    F = trajdyn.fkine(robot, q, frames=True)
-    base = np.array(robot.base)
-    best = np.inf
-    for i in range(1, robot.n + 1):
-        for s in g.links[i]:
-            T = F[:, i - 1] @ s.pose
-            h = s.dimensions[0] / 2
-            a, b = (T @ [0, 0, -h, 1])[:, :3], (T @ [0, 0, h, 1])[:, :3]
-            ab = b - a
-            for c, r in balls:
-                cw = (base @ np.append(c, 1.0))[:3]
-                u = np.clip(np.einsum("ij,ij->i", cw - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
-                d = np.linalg.norm(a + u[:, None] * ab - cw, axis=1) - s.dimensions[1] - r
-                best = min(best, float(d.min()))
-    return best
 
 
 BALL = ((1.2, 0.6, 0.0), 0.2)  # in the base frame: on the sweep of joint 1 from 0 to 1.2 rad
@@ -58,19 +40,19 @@ def test_detour_around_a_ball_is_clear_and_timed():
     scene = Scene((Obstacle.sphere("ball", BALL[1], pose(BALL[0])),))
     w = np.array([[0.0, 0.0], [1.2, 0.0]])
     u = np.linspace(0, 1, 1000)[:, None]
-    assert _ball_min(robot, g, w[0] + u * (w[1] - w[0]), [BALL]) < 0  # the straight line hits
+    assert ball_min(robot, g, w[0] + u * (w[1] - w[0]), [BALL]) < 0  # the straight line hits
     out = collision_free_path(robot, w, scene, geometry=g, clearance=CLEAR, seed=3)
     assert out.legs == ("RRTConnect",)
     np.testing.assert_array_equal(out.waypoints[0], w[0])
     np.testing.assert_array_equal(out.waypoints[-1], w[1])
     assert out.report.ok and out.report.lower_bound >= CLEAR
     s = np.linspace(0, out.path.ss_waypoints[-1], 100_000)
-    assert _ball_min(robot, g, out.path(s), [BALL]) >= CLEAR
+    assert ball_min(robot, g, out.path(s), [BALL]) >= CLEAR
     lim = planners.Limits(velocity=[2.0, 2.0], acceleration=[5.0, 5.0])
     traj = planners.time_optimal(robot, out.path, lim)
     assert clearance_check(robot, traj, scene, CLEAR, geometry=g).ok
     t = np.linspace(0, traj.duration, 100_000)
-    assert _ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR
+    assert ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR
 
 
 def test_free_legs_stay_straight_and_waypoints_are_kept():
@@ -167,7 +149,7 @@ def test_property_returned_paths_never_collide(name, n_balls, seed):
     for _ in range(200):
         q = rng.uniform(-math.pi, math.pi, robot.n)
         if (
-            _ball_min(robot, g, q[None], balls) > CLEAR + 1e-3
+            ball_min(robot, g, q[None], balls) > CLEAR + 1e-3
             and geometry.distance(robot, g, q).distance > 1e-3
         ):
             ends.append(q)
@@ -183,7 +165,7 @@ def test_property_returned_paths_never_collide(name, n_balls, seed):
     event("path")
     s = np.linspace(0, out.path.ss_waypoints[-1], 100_000)
     q = out.path(s)
-    assert _ball_min(robot, g, q, balls) >= CLEAR
+    assert ball_min(robot, g, q, balls) >= CLEAR
     assert geometry.distance(robot, g, q[::50]).distance.min() >= 0.0
 
 
@@ -198,7 +180,7 @@ def test_time_optimal_and_check_take_the_scene():
     info = traj.info["clearance"]
     assert info["legs"] == ["RRTConnect"] and info["lower_bound"] >= CLEAR
     t = np.linspace(0, traj.duration, 100_000)
-    assert _ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR  # the independent oracle
+    assert ball_min(robot, g, traj.sample(t).q, [BALL]) >= CLEAR  # the independent oracle
     rep = planners.check(robot, traj, lim, scene=scene, clearance=CLEAR, geometry=g)
     assert rep.ok and rep.clearance.ok and "clearance proven" in str(rep)
     straight = planners.time_optimal(robot, w, lim)
