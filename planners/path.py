@@ -29,7 +29,41 @@ def waypoint_array(waypoints: Any, n: int | None = None, name: str = "waypoints"
     return w
 
 
-class JointPath:
+class PiecewisePath:
+    """A joint path q = p(s) held as piecewise polynomials in s, read as toppra reads a
+    path: ``path(s, order)`` (order 0..3; ``s`` scalar or (N,), out (n,) or (N, n)),
+    ``path_interval``, ``duration``, ``eval``/``evald``/``evaldd``. A subclass sets
+    ``ss_waypoints`` (the breakpoints' s, from 0) and ``_d`` (p and its first three
+    derivatives as ``PPoly``)."""
+
+    ss_waypoints: np.ndarray
+    _d: list
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([self.ss_waypoints[0], self.ss_waypoints[-1]])
+
+    @property
+    def duration(self) -> float:
+        return float(self.ss_waypoints[-1] - self.ss_waypoints[0])
+
+    def __call__(self, path_positions: Any, order: int = 0) -> np.ndarray:
+        if order not in (0, 1, 2, 3):
+            raise ValueError(f"order: expected 0, 1, 2 or 3, got {order}")
+        return self._d[order](path_positions)
+
+    def eval(self, ss: Any) -> np.ndarray:
+        return self(ss, 0)
+
+    def evald(self, ss: Any) -> np.ndarray:
+        return self(ss, 1)
+
+    def evaldd(self, ss: Any) -> np.ndarray:
+        return self(ss, 2)
+
+
+
+class JointPath(PiecewisePath):
     """A path ``q = p(s)`` through waypoints ``(K, n)``, passing through each exactly.
 
     ``s`` is the cumulative joint-space chord length (``s_k - s_{k-1} =
@@ -94,28 +128,6 @@ class JointPath:
     @property
     def dof(self) -> int:
         return self.waypoints.shape[1]
-
-    @property
-    def path_interval(self) -> np.ndarray:
-        return np.array([self.ss_waypoints[0], self.ss_waypoints[-1]])
-
-    @property
-    def duration(self) -> float:
-        return float(self.ss_waypoints[-1] - self.ss_waypoints[0])
-
-    def __call__(self, path_positions: Any, order: int = 0) -> np.ndarray:
-        if order not in (0, 1, 2, 3):
-            raise ValueError(f"order: expected 0, 1, 2 or 3, got {order}")
-        return self._d[order](path_positions)
-
-    def eval(self, ss: Any) -> np.ndarray:
-        return self(ss, 0)
-
-    def evald(self, ss: Any) -> np.ndarray:
-        return self(ss, 1)
-
-    def evaldd(self, ss: Any) -> np.ndarray:
-        return self(ss, 2)
 
     def _check_limits(self, qlim: np.ndarray) -> None:
         n = self.dof

@@ -61,6 +61,7 @@ from scipy.interpolate import PPoly
 import trajdyn as td
 from planners.cartesian import geometry
 from planners.cartesian.geometry import Segment
+from planners.path import PiecewisePath
 
 
 class CartesianPathError(ValueError):
@@ -115,7 +116,7 @@ def _law(x: np.ndarray, rest: tuple[bool, bool]) -> tuple[np.ndarray, np.ndarray
     return 1.0 - a, b, -c
 
 
-class CartesianPath:
+class CartesianPath(PiecewisePath):
     """Joint path ``q = p(s)`` along tool-space segments; see the module docstring.
 
     ``robot``, ``q0`` (n,) the start configuration (inside the limits),
@@ -578,28 +579,6 @@ class CartesianPath:
     @property
     def dof(self) -> int:
         return self.robot.n
-
-    @property
-    def path_interval(self) -> np.ndarray:
-        return np.array([self.ss_waypoints[0], self.ss_waypoints[-1]])
-
-    @property
-    def duration(self) -> float:
-        return float(self.ss_waypoints[-1] - self.ss_waypoints[0])
-
-    def __call__(self, path_positions: Any, order: int = 0) -> np.ndarray:
-        if order not in (0, 1, 2, 3):
-            raise ValueError(f"order: expected 0, 1, 2 or 3, got {order}")
-        return self._d[order](path_positions)
-
-    def eval(self, ss: Any) -> np.ndarray:
-        return self(ss, 0)
-
-    def evald(self, ss: Any) -> np.ndarray:
-        return self(ss, 1)
-
-    def evaldd(self, ss: Any) -> np.ndarray:
-        return self(ss, 2)
 
 
 def _radius(value: Any, name: str) -> float:
