@@ -274,9 +274,10 @@ def load_waypoints(path: str, robot: Any, units_flag: str | None) -> Waypoints:
     return Waypoints(q, units, path, lines)
 
 
-def _read_csv(text: str, path: str, n: int) -> tuple[list, list[int], str | None]:
-    rows, lines, units = [], [], None
-    header_seen = False
+def csv_rows(text: str, path: str) -> tuple[list[tuple[int, list[str]]], str | None]:
+    """The (line number, cells) of a CSV file's rows, blank and ``#`` lines skipped, and
+    the units a ``# units: deg`` comment line gives (None where none does)."""
+    rows, units = [], None
     for lineno, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
         if not line:
@@ -286,7 +287,15 @@ def _read_csv(text: str, path: str, n: int) -> tuple[list, list[int], str | None
             if body.lower().startswith("units"):
                 units = _units(body.split(":", 1)[-1].split("=", 1)[-1], f"{path} line {lineno}")
             continue
-        cells = next(csv.reader([line]))
+        rows.append((lineno, [x.strip() for x in next(csv.reader([line]))]))
+    return rows, units
+
+
+def _read_csv(text: str, path: str, n: int) -> tuple[list, list[int], str | None]:
+    rows, lines = [], []
+    header_seen = False
+    table, units = csv_rows(text, path)
+    for lineno, cells in table:
         vals = []
         for c in cells:
             try:
@@ -300,7 +309,7 @@ def _read_csv(text: str, path: str, n: int) -> tuple[list, list[int], str | None
             bad = next(i for i, v in enumerate(vals) if v is None)
             raise UserError(
                 f"--waypoints {path} line {lineno}: column {bad + 1}: "
-                f"{cells[bad].strip()!r} is not a number"
+                f"{cells[bad]!r} is not a number"
             )
         rows.append(vals)
         lines.append(lineno)

@@ -14,7 +14,6 @@ start pose, driven at a constant tool speed (0.1 m/s unless ``--tool-speed``).
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -56,17 +55,9 @@ CSV_OPTIONAL = ("kind", "blend", "via_x", "via_y", "via_z")
 
 
 def _csv_entries(text: str, path: str) -> tuple[list[dict], list[str], str | None]:
-    header, entries, wheres, units = None, [], [], None
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line:
-            continue
-        if line.startswith("#"):
-            body = line.lstrip("#").strip()
-            if body.lower().startswith("units"):
-                units = c._units(body.split(":", 1)[-1].split("=", 1)[-1], f"{path} line {lineno}")
-            continue
-        cells = [x.strip() for x in next(csv.reader([line]))]
+    header, entries, wheres = None, [], []
+    table, units = c.csv_rows(text, path)
+    for lineno, cells in table:
         where = f"--poses {path} line {lineno}"
         if header is None:
             header = [x.lower() for x in cells]
