@@ -6,14 +6,13 @@ import json
 import os
 import signal
 
+import distributed  # a hard dependency (dask[distributed]): no skip
 import numpy as np
 import pytest
 
 import planners
 import sweeps
 from trajdyn.models import planar2r
-
-distributed = pytest.importorskip("distributed")
 
 pytestmark = pytest.mark.cluster
 
