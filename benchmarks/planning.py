@@ -71,6 +71,7 @@ from planners import (
 )
 from planners.limits import has_friction
 from planners.topp.grid import make_gridpoints
+from trajdyn import native
 from trajdyn.models import panda, puma560, ur5
 
 GRIDPOINTS = (100, 400, 1000)
@@ -374,6 +375,7 @@ def run(
     out: dict = {"benchmark": "planning", "quick": quick, "time_optimal": [], "others": []}
     for name, case in cases().items():
         robot, W, lim = case["robot"], case["waypoints"], case["limits"]
+        native.build(robot)  # the compiled module, as after a few hundred calls
         path = JointPath(W)
         model = robot.to_pinocchio()  # built once, outside the timing
         for N in gridpoints:
@@ -716,7 +718,6 @@ def default_grid_rows(
     a different, easier problem. toppra's output is not verified (its spline
     parametrizer can break limits, toppra issues 41, 56, 150)."""
     from trajdyn import friction as td_friction
-    from trajdyn import native
 
     cs = cases()
     if friction:
