@@ -10,6 +10,10 @@ a queued build checks first), the one under way is joined and the folder removed
 
 ``TRAJDYN_TEST_CACHE=DIR`` uses ``DIR`` instead and keeps it, so that repeated
 runs load the modules compiled by the last one.
+
+Hypothesis keeps no example database and its other files (its constants cache) go
+to the session's temporary folder too, not ``.hypothesis/`` in the checkout: the
+default run's suites are derandomised, and a failure prints its example.
 """
 
 from __future__ import annotations
@@ -19,17 +23,25 @@ import shutil
 import tempfile
 
 import pytest
+from hypothesis import settings
+from hypothesis.configuration import set_hypothesis_home_dir
+
+settings.register_profile("trajdyn", database=None)
+settings.load_profile("trajdyn")
 
 _OWN: list[str] = []  # the temporary folder this session made (removed at the end)
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    scratch = tempfile.mkdtemp(prefix="trajdyn-test-")
+    _OWN.append(scratch)
+    set_hypothesis_home_dir(os.path.join(scratch, "hypothesis"))
     keep = os.environ.get("TRAJDYN_TEST_CACHE")
     if keep:
         os.environ["TRAJDYN_CACHE"] = keep
         return
-    folder = tempfile.mkdtemp(prefix="trajdyn-test-cache-")
-    _OWN.append(folder)
+    folder = os.path.join(scratch, "cache")
+    os.makedirs(folder)
     os.environ["TRAJDYN_CACHE"] = folder
 
 
