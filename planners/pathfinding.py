@@ -7,7 +7,13 @@ then ``PathSimplifier.simplify``: vertex reduction, shortcutting and B-spline
 smoothing, every change re-validated) for a detour, as MoveIt does; it grows
 ``restarts`` trees and keeps the path fastest at the velocity limits
 (sum over segments of max_j |dq_j| / qd_max_j), as one tree's path is a
-random local optimum. OMPL validates with trajdyn's own checks:
+random local optimum. Where the first tree (OMPL's default range, a fifth of
+the joint box's diagonal) finds nothing in 30 % of the leg's time, a fresh
+one with a fifth of that range searches until 80 %: in a narrow passage long
+edges graze the obstacles and fail their proof (on the Panda's tall-bookshelf
+queries that took the default tree past 5 s, the short one finds a path in
+1-3 s); the simplifier gets at most half of what is left, so the smoothing
+and its proof fit the budget. OMPL validates with trajdyn's own checks:
 
 - a state is valid when every pair keeps its clearance plus ``margin``
   (``trajdyn.geometry`` distances);
@@ -51,6 +57,14 @@ from trajdyn import geometry as _geometry
 from trajdyn.robot import Robot
 
 _DENSIFY_ROUNDS = 8
+# a leg's time: the default-range tree searches for up to _WIDE_SHARE of it, a
+# short-range one up to _SEARCH_SHARE in all (restarts included), the simplifier
+# takes at most _SIMPLIFY_SHARE of what is then left; the smoothing and its proof
+# come after (~0.1 s on the Panda)
+_WIDE_SHARE = 0.3
+_SEARCH_SHARE = 0.8
+_SIMPLIFY_SHARE = 0.5
+_NARROW_RANGE = 0.2  # the short-range tree's range over OMPL's default
 
 
 @dataclass(frozen=True)
@@ -322,11 +336,22 @@ def _ompl_leg(
         for j in range(n):
             start[j], goal[j] = float(qa[j]), float(qb[j])
         ss.setStartAndGoalStates(start, goal)
-        ss.setPlanner(og.RRTConnect(si))
+        planner = og.RRTConnect(si)
+        ss.setPlanner(planner)
+        ss.setup()
         psk = og.PathSimplifier(si)
         weight = _time_weights(chk.qd_max)
         t_leg = time.perf_counter()
-        status = ss.solve(float(remaining))
+        # the search's share of the leg's time: the rest simplifies and smooths the path
+        search_end = t_leg + _SEARCH_SHARE * remaining
+        status = ss.solve(float(_WIDE_SHARE * remaining))
+        if not ss.haveExactSolutionPath():
+            # a narrow passage: a fresh tree with shorter edges, which prove where a
+            # long one grazes the obstacles (OMPL's default range, a fifth of the
+            # joint box's diagonal, is ~2.4 rad on a Panda)
+            ss.clear()
+            planner.setRange(planner.getRange() * _NARROW_RANGE)
+            status = ss.solve(float(max(search_end - time.perf_counter(), 1e-3)))
         if not ss.haveExactSolutionPath():
             raise InfeasibleError(
                 f"waypoints[{k}] -> waypoints[{k + 1}]: RRT-Connect found no collision-free "
@@ -336,7 +361,7 @@ def _ompl_leg(
         best, best_cost = None, math.inf
         for r in range(restarts):
             if r:  # another tree: each restart's solve may take a few times the first one's
-                budget = min(3 * first + 0.02, remaining - (time.perf_counter() - t_leg))
+                budget = min(3 * first + 0.02, search_end - time.perf_counter())
                 if budget <= 0:
                     break
                 ss.clear()
@@ -349,7 +374,8 @@ def _ompl_leg(
             cost = _motion_time(_states(cand, n), weight)
             if cost < best_cost:
                 best, best_cost = cand, cost
-        psk.simplify(best, float(simplify_time))
+        left = t_leg + remaining - time.perf_counter()
+        psk.simplify(best, float(max(min(simplify_time, _SIMPLIFY_SHARE * left), 1e-3)))
         poly = _states(best, n)
     finally:
         ou.setLogLevel(level)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 
 import numpy as np
 import pytest
@@ -28,8 +29,6 @@ RC, CLEAR = 0.05, 0.005
 def _arm():
     robot = models.planar2r()
     return robot, geometry.capsules(robot, radius=RC)
-
-
 
 
 BALL = ((1.2, 0.6, 0.0), 0.2)  # in the base frame: on the sweep of joint 1 from 0 to 1.2 rad
@@ -122,8 +121,12 @@ def test_no_path_in_the_time_is_an_infeasible_error():
             Obstacle.box("right", (0.2, 0.2, 0.5), pose([0.0, -0.45, 0.0])),
         )
     )
+    t0 = time.perf_counter()
     with pytest.raises(planners.InfeasibleError, match="RRT-Connect found no collision-free path"):
         collision_free_path(robot, [[0.0, 0.0], [math.pi, 0.0]], walls, geometry=g, time_limit=0.3)
+    # both trees (the default range's, then the short range's) search within the budget:
+    # the search ends at 80 % of it, OMPL's own wall clock stops each solve
+    assert time.perf_counter() - t0 < 0.3 + 0.3
 
 
 def test_bad_input():
