@@ -146,30 +146,43 @@ class _Checker:
 
     def segment(self, qa: np.ndarray, qb: np.ndarray, extra: float) -> bool:
         """Whether the straight segment qa -> qb is proven to keep clearance + extra
-        (False where the halving leaves more than ``MAX_OPEN`` pieces open)."""
+        (False where the halving leaves more than ``MAX_OPEN`` pieces open).
+
+        Each pair is halved on its own: on a piece [u0, u1] pair p is settled when
+        (d0 + d1 - (u1 - u0) rate_p) / 2 >= need_p, and then on every sub-piece
+        too (the midpoint's distance is at least d1 - (u1 - um) rate_p), so a
+        midpoint queries only the pairs still open there (3 of the UR5's 232 in
+        the median on the thin-bookshelf queries)."""
         if not len(self.thr):
             return True
         need = self.thr + extra
-        rate = self.W @ np.abs(qb - qa)  # bound on the distance change per unit of u
+        rate = self.W @ np.abs(qb - qa)  # bound on each pair's distance change per unit of u
         d = self.distances(np.stack([qa, qb]))
         if np.any(d < need):
             return False
-        u0, u1 = np.zeros(1), np.ones(1)
-        d0, d1 = d[:1], d[1:]
-        while True:
-            lb = np.min((d0 + d1 - (u1 - u0)[:, None] * rate) / 2 - need, axis=1)
-            open_ = lb < _geometry.DIST_TOL
-            if not open_.any():
-                return True
-            u0, u1, d0, d1 = u0[open_], u1[open_], d0[open_], d1[open_]
-            if np.any(u1 - u0 < 1e-9) or len(u0) > self.MAX_OPEN:
+        p = np.flatnonzero((d[0] + d[1] - rate) / 2 - need < _geometry.DIST_TOL)
+        u0, u1 = np.zeros(len(p)), np.ones(len(p))  # the open (piece, pair) entries
+        d0, d1 = d[0, p], d[1, p]
+        while len(p):
+            if np.any(u1 - u0 < 1e-9):
                 return False
+            pieces, piece = np.unique(u0, return_inverse=True)
+            if len(pieces) > self.MAX_OPEN:
+                return False
+            # every round halves every entry: all share one length, u0 names the piece
             um = 0.5 * (u0 + u1)
-            dm = self.distances(qa + um[:, None] * (qb - qa))
-            if np.any(dm < need):
+            qm = qa + (pieces + 0.5 * (u1[0] - u0[0]))[:, None] * (qb - qa)
+            dm = self.pm.pair_distances(qm, piece, p)
+            self.queries += len(pieces)
+            if np.any(dm < need[p]):
                 return False
+            # the two halves of each entry, kept where still open
             u0, u1 = np.concatenate([u0, um]), np.concatenate([um, u1])
             d0, d1 = np.concatenate([d0, dm]), np.concatenate([dm, d1])
+            p = np.concatenate([p, p])
+            open_ = (d0 + d1 - (u1 - u0) * rate[p]) / 2 - need[p] < _geometry.DIST_TOL
+            u0, u1, d0, d1, p = u0[open_], u1[open_], d0[open_], d1[open_], p[open_]
+        return True
 
     def worst(self, q: np.ndarray) -> tuple[float, str, str]:
         """(distance, robot link, other) of the pair closest to its clearance at q."""

@@ -424,8 +424,9 @@ class PairModel:
     ``links``: (P, 2) link indices of each pair (the second -1 for an
     obstacle); ``obstacle``: (P,) obstacle index (-1 for a self pair);
     ``labels`` as in ``Proximity``. ``distances(q)`` with ``q`` (N, n) returns
-    ``(d (N, P), points (N, P, 2, 3))``. Built once per (robot, geometry,
-    obstacles) by ``pair_model``.
+    ``(d (N, P), points (N, P, 2, 3))``; ``pair_distances(q, config, pair)``
+    only the listed (configuration, pair) entries. Built once per (robot,
+    geometry, obstacles) by ``pair_model``.
     """
 
     def __init__(
@@ -505,6 +506,39 @@ class PairModel:
                     pts[k, p, 0] = r.getNearestPoint1()
                     pts[k, p, 1] = r.getNearestPoint2()
         return d, pts
+
+    def pair_distances(self, q: np.ndarray, config: np.ndarray, pair: np.ndarray) -> np.ndarray:
+        """(K,) signed distances (m) of the K entries (``config[k]``, ``pair[k]``):
+        pair ``pair[k]`` at configuration ``q[config[k]]`` of (M, n) ``q``.
+
+        The same coal query as ``distances`` for just those pairs, placing the
+        geometry once per configuration listed: where a few of the P pairs are
+        wanted (a halving that has settled the rest) it costs their share of a
+        full query, about 1.5 us a pair against ~0.8 us a pair for all P.
+        """
+        pin = self._pin
+        q = np.asarray(q, dtype=float)
+        config = np.asarray(config, dtype=int)
+        pair = np.asarray(pair, dtype=int)
+        if config.shape != pair.shape or config.ndim != 1:
+            raise ValueError(
+                f"config, pair: expected two (K,) index arrays, got {config.shape} and {pair.shape}"
+            )
+        out = np.empty(len(pair))
+        if not len(pair):
+            return out
+        if pair.min() < 0 or pair.max() >= len(self.labels):
+            raise ValueError(f"pair: indices must be in [0, {len(self.labels)})")
+        gm, gd = self._gmodel, self._gdata
+        order = np.argsort(config, kind="stable")
+        starts = np.flatnonzero(np.diff(config[order], prepend=-1))
+        bounds = np.append(starts, len(order))
+        for a, b in itertools.pairwise(bounds):
+            idx = order[a:b]
+            pin.updateGeometryPlacements(self._model, self._data, gm, gd, q[config[idx[0]]])
+            for e in idx:
+                out[e] = pin.computeDistance(gm, gd, int(pair[e])).min_distance
+        return out
 
 
 def pair_model(
