@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -50,43 +51,28 @@ class PiecewisePath:
     def __call__(self, path_positions: Any, order: int = 0) -> np.ndarray:
         if order not in (0, 1, 2, 3):
             raise ValueError(f"order: expected 0, 1, 2 or 3, got {order}")
-        pp = self._d[order]
         s = np.asarray(path_positions)
         if s.ndim == 1 and s.dtype == float:
-            from planners.verification.polynomials import compiled_sampling
-
-            lib = compiled_sampling()
-            fast = self._plain(order) if lib is not None else None
+            lib = _sampling()
+            fast = self._plain()[order] if lib is not None else None
             if fast is not None:  # scipy's own evaluation without its per-call overhead
                 c, x = fast
                 d1, P, n = c.shape
                 out = np.empty((s.size, n))
                 lib.ppval(P, d1, n, s.size, c, x, np.ascontiguousarray(s), out)
                 return out
-        return pp(path_positions)
+        return self._d[order](path_positions)
 
-    def _plain(self, order: int) -> tuple | None:
-        """(c, x) of derivative ``order``'s PPoly where ``_sampling.ppval`` evaluates it as
-        scipy does (real float64 coefficients (k, m, n), C-contiguous, increasing
-        breakpoints, extrapolated), else None; looked at once per order (``_d`` is
-        fixed once built)."""
-        cache = self.__dict__.setdefault("_plain_cache", {})
-        if order not in cache:
-            pp = self._d[order]
-            c, x = pp.c, pp.x
-            ok = (
-                pp.extrapolate is True
-                and c.ndim == 3
-                and c.dtype == float
-                and c.flags.c_contiguous
-                and x.dtype == float
-                and x.flags.c_contiguous
-                and x.size >= 2
-                and bool(np.all(x[1:] >= x[:-1]))
-                and x[-1] > x[0]
-            )
-            cache[order] = (c, x) if ok else None
-        return cache[order]
+    def _plain(self) -> list:
+        """Per derivative order, (c, x) of its PPoly where ``_sampling.ppval`` evaluates it
+        as scipy does (real float64 coefficients (k, m, n), C-contiguous, increasing
+        breakpoints, extrapolated), else None; looked at once (``_d`` is fixed once
+        built)."""
+        plain = self.__dict__.get("_plain_cache")
+        if plain is None:
+            plain = [_plain_arrays(pp) for pp in self._d]
+            self.__dict__["_plain_cache"] = plain
+        return plain
 
     def eval(self, ss: Any) -> np.ndarray:
         return self(ss, 0)
@@ -97,6 +83,51 @@ class PiecewisePath:
     def evaldd(self, ss: Any) -> np.ndarray:
         return self(ss, 2)
 
+
+
+def _plain_arrays(pp: PPoly) -> tuple | None:
+    c, x = pp.c, pp.x
+    ok = (
+        pp.extrapolate is True
+        and c.ndim == 3
+        and c.dtype == float
+        and c.flags.c_contiguous
+        and x.dtype == float
+        and x.flags.c_contiguous
+        and x.size >= 2
+        and bool(np.all(x[1:] >= x[:-1]))
+        and x[-1] > x[0]
+    )
+    return (c, x) if ok else None
+
+
+def _sampling() -> Any:
+    """``planners.verification.polynomials.compiled_sampling()`` (imported on first use:
+    the verification imports this module's users)."""
+    if not _SAMPLING:
+        from planners.verification.polynomials import compiled_sampling
+
+        _SAMPLING.append(compiled_sampling)
+    return _SAMPLING[0]()
+
+
+_SAMPLING: list = []
+
+
+def _derivatives(pp: PPoly, orders: int) -> list:
+    """``pp`` and its derivatives of order 1 .. ``orders``, each ``pp.derivative(k)``'s
+    coefficients (the same products: the falling factorials are small integers)."""
+    c, x = pp.c, pp.x
+    out = [pp]
+    for nu in range(1, orders + 1):
+        if c.shape[0] <= nu:
+            out.append(pp.derivative(nu))
+            continue
+        f = np.array([math.perm(m, nu) for m in range(c.shape[0] - 1, nu - 1, -1)], dtype=float)
+        c2 = c[:-nu].copy()
+        c2 *= f[(slice(None),) + (None,) * (c2.ndim - 1)]
+        out.append(PPoly.construct_fast(c2, x, pp.extrapolate))
+    return out
 
 
 class JointPath(PiecewisePath):
@@ -146,16 +177,19 @@ class JointPath(PiecewisePath):
         self.waypoints = w
         self.ss_waypoints = s
         self.kind = kind
+        # s is finite and strictly increasing, the coefficients finite float64 (k, m, n)
+        # and C-contiguous: PPoly's checks hold by construction
+        s = np.ascontiguousarray(s, dtype=float)
         if w.shape[0] == 2:
             c = np.stack([(w[1:] - w[:-1]) / (s[1:] - s[:-1])[:, None], w[:-1]])
-            pp = PPoly(c, s)
+            pp = PPoly.construct_fast(c, s)
         elif kind == "cubic":
-            pp = PPoly(not_a_knot(s, w), s)
+            pp = PPoly.construct_fast(np.ascontiguousarray(not_a_knot(s, w)), s)
         else:
             pc = PchipInterpolator(s, w)
             pp = PPoly(pc.c, pc.x)
         self.pp = pp
-        self._d = [pp] + [pp.derivative(k) for k in (1, 2, 3)]
+        self._d = _derivatives(pp, 3)
         self.qlim = None  # the joint limits whose exact extrema were checked, (n, 2)
         if qlim is not None:
             self._check_limits(np.asarray(qlim, dtype=float))
