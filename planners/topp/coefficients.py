@@ -65,33 +65,16 @@ class TorqueCoefficients(tc.LinearConstraint):
         return out
 
 
-def torque_coefficients(
-    robot: Any, path: Any, gridpoints: np.ndarray, reuse: tuple | None = None
-) -> dict:
+def torque_coefficients(robot: Any, path: Any, gridpoints: np.ndarray) -> dict:
     """a, b, c, beta (N + 1, n) of the torque along ``path`` at ``gridpoints`` (see module doc).
 
     Two batched trajdyn calls: ``path_torque`` (a, b and gravity from one
-    kernel) and ``friction`` at p' and 2 p' (viscous and Coulomb apart).
-    ``reuse``: (gridpoints, coefficients) of an earlier call; the gridpoints they
-    share are copied, only the others evaluated (the auto grid's refinement).
+    kernel) and ``friction`` at p' and 2 p' (viscous and Coulomb apart). Each
+    gridpoint's coefficients depend on it alone: a refined grid's are computed
+    afresh, which with the compiled dynamics costs less than copying a coarser
+    grid's into place.
     """
-    gp = np.asarray(gridpoints, dtype=float)
-    sides = None  # Coulomb friction just above and below zero velocity (n,) each
-    if reuse is None:
-        raw, sides = _raw_coefficients(robot, path, gp)
-    else:
-        gp_old, old = reuse
-        j = np.minimum(np.searchsorted(gp_old, gp), gp_old.size - 1)
-        hit = gp_old[j] == gp
-        at, src, miss = np.flatnonzero(hit), j[hit], np.flatnonzero(~hit)
-        fresh, sides = _raw_coefficients(robot, path, gp[miss]) if miss.size else (None, None)
-        raw = {}
-        for k in _RAW:
-            v = np.empty((gp.size, *old[k].shape[1:]))
-            v[at] = old[k][src]
-            if fresh is not None:
-                v[miss] = fresh[k]
-            raw[k] = v
+    raw, sides = _raw_coefficients(robot, path, np.asarray(gridpoints, dtype=float))
     return {**raw, **_coulomb_sides(robot, raw, sides)}
 
 
@@ -151,12 +134,9 @@ def _coulomb_sides(
     return {"c": c, "c_hi": c_hi, "c_lo": c_lo, "c_hi_in": c_hi_in, "c_lo_in": c_lo_in}
 
 
-_RAW = ("p", "ps", "pss", "a", "b", "G", "beta", "coulomb")  # per gridpoint, independent
-
-
 def _raw_coefficients(robot: Any, path: Any, gp: np.ndarray) -> tuple[dict, tuple | None]:
-    """The per-gridpoint coefficients (``_RAW``) and, with friction, ``trajdyn.friction``
-    at +-1e-300 (the Coulomb sides, from the same call)."""
+    """The per-gridpoint coefficients (p, ps, pss, a, b, G, beta, coulomb) and, with
+    friction, ``trajdyn.friction`` at +-1e-300 (the Coulomb sides, from the same call)."""
     p, ps, pss = path(gp, 0), path(gp, 1), path(gp, 2)
     a, b, G = trajdyn.path_torque(robot, p, ps, pss)
     sides = None

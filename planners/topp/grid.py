@@ -57,7 +57,7 @@ THIRD_ORDER_GRIDPOINTS = 400
 def auto_gridpoints(
     path: Any,
     grid: Callable[[int], np.ndarray],
-    coefficients: Callable[..., dict | None],
+    coefficients: Callable[[np.ndarray], dict | None],
     topp_sd: Callable[[np.ndarray, dict | None, np.ndarray], tuple[np.ndarray, np.ndarray]],
 ) -> tuple[np.ndarray, dict | None, dict]:
     """Gridpoints where the duration needs them, for a duration within about 0.1 %
@@ -78,8 +78,8 @@ def auto_gridpoints(
     intervals rather than re-grid: equidistributing the measured excess over fewer
     points leaves sparse stretches that lose more time than the estimate says (2-30 %
     over), and refining uniformly to the estimate needs 2-10x the points for the same
-    accuracy. ``coefficients(gp, reuse=None)``: the torque coefficients (None without
-    torque limits; ``reuse``: an earlier grid's, see ``torque_coefficients``);
+    accuracy. ``coefficients(gp)``: the torque coefficients (None without
+    torque limits);
     ``topp_sd(gp, coef, keep)``: TOPP-RA's path velocities with the plan's bounds on
     ``gp`` and on its sub-grid ``gp[keep]`` (the same rows at the kept gridpoints;
     ``coef`` those of ``gp``). Returns the
@@ -114,7 +114,7 @@ def auto_gridpoints(
         frac = (np.arange(m.sum()) - np.repeat(np.cumsum(m) - m, m)) / np.repeat(m, m)
         gp_new = np.append(np.repeat(gp[:-1], m) + frac * np.repeat(gp[1:] - gp[:-1], m), gp[-1])
         x_first = np.interp(gp_new, gp, x_first)  # x is linear in s between gridpoints
-        coef = coefficients(gp_new, None if coef is None else (gp, coef))
+        coef = coefficients(gp_new)
         gp = gp_new
     info = {"grid_estimate": estimate, "grid_tolerance": AUTO_TOLERANCE, "_x_first": x_first}
     return gp, coef, info

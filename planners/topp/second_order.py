@@ -204,8 +204,8 @@ class Plan:
             gp = make_gridpoints(self.path, count)
             return with_crossings(self.path, gp) if crossings and np.ndim(count) == 0 else gp
 
-        def coefficients(gp: np.ndarray, reuse: tuple | None = None) -> dict | None:
-            return None if tb is None else self._coefficients(gp, tb, reuse)
+        def coefficients(gp: np.ndarray) -> dict | None:
+            return None if tb is None else self._coefficients(gp, tb)
 
         def topp_sd(
             gp: np.ndarray, coef: dict | None, keep: np.ndarray
@@ -227,9 +227,9 @@ class Plan:
             self.gp = grid(gridpoints)
             self.coef = coefficients(self.gp)
 
-    def _coefficients(self, gp: np.ndarray, tb: tuple, reuse: tuple | None) -> dict:
+    def _coefficients(self, gp: np.ndarray, tb: tuple) -> dict:
         t0 = time.perf_counter()
-        coef = torque_coefficients(self.robot, self.path, gp, reuse)
+        coef = torque_coefficients(self.robot, self.path, gp)
         if self.sd_start == 0 and has_friction(self.robot):
             # starting from rest: at t = 0 itself the joints have no friction yet (the
             # instant after, they have the motion's), so both rows hold G alone too
