@@ -190,6 +190,8 @@ class JointPath(PiecewisePath):
             pp = PPoly(pc.c, pc.x)
         self.pp = pp
         self._d = _derivatives(pp, 3)
+        if kind == "cubic" or w.shape[0] == 2:  # what _plain would find, known here
+            self.__dict__["_plain_cache"] = [(d.c, d.x) for d in self._d]
         self.qlim = None  # the joint limits whose exact extrema were checked, (n, 2)
         if qlim is not None:
             self._check_limits(np.asarray(qlim, dtype=float))
