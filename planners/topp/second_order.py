@@ -604,8 +604,8 @@ def _own_pass(problem: _Problem) -> Callable:
             f = tight.get("acceleration", 1.0)
             a.append(ps)
             b.append(pss)
-            lo.append(np.broadcast_to(ab[0] * f * vmargin, ps.shape))
-            hi.append(np.broadcast_to(ab[1] * f * vmargin, ps.shape))
+            lo.append(ab[0] * f * vmargin)  # (n,) or (N + 1, n): broadcast by _columns
+            hi.append(ab[1] * f * vmargin)
             lo_in.append(lo[-1])
             hi_in.append(hi[-1])
         if coef is not None and tb is not None:
@@ -637,7 +637,6 @@ def _own_pass(problem: _Problem) -> Callable:
             tool_lo = tool.lo()
             a, b, lo, hi = [*a, tool.a], [*b, tool.b], [*lo, tool_lo], [*hi, tool.hi]
             lo_in, hi_in = [*lo_in, tool_lo], [*hi_in, tool.hi]  # no friction in them
-        empty = [np.zeros((gp.size, 0))]
         # one-sided rows only with friction (else lo_in, hi_in are lo, hi: not built)
         sided = (
             coef is not None
@@ -648,9 +647,21 @@ def _own_pass(problem: _Problem) -> Callable:
             )
         )
         sets = (a, b, lo, hi, lo_in, hi_in) if sided else (a, b, lo, hi)
-        return [np.concatenate(r or empty, axis=1) for r in sets], sided
+        widths = [blk.shape[1] for blk in a]
+        return [_columns(r, widths, gp.size) for r in sets], sided
 
     return solve
+
+
+def _columns(blocks: list, widths: list, rows: int) -> np.ndarray:
+    """The blocks side by side, (rows, sum(widths)): block k is broadcast to (rows,
+    widths[k]) (a bound the same at every gridpoint may be given as (widths[k],))."""
+    out = np.empty((rows, sum(widths)))
+    at = 0
+    for blk, w in zip(blocks, widths, strict=True):
+        out[:, at : at + w] = blk
+        at += w
+    return out
 
 
 _BENT = 0.1  # the share of the margin the rows of a bent interval give back (_mid_rows)
