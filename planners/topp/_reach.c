@@ -100,13 +100,40 @@ static int get(PyObject *o, Py_buffer *b, Py_ssize_t n, int writable, const char
     return 0;
 }
 
-/* the passes on stage rows A, B, LO, HI (N, M), xmax (N + 1), d (N): x into xo, the
- * controllable sets into K; returns the code (see the top), the stage in *where_out.
- * buf: 4 N (M + 1) + 2 N doubles of scratch, nu: 2 N ints */
-static long core(Py_ssize_t N, Py_ssize_t M, const double *A, const double *B, const double *LO,
-                 const double *HI, const double *xmax, const double *d, double x_start,
-                 double x_end, double *xo, double *K, double *buf, int *nu, long *where_out) {
-    long code = 0, where = 0;
+/* one row lo <= a u + b x <= hi of a stage: a u-line on each finite side (P + Q x
+ * above, R + S x below), or with a == 0 a bound on x alone (an empty stage where
+ * no x meets it) */
+static inline void add_row(double a, double b, double lo, double hi, double *Pi, double *Qi,
+                           double *Ri, double *Si, int *cu, int *cl, double *lo_x,
+                           double *hi_x, int *empty) {
+    if (a == 0.0) {
+        if (b > 0) {
+            *hi_x = fmin(*hi_x, hi / b);
+            *lo_x = fmax(*lo_x, lo / b);
+        } else if (b < 0) {
+            *hi_x = fmin(*hi_x, lo / b);
+            *lo_x = fmax(*lo_x, hi / b);
+        } else if (lo > 0 || hi < 0) {
+            *empty = 1;
+        }
+        return;
+    }
+    double inv = 1.0 / a, slope = -b * inv;
+    double pu = (a > 0 ? hi : lo) * inv, pl = (a > 0 ? lo : hi) * inv;
+    if (isfinite(pu)) {
+        Pi[*cu] = pu;
+        Qi[(*cu)++] = slope;
+    }
+    if (isfinite(pl)) {
+        Ri[*cl] = pl;
+        Si[(*cl)++] = slope;
+    }
+}
+
+/* the lines of every stage from stage rows A, B, LO, HI (N, M) into buf (see core) */
+static void stage_lines(Py_ssize_t N, Py_ssize_t M, const double *A, const double *B,
+                        const double *LO, const double *HI, const double *xmax, double *buf,
+                        int *nu) {
     double *P = buf, *Q = P + N * (M + 1), *R = Q + N * (M + 1), *S = R + N * (M + 1);
     double *xlo = S + N * (M + 1), *xhi = xlo + N;
     int *nl = nu + N;
@@ -114,36 +141,27 @@ static long core(Py_ssize_t N, Py_ssize_t M, const double *A, const double *B, c
         double lo_x = 0.0, hi_x = fmin(xmax[i], X_CAP);
         int cu = 0, cl = 0, empty = 0;
         double *Pi = P + i * (M + 1), *Qi = Q + i * (M + 1), *Ri = R + i * (M + 1), *Si = S + i * (M + 1);
-        for (Py_ssize_t r = 0; r < M; r++) {
-            double a = A[i * M + r], b = B[i * M + r], lo = LO[i * M + r], hi = HI[i * M + r];
-            if (a == 0.0) {
-                if (b > 0) {
-                    hi_x = fmin(hi_x, hi / b);
-                    lo_x = fmax(lo_x, lo / b);
-                } else if (b < 0) {
-                    hi_x = fmin(hi_x, lo / b);
-                    lo_x = fmax(lo_x, hi / b);
-                } else if (lo > 0 || hi < 0) {
-                    empty = 1;
-                }
-                continue;
-            }
-            double inv = 1.0 / a, slope = -b * inv;
-            double pu = (a > 0 ? hi : lo) * inv, pl = (a > 0 ? lo : hi) * inv;
-            if (isfinite(pu)) {
-                Pi[cu] = pu;
-                Qi[cu++] = slope;
-            }
-            if (isfinite(pl)) {
-                Ri[cl] = pl;
-                Si[cl++] = slope;
-            }
-        }
+        for (Py_ssize_t r = 0; r < M; r++)
+            add_row(A[i * M + r], B[i * M + r], LO[i * M + r], HI[i * M + r], Pi, Qi, Ri, Si,
+                    &cu, &cl, &lo_x, &hi_x, &empty);
         nu[i] = cu;
         nl[i] = cl;
         xlo[i] = lo_x;
         xhi[i] = empty ? -INFINITY : hi_x;
     }
+}
+
+/* the passes on the lines of every stage in buf (4 N (M + 1) + 2 N doubles: P, Q, R, S
+ * with M + 1 slots per stage, the stages' x ranges xlo, xhi; nu: 2 N ints, the upper
+ * and lower lines' counts), xmax (N + 1), d (N): x into xo, the controllable sets
+ * into K; returns the code (see the top), the stage in *where_out */
+static long core(Py_ssize_t N, Py_ssize_t M, const double *xmax, const double *d,
+                 double x_start, double x_end, double *xo, double *K, double *buf, int *nu,
+                 long *where_out) {
+    long code = 0, where = 0;
+    double *P = buf, *Q = P + N * (M + 1), *R = Q + N * (M + 1), *S = R + N * (M + 1);
+    double *xlo = S + N * (M + 1), *xhi = xlo + N;
+    int *nl = nu + N;
     if (!(x_end <= xmax[N] * (1 + TOL) + TOL)) {
         code = 2;
     } else {
@@ -238,7 +256,8 @@ static PyObject *passes(PyObject *self, PyObject *args) {
         return PyErr_NoMemory();
     }
     Py_BEGIN_ALLOW_THREADS
-    code = core(N, M, A, B, LO, HI, xmax, d, x_start, x_end, xo, K, buf, nu, &where);
+    stage_lines(N, M, A, B, LO, HI, xmax, buf, nu);
+    code = core(N, M, xmax, d, x_start, x_end, xo, K, buf, nu, &where);
     Py_END_ALLOW_THREADS
     free(buf);
     free(nu);
@@ -295,39 +314,47 @@ static PyObject *rows(PyObject *self, PyObject *args) {
         return Py_BuildValue("ll", code, where);
     }
     const Py_ssize_t Ms = M > 0 ? M : 1;
-    double *st = malloc(sizeof(double) * (size_t)(4 * N * Ms + N));
+    double *d = malloc(sizeof(double) * (size_t)N);
     double *buf = malloc(sizeof(double) * (size_t)(4 * N * (Ms + 1) + 2 * N));
     int *nu = malloc(sizeof(int) * (size_t)(2 * N));
-    if (st == NULL || buf == NULL || nu == NULL) {
-        free(st);
+    if (d == NULL || buf == NULL || nu == NULL) {
+        free(d);
         free(buf);
         free(nu);
         for (int k = 0; k < 10; k++) PyBuffer_Release(all[k]);
         return PyErr_NoMemory();
     }
     Py_BEGIN_ALLOW_THREADS
-    double *A = st, *B = A + N * Ms, *LO = B + N * Ms, *HI = LO + N * Ms, *d = HI + N * Ms;
+    /* stage i's rows straight from the gridpoints' (stage_lines on the stage rows they
+     * stand for: the same values in the same order) */
+    double *P = buf, *Q = P + N * (Ms + 1), *R = Q + N * (Ms + 1), *S = R + N * (Ms + 1);
+    double *xlo = S + N * (Ms + 1), *xhi = xlo + N;
+    int *nl = nu + N;
     for (Py_ssize_t i = 0; i < N; i++) {
         d[i] = 2.0 * (gp[i + 1] - gp[i]);
+        double lo_x = 0.0, hi_x = fmin(xmax[i], X_CAP);
+        int cu = 0, cl = 0, empty = 0;
+        double *Pi = P + i * (Ms + 1), *Qi = Q + i * (Ms + 1), *Ri = R + i * (Ms + 1),
+               *Si = S + i * (Ms + 1);
         for (Py_ssize_t r = 0; r < m; r++) {
-            A[i * M + r] = a[i * m + r];
-            B[i * M + r] = b[i * m + r];
-            LO[i * M + r] = lo[i * m + r];
-            HI[i * M + r] = hi[i * m + r];
+            const Py_ssize_t j = i * m + r;
+            add_row(a[j], b[j], lo[j], hi[j], Pi, Qi, Ri, Si, &cu, &cl, &lo_x, &hi_x, &empty);
         }
         if (interp)
             for (Py_ssize_t r = 0; r < m; r++) {
                 const Py_ssize_t j = (i + 1) * m + r;
                 const double db = d[i] * b[j];
-                A[i * M + m + r] = a[j] + db;
-                B[i * M + m + r] = b[j];
-                LO[i * M + m + r] = lo_in[j];
-                HI[i * M + m + r] = hi_in[j];
+                add_row(a[j] + db, b[j], lo_in[j], hi_in[j], Pi, Qi, Ri, Si, &cu, &cl, &lo_x,
+                        &hi_x, &empty);
             }
+        nu[i] = cu;
+        nl[i] = cl;
+        xlo[i] = lo_x;
+        xhi[i] = empty ? -INFINITY : hi_x;
     }
-    code = core(N, M, A, B, LO, HI, xmax, d, x_start, x_end, xo, K, buf, nu, &where);
+    code = core(N, Ms, xmax, d, x_start, x_end, xo, K, buf, nu, &where);
     Py_END_ALLOW_THREADS
-    free(st);
+    free(d);
     free(buf);
     free(nu);
     for (int k = 0; k < 10; k++) PyBuffer_Release(all[k]);
