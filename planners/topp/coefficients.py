@@ -211,9 +211,9 @@ def _static_check(
                 joint=j,
                 where=float(gp[end]),
             )
-    over = np.maximum((c_hi - hi) / hi, (lo - c_lo) / -lo)
-    if (over <= 0).all():
+    if (c_hi <= hi).all() and (c_lo >= lo).all():  # over <= 0 below, without the divisions
         return
+    over = np.maximum((c_hi - hi) / hi, (lo - c_lo) / -lo)
     i, j = np.unravel_index(int(np.argmax(over)), over.shape)
     s = float(gp[i])
     where = f"at path position s = {s:.6g} (gridpoint {i})"
