@@ -103,12 +103,17 @@ def _plain_arrays(pp: PPoly) -> tuple | None:
 
 def _sampling() -> Any:
     """``planners.verification.polynomials.compiled_sampling()`` (imported on first use:
-    the verification imports this module's users)."""
+    the verification imports this module's users), kept once it has loaded: its
+    ``ppval`` gives scipy's values, so whether it runs never changes a result and
+    needs no ``TRAJDYN_NO_COMPILE`` look-up per call."""
     if not _SAMPLING:
         from planners.verification.polynomials import compiled_sampling
 
-        _SAMPLING.append(compiled_sampling)
-    return _SAMPLING[0]()
+        lib = compiled_sampling()
+        if lib is None:
+            return None
+        _SAMPLING.append(lib)
+    return _SAMPLING[0]
 
 
 _SAMPLING: list = []
