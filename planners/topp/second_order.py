@@ -71,6 +71,7 @@ without a round-off sign switching on Coulomb friction.
 """
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -782,8 +783,7 @@ def _between(
         N, _, n = ps_in.shape
         out = np.empty(N + 1)
         if fv is None:  # one row of bounds for every interval
-            lo_c = np.ascontiguousarray(np.broadcast_to(lo, (n,)), dtype=float)
-            hi_c = np.ascontiguousarray(np.broadcast_to(hi, (n,)), dtype=float)
+            lo_c, hi_c = _dense(lo, (n,)), _dense(hi, (n,))
         else:
             lo_c = np.ascontiguousarray(np.reshape(lo, (N, n)), dtype=float)
             hi_c = np.ascontiguousarray(np.reshape(hi, (N, n)), dtype=float)
@@ -836,13 +836,23 @@ def _xmax(ps: np.ndarray, vb: Any, compiled: bool = True) -> np.ndarray | None:
         N1, n = ps.shape
         rows = 1 if np.ndim(lo) < 2 and np.ndim(hi) < 2 else N1
         f = np.ascontiguousarray
-        lo_c, hi_c = (f(np.broadcast_to(v, (rows, n)), dtype=float) for v in (lo, hi))
+        lo_c, hi_c = _dense(lo, (rows, n)), _dense(hi, (rows, n))
         out = np.empty(N1)
         reach.xmax(N1, n, f(ps, dtype=float), lo_c, hi_c, rows, out)
         return out
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         r = np.where(ps > 0, hi / ps, np.where(ps < 0, lo / ps, np.inf))
         return reduce2(np.minimum, r, 1) ** 2  # a tiny p' gives inf: no bound there
+
+
+def _dense(v: Any, shape: tuple) -> np.ndarray:
+    """``v`` broadcast to ``shape``, C-contiguous float64, for the C loops (which read
+    its values flat): ``v`` itself where it already holds them in that order (one row
+    of bounds for one row), sparing np.broadcast_to's ~5 us."""
+    a = np.asarray(v, dtype=float)
+    if a.size == math.prod(shape) and a.shape[-1:] == shape[-1:]:
+        return np.ascontiguousarray(a)
+    return np.ascontiguousarray(np.broadcast_to(a, shape))
 
 
 def _split_torque(
