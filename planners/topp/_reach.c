@@ -546,12 +546,107 @@ static PyObject *xmax(PyObject *self, PyObject *args) {
     Py_RETURN_NONE;
 }
 
+/* reach.torque_rows(N1, n, rows, lo, hi, margin, share, floor, c_hi, c_lo, c_hi_in,
+ *   c_lo_in, b, beta, x0, sx, b_up, b_lo, L, H, L_in, H_in): second_order's torque
+ *   rows, the same operations bit for bit (NaN propagating as numpy.minimum and
+ *   numpy.maximum). lo, hi: rows*n torque bounds (rows 1 or N1); with margin > 0 moved
+ *   inside as _torque_margin does (share = margin / _HEADROOM_FULL, floor =
+ *   _HEADROOM_FLOOR) to tlo, thi. c_*, b, beta: N1*n coefficients. x0: the viscous
+ *   tangent points (N1), or empty for the first pass; sx: sqrt(max(x_max, 1e-300))
+ *   (N1) for the chord, or empty (no chord). Out (N1*n each): L = tlo - c_lo,
+ *   H = thi - c_hi, L_in = tlo - c_lo_in, H_in = thi - c_hi_in, with x0 the c terms
+ *   and b_up, b_lo (else empty) those of _viscous_rows. */
+static PyObject *torque_rows(PyObject *self, PyObject *args) {
+    PyObject *o[18];
+    Py_ssize_t N1, n, rows_lh;
+    double margin, share, floor_;
+    if (!PyArg_ParseTuple(args, "nnnOOdddOOOOOOOOOOOOOO", &N1, &n, &rows_lh, &o[0], &o[1],
+                          &margin, &share, &floor_, &o[2], &o[3], &o[4], &o[5], &o[6], &o[7],
+                          &o[8], &o[9], &o[10], &o[11], &o[12], &o[13], &o[14], &o[15]))
+        return NULL;
+    if (N1 < 1 || n < 1 || (rows_lh != 1 && rows_lh != N1)) {
+        PyErr_SetString(PyExc_ValueError, "_reach.torque_rows: N1 >= 1, n >= 1, rows 1 or N1");
+        return NULL;
+    }
+    /* x0 and sx may be empty: their lengths decide */
+    Py_buffer probe;
+    Py_ssize_t len_x0 = 0, len_sx = 0;
+    for (int k = 8; k <= 9; k++) {
+        if (PyObject_GetBuffer(o[k], &probe, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+        Py_ssize_t len = probe.len / 8;
+        PyBuffer_Release(&probe);
+        if (k == 8) len_x0 = len; else len_sx = len;
+    }
+    const int viscous = len_x0 > 0;
+    if ((len_x0 != 0 && len_x0 != N1) || (len_sx != 0 && len_sx != N1)) {
+        PyErr_SetString(PyExc_ValueError, "_reach.torque_rows: x0 and sx: N1 or empty");
+        return NULL;
+    }
+    static const char *names[16] = {"lo", "hi", "c_hi", "c_lo", "c_hi_in", "c_lo_in", "b",
+                                    "beta", "x0", "sx", "b_up", "b_lo", "L", "H", "L_in", "H_in"};
+    Py_ssize_t sizes[16] = {rows_lh * n, rows_lh * n, N1 * n, N1 * n, N1 * n, N1 * n, N1 * n,
+                            N1 * n, len_x0, len_sx, viscous ? N1 * n : 0, viscous ? N1 * n : 0,
+                            N1 * n, N1 * n, N1 * n, N1 * n};
+    Py_buffer bf[16];
+    int got = 0;
+    for (; got < 16; got++)
+        if (get(o[got], &bf[got], sizes[got], got >= 10, names[got]) < 0) break;
+    if (got < 16) {
+        for (int k = 0; k < got; k++) PyBuffer_Release(&bf[k]);
+        return NULL;
+    }
+    const double *lo = bf[0].buf, *hi = bf[1].buf, *c_hi = bf[2].buf, *c_lo = bf[3].buf,
+                 *c_hi_in = bf[4].buf, *c_lo_in = bf[5].buf, *b = bf[6].buf, *beta = bf[7].buf,
+                 *x0 = bf[8].buf, *sx = bf[9].buf;
+    double *b_up = bf[10].buf, *b_lo = bf[11].buf, *L = bf[12].buf, *H = bf[13].buf,
+           *L_in = bf[14].buf, *H_in = bf[15].buf;
+    const Py_ssize_t row = rows_lh == 1 ? 0 : n;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < N1; i++) {
+        const double r0 = viscous ? sqrt(x0[i]) : 0.0;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            const Py_ssize_t k = i * n + j;
+            const double l = lo[i * row + j], h = hi[i * row + j];
+            double tlo = l, thi = h;
+            if (margin != 0.0) {
+                const double up = max_nan(c_hi[k], c_hi_in[k]), dn = min_nan(c_lo[k], c_lo_in[k]);
+                const double m_hi = min_nan(margin * h, share * max_nan(h - up, floor_ * h));
+                const double m_lo = min_nan(-margin * l, share * max_nan(dn - l, -floor_ * l));
+                tlo = l + m_lo;
+                thi = h - m_hi;
+            }
+            double chi = c_hi[k], clo = c_lo[k], chi_in = c_hi_in[k], clo_in = c_lo_in[k];
+            if (viscous) {
+                const double be = beta[k];
+                const double tan_b = be / (2 * r0), tan_c = be * r0 / 2;
+                const double chord = len_sx ? be / sx[i] : 0.0;
+                const int pos = be >= 0;
+                b_up[k] = b[k] + (pos ? tan_b : chord);
+                b_lo[k] = b[k] + (pos ? chord : tan_b);
+                const double c_pos = pos ? tan_c : 0.0, c_neg = pos ? 0.0 : tan_c;
+                chi = chi + c_pos;
+                clo = clo + c_neg;
+                chi_in = chi_in + c_pos;
+                clo_in = clo_in + c_neg;
+            }
+            L[k] = tlo - clo;
+            H[k] = thi - chi;
+            L_in[k] = tlo - clo_in;
+            H_in[k] = thi - chi_in;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    for (int k = 0; k < 16; k++) PyBuffer_Release(&bf[k]);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef methods[] = {
     {"passes", passes, METH_VARARGS, "TOPP-RA's backward and forward passes (see the source)."},
     {"between", between, METH_VARARGS, "second_order._between's bounds (see the source)."},
     {"rows", rows, METH_VARARGS, "The passes from each gridpoint's rows (see the source)."},
     {"sides", sides, METH_VARARGS, "coefficients._coulomb_sides' selection (see the source)."},
     {"xmax", xmax, METH_VARARGS, "second_order._xmax (see the source)."},
+    {"torque_rows", torque_rows, METH_VARARGS, "second_order's torque rows (see the source)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -609,7 +609,27 @@ def _own_pass(problem: _Problem) -> Callable:
             hi.append(ab[1] * f * vmargin)
             lo_in.append(lo[-1])
             hi_in.append(hi[-1])
-        if coef is not None and tb is not None:
+        rows_c = None
+        if coef is not None and tb is not None and not (mid is not None and midpoints):
+            f = tight.get("torque", 1.0)
+            rows_c = _torque_rows(coef, tb[0] * f, tb[1] * f, 1.0 - vmargin, x0, xmax)
+        if rows_c is not None:  # the same rows as below, in C
+            B_up, B_lo, L, H, L_in, H_in = rows_c
+            if x0 is None:
+                a.append(coef["a"])
+                b.append(coef["b"])
+                lo.append(L)
+                hi.append(H)
+                lo_in.append(L_in)
+                hi_in.append(H_in)
+            else:
+                a += [coef["a"], coef["a"]]
+                b += [B_up, B_lo]
+                lo += [-np.inf, L]
+                hi += [H, np.inf]
+                lo_in += [-np.inf, L_in]
+                hi_in += [H_in, np.inf]
+        elif coef is not None and tb is not None:
             f = tight.get("torque", 1.0)
             tlo, thi = _torque_margin(tb[0] * f, tb[1] * f, coef, 1.0 - vmargin)
             if x0 is None:  # one two-sided row per joint
@@ -654,9 +674,42 @@ def _own_pass(problem: _Problem) -> Callable:
     return solve
 
 
+def _torque_rows(
+    coef: dict, lo: Any, hi: Any, margin: float, x0: np.ndarray | None, xmax: np.ndarray | None
+) -> tuple | None:
+    """The torque rows' b (upper and lower, with ``x0`` only: else None) and bounds
+    (leaving lo, hi and arriving lo_in, hi_in), (N + 1, n) each: ``_torque_margin`` on
+    ``lo``, ``hi`` ((n,) or (N + 1, n)) less the constant terms, with ``x0`` those of
+    ``_viscous_rows``; one C call of ``planners/topp/_reach.c`` (the same operations,
+    bit for bit), or None where it does not build (the caller's NumPy then)."""
+    reach = passes.compiled_passes()
+    if reach is None:
+        return None
+    N1, n = coef["a"].shape
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    rows = N1 if lo.ndim == 2 or hi.ndim == 2 else 1
+    f = np.ascontiguousarray
+    empty = np.zeros(0)
+    sx = empty
+    if x0 is not None and xmax is not None and np.isfinite(xmax).all():
+        sx = np.sqrt(np.maximum(xmax, 1e-300))
+    out = [np.empty((N1, n)) for _ in range(6)] if x0 is not None else [None, None] + [
+        np.empty((N1, n)) for _ in range(4)
+    ]
+    reach.torque_rows(
+        N1, n, rows, _dense(lo, (rows, n)), _dense(hi, (rows, n)), float(margin),
+        float(margin) / _HEADROOM_FULL, _HEADROOM_FLOOR,
+        *(f(coef[k], dtype=float) for k in ("c_hi", "c_lo", "c_hi_in", "c_lo_in", "b", "beta")),
+        empty if x0 is None else f(x0, dtype=float), sx,
+        *(empty if v is None else v for v in out),
+    )  # fmt: skip
+    return tuple(out)
+
+
 def _columns(blocks: list, widths: list, rows: int) -> np.ndarray:
     """The blocks side by side, (rows, sum(widths)): block k is broadcast to (rows,
-    widths[k]) (a bound the same at every gridpoint may be given as (widths[k],))."""
+    widths[k]) (a bound the same at every gridpoint may be given as (widths[k],) or a
+    number)."""
     out = np.empty((rows, sum(widths)))
     at = 0
     for blk, w in zip(blocks, widths, strict=True):

@@ -241,6 +241,47 @@ def test_compiled_coulomb_sides_equal_numpy(seed, N1, n):
         np.testing.assert_array_equal(a[k], b[k])
 
 
+@given(seed=st.integers(0, 2**32 - 1), N1=st.integers(2, 60), n=st.integers(1, 7))
+@settings(max_examples=60, deadline=None)
+def test_compiled_torque_rows_equal_numpy(seed, N1, n):
+    """The torque rows of a pass (``second_order._torque_rows``, one C call) against the
+    NumPy they stand for (``_torque_margin``, ``_viscous_rows``, less the constant
+    terms) bit for bit: first pass and viscous tangents, with and without a margin and
+    a chord, limits the same everywhere or tightened per gridpoint, NaN included."""
+    from planners.topp import passes
+
+    if passes.compiled_passes() is None:
+        pytest.skip("no compiled passes (no C compiler, or TRAJDYN_NO_COMPILE set)")
+    rng = np.random.default_rng(seed)
+    g = lambda: rng.normal(size=(N1, n))  # noqa: E731
+    coef = {"a": g(), "b": g(), "c_hi": g(), "c_lo": g(), "beta": g()}
+    coef["beta"][rng.random((N1, n)) < 0.2] = 0.0
+    coef["c_hi_in"] = coef["c_hi"] + rng.uniform(0, 0.5, (N1, n)) * (seed % 2)
+    coef["c_lo_in"] = coef["c_lo"] - rng.uniform(0, 0.5, (N1, n)) * (seed % 2)
+    if seed % 5 == 0:
+        coef["c_hi"][rng.integers(N1), rng.integers(n)] = np.nan
+    lo, hi = -rng.uniform(1.0, 3.0, n), rng.uniform(1.0, 3.0, n)
+    if seed % 3 == 0:  # tightened at some gridpoints
+        f = rng.uniform(0.5, 1.0, (N1, n))
+        lo, hi = lo * f, hi * f
+    margin = 0.0 if seed % 7 == 0 else 1e-4
+    x0 = None if seed % 4 == 0 else rng.uniform(1e-6, 4.0, N1)
+    xmax = rng.uniform(4.0, 9.0, N1)
+    if seed % 6 == 1:
+        xmax[rng.integers(N1)] = np.inf  # no chord
+    got = second_order._torque_rows(coef, lo, hi, margin, x0, xmax)
+    tlo, thi = second_order._torque_margin(lo, hi, coef, margin)
+    b_up, b_lo, c_up, c_lo, c_up_in, c_lo_in = second_order._viscous_rows(coef, x0, xmax)
+    want = (tlo - c_lo, thi - c_up, tlo - c_lo_in, thi - c_up_in)
+    for a, b in zip(got[2:], want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    if x0 is None:
+        assert got[:2] == (None, None)
+    else:
+        np.testing.assert_array_equal(got[0], b_up)
+        np.testing.assert_array_equal(got[1], b_lo)
+
+
 @given(
     ss=st.lists(st.integers(-20, 20), max_size=30, unique=True),
     v=st.lists(st.integers(-25, 25), max_size=30),
