@@ -97,12 +97,13 @@ def auto_gridpoints(
     if pp is not None:  # the waypoints stay in the coarse grid too
         keep[in_sorted(gp, np.asarray(pp.x, dtype=float))] = True
     sd_f, sd_c = topp_sd(gp, coef, keep)
-    T, T_coarse = _duration(gp, sd_f), _duration(gp[keep], sd_c)
+    with np.errstate(divide="ignore"):  # the intervals' times, _duration's terms
+        dt_f = 2 * (gp[1:] - gp[:-1]) / (sd_f[:-1] + sd_f[1:])
+        dt_c = 2 * np.diff(gp[keep]) / (sd_c[:-1] + sd_c[1:])
+    T, T_coarse = float(np.sum(dt_f)), float(np.sum(dt_c))
     if not (np.isfinite(T) and T > 0 and np.isfinite(T_coarse)):
         return gp, coef, {"grid_estimate": None, "grid_tolerance": AUTO_TOLERANCE, "_x_first": None}
     estimate = max(0.0, (T_coarse - T) / T)
-    dt_f = 2 * (gp[1:] - gp[:-1]) / (sd_f[:-1] + sd_f[1:])
-    dt_c = 2 * np.diff(gp[keep]) / (sd_c[:-1] + sd_c[1:])
     pair = np.cumsum(keep)[:-1] - 1  # the coarse interval of each fine one
     loss = np.maximum(dt_c - np.bincount(pair, weights=dt_f, minlength=dt_c.size), 0.0)
     root = np.sqrt(loss)
