@@ -71,6 +71,7 @@ without a round-off sign switching on Coulomb friction.
 """
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -204,8 +205,8 @@ class Plan:
             gp = make_gridpoints(self.path, count)
             return with_crossings(self.path, gp) if crossings and np.ndim(count) == 0 else gp
 
-        def coefficients(gp: np.ndarray, reuse: tuple | None = None) -> dict | None:
-            return None if tb is None else self._coefficients(gp, tb, reuse)
+        def coefficients(gp: np.ndarray) -> dict | None:
+            return None if tb is None else self._coefficients(gp, tb)
 
         def topp_sd(
             gp: np.ndarray, coef: dict | None, keep: np.ndarray
@@ -227,9 +228,9 @@ class Plan:
             self.gp = grid(gridpoints)
             self.coef = coefficients(self.gp)
 
-    def _coefficients(self, gp: np.ndarray, tb: tuple, reuse: tuple | None) -> dict:
+    def _coefficients(self, gp: np.ndarray, tb: tuple) -> dict:
         t0 = time.perf_counter()
-        coef = torque_coefficients(self.robot, self.path, gp, reuse)
+        coef = torque_coefficients(self.robot, self.path, gp)
         if self.sd_start == 0 and has_friction(self.robot):
             # starting from rest: at t = 0 itself the joints have no friction yet (the
             # instant after, they have the motion's), so both rows hold G alone too
@@ -604,11 +605,31 @@ def _own_pass(problem: _Problem) -> Callable:
             f = tight.get("acceleration", 1.0)
             a.append(ps)
             b.append(pss)
-            lo.append(np.broadcast_to(ab[0] * f * vmargin, ps.shape))
-            hi.append(np.broadcast_to(ab[1] * f * vmargin, ps.shape))
+            lo.append(ab[0] * f * vmargin)  # (n,) or (N + 1, n): broadcast by _columns
+            hi.append(ab[1] * f * vmargin)
             lo_in.append(lo[-1])
             hi_in.append(hi[-1])
-        if coef is not None and tb is not None:
+        rows_c = None
+        if coef is not None and tb is not None and not (mid is not None and midpoints):
+            f = tight.get("torque", 1.0)
+            rows_c = _torque_rows(coef, tb[0] * f, tb[1] * f, 1.0 - vmargin, x0, xmax)
+        if rows_c is not None:  # the same rows as below, in C
+            B_up, B_lo, L, H, L_in, H_in = rows_c
+            if x0 is None:
+                a.append(coef["a"])
+                b.append(coef["b"])
+                lo.append(L)
+                hi.append(H)
+                lo_in.append(L_in)
+                hi_in.append(H_in)
+            else:
+                a += [coef["a"], coef["a"]]
+                b += [B_up, B_lo]
+                lo += [-np.inf, L]
+                hi += [H, np.inf]
+                lo_in += [-np.inf, L_in]
+                hi_in += [H_in, np.inf]
+        elif coef is not None and tb is not None:
             f = tight.get("torque", 1.0)
             tlo, thi = _torque_margin(tb[0] * f, tb[1] * f, coef, 1.0 - vmargin)
             if x0 is None:  # one two-sided row per joint
@@ -637,7 +658,6 @@ def _own_pass(problem: _Problem) -> Callable:
             tool_lo = tool.lo()
             a, b, lo, hi = [*a, tool.a], [*b, tool.b], [*lo, tool_lo], [*hi, tool.hi]
             lo_in, hi_in = [*lo_in, tool_lo], [*hi_in, tool.hi]  # no friction in them
-        empty = [np.zeros((gp.size, 0))]
         # one-sided rows only with friction (else lo_in, hi_in are lo, hi: not built)
         sided = (
             coef is not None
@@ -648,9 +668,54 @@ def _own_pass(problem: _Problem) -> Callable:
             )
         )
         sets = (a, b, lo, hi, lo_in, hi_in) if sided else (a, b, lo, hi)
-        return [np.concatenate(r or empty, axis=1) for r in sets], sided
+        widths = [blk.shape[1] for blk in a]
+        return [_columns(r, widths, gp.size) for r in sets], sided
 
     return solve
+
+
+def _torque_rows(
+    coef: dict, lo: Any, hi: Any, margin: float, x0: np.ndarray | None, xmax: np.ndarray | None
+) -> tuple | None:
+    """The torque rows' b (upper and lower, with ``x0`` only: else None) and bounds
+    (leaving lo, hi and arriving lo_in, hi_in), (N + 1, n) each: ``_torque_margin`` on
+    ``lo``, ``hi`` ((n,) or (N + 1, n)) less the constant terms, with ``x0`` those of
+    ``_viscous_rows``; one C call of ``planners/topp/_reach.c`` (the same operations,
+    bit for bit), or None where it does not build (the caller's NumPy then)."""
+    reach = passes.compiled_passes()
+    if reach is None:
+        return None
+    N1, n = coef["a"].shape
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    rows = N1 if lo.ndim == 2 or hi.ndim == 2 else 1
+    f = np.ascontiguousarray
+    empty = np.zeros(0)
+    sx = empty
+    if x0 is not None and xmax is not None and np.isfinite(xmax).all():
+        sx = np.sqrt(np.maximum(xmax, 1e-300))
+    out = [np.empty((N1, n)) for _ in range(6)] if x0 is not None else [None, None] + [
+        np.empty((N1, n)) for _ in range(4)
+    ]
+    reach.torque_rows(
+        N1, n, rows, _dense(lo, (rows, n)), _dense(hi, (rows, n)), float(margin),
+        float(margin) / _HEADROOM_FULL, _HEADROOM_FLOOR,
+        *(f(coef[k], dtype=float) for k in ("c_hi", "c_lo", "c_hi_in", "c_lo_in", "b", "beta")),
+        empty if x0 is None else f(x0, dtype=float), sx,
+        *(empty if v is None else v for v in out),
+    )  # fmt: skip
+    return tuple(out)
+
+
+def _columns(blocks: list, widths: list, rows: int) -> np.ndarray:
+    """The blocks side by side, (rows, sum(widths)): block k is broadcast to (rows,
+    widths[k]) (a bound the same at every gridpoint may be given as (widths[k],) or a
+    number)."""
+    out = np.empty((rows, sum(widths)))
+    at = 0
+    for blk, w in zip(blocks, widths, strict=True):
+        out[:, at : at + w] = blk
+        at += w
+    return out
 
 
 _BENT = 0.1  # the share of the margin the rows of a bent interval give back (_mid_rows)
@@ -771,8 +836,7 @@ def _between(
         N, _, n = ps_in.shape
         out = np.empty(N + 1)
         if fv is None:  # one row of bounds for every interval
-            lo_c = np.ascontiguousarray(np.broadcast_to(lo, (n,)), dtype=float)
-            hi_c = np.ascontiguousarray(np.broadcast_to(hi, (n,)), dtype=float)
+            lo_c, hi_c = _dense(lo, (n,)), _dense(hi, (n,))
         else:
             lo_c = np.ascontiguousarray(np.reshape(lo, (N, n)), dtype=float)
             hi_c = np.ascontiguousarray(np.reshape(hi, (N, n)), dtype=float)
@@ -825,13 +889,23 @@ def _xmax(ps: np.ndarray, vb: Any, compiled: bool = True) -> np.ndarray | None:
         N1, n = ps.shape
         rows = 1 if np.ndim(lo) < 2 and np.ndim(hi) < 2 else N1
         f = np.ascontiguousarray
-        lo_c, hi_c = (f(np.broadcast_to(v, (rows, n)), dtype=float) for v in (lo, hi))
+        lo_c, hi_c = _dense(lo, (rows, n)), _dense(hi, (rows, n))
         out = np.empty(N1)
         reach.xmax(N1, n, f(ps, dtype=float), lo_c, hi_c, rows, out)
         return out
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         r = np.where(ps > 0, hi / ps, np.where(ps < 0, lo / ps, np.inf))
         return reduce2(np.minimum, r, 1) ** 2  # a tiny p' gives inf: no bound there
+
+
+def _dense(v: Any, shape: tuple) -> np.ndarray:
+    """``v`` broadcast to ``shape``, C-contiguous float64, for the C loops (which read
+    its values flat): ``v`` itself where it already holds them in that order (one row
+    of bounds for one row), sparing np.broadcast_to's ~5 us."""
+    a = np.asarray(v, dtype=float)
+    if a.size == math.prod(shape) and a.shape[-1:] == shape[-1:]:
+        return np.ascontiguousarray(a)
+    return np.ascontiguousarray(np.broadcast_to(a, shape))
 
 
 def _split_torque(
