@@ -716,7 +716,7 @@ def default_grid_rows(
     In the friction row toppra has the Puma's Coulomb friction (its ``fs_coef``,
     the larger of the two directions) and no viscous friction (toppra has none):
     a different, easier problem. toppra's output is not verified (its spline
-    parametrizer can break limits, toppra issues 41, 56, 150)."""
+    parametrizer can break limits, toppra#41, #56, #150)."""
     from trajdyn import friction as td_friction
 
     cs = cases()

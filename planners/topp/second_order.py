@@ -20,7 +20,7 @@ Along a path q = p(s) with path velocity sd and x = sd^2, u = sdd:
 with ``rne0`` the RNE of the frictionless robot without gravity (motor inertia
 kept): ``trajdyn.path_torque`` gives a, b and G in one batched call.
 
-Viscous friction is not linear in (u, x) (toppra issue 92). It is bounded
+Viscous friction is not linear in (u, x) (toppra#92). It is bounded
 soundly by linear functions of x: sqrt is concave, so its tangent at any
 x0 > 0, ``sd <= (sqrt(x0) + x / sqrt(x0)) / 2``, is a global upper bound, and
 its chord on [0, x_max] (x_max from the velocity limit) a lower bound,
@@ -38,7 +38,7 @@ where the fine grid is faster) needs a few.
 
 Output parametrizer (``planners.topp.timelaw``): constant acceleration over each
 grid interval, as toppra's ``ParametrizeConstAccel`` (its spline parametrizer
-is known to violate the constraints, toppra issues 41, 56, 150), composed
+is known to violate the constraints, toppra#41, #56, #150), composed
 exactly with the path, and a quintic time law on the intervals that cruise at
 the velocity limit; the returned ``Trajectory`` is exactly q(p(s(t))). The
 default grid is chosen where the duration needs it (``auto_gridpoints``).

@@ -4,7 +4,7 @@ linear programming on the second-order solution.
 ``planners.time_optimal`` calls ``plan`` when ``limits.jerk`` is
 given: the fastest motion that stays exactly on the path, q(t) = p(s(t)), under
 joint velocity, acceleration, jerk and torque limits, at rest with zero
-acceleration at both ends. toppra has no jerk limit (toppra issues 126, 133);
+acceleration at both ends. toppra has no jerk limit (toppra#126, #133);
 the approach follows Lee, Bylard, Sun, Sentis, "On the Performance of
 Jerk-Constrained Time-Optimal Trajectory Planning for Industrial Manipulators"
 (2024): linear programs over x = sd^2 and u = sdd at the gridpoints, the

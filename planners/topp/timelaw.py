@@ -3,7 +3,7 @@ polynomial, from the path velocities sd at the gridpoints (``planners.time_optim
 
 Between gridpoints the path acceleration is constant (toppra's
 ``ParametrizeConstAccel``; its spline parametrizer is known to violate the
-constraints, toppra issues 41, 56, 150), so s(t) is quadratic and a cubic path
+constraints, toppra#41, #56, #150), so s(t) is quadratic and a cubic path
 piece becomes a degree-6 polynomial in t. Where both ends of an interval sit on
 the velocity limit curve, a quintic time law follows the curve instead, holding
 the limiting joint's acceleration at zero (no zig-zag of the acceleration around
