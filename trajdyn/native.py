@@ -212,6 +212,14 @@ def build(robot: Robot, nice: bool = False) -> ModuleType | None:
 
 
 _SOURCE_MODULES: dict[tuple[str, str], ModuleType | None] = {}
+_PRELUDE = Path(__file__).with_name("native_prelude.h")
+
+
+def c_source(module: str, body: str) -> str:
+    """The whole C source of module ``module``: ``#define MODULE_NAME``, the shared
+    prelude (``trajdyn/native_prelude.h``: includes, the checked buffer ``get``,
+    ``release``, ``VECTORIZE``) and ``body``; for ``load_source``."""
+    return f'#define MODULE_NAME "{module}"\n{_PRELUDE.read_text()}\n{body}'
 
 
 def load_source(module: str, source: str) -> ModuleType | None:

@@ -38,13 +38,13 @@ def compiled_timelaw() -> ModuleType | None:
     if native.disabled():
         return None
     if not _LOADED:
-        _LOADED.append(native.load_source("_timelaw", _SOURCE.read_text()))
+        _LOADED.append(
+            native.load_source("_timelaw", native.c_source("_timelaw", _SOURCE.read_text()))
+        )
     return _LOADED[0]
 
 
-def parametrize(
-    path: Any, gridpoints: np.ndarray, sd: np.ndarray, velocity: Any = None
-) -> PPoly:
+def parametrize(path: Any, gridpoints: np.ndarray, sd: np.ndarray, velocity: Any = None) -> PPoly:
     """q(t) = p(s(t)) as an exact PPoly for the constant-acceleration parametrization.
 
     Between gridpoints s(t) = s_i + v_i tau + u_i tau^2 / 2 with

@@ -39,7 +39,9 @@ def compiled_sampling() -> ModuleType | None:
     if native.disabled():
         return None
     if not _LOADED:
-        _LOADED.append(native.load_source("_sampling", _SOURCE.read_text()))
+        _LOADED.append(
+            native.load_source("_sampling", native.c_source("_sampling", _SOURCE.read_text()))
+        )
     return _LOADED[0]
 
 
