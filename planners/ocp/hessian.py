@@ -145,8 +145,15 @@ def lagrangian(
     n_pre = K * n_def + n_tau + K * n_kin_s + counts["n_rest"]
     if rows_fn is not None and len(rows_fn):
         m = len(rows_fn)
+        held = rows_fn.entries(2 * K + 1)
+        lam_c = lam_g[n_pre : n_pre + len(held)]
+        if len(held) < (2 * K + 1) * m:  # zero where a row is not held
+            scatter = ca.Sparsity.triplet(
+                (2 * K + 1) * m, len(held), held.tolist(), list(range(len(held)))
+            )
+            lam_c = ca.mtimes(ca.DM(scatter, 1.0), lam_c)
         # the multipliers of every (sample, row): column s holds sample s's
-        full = ca.reshape(lam_g[n_pre : n_pre + (2 * K + 1) * m], m, 2 * K + 1)
+        full = ca.reshape(lam_c, m, 2 * K + 1)
         Hn = _node_hess(rows_fn.function).map(K + 1, "serial")(Z[:n, :], full[:, : K + 1])
         gq = np.arange(K + 1)[:, None] * ns + np.arange(n)
         qi, qj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")

@@ -244,28 +244,67 @@ def distances(robot: Any, balls: Balls, obstacles: tuple, q: np.ndarray) -> np.n
 @dataclass(frozen=True, eq=False)
 class Rows:
     """The constrained rows: ``index`` (m,) into ``_all_rows``' order, ``is_self``
-    (m,) whether each is a self pair; ``function``: q (n,) -> the m distances (m).
-    Hashed by identity (a part of the NLP's cached layout)."""
+    (m,) whether each is a self pair; ``function``: q (n,) -> the m distances (m);
+    ``held`` (S, m) bool or None: at which of the NLP's S samples (nodes, then
+    midpoints) each row is held (None: at every sample). Hashed by identity (a part
+    of the NLP's cached layout)."""
 
     index: np.ndarray
     is_self: np.ndarray
     function: ca.Function
+    held: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.index)
+
+    def entries(self, samples: int) -> np.ndarray:
+        """The held (sample, row) entries as flat indices ``s m + r`` into the (S, m)
+        row-major table of every row at every sample (the NLP's row order)."""
+        if self.held is None:
+            return np.arange(samples * len(self))
+        if self.held.shape != (samples, len(self)):
+            raise ValueError(
+                f"held: expected shape ({samples}, {len(self)}), got {self.held.shape}"
+            )
+        return np.flatnonzero(self.held.reshape(-1))
 
 
 def select(
     robot: Any, balls: Balls, obstacles: tuple, q: np.ndarray, reach: float, keep: Any = None
 ) -> Rows:
     """The rows within ``reach`` (m) at some of the configurations ``q`` (M, n),
-    together with those of ``keep`` (a ``Rows`` of the same balls and obstacles)."""
+    together with those of ``keep`` (a ``Rows`` of the same balls and obstacles),
+    held at every sample."""
     obstacles = tuple(obstacles)
     near = distances(robot, balls, obstacles, q).min(axis=0) < reach
     if keep is not None:
         near[keep.index] = True
-    idx = np.flatnonzero(near)
+    return _rows(robot, balls, obstacles, np.flatnonzero(near), None)
+
+
+def _rows(robot: Any, balls: Balls, obstacles: tuple, idx: np.ndarray, held: Any) -> Rows:
     sym, expr = _all_rows(robot, balls, obstacles)
     rows = expr[idx.tolist()] if len(idx) else ca.SX(0, 1)
     is_self = idx >= len(balls.moving) * len(obstacles)
-    return Rows(idx, is_self, ca.Function("clearance_rows", [sym], [rows]))
+    return Rows(idx, is_self, ca.Function("clearance_rows", [sym], [rows]), held)
+
+
+def select_at(robot: Any, balls: Balls, obstacles: tuple, near: np.ndarray) -> Rows:
+    """The rows held where ``near`` (S, R) is set: R every row of ``_all_rows``, S the
+    NLP's samples; each row that is near anywhere is held at those samples only."""
+    near = np.asarray(near, dtype=bool)
+    idx = np.flatnonzero(near.any(axis=0))
+    return _rows(robot, balls, tuple(obstacles), idx, near[:, idx])
+
+
+def window_min(t: np.ndarray, D: np.ndarray, ts: np.ndarray, width: float) -> np.ndarray:
+    """(S, R): the least of ``D`` (M, R), rows at the sorted times ``t`` (M,), over
+    the times within ``width`` of each of ``ts`` (S,) (the nearest row where none
+    is)."""
+    lo = np.searchsorted(t, ts - width, side="left")
+    hi = np.maximum(np.searchsorted(t, ts + width, side="right"), lo + 1)
+    lo = np.minimum(lo, len(t) - 1)
+    out = np.empty((len(ts), D.shape[1]))
+    for s, (a, b) in enumerate(zip(lo, hi, strict=True)):
+        out[s] = D[a:b].min(axis=0)
+    return out

@@ -46,6 +46,7 @@ import math
 import time
 from typing import Any
 
+import casadi as ca
 import numpy as np
 from scipy.interpolate import PPoly
 
@@ -258,8 +259,7 @@ def optimal(
     points = np.asarray(waypoints, dtype=float)
     if points.ndim != 2 or points.shape[0] < 2 or points.shape[1] != n:
         raise ValueError(
-            f"waypoints: expected shape (K, {n}) with K >= 2 (start ... goal), "
-            f"got {points.shape}"
+            f"waypoints: expected shape (K, {n}) with K >= 2 (start ... goal), got {points.shape}"
         )
     if not np.all(np.isfinite(points)):
         raise ValueError("waypoints: contains NaN or infinite values")
@@ -298,7 +298,7 @@ def optimal(
     ):
         raise ValueError(f"time_limit: expected a positive time (s), got {time_limit!r}")
     deadline = None if time_limit is None else t_start + float(time_limit)
-    ipopt = _IpoptOptions(verbose, expand, tol, ipopt_options, deadline)
+    ipopt = _IpoptOptions(verbose, expand, tol, ipopt_options, deadline, around is not None)
     strategies = _strategies(hessian, int(max_iter))
     base = guess.base
     bounds = functools.partial(
@@ -309,7 +309,7 @@ def optimal(
     if around is not None:
         rounds = _ClearanceRounds(robot, around, guess, layout, bounds)
         layout, bounds = rounds.layout, rounds.bounds
-    transcription.solver(robot, layout, ipopt(*strategies[0]))
+    transcription.solver(robot, layout, ipopt(layout, *strategies[0]))
     t_setup = time.perf_counter() - t_setup
 
     t_solve = time.perf_counter()
@@ -354,6 +354,11 @@ def optimal(
         if proof.ok:
             traj.info["clearance"] = rounds.info(proof)
             break
+        more_rows = rounds.guard(traj)
+        if more_rows is not None:  # rows not held came near: hold them, same margin
+            layout, bounds = more_rows
+            ipopt.cap = None
+            continue
         if rounds.done >= clearance_rounds:
             reason = (
                 f"the optimised motion does not keep its clearance after {rounds.done} "
@@ -407,14 +412,26 @@ class _ClearanceRounds:
     """The obstacle rows of the NLP and the rounds that tighten them.
 
     The rows hold each near ball-obstacle lower bound (``planners.ocp.obstacles``)
-    at least ``clearance + margin`` (``MARGIN``, doubled each round; a self pair's
-    at least ``margin``) at the nodes and midpoints, or where the warm start itself
-    is closer (the ball cover is conservative by up to ``obstacles.EXCESS``), at
-    least the warm start's value there. A round adds the pairs the last solution
-    came within ``REACH`` of.
+    at least ``clearance + margin`` (``MARGIN``, doubled each proof round; a self
+    pair's at least ``margin``) at the nodes and midpoints, or where the warm start
+    itself is closer (the ball cover is conservative by up to ``obstacles.EXCESS``),
+    at least the warm start's value there. A ball-obstacle row is held at every
+    sample where the motion (the warm start's first) comes within ``REACH`` of it
+    anywhere; a self pair (most rows: a UR5's wrists stay within centimetres of its
+    forearm) only at the samples where the motion comes within ``SELF_REACH`` of it
+    within ``WINDOW`` intervals. Where the proof fails, the
+    guard looks at every row along the solution (at each sample's window, densely):
+    where one not held comes within ``GUARD`` of the bound it would be held to, the
+    rows near that solution are held too and it is re-solved at the same margin (at
+    most ``GUARD_ROUNDS`` times); otherwise the margin doubles and they are added
+    likewise (a proof round).
     """
 
-    REACH = 0.1  # m: pairs this near along a motion are constrained
+    REACH = 0.1  # m: ball-obstacle pairs this near along a motion are held
+    SELF_REACH = 0.03  # m: the same for the self pairs (held to their margin only)
+    WINDOW = 2.0  # intervals: how far in time around a sample the motion is searched
+    GUARD = 0.01  # m: what an unheld row keeps above its bound along a solution
+    GUARD_ROUNDS = 2
     MARGIN = 0.003  # m: above the clearance, for the motion between samples
 
     def __init__(
@@ -429,15 +446,42 @@ class _ClearanceRounds:
         self.balls = obstacles.cover(around.geometry)
         self.margin = self.MARGIN
         self.done = 0
+        self.guarded = 0
         self._plain_layout, self._plain_bounds = layout, bounds
-        self.rows = obstacles.select(
-            robot, self.balls, around.obstacles, self._dense(guess.base), self.REACH
-        )
-        self.layout = dataclasses.replace(layout, clearance=self.rows)
+        n_obs = len(self.balls.moving) * len(around.obstacles)
+        R = n_obs + len(self.balls.pairs)
+        self._is_self = np.arange(R) >= n_obs
+        self._reach = np.where(self._is_self, self.SELF_REACH, self.REACH)
+        t = np.asarray(guess.state["t"], dtype=float)
+        self.near = self._spread(self._windowed(guess.base, t) < self._reach)
+        self._set_rows()
 
-    @staticmethod
-    def _dense(traj: Trajectory, count: int = 400) -> np.ndarray:
-        return traj.sample(np.linspace(0.0, traj.duration, count)).q
+    def _spread(self, near: np.ndarray) -> np.ndarray:
+        """``near`` (S, R) with each ball-obstacle row near anywhere held at every sample
+        (a solution may move far along the motion from where its warm start was near;
+        the self pairs, most of the rows, stay per sample)."""
+        out = near.copy()
+        out[:, ~self._is_self] = near[:, ~self._is_self].any(axis=0)
+        return out
+
+    def _need(self) -> np.ndarray:
+        return np.where(self._is_self, 0.0, self.around.clearance) + self.margin
+
+    def _windowed(self, traj: Trajectory, t: np.ndarray, count: int = 400) -> np.ndarray:
+        """(S, R): every row's least distance along ``traj`` within ``WINDOW`` intervals
+        of each sample (nodes ``t``, then midpoints), densely and at the samples."""
+        ts = np.concatenate([t, 0.5 * (t[:-1] + t[1:])])
+        td = np.union1d(np.linspace(0.0, traj.duration, count), ts)
+        D = obstacles.distances(self.robot, self.balls, self.around.obstacles, traj.sample(td).q)
+        return obstacles.window_min(td, D, ts, self.WINDOW * float(np.max(np.diff(t))))
+
+    def _nodes(self, traj: Trajectory) -> np.ndarray:
+        """A solution's K + 1 node times (its breakpoints, less ``exact_rest``'s hold)."""
+        return np.asarray(traj.pp.x, dtype=float)[: len(self.guess.state["t"])]
+
+    def _set_rows(self) -> None:
+        self.rows = obstacles.select_at(self.robot, self.balls, self.around.obstacles, self.near)
+        self.layout = dataclasses.replace(self._plain_layout, clearance=self.rows)
 
     def _samples(self) -> np.ndarray:
         """The warm start at the rows' sample times: nodes, then midpoints."""
@@ -450,12 +494,26 @@ class _ClearanceRounds:
         if not len(self.rows):
             return b
         q = self._samples()
-        warm = np.asarray(self.rows.function.map(len(q))(q.T)).T  # (M, m)
-        need = np.where(self.rows.is_self, 0.0, self.around.clearance) + self.margin
-        lo = np.minimum(need, warm - 1e-6).reshape(-1)
+        held = self.rows.entries(len(q))
+        warm = np.asarray(self.rows.function.map(len(q))(q.T)).T.reshape(-1)[held]
+        need = np.tile(self._need()[self.rows.index], len(q))[held]
+        lo = np.minimum(need, warm - 1e-6)
         b["lbg"] = np.concatenate([b["lbg"], lo])
         b["ubg"] = np.concatenate([b["ubg"], np.full(lo.size, np.inf)])
         return b
+
+    def guard(self, traj: Trajectory) -> tuple[transcription.Layout, Any] | None:
+        """The next layout and bounds when a row not held comes within ``GUARD`` of its
+        bound along ``traj``, else None."""
+        if self.guarded >= self.GUARD_ROUNDS:
+            return None
+        W = self._windowed(traj, self._nodes(traj))
+        if not np.any(~self.near & (W < self._need() + self.GUARD)):
+            return None
+        self.guarded += 1
+        self.near |= self._spread(W < self._reach)
+        self._set_rows()
+        return self.layout, self.bounds
 
     def prove(self, traj: Trajectory) -> Any:
         a = self.around
@@ -465,11 +523,8 @@ class _ClearanceRounds:
         """The next round's layout and bounds: a doubled margin, the new near pairs."""
         self.done += 1
         self.margin *= 2.0
-        self.rows = obstacles.select(
-            self.robot, self.balls, self.around.obstacles, self._dense(traj), self.REACH,
-            keep=self.rows,
-        )  # fmt: skip
-        self.layout = dataclasses.replace(self._plain_layout, clearance=self.rows)
+        self.near |= self._spread(self._windowed(traj, self._nodes(traj)) < self._reach)
+        self._set_rows()
         return self.layout, self.bounds
 
     def info(self, proof: Any) -> dict:
@@ -484,7 +539,75 @@ class _ClearanceRounds:
             "rows": len(self.rows),
             "margin": self.margin,
             "rounds": self.done,
+            "guard_rounds": self.guarded,
+            "held": int(self.near.sum()),
         }
+
+
+class _Stopwatch(ca.Callback):
+    """IPOPT's iteration callback that stops it (``User_Requested_Stop``) when the next
+    iteration, as long as the slowest of the last three, would end past ``deadline``
+    (``time.perf_counter``): IPOPT reads its own wall-time limit only after an
+    iteration. One per NLP size (``stopwatch``), armed before each solve."""
+
+    def __init__(self, nx: int, ng: int) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, ng
+        self.deadline = math.inf
+        self.last = 0.0
+        self.steps: list[float] = []
+        self.stopped = False
+        self.construct(f"stopwatch_{nx}_{ng}", {})
+
+    def arm(self, deadline: float | None) -> None:
+        self.deadline = math.inf if deadline is None else deadline
+        self.last = time.perf_counter()
+        self.steps = []
+        self.stopped = False
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg: Any) -> list:
+        now = time.perf_counter()
+        self.steps = [*self.steps[-2:], now - self.last]
+        self.last = now
+        self.stopped = now + max(self.steps) > self.deadline
+        return [1 if self.stopped else 0]
+
+
+_STOPWATCHES: dict = {}
+
+
+def stopwatch(layout: transcription.Layout) -> _Stopwatch:
+    """The ``_Stopwatch`` of ``layout``'s NLP size (kept: cached solvers hold it)."""
+    key = (layout.nx, transcription.constraint_count(layout))
+    if key not in _STOPWATCHES:
+        if len(_STOPWATCHES) >= 64:
+            # the solvers built with the evicted one hold it: forget them with it
+            _STOPWATCHES.pop(next(iter(_STOPWATCHES)))
+            transcription.clear_solvers()
+        _STOPWATCHES[key] = _Stopwatch(*key)
+    return _STOPWATCHES[key]
 
 
 class _IpoptOptions:
@@ -499,6 +622,7 @@ class _IpoptOptions:
         tol: float,
         user: dict | None,
         deadline: float | None = None,
+        scene: bool = False,
     ) -> None:
         self.base = {
             "print_time": bool(verbose),
@@ -512,13 +636,22 @@ class _IpoptOptions:
             "ipopt.acceptable_constr_viol_tol": 1e-7,
             "ipopt.bound_relax_factor": 0.0,
         }
+        if scene:
+            # minimum time around obstacles: a duration that no longer changes (relative
+            # 1e-4 per iteration, five in a row) at a feasible point is accepted; the
+            # quasi-Newton Hessian stalls there well above tol
+            self.base.update(
+                {"ipopt.acceptable_tol": 1e-2, "ipopt.acceptable_obj_change_tol": 1e-4}
+            )
         self.deadline = deadline
         self.cap: float | None = None
         self.user = {
             f"ipopt.{k}" if not k.startswith("ipopt.") else k: v for k, v in (user or {}).items()
         }
 
-    def __call__(self, hess: str, mu: str, iters: int, warm: bool = False) -> dict:
+    def __call__(
+        self, layout: transcription.Layout, hess: str, mu: str, iters: int, warm: bool = False
+    ) -> dict:
         o = {
             **self.base,
             "ipopt.hessian_approximation": hess,
@@ -526,6 +659,7 @@ class _IpoptOptions:
             "ipopt.max_iter": int(iters),
         }
         if self.deadline is not None:
+            o["iteration_callback"] = stopwatch(layout)
             # what is left at the first solver's set-up, in steps of 0.25 s: one value
             # per call, so every solve shares that solver (a build costs ~1 s with a scene)
             if self.cap is None:
@@ -590,7 +724,11 @@ def _solve(
                     status="time_limit",
                     solves=runs,
                 )
-            solver = transcription.solver(robot, layout, ipopt(hess, mu, iters, warm)).solver
+            solver = transcription.solver(
+                robot, layout, ipopt(layout, hess, mu, iters, warm)
+            ).solver
+            if deadline is not None:
+                stopwatch(layout).arm(deadline)
             sol = solver(x0=x0, p=p, **bnd, **(lam if warm else {}))
             st = solver.stats()
             status = st.get("return_status", "")
@@ -605,6 +743,12 @@ def _solve(
             )
             if status in _OK or status in _INFEASIBLE:
                 break
+            if status == "User_Requested_Stop":  # the stopwatch: no time for another iteration
+                raise ConvergenceError(
+                    f"optimal: the time limit ran out after {len(runs)} IPOPT runs",
+                    status="time_limit",
+                    solves=runs,
+                )
         if status not in _OK:
             raise _failure(status, objective, runs)
         x0 = np.asarray(sol["x"]).reshape(-1)
@@ -713,5 +857,3 @@ def _effort(robot: Any, traj: Trajectory, samples: int = 2001) -> float:
     t = np.linspace(0.0, traj.duration, samples)
     tau = traj.torques(robot, t)
     return float(np.trapezoid(np.sum(tau**2, axis=1), t))
-
-

@@ -85,8 +85,8 @@ class Layout:
     # the torque at the first and last node with the joints at rest and no friction
     # (order 2 with Coulomb friction: see ``rest_torque``), two more rows of n
     rest_rows: bool = False
-    # obstacle rows (``planners.ocp.obstacles.Rows``) at every node and interval
-    # midpoint, the last rows of g: (K + 1 + K) * len(clearance)
+    # obstacle rows (``planners.ocp.obstacles.Rows``) at the nodes and interval
+    # midpoints where each is held, the last rows of g (sample-major)
     clearance: Any = None
 
     @property
@@ -287,8 +287,12 @@ def build(robot: Any, layout: Layout, ipopt: dict) -> Problem:
         extra += rest_rows
     if layout.clearance is not None and len(layout.clearance):
         Q = clearance_samples(layout, Z, U, H, sc)
-        extra.append(ca.vec(layout.clearance.function.map(Q.shape[1], "serial")(Q)))
+        every = ca.vec(layout.clearance.function.map(Q.shape[1], "serial")(Q))
+        held = layout.clearance.entries(Q.shape[1])
+        extra.append(every if len(held) == every.numel() else every[held.tolist()])
     g = ca.vertcat(ca.vec(defect), tau_all, ca.vec(kin), *extra)
+    if g.numel() != constraint_count(layout):
+        raise AssertionError(f"constraint_count: {constraint_count(layout)}, g has {g.numel()}")
     nlp = {"x": x, "p": p, "f": f, "g": g}
     opts = dict(ipopt)
     if not opts.get("expand", False):
@@ -318,6 +322,17 @@ def build(robot: Any, layout: Layout, ipopt: dict) -> Problem:
         n_extra=int(sum(e.numel() for e in extra)),
         outputs=outputs,
     )
+
+
+def constraint_count(layout: Layout) -> int:
+    """The NLP's number of constraint rows (g's length, ``build``'s order)."""
+    K, n, order = layout.K, layout.n, layout.order
+    count = layout.ns * K + n * len(layout.torque_thetas) * K + (n if order == 3 else 0)
+    count += n * len(KIN_THETAS) * (2 if order == 3 else 1) * K
+    count += int(layout.objective == "effort" and layout.P > 1) + (2 * n if layout.rest_rows else 0)
+    if layout.clearance is not None and len(layout.clearance):
+        count += len(layout.clearance.entries(2 * K + 1))
+    return count
 
 
 def clearance_samples(layout: Layout, Z: Any, U: Any, H: Any, sc: Any) -> Any:
@@ -452,6 +467,11 @@ def solver(robot: Any, layout: Layout, ipopt: dict) -> Problem:
             _CACHE.pop(next(iter(_CACHE)))
         prob = _CACHE[key] = build(robot, layout, ipopt)
     return prob
+
+
+def clear_solvers() -> None:
+    """Forget every built solver."""
+    _CACHE.clear()
 
 
 def clear_caches() -> None:
