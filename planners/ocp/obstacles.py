@@ -36,10 +36,11 @@ shapes' ball counts (a UR5's wrists sit within centimetres of its forearm
 all the time: hundreds of ball pairs at the fine cover), and a self pair
 needs no clearance, only its margin.
 
-``Rows`` selects the (ball, obstacle) and ball pairs the NLP constrains: those within
-``reach`` (m) of each other somewhere along a motion; a re-solve adds the
-pairs a solution brings close (``planners.optimal``). The rows are
-evaluated at every node and at each interval's midpoint.
+``Rows`` selects the (ball, obstacle) and ball pairs the NLP constrains and the
+samples (nodes, then interval midpoints) at which each is held: ``select``
+every pair within ``reach`` (m) somewhere along a motion at every sample,
+``select_at`` per sample (``planners.optimal`` holds each where the motion
+comes near it, ``window_min``, and adds what a solution brings close).
 """
 
 from __future__ import annotations

@@ -207,13 +207,14 @@ def optimal(
     robot's ``geometry``, default capsules along its links). The warm start is
     ``collision_free_path`` (with ``seed``) timed by ``time_optimal`` (or
     ``jerk_limited``); the NLP holds a lower bound on every near ball-obstacle
-    distance (``planners.ocp.obstacles``) at the nodes and midpoints, above the
-    clearance plus a margin; where the proof fails, the margin grows and the
-    pairs the solution came near are added, at most ``clearance_rounds``
-    re-solves, after which the warm start is returned (``info["optimal"]``
-    says why). Minimum time, at rest at both ends.
-    ``time_limit`` (s, counted from the call): each IPOPT solve is capped at
-    the time left when the NLP is set up, and none starts past it; with a
+    and self distance (``planners.ocp.obstacles``) at the nodes and midpoints
+    where the motion comes near it, above the clearance plus a margin; where
+    the proof fails, the rows the solution came near are added (and the margin
+    grows), at most ``clearance_rounds`` re-solves, after which the warm start
+    is returned (``info["optimal"]`` says why). Minimum time, at rest at both
+    ends.
+    ``time_limit`` (s, counted from the call): IPOPT is stopped before an
+    iteration that would end past it, and no solve starts past it; with a
     scene the warm start is then returned (``info["optimal"]`` says so),
     without one ``ConvergenceError``.
 
@@ -358,6 +359,7 @@ def optimal(
         if more_rows is not None:  # rows not held came near: hold them, same margin
             layout, bounds = more_rows
             ipopt.cap = None
+            x = None  # from the warm start, which every row admits (the solution may not)
             continue
         if rounds.done >= clearance_rounds:
             reason = (
@@ -415,21 +417,23 @@ class _ClearanceRounds:
     at least ``clearance + margin`` (``MARGIN``, doubled each proof round; a self
     pair's at least ``margin``) at the nodes and midpoints, or where the warm start
     itself is closer (the ball cover is conservative by up to ``obstacles.EXCESS``),
-    at least the warm start's value there. A ball-obstacle row is held at every
-    sample where the motion (the warm start's first) comes within ``REACH`` of it
-    anywhere; a self pair (most rows: a UR5's wrists stay within centimetres of its
-    forearm) only at the samples where the motion comes within ``SELF_REACH`` of it
-    within ``WINDOW`` intervals. Where the proof fails, the
-    guard looks at every row along the solution (at each sample's window, densely):
-    where one not held comes within ``GUARD`` of the bound it would be held to, the
-    rows near that solution are held too and it is re-solved at the same margin (at
-    most ``GUARD_ROUNDS`` times); otherwise the margin doubles and they are added
-    likewise (a proof round).
+    at least the warm start's value there. A row is held at the samples where the
+    motion (the warm start's first) comes within ``REACH`` of it (a self pair
+    ``SELF_REACH``: most rows, a UR5's wrists stay within centimetres of its
+    forearm) within ``OBSTACLE_WINDOW`` intervals of the sample (a self pair
+    within ``WINDOW``: a solution moves along its motion more than its self pairs
+    change). Where the proof fails, the guard looks at every row along the solution
+    (each sample's window, densely): the rows not held that came within ``GUARD`` of
+    the bound they would be held to are held wherever that solution comes within
+    reach of them, and the NLP is solved again from the warm start (which every row
+    admits) at the same margin, at most ``GUARD_ROUNDS`` times; otherwise the
+    margin doubles and the rows near the solution are added (a proof round).
     """
 
     REACH = 0.1  # m: ball-obstacle pairs this near along a motion are held
     SELF_REACH = 0.03  # m: the same for the self pairs (held to their margin only)
     WINDOW = 2.0  # intervals: how far in time around a sample the motion is searched
+    OBSTACLE_WINDOW = 6.0  # the same for the ball-obstacle rows (a solution moves along it)
     GUARD = 0.01  # m: what an unheld row keeps above its bound along a solution
     GUARD_ROUNDS = 2
     MARGIN = 0.003  # m: above the clearance, for the motion between samples
@@ -453,27 +457,25 @@ class _ClearanceRounds:
         self._is_self = np.arange(R) >= n_obs
         self._reach = np.where(self._is_self, self.SELF_REACH, self.REACH)
         t = np.asarray(guess.state["t"], dtype=float)
-        self.near = self._spread(self._windowed(guess.base, t) < self._reach)
+        self.near = self._windowed(guess.base, t) < self._reach
         self._set_rows()
 
-    def _spread(self, near: np.ndarray) -> np.ndarray:
-        """``near`` (S, R) with each ball-obstacle row near anywhere held at every sample
-        (a solution may move far along the motion from where its warm start was near;
-        the self pairs, most of the rows, stay per sample)."""
-        out = near.copy()
-        out[:, ~self._is_self] = near[:, ~self._is_self].any(axis=0)
-        return out
-
     def _need(self) -> np.ndarray:
+        """(R,) what each row is held to (m): the clearance (a self pair none) + margin."""
         return np.where(self._is_self, 0.0, self.around.clearance) + self.margin
 
     def _windowed(self, traj: Trajectory, t: np.ndarray, count: int = 400) -> np.ndarray:
-        """(S, R): every row's least distance along ``traj`` within ``WINDOW`` intervals
-        of each sample (nodes ``t``, then midpoints), densely and at the samples."""
+        """(S, R): every row's least distance along ``traj`` around each sample (nodes
+        ``t``, then midpoints): within ``WINDOW`` intervals of it for a self pair,
+        ``OBSTACLE_WINDOW`` for a ball-obstacle row; densely and at the samples."""
         ts = np.concatenate([t, 0.5 * (t[:-1] + t[1:])])
         td = np.union1d(np.linspace(0.0, traj.duration, count), ts)
         D = obstacles.distances(self.robot, self.balls, self.around.obstacles, traj.sample(td).q)
-        return obstacles.window_min(td, D, ts, self.WINDOW * float(np.max(np.diff(t))))
+        h = float(np.max(np.diff(t)))
+        out = obstacles.window_min(td, D, ts, self.WINDOW * h)
+        obs = ~self._is_self
+        out[:, obs] = obstacles.window_min(td, D[:, obs], ts, self.OBSTACLE_WINDOW * h)
+        return out
 
     def _nodes(self, traj: Trajectory) -> np.ndarray:
         """A solution's K + 1 node times (its breakpoints, less ``exact_rest``'s hold)."""
@@ -508,10 +510,12 @@ class _ClearanceRounds:
         if self.guarded >= self.GUARD_ROUNDS:
             return None
         W = self._windowed(traj, self._nodes(traj))
-        if not np.any(~self.near & (W < self._need() + self.GUARD)):
+        came = np.any(~self.near & (W < self._need() + self.GUARD), axis=0)
+        if not np.any(came):
             return None
         self.guarded += 1
-        self.near |= self._spread(W < self._reach)
+        # those rows, wherever this solution comes within reach of them
+        self.near[:, came] |= W[:, came] < self._reach[came]
         self._set_rows()
         return self.layout, self.bounds
 
@@ -523,7 +527,7 @@ class _ClearanceRounds:
         """The next round's layout and bounds: a doubled margin, the new near pairs."""
         self.done += 1
         self.margin *= 2.0
-        self.near |= self._spread(self._windowed(traj, self._nodes(traj)) < self._reach)
+        self.near |= self._windowed(traj, self._nodes(traj)) < self._reach
         self._set_rows()
         return self.layout, self.bounds
 
