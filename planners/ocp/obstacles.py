@@ -300,8 +300,7 @@ def select_at(robot: Any, balls: Balls, obstacles: tuple, near: np.ndarray) -> R
 
 def window_min(t: np.ndarray, D: np.ndarray, ts: np.ndarray, width: float) -> np.ndarray:
     """(S, R): the least of ``D`` (M, R), rows at the sorted times ``t`` (M,), over
-    the times within ``width`` of each of ``ts`` (S,) (the nearest row where none
-    is)."""
+    the times within ``width`` (s) of each of ``ts`` (S,), which lie among ``t``."""
     lo = np.searchsorted(t, ts - width, side="left")
     hi = np.maximum(np.searchsorted(t, ts + width, side="right"), lo + 1)
     lo = np.minimum(lo, len(t) - 1)

@@ -21,8 +21,9 @@ from planners.scene import Obstacle, Scene, pose
 from trajdyn import geometry, models
 
 
-def _layout(robot, order, intervals, rest_rows, seed):
-    """A layout with obstacle rows (every ball-obstacle pair)."""
+def _layout(robot, order, intervals, rest_rows, seed, held=False):
+    """A layout with obstacle rows (every ball-obstacle pair; ``held``: each at a random
+    half of the samples)."""
     g = geometry.capsules(robot, radius=0.05)
     scene = Scene(
         (
@@ -34,7 +35,11 @@ def _layout(robot, order, intervals, rest_rows, seed):
     K = sum(intervals)
     q = rng.uniform(-np.pi, np.pi, (2 * K + 1, robot.n))
     balls = obstacles.cover(g)
-    rows = obstacles.select(robot, balls, scene.obstacles, q, reach=10.0)
+    if held:
+        R = obstacles.distances(robot, balls, scene.obstacles, q[:1]).shape[1]
+        rows = obstacles.select_at(robot, balls, scene.obstacles, rng.random((2 * K + 1, R)) < 0.5)
+    else:
+        rows = obstacles.select(robot, balls, scene.obstacles, q, reach=10.0)
     return transcription.Layout(robot.n, order, intervals, "time", None, rest_rows, rows)
 
 
@@ -54,12 +59,21 @@ def _hessians(robot, layout, seed):
 
 
 @pytest.mark.parametrize(
-    ("name", "order", "intervals", "rest_rows"),
-    [("planar2r", 2, (3, 2), False), ("planar2r", 3, (4,), False), ("puma560", 2, (3,), True)],
+    ("name", "order", "intervals", "rest_rows", "held"),
+    [
+        ("planar2r", 2, (3, 2), False, False),
+        ("planar2r", 3, (4,), False, False),
+        ("puma560", 2, (3,), True, False),
+        ("planar2r", 2, (3, 2), False, True),
+        ("planar2r", 3, (4,), False, True),
+    ],
 )
-def test_exact_hessian_matches_casadi(name, order, intervals, rest_rows):
+def test_exact_hessian_matches_casadi(name, order, intervals, rest_rows, held):
     robot = getattr(models, name)()
-    layout = _layout(robot, order, intervals, rest_rows, seed=1)
+    layout = _layout(robot, order, intervals, rest_rows, seed=1, held=held)
+    if held:  # rows held at some samples only
+        S = 2 * layout.K + 1
+        assert 0 < len(layout.clearance.entries(S)) < S * len(layout.clearance)
     ours, ref = _hessians(robot, layout, seed=2)
     assert np.max(np.abs(ref)) > 1.0  # a nontrivial Hessian
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9 * max(1.0, np.max(np.abs(ref))))
