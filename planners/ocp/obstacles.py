@@ -28,6 +28,12 @@ bound), continuously differentiable outside it (where the constraint holds:
 the required distance is positive), less the ball's radius. Norms carry a
 1e-12 under the root (1e-6 m, taken off) so their derivatives stay finite.
 
+Each moving link's obstacle balls are contained in one ball (``Balls.hull_*``:
+centred mid-box of their centres, its radius the farthest reach of theirs); as
+the signed distances are 1-Lipschitz, its row is a lower bound on every ball
+row of that link against the same obstacle, a coarse guard where those are not
+held.
+
 Self-collision rows are the ball pairs of the geometry's self pairs
 (``RobotGeometry.pairs``, the base's shapes included): ``|c_1 - c_2| - r_1 -
 r_2``, a lower bound on the two shapes' distance likewise. Their balls are a
@@ -68,7 +74,8 @@ class Balls:
     ``shape`` (B,) the shape's index on its link, ``name`` (B,) its name; ``pairs``
     (S, 2): the ball pairs of the geometry's self-collision pairs (balls of the
     coarse cover); ``obstacle`` (B,): whether a ball is of the fine cover, held
-    against the obstacles."""
+    against the obstacles; ``hull_link`` (L,), ``hull_centre`` (L, 3) in that link's
+    frame, ``hull_radius`` (L,): per moving link a ball containing its fine balls."""
 
     link: np.ndarray
     centre: np.ndarray
@@ -77,6 +84,9 @@ class Balls:
     name: tuple[str, ...]
     pairs: np.ndarray
     obstacle: np.ndarray
+    hull_link: np.ndarray
+    hull_centre: np.ndarray
+    hull_radius: np.ndarray
 
     def __len__(self) -> int:
         return len(self.radius)
@@ -165,15 +175,30 @@ def cover(
         first = np.flatnonzero((link_a == i) & (shape_a == a) & coarse)
         second = np.flatnonzero((link_a == j) & (shape_a == b) & coarse)
         pairs += [(x, y) for x in first for y in second]
+    centre_a, radius_a = np.array(centre, dtype=float).reshape(-1, 3), np.array(radius, dtype=float)
+    hull = [_hull(centre_a[m], radius_a[m]) for m in _link_masks(link_a, ~coarse)]
     return Balls(
         link_a,
-        np.array(centre, dtype=float).reshape(-1, 3),
-        np.array(radius, dtype=float),
+        centre_a,
+        radius_a,
         shape_a,
         tuple(names),
         np.array(pairs, dtype=int).reshape(-1, 2),
         ~coarse,
+        np.array(sorted(set(link_a[(link_a > 0) & ~coarse].tolist())), dtype=int),
+        np.array([h[0] for h in hull], dtype=float).reshape(-1, 3),
+        np.array([h[1] for h in hull], dtype=float),
     )
+
+
+def _link_masks(link: np.ndarray, fine: np.ndarray) -> list[np.ndarray]:
+    return [(link == i) & fine for i in sorted(set(link[(link > 0) & fine].tolist()))]
+
+
+def _hull(c: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, float]:
+    """A ball containing the balls (c (k, 3), r (k,)): centred mid-box of their centres."""
+    mid = (c.min(axis=0) + c.max(axis=0)) / 2
+    return mid, float(np.max(np.linalg.norm(c - mid, axis=1) + r))
 
 
 def _norm(x: Any) -> Any:
@@ -206,7 +231,10 @@ def primitive_distance(o: _geometry.Shape, c: Any, base: np.ndarray) -> Any:
 @functools.lru_cache(maxsize=16)
 def _all_rows(robot: Any, balls: Balls, obstacles: tuple) -> tuple[ca.SX, ca.SX]:
     """q (n,) and every row as SX: the moving balls' distances to each obstacle
-    (ball-major, ``len(balls.moving) * O``), then the self pairs' (``balls.pairs``)."""
+    (ball-major, ``len(balls.moving) * O``), the self pairs' (``balls.pairs``), then
+    each link hull's to each obstacle (hull-major, ``len(balls.hull_link) * O``): a
+    lower bound on every row of its link's balls against that obstacle (the signed
+    distances are 1-Lipschitz and the hull contains the balls)."""
     q = ca.SX.sym("q", robot.n)
     F = tsym.frames(robot)(q)
     base = np.asarray(robot.base, dtype=float)
@@ -224,6 +252,11 @@ def _all_rows(robot: Any, balls: Balls, obstacles: tuple) -> tuple[ca.SX, ca.SX]
             out.append(primitive_distance(o, centres[b], base) - balls.radius[b])
     for x, y in balls.pairs:
         out.append(_norm(centres[x] - centres[y]) - balls.radius[x] - balls.radius[y])
+    for i, c, r in zip(balls.hull_link, balls.hull_centre, balls.hull_radius, strict=True):
+        Fi = F[:, 4 * (i - 1) : 4 * i]
+        ch = ca.mtimes(Fi[:3, :3], ca.DM(c)) + Fi[:3, 3]
+        for o in obstacles:
+            out.append(primitive_distance(o, ch, base) - r)
     return q, ca.vertcat(*out) if out else ca.SX(0, 1)
 
 
@@ -235,8 +268,8 @@ def _all_function(robot: Any, balls: Balls, obstacles: tuple) -> ca.Function:
 
 def distances(robot: Any, balls: Balls, obstacles: tuple, q: np.ndarray) -> np.ndarray:
     """Every row's distance (m) at ``q`` (M, n): (M, R), the rows as ``_all_rows``
-    orders them (the moving balls against each obstacle, ball-major, then the
-    self pairs)."""
+    orders them (the moving balls against each obstacle, ball-major, the self
+    pairs, then the link hulls against each obstacle)."""
     f = _all_function(robot, balls, tuple(obstacles))
     q = np.atleast_2d(np.asarray(q, dtype=float))
     return np.asarray(f.map(len(q))(q.T)).T
@@ -286,7 +319,8 @@ def select(
 def _rows(robot: Any, balls: Balls, obstacles: tuple, idx: np.ndarray, held: Any) -> Rows:
     sym, expr = _all_rows(robot, balls, obstacles)
     rows = expr[idx.tolist()] if len(idx) else ca.SX(0, 1)
-    is_self = idx >= len(balls.moving) * len(obstacles)
+    n_obs = len(balls.moving) * len(obstacles)
+    is_self = (idx >= n_obs) & (idx < n_obs + len(balls.pairs))
     return Rows(idx, is_self, ca.Function("clearance_rows", [sym], [rows]), held)
 
 

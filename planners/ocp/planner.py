@@ -422,12 +422,17 @@ class _ClearanceRounds:
     ``SELF_REACH``: most rows, a UR5's wrists stay within centimetres of its
     forearm) within ``OBSTACLE_WINDOW`` intervals of the sample (a self pair
     within ``WINDOW``: a solution moves along its motion more than its self pairs
-    change). Where the proof fails, the guard looks at every row along the solution
-    (each sample's window, densely): the rows not held that came within ``GUARD`` of
-    the bound they would be held to are held wherever that solution comes within
-    reach of them, and the NLP is solved again from the warm start (which every row
-    admits) at the same margin, at most ``GUARD_ROUNDS`` times; otherwise the
-    margin doubles and the rows near the solution are added (a proof round).
+    change). Where a link's balls are not held against an obstacle, the ball
+    containing them (``obstacles.cover``'s hull, a lower bound on all of them) is
+    held at every other node where the warm start brings it within ``HULL_REACH``
+    (a solution moves a link farther than ``REACH``: it would pass through an
+    obstacle none of whose rows is held). Where the proof fails, the guard looks
+    at every row along the solution (each sample's window, densely): the rows not
+    held that came within ``GUARD`` of the bound they would be held to are held
+    wherever that solution comes within reach of them, and the NLP is solved again
+    from the warm start (which every row admits) at the same margin, at most
+    ``GUARD_ROUNDS`` times; otherwise the margin doubles and the rows near the
+    solution are added (a proof round).
     """
 
     REACH = 0.1  # m: ball-obstacle pairs this near along a motion are held
@@ -436,6 +441,7 @@ class _ClearanceRounds:
     OBSTACLE_WINDOW = 6.0  # the same for the ball-obstacle rows (a solution moves along it)
     GUARD = 0.01  # m: what an unheld row keeps above its bound along a solution
     GUARD_ROUNDS = 2
+    HULL_REACH = 0.3  # m: link hulls this near an obstacle are held at every other node
     MARGIN = 0.003  # m: above the clearance, for the motion between samples
 
     def __init__(
@@ -453,11 +459,20 @@ class _ClearanceRounds:
         self.guarded = 0
         self._plain_layout, self._plain_bounds = layout, bounds
         n_obs = len(self.balls.moving) * len(around.obstacles)
-        R = n_obs + len(self.balls.pairs)
-        self._is_self = np.arange(R) >= n_obs
+        n_self = len(self.balls.pairs)
+        R = n_obs + n_self + len(self.balls.hull_link) * len(around.obstacles)
+        self._is_self = (np.arange(R) >= n_obs) & (np.arange(R) < n_obs + n_self)
+        self._is_hull = np.arange(R) >= n_obs + n_self
         self._reach = np.where(self._is_self, self.SELF_REACH, self.REACH)
         t = np.asarray(guess.state["t"], dtype=float)
-        self.near = self._windowed(guess.base, t) < self._reach
+        W = self._windowed(guess.base, t)
+        self.near = (W < self._reach) & ~self._is_hull
+        # the link hulls: at every other node where the warm start keeps one between
+        # GUARD above its bound and HULL_REACH (where its balls' own rows may be unheld)
+        Wn = W[: len(t)]
+        hull = (Wn >= self._need() + self.GUARD) & (Wn < self.HULL_REACH)
+        hull[1::2] = False
+        self.near[: len(t)] |= hull & self._is_hull
         self._set_rows()
 
     def _need(self) -> np.ndarray:
@@ -510,7 +525,7 @@ class _ClearanceRounds:
         if self.guarded >= self.GUARD_ROUNDS:
             return None
         W = self._windowed(traj, self._nodes(traj))
-        came = np.any(~self.near & (W < self._need() + self.GUARD), axis=0)
+        came = np.any(~self.near & (W < self._need() + self.GUARD), axis=0) & ~self._is_hull
         if not np.any(came):
             return None
         self.guarded += 1
@@ -527,7 +542,7 @@ class _ClearanceRounds:
         """The next round's layout and bounds: a doubled margin, the new near pairs."""
         self.done += 1
         self.margin *= 2.0
-        self.near |= self._windowed(traj, self._nodes(traj)) < self._reach
+        self.near |= (self._windowed(traj, self._nodes(traj)) < self._reach) & ~self._is_hull
         self._set_rows()
         return self.layout, self.bounds
 

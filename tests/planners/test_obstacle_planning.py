@@ -43,8 +43,6 @@ def _limits(jerk: bool = False) -> planners.Limits:
     )
 
 
-
-
 def _inside(s: Shape, rng, count: int) -> np.ndarray:
     """Points uniformly inside shape ``s`` (its frame's parent frame), (count, 3)."""
     if s.kind == "box":
@@ -137,9 +135,20 @@ def test_rows_bound_the_true_distances_from_below():
         t, a = true[:, cols].min(axis=1), scene_rows[:, :, k].min(axis=1)
         assert np.all(a[t > 0] <= t[t > 0] + 1e-9)
         assert np.max(t[t > 0] - a[t > 0]) <= obstacles.EXCESS + 0.01  # and close to them
-    self_rows = rows[:, nb * no :]
+    self_rows = rows[:, nb * no : nb * no + len(balls.pairs)]
     t, a = true[:, pm.obstacle < 0].min(axis=1), self_rows.min(axis=1)
     assert np.all(a[t > 0] <= t[t > 0] + 1e-9)
+    # each link's hull row: below every row of that link's balls against the obstacle
+    hull = rows[:, nb * no + len(balls.pairs) :].reshape(len(q), len(balls.hull_link), no)
+    assert hull.shape[1] == robot.n  # every moving link has its hull
+    ball_link = balls.link[balls.moving]
+    gap = np.stack(
+        [
+            scene_rows[:, ball_link == i, :].min(axis=1) - hull[:, h, :]
+            for h, i in enumerate(balls.hull_link)
+        ]
+    )
+    assert np.all(gap >= -1e-9) and np.max(gap) > 0.05  # below, and strictly for long links
 
 
 def test_optimal_plans_around_a_ball_shorter_than_its_warm_start():
