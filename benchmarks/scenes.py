@@ -36,7 +36,12 @@ samples).
   ``time_limit`` 85 % of the query's (past it, it returns its proven warm
   start: ``method`` says which came back).
 
-A query succeeds when the motion comes back proven clear within
+With ``--jerk J`` every joint's jerk is limited
+too: ours plans at third order along its path (``time_optimal(order=3)``) and
+``optimal`` holds it in its NLP; the peer has no jerk limit (toppra knows
+none; MoveIt smooths afterwards with Ruckig, leaving the path) and is judged
+by the clearance alone. Ours and optimal are re-checked against every limit
+(``planners.check``, exact). A query succeeds when the motion comes back proven clear within
 ``time_limit`` (5 s) of wall time; every failure is listed with its cause.
 Reported: success rates, median planning time (path + timing, wall, s),
 median motion duration, and the median of the per-query duration ratios
@@ -122,7 +127,7 @@ OPTIMAL_SHARE = 0.85
 
 
 def setup(
-    name: str = "bookshelf_small", robot_name: str = "panda"
+    name: str = "bookshelf_small", robot_name: str = "panda", jerk: float | None = None
 ) -> tuple[Any, Any, Scene, planners.Limits]:
     if name not in SCENES:
         raise ValueError(f"scene: expected one of {sorted(SCENES)}, got {name!r}")
@@ -139,7 +144,13 @@ def setup(
     else:
         g = geometry.capsules(robot, radius=RADIUS)
     scene = Scene.from_yaml(path, frames={"base_link": pose(offset)})
-    limits = planners.Limits.from_robot(robot, acceleration=np.full(robot.n, 10.0))
+    if jerk is not None and not (math.isfinite(jerk) and jerk > 0):
+        raise ValueError(f"jerk: expected a positive limit (rad/s^3), got {jerk!r}")
+    limits = planners.Limits.from_robot(
+        robot,
+        acceleration=np.full(robot.n, 10.0),
+        jerk=None if jerk is None else np.full(robot.n, float(jerk)),
+    )
     return robot, g, scene, limits
 
 
@@ -191,14 +202,16 @@ def ours(
             robot, pair, scene, geometry=g, clearance=CLEARANCE, time_limit=time_limit, seed=seed
         )
         t_path = time.perf_counter() - t0
-        traj = planners.time_optimal(robot, found.path, limits)
+        order = 2 if limits.jerk is None else 3
+        traj = planners.time_optimal(robot, found.path, limits, order=order)
     except (planners.InfeasibleError, ValueError) as exc:
         return {"ok": False, "cause": str(exc)[:160], "s": time.perf_counter() - t0}
     s = time.perf_counter() - t0
     rep = clearance_check(robot, traj, scene, CLEARANCE, geometry=g)
+    limits_ok = planners.check(robot, traj, limits).ok  # every limit, exactly
     return {
-        "ok": bool(rep.ok) and s <= time_limit,
-        "cause": _cause(rep, s, time_limit),
+        "ok": bool(rep.ok) and limits_ok and s <= time_limit,
+        "cause": _cause(rep, s, time_limit) if limits_ok else "a limit exceeded",
         "s": s,
         "path_s": t_path,
         "duration": traj.duration,
@@ -351,14 +364,16 @@ def _bound_ratios(rows: list[dict]) -> dict:
 
 
 @functools.lru_cache(maxsize=4)
-def _setup(scene_name: str, robot_name: str) -> tuple[Any, Any, Scene, planners.Limits]:
-    return setup(scene_name, robot_name)
+def _setup(
+    scene_name: str, robot_name: str, jerk: float | None = None
+) -> tuple[Any, Any, Scene, planners.Limits]:
+    return setup(scene_name, robot_name, jerk)
 
 
 def _query(task: tuple) -> dict:
     """One query's row: ours, the peer and (``with_optimal``) optimal on ``pair``."""
-    scene_name, robot_name, k, pair, time_limit, with_optimal = task
-    robot, g, scene, limits = _setup(scene_name, robot_name)
+    scene_name, robot_name, k, pair, time_limit, with_optimal, jerk = task
+    robot, g, scene, limits = _setup(scene_name, robot_name, jerk)
     row = {
         "query": k,
         "bound": bound(robot, limits, pair),
@@ -426,14 +441,15 @@ def run(
     robot_name: str = "panda",
     with_optimal: bool = True,
     workers: int = 1,
+    jerk: float | None = None,
 ) -> dict:
     if quick:
         queries_count = 2
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: expected a positive integer, got {workers!r}")
-    robot, g, scene, _ = setup(scene_name, robot_name)
+    robot, g, scene, _ = setup(scene_name, robot_name, jerk)
     tasks = [
-        (scene_name, robot_name, k, pair, time_limit, with_optimal)
+        (scene_name, robot_name, k, pair, time_limit, with_optimal, jerk)
         for k, pair in enumerate(
             queries(robot, g, scene, queries_count, below=UNDER.get(scene_name))
         )
@@ -448,6 +464,7 @@ def run(
         + (f"r = {RADIUS * 100:g} cm" if robot_name != "ur5" else "(UR5_RADII, UR5_OFFSETS)"),
         "clearance": CLEARANCE,
         "time_limit": time_limit,
+        "jerk": jerk,
         "queries": len(rows),
         "workers": workers,
         "cores": sorted({r["core"] for r in rows}) if workers > 1 else None,
@@ -509,6 +526,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--time-limit", type=float, default=5.0, help="wall time per query (s)")
     ap.add_argument("--workers", type=int, default=1, help="processes, each pinned to its own core")
     ap.add_argument("--no-optimal", action="store_true", help="leave planners.optimal out")
+    ap.add_argument(
+        "--jerk", type=float, default=None,
+        help="a jerk limit (rad/s^3, every joint): ours and optimal hold it (third order)",
+    )  # fmt: skip
     ap.add_argument("--quick", action="store_true", help="tiny sizes (for the tests)")
     ap.add_argument("--out", default=None, help="write the results as JSON here")
     args = ap.parse_args(argv)
@@ -519,7 +540,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in names:  # each printed as it completes: a long run shows its progress
             res = run(
                 args.queries, args.quick, args.time_limit, name, rb, not args.no_optimal,
-                args.workers,
+                args.workers, args.jerk,
             )  # fmt: skip
             results.append(res)
             _print(res)

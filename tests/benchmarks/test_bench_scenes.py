@@ -8,6 +8,7 @@ import os
 import numpy as np
 import pytest
 
+import planners
 from benchmarks import scenes
 from trajdyn import fkine, geometry
 
@@ -132,3 +133,30 @@ def test_workers_pinned_and_bad_input():
         scenes.run(quick=True, workers=99)
     with pytest.raises(ValueError, match="workers: expected a positive integer"):
         scenes.run(quick=True, workers=0)
+
+
+def test_jerk_limit_is_held_by_ours_at_third_order(monkeypatch):
+    """``--jerk``: ours plans at third order and its motion is re-checked against every
+    limit; the check's own jerk is compared with a finite difference of the sampled
+    acceleration here, so the third-order output is checked by a second route."""
+    planned = []
+    real = planners.time_optimal
+
+    def spy(*args, **kwargs):
+        traj = real(*args, **kwargs)
+        planned.append((kwargs.get("order"), traj))
+        return traj
+
+    monkeypatch.setattr(planners, "time_optimal", spy)
+    res = scenes.run(1, scene_name="box", robot_name="panda", with_optimal=False, jerk=300.0)
+    assert res["jerk"] == 300.0
+    row = res["rows"][0]["ours"]
+    assert row["ok"], row["cause"]
+    order, traj = planned[0]
+    assert order == 3
+    t = np.linspace(0.0, traj.duration, 20001)
+    qdd = traj.pp.derivative(2)(t)
+    jerk = np.diff(qdd, axis=0) / np.diff(t)[:, None]
+    assert np.abs(jerk).max() <= 300.0 * (1 + 1e-3)
+    with pytest.raises(ValueError, match="jerk"):
+        scenes.setup("box", "panda", jerk=-1.0)
