@@ -17,7 +17,7 @@ import itertools
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, assume, given
+from hypothesis import HealthCheck, assume, example, given
 from hypothesis import strategies as st
 from properties import property_settings
 from tool_frames import arm, placements
@@ -239,6 +239,7 @@ def moved(T: np.ndarray, d) -> np.ndarray:
     seed=st.integers(0, 2**31 - 1),
     frac=st.floats(0.1, 0.45),
 )
+@example(name="ur5", seed=47633, frac=0.25)  # its second line leaves the workspace by 2.8 um
 def test_blend_stays_on_the_lines_and_inside_its_sphere(name, seed, frac):
     robot = arm(name)[0]
     rng = np.random.default_rng(seed)
@@ -259,6 +260,11 @@ def test_blend_stays_on_the_lines_and_inside_its_sphere(name, seed, frac):
     except CartesianPathError as err:
         if "singular" in str(err):
             assert_singular(name, err, 1000.0)
+        elif "out of reach" in str(err):  # near the workspace's boundary: truly so
+            # no branch of the UR5's closed form (a 2.8 um miss at seed 47633), no
+            # restart of the global IK on the Panda reaches the pose either
+            reach = td.ik_closed_form if name == "ur5" else td.ik
+            assert not reach(robot, err.pose).ok
         else:
             assert "at its limit" in str(err)
         return
