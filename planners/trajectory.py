@@ -380,19 +380,27 @@ def exact_rest(pp: PPoly, start: bool = True, end: bool = True) -> PPoly:
     is appended: at t = T (its start, where scipy evaluates) the trajectory is
     exactly at rest, and the duration grows by that picosecond.
     """
-    c = np.array(pp.c, dtype=float)
-    x = np.asarray(pp.x, dtype=float)
+    c = np.asarray(pp.c, dtype=float)
     if c.shape[0] < 2:
         return pp
+    x = np.asarray(pp.x, dtype=float)
+    if end:
+        c = np.concatenate([c, np.zeros((c.shape[0], 1) + c.shape[2:])], axis=1)
+    else:
+        c = c.copy()
     if start:
-        c[-2, 0, :] = 0.0
+        c[-2, 0] = 0.0
     if end:
         T = float(x[-1])
-        hold = np.zeros((c.shape[0], 1, c.shape[2]))
-        hold[-1, 0, :] = PPoly(c[:, -1:, :], x[-2:])(T)
-        c = np.concatenate([c, hold], axis=1)
+        # q(T) on the last piece as scipy's evaluate_poly1 sums it (ascending powers of
+        # s = T - x[-2] by repeated products), so the hold equals pp(T) bit for bit
+        s, z, q = T - float(x[-2]), 1.0, np.zeros(c.shape[2:])
+        for k in range(c.shape[0] - 1, -1, -1):
+            q = q + c[k, -2] * z
+            z *= s
+        c[-1, -1] = q
         x = np.append(x, T + 1e-12 * max(T, 1.0))
-    return PPoly(c, x)
+    return PPoly.construct_fast(c, x)
 
 
 def _one_sided_rest(qd: np.ndarray) -> None:
