@@ -119,20 +119,24 @@ def _sampling() -> Any:
 _SAMPLING: list = []
 
 
-def _derivatives(pp: PPoly, orders: int) -> list:
+def _derivatives(pp: PPoly, orders: int) -> tuple[list, list]:
     """``pp`` and its derivatives of order 1 .. ``orders``, each ``pp.derivative(k)``'s
-    coefficients (the same products: the falling factorials are small integers)."""
+    coefficients (the same products: the falling factorials are small integers), and
+    each one's (c, x) arrays (read once: scipy's properties convert on every read)."""
     c, x = pp.c, pp.x
-    out = [pp]
+    out, arrays = [pp], [(c, x)]
     for nu in range(1, orders + 1):
         if c.shape[0] <= nu:
-            out.append(pp.derivative(nu))
+            d = pp.derivative(nu)
+            out.append(d)
+            arrays.append((d.c, d.x))
             continue
         f = np.array([math.perm(m, nu) for m in range(c.shape[0] - 1, nu - 1, -1)], dtype=float)
         c2 = c[:-nu].copy()
         c2 *= f[(slice(None),) + (None,) * (c2.ndim - 1)]
         out.append(PPoly.construct_fast(c2, x, pp.extrapolate))
-    return out
+        arrays.append((c2, x))
+    return out, arrays
 
 
 class JointPath(PiecewisePath):
@@ -194,9 +198,9 @@ class JointPath(PiecewisePath):
             pc = PchipInterpolator(s, w)
             pp = PPoly(pc.c, pc.x)
         self.pp = pp
-        self._d = _derivatives(pp, 3)
+        self._d, arrays = _derivatives(pp, 3)
         if kind == "cubic" or w.shape[0] == 2:  # what _plain would find, known here
-            self.__dict__["_plain_cache"] = [(d.c, d.x) for d in self._d]
+            self.__dict__["_plain_cache"] = arrays
         self.qlim = None  # the joint limits whose exact extrema were checked, (n, 2)
         if qlim is not None:
             self._check_limits(np.asarray(qlim, dtype=float))
@@ -242,13 +246,14 @@ class JointPath(PiecewisePath):
     def extrema(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per joint: min and max of p_j(s) over the path and the s where they occur."""
         n = self.dof
-        if self.pp.c.shape[0] <= 4:
-            return _cubic_extrema(self.pp)
+        plain = self._plain()[0]
+        c, x = plain if plain is not None else (self.pp.c, self.pp.x)
+        if c.shape[0] <= 4:
+            return _cubic_extrema(self.pp, arrays=(c, x))
         qmin, qmax = np.empty(n), np.empty(n)
         smin, smax = np.empty(n), np.empty(n)
-        x = self.pp.x
         for j in range(n):
-            pj = PPoly(self.pp.c[:, :, j], x)
+            pj = PPoly(c[:, :, j], x)
             cand = [x]
             roots = pj.derivative().roots(extrapolate=False)
             if roots.size:
@@ -305,16 +310,18 @@ def not_a_knot(s: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def _cubic_extrema(
-    pp: PPoly, compiled: bool = True
+    pp: PPoly, compiled: bool = True, arrays: tuple | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``JointPath.extrema`` for pieces of degree <= 3, all joints at once: the candidates
     are the breakpoints and the roots of each piece's quadratic derivative inside it.
     ``compiled``: in C where ``planners/verification/_sampling.c`` builds (the same
-    operations, bit for bit), else NumPy."""
+    operations, bit for bit), else NumPy. ``arrays``: ``pp``'s (c, x) where the caller
+    holds them."""
     from planners.verification.polynomials import compiled_sampling
 
-    c = np.asarray(pp.c, dtype=float)
-    x = np.asarray(pp.x, dtype=float)
+    c, x = (pp.c, pp.x) if arrays is None else arrays
+    c = np.asarray(c, dtype=float)
+    x = np.asarray(x, dtype=float)
     lib = compiled_sampling() if compiled else None
     if lib is not None:
         out = tuple(np.empty(c.shape[2]) for _ in range(4))
