@@ -276,16 +276,18 @@ def not_a_knot(s: np.ndarray, w: np.ndarray) -> np.ndarray:
     dx_k m_{k-1} + 2 (dx_{k-1} + dx_k) m_k + dx_{k-1} m_{k+1}; solved densely for
     a few waypoints (``numpy.linalg.solve``: scipy's small dense solve costs
     ~5 ms per call on some machines, more than the whole plan), banded beyond."""
-    dx = np.diff(s)
-    slope = np.diff(w, axis=0) / dx[:, None]
+    dx = s[1:] - s[:-1]
+    slope = (w[1:] - w[:-1]) / dx[:, None]
     K = s.size
     if K == 3:  # the parabola: m_0 + m_1 = 2 slope_0, m_1 + m_2 = 2 slope_1
-        A = np.array(
-            [[1.0, 1.0, 0.0], [dx[1], 2 * (dx[0] + dx[1]), dx[0]], [0.0, 1.0, 1.0]]
-        )
-        b = np.stack(
-            [2 * slope[0], 3 * (dx[0] * slope[1] + dx[1] * slope[0]), 2 * slope[1]]
-        )
+        d0, d1 = float(dx[0]), float(dx[1])
+        A = np.array([[1.0, 1.0, 0.0], [d1, 2 * (d0 + d1), d0], [0.0, 1.0, 1.0]])
+        b = np.empty((3, w.shape[1]))
+        np.multiply(slope[0], 2.0, out=b[0])
+        np.multiply(slope[1], d0, out=b[1])
+        b[1] += d1 * slope[0]
+        b[1] *= 3.0
+        np.multiply(slope[1], 2.0, out=b[2])
         m = np.linalg.solve(A, b)
     else:
         band = np.zeros((3, K))  # solve_banded's (upper, diagonal, lower) rows
@@ -305,8 +307,17 @@ def not_a_knot(s: np.ndarray, w: np.ndarray) -> np.ndarray:
         else:
             m = solve_banded((1, 1), band, b, overwrite_ab=True, check_finite=False)
     h = dx[:, None]
-    t = (m[:-1] + m[1:] - 2 * slope) / h
-    return np.stack([t / h, (slope - m[:-1]) / h - t, m[:-1], w[:-1]])
+    t = m[:-1] + m[1:]
+    t -= 2 * slope
+    t /= h
+    out = np.empty((4,) + slope.shape)
+    np.divide(t, h, out=out[0])
+    np.subtract(slope, m[:-1], out=out[1])
+    out[1] /= h
+    out[1] -= t
+    out[2] = m[:-1]
+    out[3] = w[:-1]
+    return out
 
 
 def _cubic_extrema(
