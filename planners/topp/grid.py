@@ -19,7 +19,7 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
         N = int(gridpoints)
         if N < 2:
             raise ValueError(f"gridpoints: expected at least 2, got {gridpoints}")
-        gp = np.linspace(s0, s1, N)
+        gp = _linspace(s0, s1, N)
         pp = as_ppoly(path)
         if pp is not None:
             # the path's breakpoints join the grid (each grid interval then lies on
@@ -35,7 +35,7 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
                 )
                 near = gap <= 1e-2 * (s1 - s0) / N
                 near[[0, -1]] = False
-            gp = np.union1d(gp[~near], bx)
+            gp = _union(gp[~near], bx)
         return gp
     gp = np.asarray(gridpoints, dtype=float)
     if gp.ndim != 1 or gp.size < 2 or np.any((gp[1:] - gp[:-1]) <= 0):
@@ -45,6 +45,32 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
     gp = gp.copy()
     gp[0], gp[-1] = s0, s1
     return gp
+
+
+def _linspace(s0: float, s1: float, N: int) -> np.ndarray:
+    """``np.linspace(s0, s1, N)`` (N >= 2) for floats, its operations in its order
+    without its dispatch: k step + s0 with step = (s1 - s0) / (N - 1), the last s1."""
+    y = np.arange(N, dtype=float)
+    delta = s1 - s0
+    step = delta / (N - 1)
+    if step == 0:  # numpy's denormal case
+        y /= N - 1
+        y *= delta
+    else:
+        y *= step
+    y += s0
+    y[-1] = s1
+    return y
+
+
+def _union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.union1d(a, b)`` (no NaN): the sorted distinct values of both."""
+    u = np.concatenate([a, b])
+    u.sort()
+    keep = np.empty(u.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(u[1:], u[:-1], out=keep[1:])
+    return u[keep]
 
 
 AUTO_START = 201  # gridpoints of the estimating solve
