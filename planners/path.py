@@ -310,7 +310,7 @@ def not_a_knot(s: np.ndarray, w: np.ndarray) -> np.ndarray:
     t = m[:-1] + m[1:]
     t -= 2 * slope
     t /= h
-    out = np.empty((4,) + slope.shape)
+    out = np.empty((4, *slope.shape))
     np.divide(t, h, out=out[0])
     np.subtract(slope, m[:-1], out=out[1])
     out[1] /= h

@@ -385,7 +385,7 @@ def exact_rest(pp: PPoly, start: bool = True, end: bool = True) -> PPoly:
         return pp
     x = np.asarray(pp.x, dtype=float)
     if end:
-        c = np.concatenate([c, np.zeros((c.shape[0], 1) + c.shape[2:])], axis=1)
+        c = np.concatenate([c, np.zeros((c.shape[0], 1, *c.shape[2:]))], axis=1)
     else:
         c = c.copy()
     if start:

@@ -13,6 +13,7 @@ from planners.errors import InfeasibleError
 from planners.limits import has_friction, joint_label
 from planners.path import as_ppoly
 from planners.topp import passes
+from planners.topp.timelaw import sorted_union
 from planners.verification.polynomials import reduce2
 
 DISCRETIZATIONS = {
@@ -170,7 +171,7 @@ def with_crossings(path: Any, gp: np.ndarray) -> np.ndarray:
     s = s[(s > gp[0]) & (s < gp[-1])]
     if s.size == 0:
         return gp
-    out = np.union1d(gp, s)
+    out = sorted_union(gp, s)
     keep = np.concatenate([[True], (out[1:] - out[:-1]) > 1e-9 * (gp[-1] - gp[0])])
     keep[-1] = True
     out = out[keep]

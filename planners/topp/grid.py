@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from planners.path import as_ppoly
-from planners.topp.timelaw import in_sorted
+from planners.topp.timelaw import in_sorted, sorted_union
 
 
 def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
@@ -35,7 +35,7 @@ def make_gridpoints(path: Any, gridpoints: Any) -> np.ndarray:
                 )
                 near = gap <= 1e-2 * (s1 - s0) / N
                 near[[0, -1]] = False
-            gp = _union(gp[~near], bx)
+            gp = sorted_union(gp[~near], bx)
         return gp
     gp = np.asarray(gridpoints, dtype=float)
     if gp.ndim != 1 or gp.size < 2 or np.any((gp[1:] - gp[:-1]) <= 0):
@@ -61,16 +61,6 @@ def _linspace(s0: float, s1: float, N: int) -> np.ndarray:
     y += s0
     y[-1] = s1
     return y
-
-
-def _union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.union1d(a, b)`` (no NaN): the sorted distinct values of both."""
-    u = np.concatenate([a, b])
-    u.sort()
-    keep = np.empty(u.size, dtype=bool)
-    keep[0] = True
-    np.not_equal(u[1:], u[:-1], out=keep[1:])
-    return u[keep]
 
 
 AUTO_START = 201  # gridpoints of the estimating solve

@@ -135,6 +135,17 @@ def _parametrize(
     return compose(pp, S0, step, breaks), cruise, sdd
 
 
+def sorted_union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.union1d(a, b)`` for arrays without NaN, not both empty: the sorted distinct
+    values of both, without ``np.unique``'s dispatch."""
+    u = np.concatenate([a, b])
+    u.sort()
+    keep = np.empty(u.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(u[1:], u[:-1], out=keep[1:])
+    return u[keep]
+
+
 def in_sorted(v: np.ndarray, ss: np.ndarray) -> np.ndarray:
     """``np.isin(v, ss)`` for an increasing ``ss`` (binary search, no sort): (len(v),)."""
     if ss.size == 0:
