@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -131,12 +132,21 @@ def _derivatives(pp: PPoly, orders: int) -> tuple[list, list]:
             out.append(d)
             arrays.append((d.c, d.x))
             continue
-        f = np.array([math.perm(m, nu) for m in range(c.shape[0] - 1, nu - 1, -1)], dtype=float)
         c2 = c[:-nu].copy()
-        c2 *= f[(slice(None),) + (None,) * (c2.ndim - 1)]
+        c2 *= _falling(c.shape[0], nu, c2.ndim)
         out.append(PPoly.construct_fast(c2, x, pp.extrapolate))
         arrays.append((c2, x))
     return out, arrays
+
+
+@functools.lru_cache(maxsize=64)
+def _falling(k: int, nu: int, ndim: int) -> np.ndarray:
+    """perm(m, nu) for the powers m = k - 1 .. nu (the ``nu``-th derivative's factors of
+    descending coefficients), shaped (k - nu, 1, ...) to ``ndim`` axes; read-only."""
+    f = np.array([math.perm(m, nu) for m in range(k - 1, nu - 1, -1)], dtype=float)
+    f = f.reshape((-1,) + (1,) * (ndim - 1))
+    f.flags.writeable = False
+    return f
 
 
 class JointPath(PiecewisePath):

@@ -162,10 +162,11 @@ def compose(
     s(tau) - s0; ``breaks`` (P + 1,) the pieces' times. In C where
     ``planners/topp/_timelaw.c`` builds (``compiled``), else NumPy: the same sums, equal
     to round-off."""
-    deg = pp.c.shape[0] - 1
+    c = pp.c  # read once: scipy's property converts on every read
+    deg = c.shape[0] - 1
     lib = compiled_timelaw() if compiled else None
     if lib is not None:
-        c = np.ascontiguousarray(pp.c, dtype=float)
+        c = np.ascontiguousarray(c, dtype=float)
         x = np.asarray(pp.x, dtype=float)
         s0 = np.asarray(s0, dtype=float)
         i = np.minimum(np.maximum(np.searchsorted(x, s0, side="right") - 1, 0), x.size - 2)
