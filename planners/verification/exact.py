@@ -47,6 +47,7 @@ from planners.errors import InfeasibleError
 from planners.limits import Limits, has_friction, joint_label
 from planners.trajectory import Trajectory
 from planners.verification.polynomials import (
+    PieceArrays,
     PieceRange,
     _h_powers,
     _pieces_eval,
@@ -90,6 +91,7 @@ def torque_check(
     coefficients: dict | None = None,
     compiled: bool = True,
     screen: float | None = None,
+    arrays: PieceArrays | None = None,
 ) -> TorqueCheck:
     """Torque utilisation of ``traj`` on ``robot`` against ``bounds`` (lower, upper) (n,).
 
@@ -107,12 +109,13 @@ def torque_check(
     joint is done, the others are sampled ``per_piece`` times as without it (their
     bound from those samples alone). The 3-sample bound has under-estimated a part's
     dense maximum by up to 1.4e-3 of a limit (the benchmark arms at 100 gridpoints;
-    5 samples: never), so a screen of 0.95 leaves 35 times that.
+    5 samples: never), so a screen of 0.95 leaves 35 times that. ``arrays``:
+    ``traj.pp``'s, where the caller has them.
     """
     import trajdyn
 
     lo, hi = (np.asarray(b, dtype=float) for b in bounds)
-    pp = traj.pp
+    pp = traj.pp if arrays is None else arrays
     x = np.asarray(pp.x, dtype=float)
     hh = x[1:] - x[:-1]
     P, n = x.size - 1, traj.n
@@ -363,8 +366,9 @@ def verify(
     sampled further.
     """
     n = traj.n
-    pp = traj.pp
-    c = np.asarray(pp.c, dtype=float)
+    # read once: every function below reads the pieces' c and x
+    pp = PieceArrays(np.asarray(traj.pp.c, dtype=float), np.asarray(traj.pp.x, dtype=float))
+    c = pp.c
     hp = _h_powers(pp, c.shape[0])
     coef: dict = {}
 
@@ -438,6 +442,7 @@ def verify(
             coefficients={r: theta_coef(r) for r in ((0, 1) if need_g1 else (0,))},
             compiled=compiled,
             screen=None if exact_peak else screen,
+            arrays=pp,
         )
         piece_util["torque"] = tc.bound
         # the sampled peak (refined to within 1e-4 with exact_peak); the bound where it

@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -217,6 +217,15 @@ def unit_roots(g: np.ndarray, rel: float = 1e-13) -> np.ndarray:
             x = np.where(np.isfinite(x), np.clip(x - np.clip(step, -1e-3, 1e-3), 0.0, 1.0), np.nan)
         out[rows, :e] = x
     return out
+
+
+class PieceArrays(NamedTuple):
+    """A PPoly's coefficients ``c`` (deg+1, P, n) and breakpoints ``x`` (P + 1,) as
+    arrays, read once: what the functions here read of a ``pp`` (scipy's ``.c`` and
+    ``.x`` convert on every read); any of them takes it in place of the PPoly."""
+
+    c: np.ndarray
+    x: np.ndarray
 
 
 @dataclass(frozen=True)
